@@ -20,6 +20,7 @@ paper's coarse step invites:
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -149,8 +150,8 @@ def piece_energy(v, omega, v_bar, tau, alpha_v, v_min, v_max, omega_max, ops=NUM
     a = v_bar - v_min
     b = v - v_bar
     e1 = ops.exp(-alpha_v * tau)
-    speed = a * a * tau + 2.0 * a * b * (1.0 - e1) / alpha_v + b * b * (1.0 - e1 * e1) / (
-        2.0 * alpha_v
+    speed = (
+        a * a * tau + 2.0 * a * b * (1.0 - e1) / alpha_v + b * b * (1.0 - e1 * e1) / (2.0 * alpha_v)
     )
     return (omega / omega_max) ** 2 * tau + speed / (dv * dv)
 
@@ -229,30 +230,58 @@ def simulate(
     duration_s: float,
     dt_s: float = 0.01,
     t0_s: float = 0.0,
+    breakpoints_s: tuple[float, ...] = (),
 ) -> tuple[np.ndarray, np.ndarray]:
     """Fixed-step RK4 of model (1) with the control law evaluated at every stage.
 
+    The control law ``u(t, x)`` may be discontinuous in time at ``breakpoints_s`` (absolute
+    times, e.g. a plan's switching times): steps end exactly there, and within a step ``t`` is
+    the step's midpoint, so a piecewise-constant law is never sampled across a switch.
     Returns (times, states) with states of shape (n, 4): x, y, theta, v."""
-    n = max(1, int(math.ceil(duration_s / dt_s - 1e-9)))
-    h = duration_s / n
-    xs = np.empty((n + 1, 4))
-    ts = t0_s + h * np.arange(n + 1)
+    end = t0_s + duration_s
+    marks = sorted({t0_s, end, *(b for b in breakpoints_s if t0_s < b < end)})
+    times = [t0_s]
+    for a, b in itertools.pairwise(marks):
+        n = max(1, math.ceil((b - a) / dt_s - 1e-9))
+        times.extend(a + (b - a) * np.arange(1, n + 1) / n)
+    ts = np.array(times)
+    xs = np.empty((len(ts), 4))
     x = start.as_array()
     xs[0] = x
 
-    def f(t: float, s: np.ndarray) -> np.ndarray:
-        tb, vb = control(t, s)
-        return model_rhs(s, tb, vb, vtype)
+    for k in range(len(ts) - 1):
+        h = ts[k + 1] - ts[k]
+        tm = ts[k] + 0.5 * h
 
-    for k in range(n):
-        t = ts[k]
-        k1 = f(t, x)
-        k2 = f(t + 0.5 * h, x + 0.5 * h * k1)
-        k3 = f(t + 0.5 * h, x + 0.5 * h * k2)
-        k4 = f(t + h, x + h * k3)
+        def f(s: np.ndarray, tm: float = tm) -> np.ndarray:
+            tb, vb = control(tm, s)
+            return model_rhs(s, tb, vb, vtype)
+
+        k1 = f(x)
+        k2 = f(x + 0.5 * h * k1)
+        k3 = f(x + 0.5 * h * k2)
+        k4 = f(x + h * k3)
         x = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
         xs[k + 1] = x
     return ts, xs
+
+
+def plan_breakpoints(plan: RatePlan | CommandPlan) -> tuple[float, ...]:
+    """Absolute times at which a plan's controls switch."""
+    if isinstance(plan, RatePlan):
+        return tuple(plan.t0_s + float(t) for t in np.cumsum(plan.tau_s))
+    return tuple(plan.t0_s + plan.dt_piece_s * k for k in range(1, len(plan.theta_bar_rad) + 1))
+
+
+def resimulate(
+    plan: RatePlan | CommandPlan, start: State, vtype: VehicleType, dt_s: float = 0.01
+) -> tuple[np.ndarray, np.ndarray]:
+    """Re-simulate a plan's controls with the fine fixed-step integrator, from ``plan.t0_s``
+    to the end of the plan."""
+    law = (
+        rate_plan_control(plan, vtype) if isinstance(plan, RatePlan) else command_plan_control(plan)
+    )
+    return simulate(start, vtype, law, plan.duration_s, dt_s, plan.t0_s, plan_breakpoints(plan))
 
 
 def rate_plan_control(plan: RatePlan, vtype: VehicleType) -> ControlLaw:
