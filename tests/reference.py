@@ -43,8 +43,13 @@ def _reference_solver(n: int) -> ca.Function:
         "f": T,
         "g": ca.vertcat(*g),
     }
-    opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": 0, "ipopt.tol": 1e-10,
-            "ipopt.max_iter": 1000}
+    opts = {
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+        "print_time": 0,
+        "ipopt.tol": 1e-10,
+        "ipopt.max_iter": 1000,
+    }
     return ca.nlpsol("reference", "ipopt", nlp, opts)
 
 
@@ -54,13 +59,22 @@ def reference_min_time(
     """Minimum time of Problem 1 by fine multiple shooting (best of two starts)."""
     solver = _reference_solver(n)
     w = vt.turn_rate_max_rps
-    P = [state.x_m / 1000, state.y_m / 1000, state.theta_rad, state.speed_mps / 100,
-         target[0] / 1000, target[1] / 1000, vt.alpha_v, w, 0.0]
+    P = [
+        state.x_m / 1000,
+        state.y_m / 1000,
+        state.theta_rad,
+        state.speed_mps / 100,
+        target[0] / 1000,
+        target[1] / 1000,
+        vt.alpha_v,
+        w,
+        0.0,
+    ]
     nx = 4 * (n + 1)
-    lbx = np.concatenate([np.full(nx, -np.inf), -np.ones(n), np.full(n, vt.v_min_mps / 100),
-                          [1e-3]])
-    ubx = np.concatenate([np.full(nx, np.inf), np.ones(n), np.full(n, vt.v_max_mps / 100),
-                          [100.0]])
+    lbx = np.concatenate(
+        [np.full(nx, -np.inf), -np.ones(n), np.full(n, vt.v_min_mps / 100), [1e-3]]
+    )
+    ubx = np.concatenate([np.full(nx, np.inf), np.ones(n), np.full(n, vt.v_max_mps / 100), [100.0]])
     best = math.inf
     for turn in (1.0, -1.0):
         x0 = _geometric_start(state, target, vt, turn, n)
@@ -94,12 +108,14 @@ def _geometric_start(state, target, vt, turn, n):
     traj = np.array(traj)
     T = traj[-1, 0]
     ts = np.linspace(0.0, T, n + 1)
-    X = np.vstack([
-        np.interp(ts, traj[:, 0], traj[:, 1]) / 1000,
-        np.interp(ts, traj[:, 0], traj[:, 2]) / 1000,
-        np.interp(ts, traj[:, 0], traj[:, 3]),
-        np.full(n + 1, v / 100),
-    ])
+    X = np.vstack(
+        [
+            np.interp(ts, traj[:, 0], traj[:, 1]) / 1000,
+            np.interp(ts, traj[:, 0], traj[:, 2]) / 1000,
+            np.interp(ts, traj[:, 0], traj[:, 3]),
+            np.full(n + 1, v / 100),
+        ]
+    )
     X[3, 0] = state.speed_mps / 100
     W = np.interp(ts[:-1], traj[:, 0], traj[:, 4])
     Q = np.full(n, v / 100)

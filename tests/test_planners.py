@@ -1,0 +1,322 @@
+"""Planners: model (1), Dubins paths and the three time-optimal control problems."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from reference import reference_min_time
+
+from planners import cptd
+from planners.dubins import cs_to_circle, min_time_lower_bound_s, shortest_to_point
+from planners.model import (
+    TYPE1,
+    TYPE2,
+    RatePlan,
+    State,
+    compass_deg_to_theta,
+    propagate_piece,
+    resimulate,
+    simulate,
+    theta_to_compass_deg,
+    wrap_pi,
+)
+
+
+def random_pairs(n: int, seed: int) -> list[tuple[State, tuple[float, float], object]]:
+    """Seeded pose-target pairs 2-40 km apart at all bearings, both vehicle types."""
+    rng = np.random.default_rng(seed)
+    pairs = []
+    for i in range(n):
+        vt = (TYPE1, TYPE2)[i % 2]
+        dist = rng.uniform(2000.0, 40000.0)
+        bearing = rng.uniform(-math.pi, math.pi)
+        state = State(
+            rng.uniform(-5000, 5000),
+            rng.uniform(-5000, 5000),
+            rng.uniform(-math.pi, math.pi),
+            rng.uniform(vt.v_min_mps, vt.v_max_mps),
+        )
+        target = (state.x_m + dist * math.cos(bearing), state.y_m + dist * math.sin(bearing))
+        pairs.append((state, target, vt))
+    return pairs
+
+
+PAIRS = random_pairs(50, seed=2026)
+
+
+def closest_approach(ts: np.ndarray, xs: np.ndarray, point: tuple[float, float]):
+    d = np.hypot(xs[:, 0] - point[0], xs[:, 1] - point[1])
+    k = int(np.argmin(d))
+    return float(ts[k]), float(d[k])
+
+
+# --------------------------------------------------------------------------- model
+
+
+def test_heading_conversion_round_trip_and_convention():
+    assert compass_deg_to_theta(0.0) == pytest.approx(math.pi / 2)  # north is +y
+    assert compass_deg_to_theta(90.0) == pytest.approx(0.0)  # east is +x
+    for h in (0.0, 45.0, 179.0, 270.0, 359.5):
+        assert theta_to_compass_deg(compass_deg_to_theta(h)) == pytest.approx(h)
+
+
+def test_exact_piece_matches_fine_rk4():
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        start = State(0.0, 0.0, rng.uniform(-3, 3), rng.uniform(121, 148))
+        omega = rng.uniform(-1, 1) * TYPE2.turn_rate_max_rps
+        if rng.uniform() < 0.2:
+            omega = 0.0
+        v_bar = rng.uniform(121, 148)
+        tau = rng.uniform(0.5, 80.0)
+        plan = RatePlan(0.0, (omega,), (v_bar,), (tau,))
+        exact = plan.final_state(start, TYPE2)
+        _, xs = resimulate(plan, start, TYPE2, dt_s=0.01)
+        assert math.hypot(exact.x_m - xs[-1, 0], exact.y_m - xs[-1, 1]) < 1e-3
+        assert exact.theta_rad == pytest.approx(xs[-1, 2], abs=1e-9)
+        assert exact.speed_mps == pytest.approx(xs[-1, 3], abs=1e-9)
+
+
+def test_exact_piece_has_no_singularity_at_zero_rate():
+    x, y, th, v = propagate_piece(0.0, 0.0, 0.0, 130.0, 0.0, 130.0, 10.0, 0.21)
+    assert (x, y, th, v) == pytest.approx((1300.0, 0.0, 0.0, 130.0))
+    x2, _, _, _ = propagate_piece(0.0, 0.0, 0.0, 130.0, 1e-9, 130.0, 10.0, 0.21)
+    assert x2 == pytest.approx(1300.0)
+
+
+def test_model_saturates_turn_rate_and_speed():
+    start = State(0.0, 0.0, 0.0, 130.0)
+    ts, xs = simulate(start, TYPE1, lambda t, x: (x[2] + 3.0, 500.0), 5.0, 0.01)
+    rates = np.diff(xs[:, 2]) / np.diff(ts)
+    assert rates.max() <= TYPE1.turn_rate_max_rps + 1e-9
+    assert xs[:, 3].max() <= TYPE1.v_max_mps + 1e-9
+
+
+# --------------------------------------------------------------------------- Dubins
+
+
+def test_dubins_straight_ahead_and_known_cases():
+    r = 400.0
+    path = shortest_to_point(0.0, 0.0, 0.0, r, 5000.0, 0.0)
+    assert path.length_m == pytest.approx(5000.0)
+    # point abeam at distance r on the left: a quarter circle
+    path = shortest_to_point(0.0, 0.0, 0.0, r, r, r)
+    assert path.length_m == pytest.approx(0.5 * math.pi * r)
+    assert path.word in ("L", "LS")
+    # point behind, far: turn about half a circle then straight
+    path = shortest_to_point(0.0, 0.0, 0.0, r, -10000.0, 0.0)
+    assert 10000.0 < path.length_m < 10000.0 + math.pi * r + 2 * r
+    # point inside the turning circle needs two turns (CC)
+    path = shortest_to_point(0.0, 0.0, 0.0, r, 0.0, 300.0)
+    assert path.word in ("RL", "LR")
+
+
+def test_dubins_never_shorter_than_straight_line_and_cs_tangent_is_tangent():
+    rng = np.random.default_rng(3)
+    for _ in range(100):
+        th = rng.uniform(-math.pi, math.pi)
+        tx, ty = rng.uniform(-3000, 3000, 2)
+        path = shortest_to_point(0.0, 0.0, th, 400.0, tx, ty)
+        assert path.length_m >= math.hypot(tx, ty) - 1e-6
+    # a CS path to a circle ends on the circle moving tangentially
+    for turn in (1, -1):
+        for circ in (1, -1):
+            p = cs_to_circle(0.0, 0.0, 0.3, 400.0, turn, 8000.0, 3000.0, 1500.0, circ)
+            plan = RatePlan(
+                0.0,
+                (turn * 148.0 / 400.0, 0.0),
+                (148.0, 148.0),
+                (p.segments[0][2] / 148.0, p.segments[1][2] / 148.0),
+            )
+            end = plan.final_state(State(0.0, 0.0, 0.3, 148.0), TYPE1)
+            dx, dy = end.x_m - 8000.0, end.y_m - 3000.0
+            assert math.hypot(dx, dy) == pytest.approx(1500.0, abs=1e-6)
+            tangent = math.atan2(dy, dx) + circ * math.pi / 2
+            assert abs(wrap_pi(end.theta_rad - tangent)) < 1e-9
+
+
+# --------------------------------------------------------------------------- Problem 1
+
+
+@pytest.mark.parametrize("index", range(len(PAIRS)))
+def test_problem1_default_is_optimal_and_above_dubins_bound(index):
+    state, target, vt = PAIRS[index]
+    sol = cptd.solve_problem1(state, target, vt)
+    assert sol.status == "optimal"
+    bound = min_time_lower_bound_s(
+        state.x_m, state.y_m, state.theta_rad, *target,
+        vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps,
+    )  # fmt: skip
+    assert sol.time_s >= bound
+    ref = reference_min_time(state, target, vt, n=240)
+    assert math.isfinite(ref)
+    assert abs(sol.time_s - ref) <= 0.005 * ref
+    # re-simulated with a fine fixed step, the controls reach the target
+    ts, xs = resimulate(sol.plan, state, vt, dt_s=0.01)
+    t_hit, miss = closest_approach(ts, xs, target)
+    assert miss <= 5.0
+    assert t_hit == pytest.approx(sol.time_s, abs=0.05)
+
+
+@pytest.mark.parametrize("index", range(0, len(PAIRS), 5))
+def test_problem1_nlp_alone_matches_closed_form(index):
+    """The CPTD NLP without the closed-form shortcut reaches the same optimum."""
+    state, target, vt = PAIRS[index]
+    closed = cptd.solve_problem1(state, target, vt)
+    nlp = cptd.solve_problem1(state, target, vt, use_closed_form=False)
+    assert nlp.status == "optimal" and nlp.method == "nlp"
+    assert nlp.time_s == pytest.approx(closed.time_s, rel=0.005)
+    ts, xs = resimulate(nlp.plan, state, vt, dt_s=0.01)
+    assert closest_approach(ts, xs, target)[1] <= 5.0
+
+
+@pytest.mark.parametrize(
+    "target", [(600.0, 250.0), (-1500.0, 100.0), (0.0, 300.0), (200.0, -2500.0)]
+)
+def test_problem1_near_targets(target):
+    """Targets near or inside the turning circle (the CC family, slowing to turn tighter)."""
+    state = State(0.0, 0.0, 0.0, 140.0)
+    sol = cptd.solve_problem1(state, target, TYPE1)
+    assert sol.ok
+    bound = min_time_lower_bound_s(0.0, 0.0, 0.0, *target, 121.0, 148.0, TYPE1.turn_rate_max_rps)
+    assert sol.time_s >= bound
+    ref = reference_min_time(state, target, TYPE1, n=240)
+    assert sol.time_s <= ref * 1.005
+    ts, xs = resimulate(sol.plan, state, TYPE1)
+    assert closest_approach(ts, xs, target)[1] <= 5.0
+
+
+def test_batch_closed_form_equals_single_calls():
+    states = [p[0] for p in PAIRS[:10] if p[2] is TYPE1]
+    targets = [p[1] for p in PAIRS[:10]]
+    x0 = np.array([s.x_m for s in states])[:, None]
+    y0 = np.array([s.y_m for s in states])[:, None]
+    th = np.array([s.theta_rad for s in states])[:, None]
+    v0 = np.array([s.speed_mps for s in states])[:, None]
+    tx = np.array([t[0] for t in targets])[None, :]
+    ty = np.array([t[1] for t in targets])[None, :]
+    cf = cptd.closed_form_min_time(x0, y0, th, v0, tx, ty, TYPE1)
+    assert cf.time_s.shape == (len(states), len(targets))
+    for i, s in enumerate(states):
+        for j, t in enumerate(targets):
+            single = cptd.solve_problem1(s, t, TYPE1)
+            if cf.valid[i, j]:
+                assert cf.time_s[i, j] == pytest.approx(single.time_s, rel=1e-9)
+
+
+# --------------------------------------------------------------------------- Problem 2
+
+
+@pytest.mark.parametrize("index", range(0, len(PAIRS), 3))
+def test_problem2_arrives_at_the_given_time(index):
+    state, target, vt = PAIRS[index]
+    p1 = cptd.solve_problem1(state, target, vt)
+    T = 1.1 * p1.time_s
+    sol = cptd.solve_problem2(state, target, vt, T, min_time=p1)
+    assert sol.status == "optimal"
+    assert sol.energy is not None and sol.energy > 0
+    ts, xs = resimulate(sol.plan, state, vt, dt_s=0.01)
+    t_hit, miss = closest_approach(ts, xs, target)
+    assert miss <= 5.0
+    assert abs(t_hit - T) <= 0.05
+
+
+def test_problem2_long_delay_and_warm_start():
+    state, target, vt = PAIRS[1]
+    p1 = cptd.solve_problem1(state, target, vt)
+    T = 1.6 * p1.time_s  # slowing to v_min is not enough: needs a detour
+    sol = cptd.solve_problem2(state, target, vt, T)
+    assert sol.ok
+    ts, xs = resimulate(sol.plan, state, vt)
+    t_hit, miss = closest_approach(ts, xs, target)
+    assert miss <= 5.0 and abs(t_hit - T) <= 0.05
+    # replan 10 s later from the plan's own state, warm-started from it: same arrival time
+    _ts10, xs10 = resimulate(RatePlan(0.0, *_truncate(sol.plan, 10.0)), state, vt)
+    mid = State(*xs10[-1])
+    again = cptd.solve_problem2(mid, target, vt, T - 10.0, t0_s=10.0, warm=sol.plan)
+    assert again.ok
+    ts2, xs2 = resimulate(again.plan, mid, vt)
+    t_hit2, miss2 = closest_approach(ts2, xs2, target)
+    assert miss2 <= 5.0 and abs(t_hit2 - T) <= 0.05
+
+
+def _truncate(plan: RatePlan, t_s: float):
+    om, vb, tau, left = [], [], [], t_s
+    for o, v, d in zip(plan.omega_rps, plan.v_bar_mps, plan.tau_s, strict=True):
+        if left <= 0:
+            break
+        om.append(o)
+        vb.append(v)
+        tau.append(min(d, left))
+        left -= d
+    return tuple(om), tuple(vb), tuple(tau)
+
+
+@pytest.mark.parametrize("formulation", ["default", "paper"])
+def test_problem2_below_minimum_time_is_infeasible(formulation):
+    state, target, vt = PAIRS[4]
+    p1 = cptd.solve_problem1(state, target, vt)
+    sol = cptd.solve_problem2(state, target, vt, 0.95 * p1.time_s, formulation)
+    assert sol.status == "infeasible"
+    assert sol.time_s is None and sol.plan is None
+
+
+# --------------------------------------------------------------------------- Problem 3
+
+
+@pytest.mark.parametrize("index", range(0, len(PAIRS), 4))
+@pytest.mark.parametrize("circulation", [1, -1])
+def test_problem3_reaches_circle_tangentially(index, circulation):
+    state, center, vt = PAIRS[index]
+    dist = math.hypot(state.x_m - center[0], state.y_m - center[1])
+    radius = min(1500.0, 0.5 * dist)
+    sol = cptd.solve_problem3(state, center, radius, vt, circulation)
+    assert sol.status == "optimal" and sol.circulation == circulation
+    assert sol.time_s >= (dist - radius) / vt.v_max_mps
+    _ts, xs = resimulate(sol.plan, state, vt, dt_s=0.01)
+    end = xs[-1]
+    dx, dy = end[0] - center[0], end[1] - center[1]
+    assert abs(math.hypot(dx, dy) - radius) <= 5.0
+    tangent = math.atan2(dy, dx) + circulation * math.pi / 2
+    assert abs(math.degrees(wrap_pi(end[2] - tangent))) <= 2.0
+
+
+def test_problem3_auto_direction_is_the_faster():
+    state, center, vt = PAIRS[2]
+    both = [cptd.solve_problem3(state, center, 1500.0, vt, c) for c in (1, -1)]
+    auto = cptd.solve_problem3(state, center, 1500.0, vt, 0)
+    assert auto.time_s == pytest.approx(min(s.time_s for s in both))
+
+
+# --------------------------------------------------------------------------- paper formulation
+
+
+def test_paper_formulation_solves_small_turns_and_resimulates():
+    state = State(0.0, 0.0, 0.0, 140.0)
+    target = (20000.0, 3000.0)
+    sol = cptd.solve_problem1(state, target, TYPE1, "paper")
+    assert sol.status == "optimal" and sol.formulation == "paper"
+    default = cptd.solve_problem1(state, target, TYPE1)
+    assert sol.time_s >= default.time_s * (1 - 1e-6)
+    ts, xs = resimulate(sol.plan, state, TYPE1, dt_s=0.01)
+    assert closest_approach(ts, xs, target)[1] <= 5.0
+    # constraint (3) holds along the re-simulation
+    rates = np.diff(xs[:, 2]) / np.diff(ts)
+    assert np.abs(rates).max() <= TYPE1.turn_rate_max_rps * (1 + 1e-6)
+
+
+def test_paper_formulation_cannot_turn_around():
+    """With piecewise-constant heading commands n_p = 5 caps the turn near 100 deg: a target
+    behind fails (an answer, not a wrong time); the default formulation solves it."""
+    state = State(0.0, 0.0, 0.0, 140.0)
+    target = (-15000.0, 500.0)
+    sol = cptd.solve_problem1(state, target, TYPE1, "paper")
+    assert sol.status == "failed" and sol.time_s is None
+    assert cptd.solve_problem1(state, target, TYPE1).ok
+
+
+def test_unknown_formulation_is_an_error():
+    with pytest.raises(ValueError, match="formulation"):
+        cptd.solve_problem1(State(0, 0, 0, 130), (1000.0, 0.0), TYPE1, "magic")
