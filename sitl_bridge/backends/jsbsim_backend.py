@@ -1,0 +1,240 @@
+"""JSBSim backend: every vehicle is its own headless ``jsbsim.FGFDMExec`` flying the wheel's F-16
+(used in place from ``jsbsim.get_default_root_dir()``) under our autopilot
+(:mod:`sitl_bridge.backends.autopilot`), stepped at 120 Hz.
+
+Local frame: x east, y north (metres) around an origin given in the constructor; positions are
+converted to and from geodetic latitude/longitude with a flat-earth (local tangent plane)
+approximation using the WGS-84 radii of curvature at the origin."""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import jsbsim
+
+from planners.records import Setpoint, Telemetry
+from sitl_bridge.backends.autopilot import FT, AutopilotGains, F16Autopilot
+from sitl_bridge.backends.base import VehicleInit
+
+RATE_HZ = 120
+_WGS84_A = 6378137.0
+_WGS84_E2 = 6.69437999014e-3
+
+
+@dataclass(frozen=True)
+class FlatEarth:
+    """Flat-earth conversion between local x east / y north (m) and geodetic lat/lon (deg)."""
+
+    lat0_deg: float
+    lon0_deg: float
+
+    @property
+    def _radii(self) -> tuple[float, float]:
+        s = math.sin(math.radians(self.lat0_deg))
+        w = 1.0 - _WGS84_E2 * s * s
+        meridian = _WGS84_A * (1.0 - _WGS84_E2) / (w * math.sqrt(w))
+        normal = _WGS84_A / math.sqrt(w)
+        return meridian, normal * math.cos(math.radians(self.lat0_deg))
+
+    def to_latlon(self, x_m: float, y_m: float) -> tuple[float, float]:
+        m, n = self._radii
+        return self.lat0_deg + math.degrees(y_m / m), self.lon0_deg + math.degrees(x_m / n)
+
+    def to_xy(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        m, n = self._radii
+        return math.radians(lon_deg - self.lon0_deg) * n, math.radians(lat_deg - self.lat0_deg) * m
+
+
+def new_f16(root_dir: str | None = None) -> jsbsim.FGFDMExec:
+    """A headless FGFDMExec with the wheel's F-16 loaded, 120 Hz."""
+    os.environ.setdefault("JSBSIM_DEBUG", "0")  # no start-up banner
+    fdm = jsbsim.FGFDMExec(root_dir or jsbsim.get_default_root_dir())
+    fdm.set_debug_level(0)
+    fdm.load_model("f16")
+    fdm.set_dt(1.0 / RATE_HZ)
+    return fdm
+
+
+def init_f16(
+    fdm: jsbsim.FGFDMExec,
+    lat_deg: float,
+    lon_deg: float,
+    altitude_m: float,
+    heading_deg: float,
+    speed_mps: float,
+    fuel_lbs: float | None = None,
+) -> float:
+    """Initial conditions (ic/ properties, run_ic), engine running, gear up, fly-by-wire override
+    on, trimmed wings-level. ``fuel_lbs``: contents of each of the two internal tanks (the file
+    has 1500 lbs each). Returns the trimmed throttle command."""
+    fdm["ic/lat-geod-deg"] = lat_deg
+    fdm["ic/long-gc-deg"] = lon_deg
+    fdm["ic/h-sl-ft"] = altitude_m / FT
+    fdm["ic/vt-fps"] = speed_mps / FT
+    fdm["ic/psi-true-deg"] = heading_deg
+    fdm["ic/gamma-deg"] = 0.0
+    fdm["ic/phi-deg"] = 0.0
+    fdm["ic/alpha-deg"] = 4.0
+    fdm["gear/gear-cmd-norm"] = 0.0
+    fdm["gear/gear-pos-norm"] = 0.0
+    if fuel_lbs is not None:
+        for k in (0, 1):
+            fdm[f"propulsion/tank[{k}]/contents-lbs"] = fuel_lbs
+    fdm.run_ic()
+    fdm.get_propulsion().init_running(-1)
+    fdm["fcs/throttle-cmd-norm"] = 0.2
+    fdm["fcs/fbw-override"] = 1.0
+    try:
+        fdm["simulation/do_simple_trim"] = 1  # longitudinal trim: alpha, pitch trim, throttle
+    except jsbsim.TrimFailureError:
+        fdm.run_ic()  # untrimmed start; the autopilot captures it within a few seconds
+        fdm.get_propulsion().init_running(-1)
+        fdm["fcs/throttle-cmd-norm"] = 0.2
+    return float(fdm["fcs/throttle-cmd-norm"])
+
+
+class _Vehicle:
+    __slots__ = ("ap", "crashed", "fdm", "init", "nodes")
+
+    def __init__(self, init: VehicleInit, fdm: jsbsim.FGFDMExec, ap: F16Autopilot):
+        self.init = init
+        self.fdm = fdm
+        self.ap = ap
+        self.crashed = False
+        pm = fdm.get_property_manager()
+        self.nodes = tuple(
+            pm.get_node(n)
+            for n in (
+                "position/lat-geod-deg",
+                "position/long-gc-deg",
+                "position/h-sl-meters",
+                "flight-path/psi-gt-rad",
+                "velocities/vt-fps",
+                "position/h-agl-ft",
+            )
+        )
+
+
+class JSBSimBackend:
+    """The Backend protocol (:mod:`sitl_bridge.backends.base`) over JSBSim F-16s.
+
+    ``turn_rate_max_dps``: the autopilot's commanded turn-rate limit; ``None`` takes each
+    vehicle's ``vtype.turn_rate_max_dps``. ``fuel_lbs``: per internal tank (file default 1500)."""
+
+    name = "jsbsim"
+
+    def __init__(
+        self,
+        origin_lat_deg: float = -33.95,
+        origin_lon_deg: float = 151.18,
+        gains: AutopilotGains | None = None,
+        turn_rate_max_dps: float | None = None,
+        fuel_lbs: float | None = None,
+        root_dir: str | None = None,
+    ) -> None:
+        self.frame = FlatEarth(origin_lat_deg, origin_lon_deg)
+        self.gains = gains or AutopilotGains()
+        self.turn_rate_max_dps = turn_rate_max_dps
+        self.fuel_lbs = fuel_lbs
+        self.root_dir = root_dir
+        self._vehicles: list[_Vehicle] = []
+        self._by_id: dict[int, _Vehicle] = {}
+        self._frames = 0
+
+    # ------------------------------------------------------------------ protocol
+    def reset(self, vehicles: Sequence[VehicleInit]) -> None:
+        self._vehicles = []
+        for vi in vehicles:
+            fdm = new_f16(self.root_dir)
+            lat, lon = self.frame.to_latlon(vi.x_m, vi.y_m)
+            thr = init_f16(
+                fdm, lat, lon, vi.altitude_m, vi.heading_deg, vi.speed_mps, self.fuel_lbs
+            )
+            rate = self.turn_rate_max_dps
+            if rate is None:
+                rate = vi.vtype.turn_rate_max_dps
+            gains = self.gains
+            if gains.turn_rate_max_dps != rate:
+                gains = replace(gains, turn_rate_max_dps=rate)
+            ap = F16Autopilot(fdm, gains, 1.0 / RATE_HZ)
+            ap.capture(0.0, thr)
+            ap.set_setpoint(math.radians(vi.heading_deg), vi.speed_mps, vi.altitude_m)
+            self._vehicles.append(_Vehicle(vi, fdm, ap))
+        self._by_id = {v.init.vehicle: v for v in self._vehicles}
+        self._frames = 0
+
+    def apply(self, setpoints: Sequence[Setpoint]) -> None:
+        for sp in setpoints:
+            veh = self._by_id.get(sp.vehicle)
+            if veh is None or not veh.ap.active:
+                continue
+            vt = veh.init.vtype
+            speed = min(max(sp.speed_mps, vt.v_min_mps), vt.v_max_mps)
+            veh.ap.set_setpoint(math.radians(sp.heading_deg % 360.0), speed, sp.altitude_m)
+
+    def advance(self, dt_s: float) -> None:
+        n = round(dt_s * RATE_HZ)
+        if n <= 0:
+            return
+        for veh in self._vehicles:
+            if veh.crashed:
+                continue
+            run = veh.fdm.run
+            if veh.ap.active:
+                step = veh.ap.step
+                for _ in range(n):
+                    step()
+                    run()
+            else:
+                agl = veh.nodes[5]
+                for _ in range(n):
+                    run()
+                    if agl.get_double_value() < 30.0:
+                        veh.crashed = True  # on the ground: stop integrating it
+                        break
+        self._frames += n
+
+    def telemetry(self) -> list[Telemetry]:
+        t = self.time_s
+        out = []
+        for veh in self._vehicles:
+            lat, lon, h, psi, vt, _ = (nd.get_double_value() for nd in veh.nodes)
+            x, y = self.frame.to_xy(lat, lon)
+            out.append(
+                Telemetry(
+                    vehicle=veh.init.vehicle,
+                    time_s=t,
+                    x_m=x,
+                    y_m=y,
+                    altitude_m=h,
+                    heading_deg=math.degrees(psi) % 360.0,
+                    speed_mps=vt * FT,
+                    active=veh.ap.active,
+                )
+            )
+        return out
+
+    def fail(self, vehicle: int) -> None:
+        veh = self._by_id.get(vehicle)
+        if veh is None or not veh.ap.active:
+            return
+        veh.ap.disengage()
+        fdm = veh.fdm
+        fdm["fcs/throttle-cmd-norm"] = 0.0
+        fdm["propulsion/cutoff_cmd"] = 1.0
+        fdm["fcs/fbw-override"] = 0.0  # neutral stick through the stock fly-by-wire
+
+    @property
+    def time_s(self) -> float:
+        return self._frames / RATE_HZ
+
+    # ------------------------------------------------------------------ extras
+    def fdm(self, vehicle: int) -> jsbsim.FGFDMExec:
+        """The FGFDMExec of ``vehicle`` (for measurements and tests)."""
+        return self._by_id[vehicle].fdm
+
+    def autopilot(self, vehicle: int) -> F16Autopilot:
+        return self._by_id[vehicle].ap

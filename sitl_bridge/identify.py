@@ -1,0 +1,380 @@
+"""Identify model (1) for a JSBSim airframe flown by our autopilot.
+
+:func:`identify` flies heading steps (10, 30, 90, 180 deg, both ways) and speed steps across
+121..148 m/s at each altitude, fits model (1)'s alpha_theta, turn-rate limit and alpha_v by least
+squares of the simulated model against the JSBSim tracks, and measures, per speed and altitude,
+the airframe's best sustained level turn (bank angle raised by bisection while airspeed and
+altitude are still held with at most full afterburner, alpha within its limit) beside the
+sustained turn our autopilot flies when asked to turn continuously.
+:func:`write_identified` writes the result as YAML (``aircraft/<airframe>.yaml``).
+
+Run: ``python -m sitl_bridge.identify [--out aircraft/f16.yaml] [--fuel-lbs 500]``."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import jsbsim
+import numpy as np
+import yaml
+
+from sitl_bridge.backends.autopilot import FT, AutopilotGains, F16Autopilot
+from sitl_bridge.backends.jsbsim_backend import RATE_HZ, init_f16, new_f16
+
+SAMPLE_HZ = 10
+HEADING_STEPS_DEG = (10.0, 30.0, 90.0, 180.0)
+SPEED_STEPS_MPS = ((135.0, 148.0), (148.0, 121.0), (121.0, 135.0), (135.0, 121.0), (121.0, 148.0))
+TURN_SPEEDS_MPS = (121.0, 135.0, 148.0)
+COMMANDED_RATE_DPS = 30.0  # above what the airframe can do: the airframe sets the limit
+
+
+@dataclass
+class Track:
+    """One step response sampled at SAMPLE_HZ: compass heading (deg), speed (m/s), altitude."""
+
+    kind: str
+    altitude_m: float
+    heading_cmd_deg: float
+    speed_cmd_mps: float
+    t: np.ndarray
+    heading_deg: np.ndarray
+    speed_mps: np.ndarray
+    alt_m: np.ndarray
+
+
+def _start(
+    v: float, h: float, gains: AutopilotGains, fuel_lbs: float | None
+) -> tuple[jsbsim.FGFDMExec, F16Autopilot]:
+    fdm = new_f16()
+    thr = init_f16(fdm, -33.95, 151.18, h, 0.0, v, fuel_lbs)
+    ap = F16Autopilot(fdm, gains, 1.0 / RATE_HZ)
+    ap.capture(0.0, thr)
+    ap.set_setpoint(0.0, v, h)
+    for _ in range(2 * RATE_HZ):  # settle
+        ap.step()
+        fdm.run()
+    return fdm, ap
+
+
+def _fly(
+    fdm: jsbsim.FGFDMExec, ap: F16Autopilot, duration_s: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    every = RATE_HZ // SAMPLE_HZ
+    n = round(duration_s * SAMPLE_HZ)
+    pm = fdm.get_property_manager()
+    psi_n = pm.get_node("flight-path/psi-gt-rad")
+    vt_n = pm.get_node("velocities/vt-fps")
+    h_n = pm.get_node("position/h-sl-meters")
+    hd = np.empty(n + 1)
+    sp = np.empty(n + 1)
+    al = np.empty(n + 1)
+    hd[0], sp[0], al[0] = psi_n.get_double_value(), vt_n.get_double_value(), h_n.get_double_value()
+    step, run = ap.step, fdm.run
+    for k in range(1, n + 1):
+        for _ in range(every):
+            step()
+            run()
+        hd[k] = psi_n.get_double_value()
+        sp[k] = vt_n.get_double_value()
+        al[k] = h_n.get_double_value()
+    return np.degrees(hd) % 360.0, sp * FT, al
+
+
+def fly_heading_step(
+    step_deg: float, v: float, h: float, gains: AutopilotGains, fuel_lbs: float | None = None
+) -> Track:
+    fdm, ap = _start(v, h, gains, fuel_lbs)
+    h0 = math.degrees(fdm["flight-path/psi-gt-rad"]) % 360.0
+    cmd = (h0 + step_deg) % 360.0
+    ap.set_setpoint(math.radians(cmd), v, h)
+    dur = 25.0 + abs(step_deg) / 12.0
+    hd, sp, al = _fly(fdm, ap, dur)
+    t = np.arange(len(hd)) / SAMPLE_HZ
+    return Track("heading", h, cmd, v, t, hd, sp, al)
+
+
+def fly_speed_step(
+    v0: float, v1: float, h: float, gains: AutopilotGains, fuel_lbs: float | None = None
+) -> Track:
+    fdm, ap = _start(v0, h, gains, fuel_lbs)
+    h0 = math.degrees(fdm["flight-path/psi-gt-rad"]) % 360.0
+    ap.set_setpoint(math.radians(h0), v1, h)
+    hd, sp, al = _fly(fdm, ap, 40.0)
+    t = np.arange(len(hd)) / SAMPLE_HZ
+    return Track("speed", h, h0, v1, t, hd, sp, al)
+
+
+# ------------------------------------------------------------------ model (1) on the tracks
+
+
+def model_heading(track: Track, alpha_theta: float, rate_max_dps: float) -> np.ndarray:
+    """Model (1)'s heading (compass deg, unwrapped) from the track's first sample under its
+    constant heading command (fine Euler, 100 Hz)."""
+    sub = 10
+    h = 1.0 / (SAMPLE_HZ * sub)
+    psi = float(track.heading_deg[0])
+    out = np.empty(len(track.t))
+    out[0] = psi
+    cmd = track.heading_cmd_deg
+    for k in range(1, len(track.t)):
+        for _ in range(sub):
+            e = (cmd - psi + 180.0) % 360.0 - 180.0
+            r = alpha_theta * e
+            r = min(max(r, -rate_max_dps), rate_max_dps)
+            psi += r * h
+        out[k] = psi
+    return out
+
+
+def model_speed(track: Track, alpha_v: float) -> np.ndarray:
+    v0 = float(track.speed_mps[0])
+    return track.speed_cmd_mps + (v0 - track.speed_cmd_mps) * np.exp(-alpha_v * track.t)
+
+
+def _heading_residual(track: Track, alpha_theta: float, rate: float) -> np.ndarray:
+    m = model_heading(track, alpha_theta, rate)
+    return (track.heading_deg - m + 180.0) % 360.0 - 180.0
+
+
+def fit_heading(tracks: Sequence[Track]) -> tuple[float, float, float]:
+    """Least squares over (alpha_theta, turn-rate limit): coarse grid, then two finer grids.
+    Returns (alpha_theta, rate_max_dps, rms_deg)."""
+
+    def cost(a: float, w: float) -> float:
+        return float(sum(np.sum(_heading_residual(tr, a, w) ** 2) for tr in tracks))
+
+    best = (math.inf, 1.0, 15.0)
+    a_grid = np.linspace(0.2, 2.0, 10)
+    w_grid = np.linspace(8.0, 26.0, 10)
+    for _ in range(3):
+        for a in a_grid:
+            for w in w_grid:
+                c = cost(float(a), float(w))
+                if c < best[0]:
+                    best = (c, float(a), float(w))
+        da = (a_grid[1] - a_grid[0]) * 1.5
+        dw = (w_grid[1] - w_grid[0]) * 1.5
+        a_grid = np.linspace(max(0.05, best[1] - da), best[1] + da, 9)
+        w_grid = np.linspace(max(1.0, best[2] - dw), best[2] + dw, 9)
+    n = sum(len(tr.t) for tr in tracks)
+    return best[1], best[2], math.sqrt(best[0] / n)
+
+
+def fit_speed(tracks: Sequence[Track]) -> tuple[float, float]:
+    """Least squares over alpha_v (golden-section on a bracket). Returns (alpha_v, rms_mps)."""
+
+    def cost(a: float) -> float:
+        return float(sum(np.sum((tr.speed_mps - model_speed(tr, a)) ** 2) for tr in tracks))
+
+    lo, hi = 0.02, 1.0
+    gr = (math.sqrt(5.0) - 1.0) / 2.0
+    c, d = hi - gr * (hi - lo), lo + gr * (hi - lo)
+    for _ in range(60):
+        if cost(c) < cost(d):
+            hi = d
+        else:
+            lo = c
+        c, d = hi - gr * (hi - lo), lo + gr * (hi - lo)
+    a = 0.5 * (lo + hi)
+    n = sum(len(tr.t) for tr in tracks)
+    return a, math.sqrt(cost(a) / n)
+
+
+# ------------------------------------------------------------------ turn performance
+
+
+def _turn(
+    fdm: jsbsim.FGFDMExec, ap: F16Autopilot, v: float, h: float, duration_s: float, bank: bool
+) -> dict[str, float]:
+    """Fly a right turn for ``duration_s``: with a fixed bank (``ap.bank_override`` set by the
+    caller) or continuously commanded (heading setpoint kept 170 deg ahead). Rates and errors
+    over the last half."""
+    pm = fdm.get_property_manager()
+    psi_n = pm.get_node("flight-path/psi-gt-rad")
+    vt_n = pm.get_node("velocities/vt-fps")
+    h_n = pm.get_node("position/h-sl-meters")
+    a_n = pm.get_node("aero/alpha-deg")
+    n = round(duration_s * SAMPLE_HZ)
+    psi = np.empty(n)
+    vs = np.empty(n)
+    hs = np.empty(n)
+    al = np.empty(n)
+    step, run = ap.step, fdm.run
+    for k in range(n):
+        if not bank:
+            ap.set_setpoint(psi_n.get_double_value() + math.radians(170.0), v, h)
+        for _ in range(RATE_HZ // SAMPLE_HZ):
+            step()
+            run()
+        psi[k] = psi_n.get_double_value()
+        vs[k] = vt_n.get_double_value() * FT
+        hs[k] = h_n.get_double_value()
+        al[k] = a_n.get_double_value()
+    psi = np.unwrap(psi)
+    m = n // 2
+    rate = math.degrees((psi[-1] - psi[m]) / ((n - 1 - m) / SAMPLE_HZ))
+    return {
+        "rate_dps": rate,
+        "speed_err_mps": float(np.mean(vs[m:]) - v),
+        "speed_end_err_mps": float(vs[-1] - v),
+        "alt_err_max_m": float(np.max(np.abs(hs - h))),
+        "alpha_max_deg": float(np.max(al[m:])),
+    }
+
+
+def best_level_turn(
+    v: float, h: float, gains: AutopilotGains, fuel_lbs: float | None = None
+) -> tuple[float, float]:
+    """The airframe's best sustained level turn at (v, h): the largest bank (bisection over
+    60..85 deg) at which the autopilot still holds speed (within 1 m/s, at most full
+    afterburner) and altitude (within 15 m) with alpha below its limit. Returns (rate, bank)."""
+    lo, hi = 60.0, 85.0
+    rate = math.nan
+    for _ in range(9):
+        mid = 0.5 * (lo + hi)
+        fdm, ap = _start(v, h, gains, fuel_lbs)
+        ap.bank_override = math.radians(mid)
+        r = _turn(fdm, ap, v, h, 45.0, bank=True)
+        ok = (
+            abs(r["speed_err_mps"]) < 1.0
+            and abs(r["speed_end_err_mps"]) < 1.0
+            and r["alt_err_max_m"] < 15.0
+            and r["alpha_max_deg"] < gains.alpha_max_deg
+        )
+        if ok:
+            lo, rate = mid, r["rate_dps"]
+        else:
+            hi = mid
+    return rate, lo
+
+
+def sustained_turn(
+    v: float, h: float, gains: AutopilotGains, fuel_lbs: float | None = None
+) -> dict[str, float]:
+    """Our autopilot asked to turn continuously at ``gains.turn_rate_max_dps``."""
+    fdm, ap = _start(v, h, gains, fuel_lbs)
+    return _turn(fdm, ap, v, h, 60.0, bank=False)
+
+
+# ------------------------------------------------------------------ main entry
+
+
+def identify(
+    airframe: str = "f16",
+    altitudes_m: Sequence[float] = (1000.0, 1600.0),
+    turn_altitudes_m: Sequence[float] = (1000.0, 2500.0),
+    gains: AutopilotGains | None = None,
+    fuel_lbs: float | None = None,
+    v_min_mps: float = 121.0,
+    v_max_mps: float = 148.0,
+) -> dict[str, Any]:
+    """Fly the step set and the turn-performance set and fit model (1). See the module doc."""
+    if airframe != "f16":
+        raise ValueError(f"only the f16 airframe has an autopilot here, not {airframe!r}")
+    base = gains or AutopilotGains()
+    g = replace(base, turn_rate_max_dps=COMMANDED_RATE_DPS)
+    heading_tracks: list[Track] = []
+    speed_tracks: list[Track] = []
+    for h in altitudes_m:
+        for s in HEADING_STEPS_DEG:
+            for sign in (1.0, -1.0):
+                step = sign * s if s < 180.0 else sign * 179.0
+                heading_tracks.append(fly_heading_step(step, 135.0, h, g, fuel_lbs))
+        for v0, v1 in SPEED_STEPS_MPS:
+            speed_tracks.append(fly_speed_step(v0, v1, h, g, fuel_lbs))
+    alpha_theta, rate_fit, rms_h = fit_heading(heading_tracks)
+    alpha_v, rms_v = fit_speed(speed_tracks)
+    per_track = [
+        {
+            "kind": tr.kind,
+            "altitude_m": tr.altitude_m,
+            "step": (
+                float((tr.heading_cmd_deg - tr.heading_deg[0] + 180.0) % 360.0 - 180.0)
+                if tr.kind == "heading"
+                else float(tr.speed_cmd_mps - tr.speed_mps[0])
+            ),
+            "rms": float(
+                np.sqrt(np.mean(_heading_residual(tr, alpha_theta, rate_fit) ** 2))
+                if tr.kind == "heading"
+                else np.sqrt(np.mean((tr.speed_mps - model_speed(tr, alpha_v)) ** 2))
+            ),
+            "max_altitude_error_m": float(np.max(np.abs(tr.alt_m - tr.altitude_m))),
+        }
+        for tr in heading_tracks + speed_tracks
+    ]
+    best: dict[str, float] = {}
+    best_bank: dict[str, float] = {}
+    ours: dict[str, float] = {}
+    ours_alt: dict[str, float] = {}
+    for h in turn_altitudes_m:
+        for v in TURN_SPEEDS_MPS:
+            key = f"v{v:.0f}_h{h:.0f}"
+            rate, bank = best_level_turn(v, h, g, fuel_lbs)
+            best[key] = round(rate, 2)
+            best_bank[key] = round(bank, 2)
+            st = sustained_turn(v, h, g, fuel_lbs)
+            ours[key] = round(st["rate_dps"], 2)
+            ours_alt[key] = round(st["alt_err_max_m"], 2)
+    step_alt = max(p["max_altitude_error_m"] for p in per_track)
+    return {
+        "airframe": airframe,
+        "jsbsim_version": jsbsim.__version__,
+        "fuel_lbs_per_internal_tank": fuel_lbs if fuel_lbs is not None else 1500.0,
+        "altitudes_m": [float(a) for a in altitudes_m],
+        "alpha_theta": round(alpha_theta, 4),
+        "alpha_v": round(alpha_v, 4),
+        "v_min_mps": v_min_mps,
+        "v_max_mps": v_max_mps,
+        "turn_rate_max_dps": round(rate_fit, 2),
+        "sustained_turn_rate_min_dps": round(min(ours.values()), 2),
+        "fit_rms_heading_deg": round(rms_h, 3),
+        "fit_rms_speed_mps": round(rms_v, 3),
+        "max_altitude_error_m": round(max(step_alt, *ours_alt.values()), 2),
+        "step_max_altitude_error_m": round(step_alt, 2),
+        "best_turn_rate_dps": best,
+        "best_turn_bank_deg": best_bank,
+        "sustained_turn_rate_dps": ours,
+        "sustained_turn_altitude_error_m": ours_alt,
+        "sustained_fraction_of_best": {
+            k: round(ours[k] / best[k], 3) if best[k] > 0 else None for k in best
+        },
+        "autopilot_commanded_rate_dps": COMMANDED_RATE_DPS,
+        "tracks": per_track,
+    }
+
+
+def write_identified(result: dict[str, Any], path: str | Path) -> None:
+    """Write ``result`` as YAML (the model (1) parameters first)."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    header = (
+        "# Model (1) identified for JSBSim's F-16 under our autopilot "
+        "(python -m sitl_bridge.identify).\n"
+    )
+    p.write_text(header + yaml.safe_dump(result, sort_keys=False))
+
+
+def load_identified(path: str | Path) -> dict[str, Any]:
+    return yaml.safe_load(Path(path).read_text())
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="aircraft/f16.yaml")
+    ap.add_argument("--fuel-lbs", type=float, default=None, help="per internal tank")
+    ap.add_argument("--altitudes", type=float, nargs="+", default=[1000.0, 1600.0])
+    args = ap.parse_args(argv)
+    res = identify(altitudes_m=args.altitudes, fuel_lbs=args.fuel_lbs)
+    write_identified(res, args.out)
+    for k, val in res.items():
+        if k != "tracks":
+            print(f"{k}: {val}")
+
+
+if __name__ == "__main__":
+    main()
