@@ -180,7 +180,7 @@ def _pieces_to_z(pieces: list[tuple[float, float, float]], vt: VehicleType) -> n
     pieces = [p for p in pieces if p[2] > 1e-9] or [(0.0, vt.v_max_mps, 1.0)]
     while len(pieces) < N_PIECES:
         om, vb, _ = pieces[-1]
-        pieces.append((om, vb, 0.05))
+        pieces.append((om, vb, 0.0))
     if len(pieces) > N_PIECES:
         raise ValueError(f"a warm start has {len(pieces)} pieces, more than {N_PIECES}")
     w, dv = vt.turn_rate_max_rps, vt.v_max_mps - vt.v_min_mps
@@ -278,6 +278,8 @@ def _turn_then_straight(
         fp = -turn * w * np.where(np.abs(along) > 1.0, along, 1.0)
         step = np.clip(-f / fp, -0.5 / w, 0.5 / w)
         tau1 = np.clip(tau1 + step, 0.0, tmax)
+        if np.all(np.abs(step) < 1e-12):
+            break
     x1, y1, th1, v1 = propagate_piece(x0, y0, th0, v0, turn * w, v_bar, tau1, alpha_v)
     dx, dy = tx - x1, ty - y1
     c, s = np.cos(th1), np.sin(th1)
@@ -288,7 +290,10 @@ def _turn_then_straight(
     for _ in range(8):
         e = np.exp(-alpha_v * tau2)
         d = v_bar * tau2 + (v1 - v_bar) * (1.0 - e) / alpha_v - dist
-        tau2 = np.maximum(tau2 - d / (v_bar + (v1 - v_bar) * e), 0.0)
+        step = d / (v_bar + (v1 - v_bar) * e)
+        tau2 = np.maximum(tau2 - step, 0.0)
+        if np.all(np.abs(step) < 1e-10):
+            break
     converged = (np.abs(lateral) < 1e-4) & (along > 0.0)
     v_end = v_bar + (v1 - v_bar) * np.exp(-alpha_v * tau2)
     return tau1, tau2, converged, v_end
@@ -370,46 +375,68 @@ def _prefixed_time(x0, y0, th0, v0, tx, ty, av, vmin, vmax, w, turn, tau0):
 
 
 def closed_form_min_time(x0, y0, th0, v0, tx, ty, vt: VehicleType, n_grid: int = 16) -> ClosedForm:
-    """Problem 1 for many vehicle-target pairs at once (arrays broadcast together): the best
-    slow-prefix length on a grid, refined by a parabola, for both turn sides."""
+    """Problem 1 for many vehicle-target pairs at once (arrays broadcast together). Per turn
+    side: the plain extremal (no slow prefix); where it fails Pontryagin's check, the best slow
+    prefix on a grid, refined by a parabola."""
     x0, y0, th0, v0, tx, ty = np.broadcast_arrays(
         *(np.asarray(a, dtype=float) for a in (x0, y0, th0, v0, tx, ty))
     )
-    av, vmin, vmax, w = vt.alpha_v, vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps
     shape = x0.shape
-    best = {k: np.full(shape, np.inf if k == "t" else 0.0) for k in ("t", "t0", "t1", "t2", "s")}
-    valid = np.zeros(shape, dtype=bool)
-    ex = (..., None)
+    flat = [a.ravel() for a in (x0, y0, th0, v0, tx, ty)]
+    av, vmin, vmax, w = vt.alpha_v, vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps
+    n = flat[0].size
+    best = {k: np.full(n, np.inf if k == "t" else 0.0) for k in ("t", "t0", "t1", "t2", "s")}
+    valid = np.zeros(n, dtype=bool)
     for turn in (1.0, -1.0):
-        # the prefix never needs to be longer than the whole turn at the tightest radius
-        t_slow = _cs_turn_time(x0, y0, th0, tx, ty, vmin / w, w, turn)
-        t_slow = np.where(np.isnan(t_slow), TWO_PI / w, t_slow)
-        grid = t_slow[ex] * np.linspace(0.0, 1.0, n_grid)
-        args = (x0[ex], y0[ex], th0[ex], v0[ex], tx[ex], ty[ex], av, vmin, vmax, w, turn)
-        total, _, _ = _prefixed_time(*args, grid)
-        k = np.argmin(total, axis=-1)
-        h = t_slow / (n_grid - 1)
-        km, kp = np.clip(k - 1, 0, n_grid - 1), np.clip(k + 1, 0, n_grid - 1)
-        fm = np.take_along_axis(total, km[ex], -1)[..., 0]
-        f0 = np.take_along_axis(total, k[ex], -1)[..., 0]
-        fp = np.take_along_axis(total, kp[ex], -1)[..., 0]
-        interior = (k > 0) & (k < n_grid - 1) & np.isfinite(fm) & np.isfinite(fp)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            curv = fm - 2.0 * f0 + fp
-            shift = np.where(interior & (curv > 0), 0.5 * (fm - fp) / curv, 0.0)
-        tau0 = np.clip((k + np.clip(shift, -1.0, 1.0)) * h, 0.0, None)
-        t_ref, tau1, tau2 = _prefixed_time(x0, y0, th0, v0, tx, ty, av, vmin, vmax, w, turn, tau0)
-        # keep the grid point if the refinement did not improve it
-        use_ref = t_ref <= f0
-        tau0 = np.where(use_ref, tau0, k * h)
-        t_fin, tau1, tau2 = _prefixed_time(x0, y0, th0, v0, tx, ty, av, vmin, vmax, w, turn, tau0)
-        ok = np.isfinite(t_fin) & _pontryagin_ok(tau0, tau1, tau2, av, w, h)
+        zero = np.zeros(n)
+        t_fin, tau1, tau2 = _prefixed_time(*flat, av, vmin, vmax, w, turn, zero)
+        tau0 = zero
+        ok = np.isfinite(t_fin) & _pontryagin_ok(zero, tau1, tau2, av, w, 0.0)
+        redo = np.flatnonzero(~ok)
+        if redo.size:
+            sub = [a[redo] for a in flat]
+            g_t, g_t0, g_t1, g_t2, g_ok = _best_prefix(sub, vt, turn, n_grid)
+            t_fin, tau0, tau1, tau2 = (a.copy() for a in (t_fin, tau0, tau1, tau2))
+            t_fin[redo], tau0[redo], tau1[redo], tau2[redo] = g_t, g_t0, g_t1, g_t2
+            ok = ok.copy()
+            ok[redo] = g_ok
         better = np.isfinite(t_fin) & (t_fin < best["t"])
         for key, val in (("t", t_fin), ("t0", tau0), ("t1", tau1), ("t2", tau2)):
             best[key] = np.where(better, val, best[key])
         best["s"] = np.where(better, turn, best["s"])
         valid = np.where(better, ok, valid)
-    return ClosedForm(best["t"], best["t0"], best["t1"], best["t2"], best["s"], valid)
+    out = {k: v.reshape(shape) for k, v in best.items()}
+    return ClosedForm(out["t"], out["t0"], out["t1"], out["t2"], out["s"], valid.reshape(shape))
+
+
+def _best_prefix(flat, vt: VehicleType, turn: float, n_grid: int):
+    """Grid search (and parabolic refinement) of the slow-prefix length for 1-D pair arrays."""
+    x0, y0, th0, v0, tx, ty = flat
+    av, vmin, vmax, w = vt.alpha_v, vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps
+    ex = (..., None)
+    # the prefix never needs to be longer than the whole turn at the tightest radius
+    t_slow = _cs_turn_time(x0, y0, th0, tx, ty, vmin / w, w, turn)
+    t_slow = np.where(np.isnan(t_slow), TWO_PI / w, t_slow)
+    grid = t_slow[ex] * np.linspace(0.0, 1.0, n_grid)
+    args = (x0[ex], y0[ex], th0[ex], v0[ex], tx[ex], ty[ex], av, vmin, vmax, w, turn)
+    total, _, _ = _prefixed_time(*args, grid)
+    k = np.argmin(total, axis=-1)
+    h = t_slow / (n_grid - 1)
+    km, kp = np.clip(k - 1, 0, n_grid - 1), np.clip(k + 1, 0, n_grid - 1)
+    fm = np.take_along_axis(total, km[ex], -1)[..., 0]
+    f0 = np.take_along_axis(total, k[ex], -1)[..., 0]
+    fp = np.take_along_axis(total, kp[ex], -1)[..., 0]
+    interior = (k > 0) & (k < n_grid - 1) & np.isfinite(fm) & np.isfinite(fp)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        curv = fm - 2.0 * f0 + fp
+        shift = np.where(interior & (curv > 0), 0.5 * (fm - fp) / curv, 0.0)
+    tau0 = np.clip((k + np.clip(shift, -1.0, 1.0)) * h, 0.0, None)
+    plain = (x0, y0, th0, v0, tx, ty, av, vmin, vmax, w, turn)
+    t_ref, _, _ = _prefixed_time(*plain, tau0)
+    tau0 = np.where(t_ref <= f0, tau0, k * h)  # keep the grid point unless refinement helped
+    t_fin, tau1, tau2 = _prefixed_time(*plain, tau0)
+    ok = np.isfinite(t_fin) & _pontryagin_ok(tau0, tau1, tau2, av, w, h)
+    return t_fin, tau0, tau1, tau2, ok
 
 
 # --------------------------------------------------------------------------- warm starts
@@ -528,7 +555,7 @@ def _slow_start(
     turn = 1.0 if first_turn > 0 else -1.0
     speeds = np.linspace(vmin, vmax, 28)
 
-    def ts_times(st: State) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def ts_times(st: State, speeds=speeds) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         guess = _cs_turn_time(
             st.x_m, st.y_m, st.theta_rad, target[0], target[1], speeds / w, w, turn
         )
@@ -551,9 +578,12 @@ def _slow_start(
     total, t1, t2 = ts_times(state)
     if np.all(np.isnan(total)):
         return _pieces_to_z(list(zip(p1.omega_rps, p1.v_bar_mps, p1.tau_s, strict=True)), vt)
-    if np.nanmax(total) >= T:  # slowing down alone is enough
-        idx = int(np.nanargmin(np.where(total >= T, total, np.nan)))
-        return _pieces_to_z([(turn * w, speeds[idx], t1[idx]), (0.0, speeds[idx], t2[idx])], vt)
+    if np.nanmax(total) >= T:  # slowing down alone is enough: the speed that takes T
+        good = np.isfinite(total)
+        order = np.argsort(total[good])
+        v_star = float(np.interp(T, total[good][order], speeds[good][order]))
+        _, a1, a2 = ts_times(state, np.array([v_star]))
+        return _pieces_to_z([(turn * w, v_star, float(a1[0])), (0.0, v_star, float(a2[0]))], vt)
     # orbit first: fixed point on the orbit time
     loop = 0.0
     for _ in range(8):

@@ -1,0 +1,172 @@
+"""Planner speed and quality, measured side by side in one run.
+
+    python benchmarks/bench_planners.py [--pairs 50] [--repeats 20]
+
+1. Each problem (1, 2 at 1.1 x the minimum time, 3 onto a 1500 m circle) over seeded random
+   pose-target pairs 2-40 km apart, both vehicle types, both formulations: success rate,
+   median and max wall time, and for ``paper`` the ratio of its time to the default's.
+2. Step (i) of a decision: all 150 Problem-1 pairs of 10 vehicles x 15 targets, on one core
+   (plain map) and on both (a process pool), median of repeated runs (target: 0.19 s, the
+   paper's whole-decision figure; goal 0.019 s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import statistics
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+from planners import cptd
+from planners.allocation import TargetNow, VehicleNow, min_time_matrix
+from planners.model import TYPE1, TYPE2, State
+
+
+def random_pairs(n: int, rng: np.random.Generator):
+    pairs = []
+    for i in range(n):
+        vt = (TYPE1, TYPE2)[i % 2]
+        dist = rng.uniform(2000.0, 40000.0)
+        bearing = rng.uniform(-math.pi, math.pi)
+        state = State(0.0, 0.0, rng.uniform(-math.pi, math.pi), rng.uniform(121.0, 148.0))
+        pairs.append((state, (dist * math.cos(bearing), dist * math.sin(bearing)), vt))
+    return pairs
+
+
+def timed(fn, *args, **kwargs):
+    t0 = time.perf_counter()
+    out = fn(*args, **kwargs)
+    return out, time.perf_counter() - t0
+
+
+def bench_problems(pairs) -> None:
+    print(f"== Problems 1-3 over {len(pairs)} random pairs (2-40 km, all bearings, both types)")
+    print(
+        f"{'problem':>8} {'formulation':>11} {'success':>8} {'median ms':>10} {'max ms':>9} "
+        f"{'time ratio paper/default (median, max)':>40}"
+    )
+    # warm the cached solvers so that build time is not counted
+    s0, t0, v0 = pairs[0]
+    for f in cptd.FORMULATIONS:
+        cptd.solve_problem1(s0, t0, v0, f)
+        cptd.solve_problem2(s0, t0, v0, 500.0, f)
+        cptd.solve_problem3(s0, t0, 1500.0, v0, 0, f)
+    default_p1 = [cptd.solve_problem1(s, t, vt) for s, t, vt in pairs]
+    for problem in (1, 2, 3):
+        per_form = {}
+        for form in cptd.FORMULATIONS:
+            sols, walls = [], []
+            for (s, t, vt), p1 in zip(pairs, default_p1, strict=True):
+                if problem == 1:
+                    sol, w = timed(cptd.solve_problem1, s, t, vt, form)
+                elif problem == 2:
+                    sol, w = timed(cptd.solve_problem2, s, t, vt, 1.1 * p1.time_s, form)
+                else:
+                    sol, w = timed(cptd.solve_problem3, s, t, 1500.0, vt, 0, form)
+                sols.append(sol)
+                walls.append(w)
+            per_form[form] = sols
+            ok = sum(s.ok for s in sols)
+            ratio = ""
+            if form == "paper" and problem != 2:
+                r = [
+                    p.time_s / d.time_s
+                    for p, d in zip(sols, per_form["default"], strict=True)
+                    if p.ok and d.ok
+                ]
+                if r:
+                    ratio = f"{statistics.median(r):.4f}, {max(r):.4f}"
+            print(
+                f"{problem:>8} {form:>11} {ok:>4}/{len(sols):<3} "
+                f"{1000 * statistics.median(walls):>10.2f} {1000 * max(walls):>9.1f} {ratio:>40}"
+            )
+        if problem == 1:
+            methods = [s.method for s in per_form["default"]]
+            print(
+                f"{'':>8} default Problem 1 methods: closed-form {methods.count('closed-form')},"
+                f" nlp {methods.count('nlp')}"
+            )
+
+
+def fleet(rng: np.random.Generator, n_vehicles: int = 10, n_targets: int = 15):
+    vehicles = [
+        VehicleNow(
+            i + 1,
+            (TYPE1, TYPE2)[i % 2],
+            State(
+                rng.uniform(0, 30000),
+                rng.uniform(0, 30000),
+                rng.uniform(-math.pi, math.pi),
+                rng.uniform(121, 148),
+            ),
+        )
+        for i in range(n_vehicles)
+    ]
+    targets = [
+        TargetNow(j + 1, rng.uniform(0, 30000), rng.uniform(0, 30000), 2) for j in range(n_targets)
+    ]
+    return vehicles, targets
+
+
+def bench_matrix(repeats: int, rng: np.random.Generator) -> None:
+    print("\n== Step (i): 150 Problem-1 pairs (10 vehicles x 15 targets, 30 km square)")
+    fleets = [fleet(rng) for _ in range(repeats)]
+    workers = os.cpu_count() or 1
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        list(pool.map(_noop, range(workers * 4)))
+        min_time_matrix(*fleets[0], map_fn=pool.map, tasks=workers)  # warm workers
+        one, both, nlp_pairs = [], [], 0
+        for vehicles, targets in fleets:
+            m1, w1 = timed(min_time_matrix, vehicles, targets)
+            m2, w2 = timed(min_time_matrix, vehicles, targets, map_fn=lambda f, it: pool.map(f, it))
+            if not np.array_equal(m1, m2):
+                raise SystemExit("the pool and plain map disagree")
+            one.append(w1)
+            both.append(w2)
+        for vehicles, targets in fleets:
+            for v in vehicles:
+                s = v.state
+                cf = cptd.closed_form_min_time(
+                    s.x_m,
+                    s.y_m,
+                    s.theta_rad,
+                    s.speed_mps,
+                    np.array([t.x_m for t in targets]),
+                    np.array([t.y_m for t in targets]),
+                    v.vtype,
+                )
+                nlp_pairs += int((~cf.valid).sum())
+    m_one, m_both = statistics.median(one), statistics.median(both)
+    print(f"  one core (map):            median {m_one:.4f} s   max {max(one):.4f} s")
+    print(f"  {workers} cores (process pool):  median {m_both:.4f} s   max {max(both):.4f} s")
+    print(
+        f"  ratio one/both: {m_one / m_both:.2f}   pairs needing the NLP: {nlp_pairs} of "
+        f"{150 * len(fleets)}"
+    )
+    print(
+        f"  target 0.19 s: {'met' if min(m_one, m_both) <= 0.19 else 'NOT met'};"
+        f" goal 0.019 s: {'met' if min(m_one, m_both) <= 0.019 else 'not met'}"
+    )
+
+
+def _noop(x):
+    return x
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pairs", type=int, default=50)
+    parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--seed", type=int, default=2026)
+    args = parser.parse_args()
+    rng = np.random.default_rng(args.seed)
+    bench_problems(random_pairs(args.pairs, rng))
+    bench_matrix(args.repeats, rng)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,186 @@
+"""The ``sitl-bridge`` command line.
+
+Subcommands: ``run`` (one scenario), ``batch`` (many), ``solve`` (one time-optimal control
+problem), ``identify`` (fit model (1) to a JSBSim airframe). Exit code 2 and one line
+``error: ...`` on stderr for bad input."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import asdict
+
+from planners.model import BUILTIN_TYPES, CommandPlan, RatePlan, State, compass_deg_to_theta
+
+
+class UsageError(Exception):
+    """Bad command-line input; printed as one ``error:`` line, exit code 2."""
+
+
+def _floats(text: str, count: int, what: str) -> list[float]:
+    parts = text.split(",")
+    if len(parts) != count:
+        raise UsageError(f"{what}: expected {count} comma-separated numbers, got {text!r}")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise UsageError(f"{what}: not a number in {text!r}") from None
+    if not all(math.isfinite(v) for v in values):
+        raise UsageError(f"{what}: numbers must be finite, got {text!r}")
+    return values
+
+
+def _plan_json(plan: RatePlan | CommandPlan | None) -> dict | None:
+    if plan is None:
+        return None
+    if isinstance(plan, RatePlan):
+        return {
+            "kind": "heading_rate_pieces",
+            "omega_dps": [math.degrees(o) for o in plan.omega_rps],
+            "v_bar_mps": list(plan.v_bar_mps),
+            "tau_s": list(plan.tau_s),
+        }
+    return {
+        "kind": "heading_command_pieces",
+        "theta_bar_deg": [math.degrees(t) for t in plan.theta_bar_rad],
+        "v_bar_mps": list(plan.v_bar_mps),
+        "dt_piece_s": plan.dt_piece_s,
+    }
+
+
+def cmd_solve(args: argparse.Namespace) -> int:
+    from planners import cptd
+    from planners.dubins import min_time_lower_bound_s
+
+    if args.type not in BUILTIN_TYPES:
+        raise UsageError(f"--type: unknown vehicle type {args.type!r} ({', '.join(BUILTIN_TYPES)})")
+    vt = BUILTIN_TYPES[args.type]
+    x, y, heading_deg, speed = _floats(args.pose, 4, "--pose")
+    tx, ty = _floats(args.target, 2, "--target")
+    if not vt.v_min_mps <= speed <= vt.v_max_mps:
+        raise UsageError(
+            f"--pose: speed {speed} m/s outside {vt.name}'s {vt.v_min_mps}..{vt.v_max_mps} m/s"
+        )
+    state = State(x, y, compass_deg_to_theta(heading_deg), speed)
+    common = {"n_p": args.n_p, "p": args.p}
+    out: dict = {}
+    if args.problem == 1:
+        sol = cptd.solve_problem1(state, (tx, ty), vt, args.formulation, **common)
+        out["dubins_lower_bound_s"] = min_time_lower_bound_s(
+            x, y, state.theta_rad, tx, ty, vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps
+        )
+    elif args.problem == 2:
+        if args.time_s is None:
+            raise UsageError("--time-s: required for --problem 2")
+        sol = cptd.solve_problem2(state, (tx, ty), vt, args.time_s, args.formulation, **common)
+    else:
+        if not args.radius_m > 0:
+            raise UsageError("--radius-m: must be > 0")
+        circ = {"ccw": 1, "cw": -1, "auto": 0}[args.circulation]
+        sol = cptd.solve_problem3(
+            state, (tx, ty), args.radius_m, vt, circ, args.formulation, **common
+        )
+        out["circulation"] = {1: "ccw", -1: "cw", 0: None}[sol.circulation]
+    result = {
+        "status": sol.status,
+        "time_s": sol.time_s,
+        "wall_s": sol.wall_s,
+        "formulation": sol.formulation,
+        "problem": args.problem,
+        "method": sol.method,
+        "type": asdict(vt),
+        "straight_line_time_s": math.hypot(tx - x, ty - y) / vt.v_max_mps,
+        **out,
+        "energy": sol.energy,
+        "message": sol.message,
+        "plan": _plan_json(sol.plan),
+    }
+    print(json.dumps(result))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sitl-bridge",
+        description=(
+            "Cooperative UAV guidance, software in the loop: time-optimal planners (the paper's "
+            "model (1), CPTD with CasADi) flying kinematic or JSBSim aircraft."
+        ),
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    solve = sub.add_parser(
+        "solve",
+        help="solve one time-optimal control problem and print one JSON object",
+        description=(
+            "Solve one of the paper's time-optimal control problems for one vehicle. Frame: "
+            "x east, y north (m); heading in compass degrees (0 = north, clockwise). Prints one "
+            "JSON object: status (optimal|infeasible|failed), time_s, wall_s, formulation, plan."
+        ),
+    )
+    solve.add_argument("--type", default="type1", help="vehicle type (type1, type2)")
+    solve.add_argument(
+        "--pose", required=True, metavar="X_M,Y_M,HEADING_DEG,SPEED_MPS", help="start pose"
+    )
+    solve.add_argument("--target", required=True, metavar="X_M,Y_M", help="target point")
+    solve.add_argument(
+        "--problem",
+        type=int,
+        choices=(1, 2, 3),
+        default=1,
+        help="1: minimum time to the target; 2: minimum energy arriving at --time-s; "
+        "3: minimum time onto the circle of --radius-m around the target, tangentially",
+    )
+    solve.add_argument("--time-s", type=float, help="terminal time for problem 2")
+    solve.add_argument("--radius-m", type=float, default=1500.0, help="loiter radius for problem 3")
+    solve.add_argument(
+        "--circulation",
+        choices=("auto", "ccw", "cw"),
+        default="auto",
+        help="direction around the circle for problem 3 (auto: the faster)",
+    )
+    solve.add_argument(
+        "--formulation",
+        choices=("default", "paper"),
+        default="default",
+        help="default: free switching times, heading-rate pieces, exact integration "
+        "(the true optimum of model (1)); paper: Section V-B with Table IV",
+    )
+    solve.add_argument("--n-p", type=int, default=5, help="paper formulation: pieces (n_p)")
+    solve.add_argument("--p", type=int, default=10, help="paper formulation: steps per piece")
+    solve.set_defaults(func=cmd_solve)
+
+    return parser
+
+
+_COORD_OPTIONS = ("--pose", "--target")
+
+
+def _join_negative_coordinates(argv: Sequence[str]) -> list[str]:
+    """Let ``--target -12000,4000`` work: argparse would take the value for an option."""
+    out: list[str] = []
+    it = iter(argv)
+    for arg in it:
+        if arg in _COORD_OPTIONS:
+            value = next(it, None)
+            out.append(arg if value is None else f"{arg}={value}")
+        else:
+            out.append(arg)
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(_join_negative_coordinates(sys.argv[1:] if argv is None else argv))
+    try:
+        return int(args.func(args) or 0)
+    except UsageError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
