@@ -575,7 +575,7 @@ def _slow_start(
         )
         return np.where(conv, t1 + t2, np.nan), t1, t2
 
-    total, t1, t2 = ts_times(state)
+    total, _, _ = ts_times(state)
     if np.all(np.isnan(total)):
         return _pieces_to_z(list(zip(p1.omega_rps, p1.v_bar_mps, p1.tau_s, strict=True)), vt)
     if np.nanmax(total) >= T:  # slowing down alone is enough: the speed that takes T

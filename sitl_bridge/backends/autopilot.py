@@ -1,12 +1,34 @@
-"""Our autopilot for JSBSim's F-16: heading, airspeed and altitude hold, run in Python at the
-simulation rate (120 Hz, once before every ``FGFDMExec.run()``).
+"""Our autopilot for JSBSim's F-16: a model-following heading, airspeed and altitude hold, run in
+Python at the simulation rate (120 Hz, once before every ``FGFDMExec.run()``).
 
-Why Python and why ``fcs/fbw-override``. The F-16 file's fly-by-wire pitch channel feeds back
-``6.2 * q`` (pitch rate, rad/s) against a stick command of at most 1, i.e. it is a pitch-rate
-command limited to about 0.16 rad/s. In a level turn the body pitch rate is ``omega * sin(bank)``,
-so through the stock FCS no level turn above about 9 deg/s is reachable at these speeds (this is
-what the crude probe autopilot found). We therefore set ``fcs/fbw-override = 1`` (which the file
-provides: elevator and aileron commands go straight to the surfaces) and close our own loops:
+Model following. The autopilot's job is to make the airframe answer heading and speed setpoints
+*the way model (1) says*. So it integrates model (1) itself as a reference model at 120 Hz with
+the airframe's planning parameters (:class:`ReferenceModel`)::
+
+    psi_ref' = sat(alpha_theta * wrap(psi_c - psi_ref), +-turn_rate_max)
+    v_ref'   = alpha_v * (clip(v_c, v_min, v_max) - v_ref)
+
+and tracks the reference:
+
+* heading: turn-rate command = the reference's own turn rate predicted ``t_lead_s`` ahead (a lead
+  that cancels the roll-in lag of bank and load factor) + feedback on the heading error
+  ``psi_ref - psi`` and on its rate ``psi_ref' - psi'``; bank ``atan(omega_c V / g)`` (corrected
+  for the vertical force not carried by Nz). The reference's turn-rate limit is set below what
+  the airframe can sustain (see :mod:`sitl_bridge.identify`), so the feedback has margin to
+  catch up the unavoidable roll-in lag at the start of a turn with a brief, slightly tighter turn;
+* airspeed: throttle = trim + feedforward of ``v_ref'`` and of turn drag + PI on ``v_ref - v``;
+  no acceleration limits other than model (1)'s (the reference's alpha_v is chosen so that the
+  largest deceleration model (1) asks for over the speed range is within what the airframe can
+  do at idle);
+* the reference is kept within ``resync_heading_deg`` / ``resync_speed_mps`` of the real aircraft
+  (after a disturbance, or a setpoint beyond the airframe) so that it cannot wind up.
+
+Inner loops. The F-16 file's fly-by-wire pitch channel feeds back ``6.2 * q`` (pitch rate, rad/s)
+against a stick command of at most 1, i.e. it is a pitch-rate command limited to about 0.16
+rad/s. In a level turn the body pitch rate is ``omega * sin(bank)``, so through the stock FCS no
+level turn above about 9 deg/s is reachable at these speeds. We therefore set
+``fcs/fbw-override = 1`` (which the file provides: elevator and aileron commands go straight to
+the surfaces) and close our own loops:
 
 * roll: bank command -> roll-rate command -> aileron (proportional on roll-rate error plus a
   small integral on bank error);
@@ -14,18 +36,16 @@ provides: elevator and aileron commands go straight to the surfaces) and close o
   about the kinematic turn pitch rate), with a min-select angle-of-attack limiter;
 * altitude: altitude error -> vertical-speed command -> vertical-acceleration command -> load
   factor ``(1 + a_z/g) / (cos(bank) cos(pitch))``;
-* heading: ``omega_c = clip(k_psi * heading_error, +-turn_rate_max)``, bank
-  ``atan(omega_c * V / g)``, limited by the load factor the airframe can sustain (lift limit at
-  the angle-of-attack limit, and an adaptive thrust limit that gives the turn back when the
-  engine is at full afterburner and speed decays);
-* airspeed: a first-order reference ``v_ref' = a_v (v_c - v_ref)`` (acceleration-limited)
-  tracked by throttle (PI, feedforward for acceleration and turn drag), speed brake when idle is
-  not enough;
+* bank limit: geometric, and an adaptive thrust/lift limit that gives the turn back when the
+  engine is at full afterburner and speed decays, or alpha is at its limit below the altitude;
 * yaw: the file's yaw damper stays on (it cannot be overridden); it feeds back ``100 r``, which
-  in a steady turn would fight the turn, so the rudder command cancels the steady coordinated
-  yaw rate ``g sin(bank) cos(pitch) / V``.
+  in a steady turn would fight the turn, so the rudder command cancels its low-pass part.
 
-The choice of Python over a JSBSim system file was made by measurement (see the report in
+The F-16 file's speed brake has no aerodynamic effect (its drag and moment terms read
+``fcs/speedbrake-pos-rad``, which nothing writes), so idle thrust is all the deceleration there
+is (about 1 m/s^2 at 121-148 m/s); the autopilot does not use it.
+
+The choice of Python over a JSBSim system file was made by measurement (see
 ``benchmarks/bench_sim.py``): the loop costs a few microseconds per frame against ~11-17 for the
 F-16 step itself, and loading an extra system into the wheel's unmodified F-16 is not possible
 through the Python API."""
@@ -38,15 +58,29 @@ from dataclasses import dataclass
 G = 9.80665
 FT = 0.3048
 _TWO_PI = 2.0 * math.pi
+_ROLL_NORM = 0.31821  # fcs/roll-rate-norm gain of the F-16 file
+
+
+@dataclass(frozen=True)
+class ReferenceModel:
+    """Model (1) as the autopilot's reference: the airframe's planning parameters."""
+
+    alpha_theta: float = 1.0  # 1/s
+    alpha_v: float = 0.035  # 1/s
+    turn_rate_max_dps: float = 15.5
+    v_min_mps: float = 121.0
+    v_max_mps: float = 148.0
 
 
 @dataclass(frozen=True)
 class AutopilotGains:
     """Tuning of :class:`F16Autopilot` (SI units, radians)."""
 
-    # heading -> turn rate
-    k_psi: float = 0.8  # 1/s, heading error to turn-rate command
-    turn_rate_max_dps: float = 20.0  # commanded turn-rate limit
+    # reference tracking: heading
+    t_lead_s: float = 0.5  # s, lead of the turn-rate feedforward on the reference
+    k_e: float = 1.5  # 1/s, heading error to turn rate
+    k_r: float = 0.7  # turn-rate error (psi_ref' - psi') to turn rate
+    resync_heading_deg: float = 25.0
     bank_max_deg: float = 83.0  # geometric bank limit
     # roll
     k_phi: float = 3.0  # 1/s, bank error to roll-rate command
@@ -67,9 +101,7 @@ class AutopilotGains:
     k_hd: float = 0.8  # 1/s, vertical-speed error to vertical acceleration
     ki_h: float = 0.02  # 1/s^2 integral of altitude error (m/s^2 per m*s)
     # speed
-    alpha_v: float = 0.1  # 1/s, reference model
-    accel_max: float = 6.0  # m/s^2
-    decel_max: float = 3.0  # m/s^2
+    resync_speed_mps: float = 6.0
     k_v: float = 0.08  # throttle per m/s
     ki_v: float = 0.02  # throttle per m
     k_acc: float = 0.06  # throttle per m/s^2 of reference acceleration
@@ -83,19 +115,37 @@ class AutopilotGains:
     k_bank_up: float = 0.05  # rad/s, recovery of the bank limit while thrust is in hand
 
 
+def predicted_rate(err: float, alpha: float, wmax: float, ahead_s: float) -> float:
+    """Model (1)'s heading rate ``ahead_s`` from now, from the current heading error ``err``
+    (rad) under a constant command: saturated at ``wmax`` while ``alpha |err| > wmax``, then an
+    exponential decay."""
+    if ahead_s <= 0.0:
+        r = alpha * err
+        return wmax if r > wmax else (-wmax if r < -wmax else r)
+    a_err = abs(err)
+    sign = 1.0 if err >= 0.0 else -1.0
+    knee = wmax / alpha  # error at which the rate leaves the limit
+    if a_err > knee:
+        t_sat = (a_err - knee) / wmax
+        if ahead_s <= t_sat:
+            return sign * wmax
+        return sign * wmax * math.exp(-alpha * (ahead_s - t_sat))
+    return alpha * err * math.exp(-alpha * ahead_s)
+
+
 class F16Autopilot:
-    """Heading / airspeed / altitude autopilot on one ``jsbsim.FGFDMExec`` (already loaded and
-    initialised). Call :meth:`step` once before every ``fdm.run()``."""
+    """Model-following heading / airspeed / altitude autopilot on one ``jsbsim.FGFDMExec``
+    (already loaded and initialised). Call :meth:`step` once before every ``fdm.run()``."""
 
     __slots__ = (
         "_bank_lim",
         "_bank_thrust",
+        "_decay_v",
         "_i_h",
         "_i_n",
         "_i_phi",
         "_i_v",
         "_in",
-        "_n_mt",
         "_out",
         "_r_lp",
         "active",
@@ -104,8 +154,9 @@ class F16Autopilot:
         "dt",
         "gains",
         "heading_c",
-        "max_turn",
         "n_override",
+        "psi_ref",
+        "ref",
         "speed_c",
         "v_ref",
     )
@@ -133,9 +184,17 @@ class F16Autopilot:
         "fcs/speedbrake-cmd-norm",
     )
 
-    def __init__(self, fdm: object, gains: AutopilotGains | None = None, dt: float = 1 / 120):
+    def __init__(
+        self,
+        fdm: object,
+        gains: AutopilotGains | None = None,
+        dt: float = 1 / 120,
+        reference: ReferenceModel | None = None,
+    ) -> None:
         self.gains = gains or AutopilotGains()
+        self.ref = reference or ReferenceModel()
         self.dt = dt
+        self._decay_v = math.exp(-self.ref.alpha_v * dt)
         pm = fdm.get_property_manager()  # type: ignore[attr-defined]
         self._in = tuple(pm.get_node(n, True) for n in self._READ)
         self._out = tuple(pm.get_node(n, True) for n in self._WRITE)
@@ -144,11 +203,10 @@ class F16Autopilot:
         self.heading_c = 0.0
         self.speed_c = 0.0
         self.alt_c = 0.0
+        self.psi_ref = 0.0
         self.v_ref = 0.0
         self.n_override: float | None = None
         self.bank_override: float | None = None  # rad; fixed bank (measurements only)
-        self.max_turn = 0  # +1 / -1: maximum-performance level turn right / left (see step)
-        self._n_mt = 1.0
         self._i_h = 0.0
         self._i_n = 0.0
         self._i_phi = 0.0
@@ -159,11 +217,13 @@ class F16Autopilot:
         self.capture()
 
     def capture(self, elevator: float = 0.0, throttle: float | None = None) -> None:
-        """Hold the current state (heading, speed, altitude) and initialise the integrators
-        (``elevator``: trimmed elevator command, ``throttle``: trimmed throttle command)."""
+        """Hold the current state (heading, speed, altitude), put the reference model on it and
+        initialise the integrators (``elevator``: trimmed elevator command, ``throttle``: trimmed
+        throttle command)."""
         vals = [n.get_double_value() for n in self._in]
         self.heading_c = vals[1]
         self.speed_c = vals[0] * FT
+        self.psi_ref = vals[1]
         self.v_ref = self.speed_c
         self.alt_c = vals[4] * FT
         self._i_h = 0.0
@@ -175,7 +235,7 @@ class F16Autopilot:
 
     def set_setpoint(self, heading_rad: float, speed_mps: float, altitude_m: float) -> None:
         """Compass heading (rad, clockwise from north), true airspeed and altitude above sea
-        level to hold."""
+        level to hold. Heading and speed are reached the way the reference model says."""
         self.heading_c = heading_rad
         self.speed_c = speed_mps
         self.alt_c = altitude_m
@@ -191,9 +251,11 @@ class F16Autopilot:
         out[4].set_double_value(0.0)
 
     def step(self) -> None:
+        """One 120 Hz frame: advance the reference model, then the loops."""
         if not self.active:
             return
         g = self.gains
+        ref = self.ref
         dt = self.dt
         i = self._in
         v = i[0].get_double_value() * FT
@@ -215,14 +277,42 @@ class F16Autopilot:
         sphi = math.sin(phi)
         cth = math.cos(theta)
 
-        # ---- airspeed: reference model, throttle PI + feedforward, speed brake
-        vdot_ref = g.alpha_v * (self.speed_c - self.v_ref)
-        if vdot_ref > g.accel_max:
-            vdot_ref = g.accel_max
-        elif vdot_ref < -g.decel_max:
-            vdot_ref = -g.decel_max
-        self.v_ref += vdot_ref * dt
-        ev = self.v_ref - v
+        # ---- reference model (1): speed (exact step of the linear lag), re-synchronised
+        vbar = self.speed_c
+        if vbar < ref.v_min_mps:
+            vbar = ref.v_min_mps
+        elif vbar > ref.v_max_mps:
+            vbar = ref.v_max_mps
+        v_ref = self.v_ref
+        lim = g.resync_speed_mps
+        if v_ref > v + lim:
+            v_ref = v + lim
+        elif v_ref < v - lim:
+            v_ref = v - lim
+        vdot_ref = ref.alpha_v * (vbar - v_ref)
+        v_ref = vbar + (v_ref - vbar) * self._decay_v
+        self.v_ref = v_ref
+
+        # ---- reference model (1): heading, re-synchronised
+        wmax = math.radians(ref.turn_rate_max_dps)
+        lim = math.radians(g.resync_heading_deg)
+        e_psi = (self.psi_ref - psi + math.pi) % _TWO_PI - math.pi
+        if e_psi > lim:
+            self.psi_ref = psi + lim
+        elif e_psi < -lim:
+            self.psi_ref = psi - lim
+        e_cmd = (self.heading_c - self.psi_ref + math.pi) % _TWO_PI - math.pi
+        r_ref = ref.alpha_theta * e_cmd
+        if r_ref > wmax:
+            r_ref = wmax
+        elif r_ref < -wmax:
+            r_ref = -wmax
+        r_lead = predicted_rate(e_cmd, ref.alpha_theta, wmax, g.t_lead_s)
+        self.psi_ref += r_ref * dt
+        e_psi = (self.psi_ref - psi + math.pi) % _TWO_PI - math.pi
+
+        # ---- airspeed: throttle = trim + feedforward + PI on the reference
+        ev = v_ref - v
         n_est = nz if nz > 1.0 else 1.0
         thr_ff = g.thr_trim + g.k_acc * vdot_ref + g.thr_n2 * (n_est * n_est - 1.0)
         thr = thr_ff + g.k_v * ev + self._i_v
@@ -233,7 +323,7 @@ class F16Autopilot:
             thr = 0.0
         if not ((sat_hi and ev > 0.0) or (thr <= 0.0 and ev < 0.0)):
             self._i_v += g.ki_v * ev * dt
-        brake = 1.0 if (thr <= 0.0 and ev < -1.0) else 0.0
+        brake = 0.0
 
         # ---- bank limit, adaptive: give bank back when the turn is not sustainable, i.e. at full
         # throttle with airspeed decaying (thrust limit) or at the alpha limit below the target
@@ -257,14 +347,9 @@ class F16Autopilot:
         blim = self._bank_thrust
         self._bank_lim = blim
 
-        # ---- heading -> turn rate -> bank
-        e_psi = (self.heading_c - psi + math.pi) % _TWO_PI - math.pi
-        wmax = math.radians(g.turn_rate_max_dps)
-        omega_c = g.k_psi * e_psi
-        if omega_c > wmax:
-            omega_c = wmax
-        elif omega_c < -wmax:
-            omega_c = -wmax
+        # ---- heading: reference turn rate (with lead) + heading-error feedback -> bank
+        psi_dot = (q * sphi + r * cphi) / cth  # Euler heading rate
+        omega_c = r_lead + g.k_e * e_psi + g.k_r * (r_ref - psi_dot)
         # vertical specific force not carried by Nz (thrust + lift along body x when pitched up,
         # side force): the turn rate at bank phi is g (1 - c_v) tan(phi) / (V cos(theta))
         c_v = math.sin(theta) * nx - sphi * cth * ny
@@ -294,7 +379,8 @@ class F16Autopilot:
             self._i_phi = 0.2
         elif self._i_phi < -0.2:
             self._i_phi = -0.2
-        ail = g.k_p * (p_c - p) + self._i_phi
+        # the file's roll channel is a roll-rate command (stick 1 = 1 / 0.31821 rad/s)
+        ail = _ROLL_NORM * p_c + g.k_p * (p_c - p) + self._i_phi
         if ail > 1.0:
             ail = 1.0
         elif ail < -1.0:
@@ -353,72 +439,3 @@ class F16Autopilot:
         out[2].set_double_value(rud)
         out[3].set_double_value(thr)
         out[4].set_double_value(brake)
-
-    def _max_turn_step(
-        self,
-        v: float,
-        phi: float,
-        theta: float,
-        h: float,
-        hdot: float,
-        nz: float,
-        alpha: float,
-        p: float,
-        q: float,
-        cphi: float,
-        sphi: float,
-        cth: float,
-    ) -> None:
-        """Maximum-performance sustained level turn (for measuring the airframe, not for
-        flying setpoints): full afterburner; load factor from airspeed (pull harder when too
-        fast, up to the angle-of-attack limit); bank from altitude (the bank whose vertical
-        lift holds altitude at the current load factor); throttle comes back only if the turn is
-        lift-limited (alpha at its limit and still too fast)."""
-        g = self.gains
-        dt = self.dt
-        ev = v - self.speed_c  # positive: too fast -> pull more
-        self._n_mt += 0.5 * ev * dt
-        if self._n_mt > g.n_max:
-            self._n_mt = g.n_max
-        elif self._n_mt < 1.2:
-            self._n_mt = 1.2
-        n_c = self._n_mt + 0.2 * ev
-        # throttle: full unless alpha-limited and too fast
-        alpha_lim = math.radians(g.alpha_max_deg)
-        if alpha > alpha_lim - math.radians(0.5) and ev > 0.5:
-            self._i_v -= 0.05 * ev * dt
-        else:
-            self._i_v += 0.2 * dt
-        if self._i_v > 1.0:
-            self._i_v = 1.0
-        elif self._i_v < 0.0:
-            self._i_v = 0.0
-        thr = self._i_v
-        # altitude -> vertical acceleration -> bank
-        eh = self.alt_c - h
-        hdot_c = max(-g.hdot_max, min(g.hdot_max, g.k_h * eh))
-        self._i_h += g.ki_h * eh * dt
-        self._i_h = max(-3.0, min(3.0, self._i_h))
-        az_c = g.k_hd * (hdot_c - hdot) + self._i_h
-        nn = nz if nz > 1.05 else 1.05
-        c = (1.0 + az_c / G) / (nn * cth)
-        c = max(0.1, min(1.0, c))
-        phi_c = self.max_turn * math.acos(c)
-        e_phi = phi_c - phi
-        pmax = math.radians(g.roll_rate_max_dps)
-        p_c = max(-pmax, min(pmax, g.k_phi * e_phi))
-        self._i_phi = max(-0.2, min(0.2, self._i_phi + g.ki_phi * e_phi * dt))
-        ail = max(-1.0, min(1.0, g.k_p * (p_c - p) + self._i_phi))
-        e_n = n_c - nz
-        e_a = g.k_alpha * math.degrees(alpha_lim - alpha)
-        if e_a < e_n:
-            e_n = e_a
-        q_kin = G * (nz - cth * cphi) / v
-        self._i_n = max(-1.0, min(0.44, self._i_n - g.ki_n * e_n * dt))
-        elev = max(-1.0, min(0.44, self._i_n - g.k_n * e_n + g.k_q * (q - q_kin)))
-        out = self._out
-        out[0].set_double_value(ail)
-        out[1].set_double_value(elev)
-        out[2].set_double_value(-9.54 * G * sphi * cth / v)
-        out[3].set_double_value(thr)
-        out[4].set_double_value(0.0)
