@@ -911,14 +911,8 @@ def plan_energy(plan: RatePlan | CommandPlan, state: State, vt: VehicleType) -> 
 
 def _shift_plan(plan: RatePlan, t_s: float, remaining_s: float) -> list[tuple[float, float, float]]:
     """The part of ``plan`` still to fly at ``t_s``, stretched to ``remaining_s``."""
-    t = t_s - plan.t0_s
-    pieces = []
-    for omega, vb, tau in zip(plan.omega_rps, plan.v_bar_mps, plan.tau_s, strict=True):
-        if t >= tau:
-            t -= tau
-            continue
-        pieces.append((omega, vb, tau - t))
-        t = 0.0
+    rest = plan.after(t_s)
+    pieces = list(zip(rest.omega_rps, rest.v_bar_mps, rest.tau_s, strict=True))
     if not pieces:
         pieces = [(0.0, plan.v_bar_mps[-1], remaining_s)]
     total = sum(p[2] for p in pieces)

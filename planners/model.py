@@ -179,6 +179,20 @@ class RatePlan:
             t -= tau
         return 0.0, self.v_bar_mps[-1]
 
+    def after(self, t_s: float) -> RatePlan:
+        """The part of the plan still to fly at absolute time ``t_s``, starting then."""
+        om, vb, tau = [], [], []
+        elapsed = t_s - self.t0_s
+        for o, v, d in zip(self.omega_rps, self.v_bar_mps, self.tau_s, strict=True):
+            if elapsed >= d:
+                elapsed -= d
+                continue
+            om.append(o)
+            vb.append(v)
+            tau.append(d - max(elapsed, 0.0))
+            elapsed = 0.0
+        return RatePlan(t_s, tuple(om), tuple(vb), tuple(tau))
+
     def final_state(self, start: State, vtype: VehicleType) -> State:
         x, y, th, v = start.x_m, start.y_m, start.theta_rad, start.speed_mps
         for omega, vb, tau in zip(self.omega_rps, self.v_bar_mps, self.tau_s, strict=True):

@@ -1,0 +1,528 @@
+"""The control strategy of the paper's Fig. 1: vehicle and target states (Table I), actions
+(Table II), dynamic allocation (Section III-C) and its decentralisation (Section IV).
+
+A :class:`Strategy` is set up once and then driven by ``step(telemetry, time_s)``, which returns
+the setpoints for every vehicle and the events of that step. It never knows which backend or
+link is behind the telemetry. Per-vehicle work (step (i), Problem 1 rows; step (iii), Problems 2
+and 3) goes through the ``map``-like callable handed in (a process pool, or plain ``map``).
+
+Arrival (DESIGN.md): a vehicle arrives at its target at the time of its closest horizontal
+approach during the pass that comes within ``capture_radius_m``; the miss is that distance. An
+attempt engages its target when every cooperating vehicle has arrived and the spread (latest
+minus earliest arrival) is within ``simultaneity_tolerance_s``; otherwise it fails and the target
+goes back to 'unassigned'. Cooperating vehicles re-solve Problem 2 from their current state every
+``replan_period_s`` while they are off their plan, keeping the group's arrival time; if a member
+can no longer make it (the time is below its minimum time), the group's time moves to that
+member's minimum time and the others follow.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planners import cptd, guidance
+from planners.allocation import MapFn, TargetNow, VehicleNow, allocate, min_time_matrix
+from planners.model import (
+    CommandPlan,
+    RatePlan,
+    State,
+    VehicleType,
+    compass_deg_to_theta,
+    theta_to_compass_deg,
+)
+from planners.records import Setpoint, Telemetry
+
+GROUP_TIME_TOL_S = 2e-3  # arrival-time changes below this do not move the group's time
+
+
+@dataclass(frozen=True)
+class StrategyConfig:
+    formulation: str = "default"
+    n_p: int = 5
+    p: int = 10
+    loiter_radius_m: float = 1500.0
+    capture_radius_m: float = 50.0
+    simultaneity_tolerance_s: float = 1.0
+    replan_period_s: float = 1.0
+    final_approach_s: float = 2.0  # no re-solve closer to the arrival than this
+    replan_miss_m: float = 1.0  # re-solve only when the plan, from the current state, misses more
+    attempt_grace_s: float = 20.0  # an attempt fails if a member has not arrived this long after
+    parallel_tasks: int = 1  # how many tasks step (i) is split into for the map callable
+    control_period_s: float = 0.0  # how long each setpoint is held (0: continuously updated)
+
+
+@dataclass(frozen=True)
+class VehicleSetup:
+    vehicle: int
+    vtype: VehicleType
+    altitude_m: float
+
+
+# --------------------------------------------------------------------------- events
+
+
+@dataclass(frozen=True)
+class Arrival:
+    time_s: float
+    vehicle: int
+    target: int
+    miss_m: float
+
+
+@dataclass(frozen=True)
+class VehicleLost:
+    time_s: float
+    vehicle: int
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One allocation-and-control decision; ``compute_s`` is its wall time (the paper's figure
+    of merit)."""
+
+    time_s: float
+    compute_s: float
+    assignments: tuple[tuple[int, tuple[int, ...], float], ...]  # (target, vehicles, arrival)
+    loiter: tuple[tuple[int, int], ...]
+    unallocated: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class Replan:
+    time_s: float
+    vehicle: int
+    compute_s: float
+    status: str
+    group_time_s: float
+
+
+@dataclass(frozen=True)
+class AttemptRecord:
+    """One engagement attempt, as ``summary.json`` lists it."""
+
+    target: int
+    vehicles: tuple[int, ...]
+    assigned_at_s: float
+    planned_arrival_s: float
+    arrivals_s: tuple[tuple[int, float], ...]
+    miss_m: tuple[tuple[int, float], ...]
+    spread_s: float | None
+    engaged: bool
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class StepOutput:
+    setpoints: tuple[Setpoint, ...]
+    events: tuple[object, ...]
+    done: bool
+
+
+# --------------------------------------------------------------------------- worker tasks
+
+
+@dataclass(frozen=True)
+class ControlTask:
+    """Step (iii) for one vehicle: Problem 1 (the group's slowest member), 2 (the others) or
+    3 (loiter entry)."""
+
+    problem: int
+    vehicle: int
+    state: State
+    vtype: VehicleType
+    point: tuple[float, float]
+    t0_s: float
+    time_s: float = 0.0
+    radius_m: float = 0.0
+    formulation: str = "default"
+    n_p: int = 5
+    p: int = 10
+    warm: RatePlan | None = None
+
+
+def run_control_task(task: ControlTask) -> cptd.Solution:
+    """Top-level (picklable) so that process pools can run it."""
+    kw = {"n_p": task.n_p, "p": task.p, "t0_s": task.t0_s}
+    if task.problem == 1:
+        return cptd.solve_problem1(task.state, task.point, task.vtype, task.formulation, **kw)
+    if task.problem == 2:
+        return cptd.solve_problem2(
+            task.state, task.point, task.vtype, task.time_s, task.formulation,
+            warm=task.warm, **kw,
+        )  # fmt: skip
+    return cptd.solve_problem3(
+        task.state, task.point, task.radius_m, task.vtype, 0, task.formulation, **kw
+    )
+
+
+# --------------------------------------------------------------------------- internal state
+
+
+@dataclass
+class _Vehicle:
+    setup: VehicleSetup
+    active: bool = True
+    mode: str = "straight"  # straight | loitering | cooperating | inactive
+    target: int | None = None
+    plan: RatePlan | CommandPlan | None = None
+    circle: guidance.Circle | None = None
+    last_replan_s: float = -math.inf
+    prev: tuple[float, float, float] | None = None  # (t, x, y) of the previous step
+
+
+@dataclass
+class _Attempt:
+    target: int
+    members: tuple[int, ...]
+    assigned_at_s: float
+    planned_arrival_s: float
+    group_time_s: float
+    critical: int  # the member whose minimum time is the group's time
+    arrivals: dict[int, float] = field(default_factory=dict)
+    misses: dict[int, float] = field(default_factory=dict)
+
+
+class Strategy:
+    """Fig. 1 of the paper. ``step`` is the only entry point after construction."""
+
+    def __init__(
+        self,
+        config: StrategyConfig,
+        vehicles: Sequence[VehicleSetup],
+        targets: Sequence[TargetNow],
+        map_fn: MapFn = map,
+    ) -> None:
+        self.config = config
+        self._map = map_fn
+        self._vehicles = {v.vehicle: _Vehicle(v) for v in vehicles}
+        self._targets = {t.target: t for t in targets}
+        self._engaged: dict[int, float] = {}
+        self._attempts: dict[int, _Attempt] = {}  # target -> attempt in progress
+        self.records: list[AttemptRecord] = []
+        self.decisions: list[Decision] = []
+        self.unengageable: dict[int, str] = {}
+        self._need_allocation = True
+        self.done = False
+
+    # ------------------------------------------------------------------ views
+
+    def vehicle_mode(self, vehicle: int) -> tuple[str, int | None]:
+        v = self._vehicles[vehicle]
+        return v.mode, v.target
+
+    @property
+    def engaged_targets(self) -> dict[int, float]:
+        return dict(self._engaged)
+
+    # ------------------------------------------------------------------ step
+
+    def step(self, telemetry: Sequence[Telemetry], time_s: float) -> StepOutput:
+        states = {tm.vehicle: tm for tm in telemetry}
+        events: list[object] = []
+        self._faults(states, time_s, events)
+        self._arrivals(states, time_s, events)
+        self._resolve(time_s)
+        if self._need_allocation and not self.done:
+            self._allocate(states, time_s, events)
+        self._replan(states, time_s, events)
+        self._check_done()
+        setpoints = tuple(
+            self._setpoint(v, states[v.setup.vehicle], time_s)
+            for v in self._vehicles.values()
+            if v.setup.vehicle in states
+        )
+        for v in self._vehicles.values():
+            tm = states.get(v.setup.vehicle)
+            if tm is not None:
+                v.prev = (time_s, tm.x_m, tm.y_m)
+        return StepOutput(setpoints, tuple(events), self.done)
+
+    # ------------------------------------------------------------------ states of Table I
+
+    def _faults(self, states: dict[int, Telemetry], t: float, events: list) -> None:
+        for v in self._vehicles.values():
+            tm = states.get(v.setup.vehicle)
+            if v.active and tm is not None and not tm.active:
+                v.active = False
+                events.append(VehicleLost(t, v.setup.vehicle))
+                if v.mode == "cooperating" and v.target in self._attempts:
+                    att = self._attempts[v.target]
+                    if v.setup.vehicle not in att.arrivals:
+                        self._close(att, t, False, f"vehicle {v.setup.vehicle} lost")
+                v.mode, v.target, v.plan, v.circle = "inactive", None, None, None
+                self._need_allocation = True
+
+    def _arrivals(self, states: dict[int, Telemetry], t: float, events: list) -> None:
+        r_cap = self.config.capture_radius_m
+        for att in list(self._attempts.values()):
+            tgt = self._targets[att.target]
+            for vid in att.members:
+                v = self._vehicles[vid]
+                tm = states.get(vid)
+                if vid in att.arrivals or v.prev is None or tm is None or not v.active:
+                    continue
+                t0, x0, y0 = v.prev
+                px, py = x0 - tgt.x_m, y0 - tgt.y_m
+                dx, dy = tm.x_m - x0, tm.y_m - y0
+                seg2 = dx * dx + dy * dy
+                s = 0.0 if seg2 == 0 else min(max(-(px * dx + py * dy) / seg2, 0.0), 1.0)
+                d = math.hypot(px + s * dx, py + s * dy)
+                if s < 1.0 and d <= r_cap:
+                    t_arr = t0 + s * (t - t0)
+                    att.arrivals[vid] = t_arr
+                    att.misses[vid] = d
+                    events.append(Arrival(t_arr, vid, att.target, d))
+
+    def _resolve(self, t: float) -> None:
+        tol = self.config.simultaneity_tolerance_s
+        for att in list(self._attempts.values()):
+            if len(att.arrivals) == len(att.members):
+                spread = max(att.arrivals.values()) - min(att.arrivals.values())
+                ok = spread <= tol
+                self._close(att, t, ok, "" if ok else f"spread {spread:.3f} s above {tol} s")
+            elif t > att.group_time_s + self.config.attempt_grace_s:
+                missing = [v for v in att.members if v not in att.arrivals]
+                self._close(att, t, False, f"vehicles {missing} did not arrive")
+
+    def _close(self, att: _Attempt, t: float, engaged: bool, reason: str) -> None:
+        spread = None
+        if len(att.arrivals) == len(att.members):
+            spread = max(att.arrivals.values()) - min(att.arrivals.values())
+        self.records.append(
+            AttemptRecord(
+                att.target, att.members, att.assigned_at_s, att.planned_arrival_s,
+                tuple(sorted(att.arrivals.items())), tuple(sorted(att.misses.items())),
+                spread, engaged, reason,
+            )
+        )  # fmt: skip
+        del self._attempts[att.target]
+        if engaged:
+            self._engaged[att.target] = max(att.arrivals.values())
+        for vid in att.members:
+            v = self._vehicles[vid]
+            if v.active:
+                v.mode, v.target, v.plan, v.circle = "straight", None, None, None
+        self._need_allocation = True
+
+    def _check_done(self) -> None:
+        if self._attempts:
+            return
+        remaining = [j for j in self._targets if j not in self._engaged]
+        n_active = sum(v.active for v in self._vehicles.values())
+        for j in remaining:
+            m = self._targets[j].required
+            if m > n_active:
+                self.unengageable[j] = f"needs {m} vehicles, {n_active} active"
+        if all(j in self.unengageable for j in remaining):
+            self.done = True
+            for v in self._vehicles.values():  # terminal condition: straight at v_min
+                if v.active:
+                    v.mode, v.target, v.plan, v.circle = "straight", None, None, None
+
+    # ------------------------------------------------------------------ decisions
+
+    def _allocate(self, states: dict[int, Telemetry], t: float, events: list) -> None:
+        self._need_allocation = False
+        cfg = self.config
+        start = time.perf_counter()
+        free = [
+            v for v in self._vehicles.values()
+            if v.active and v.mode in ("straight", "loitering") and v.setup.vehicle in states
+        ]  # fmt: skip
+        targets = [
+            self._targets[j] for j in sorted(self._targets)
+            if j not in self._engaged and j not in self._attempts
+        ]  # fmt: skip
+        if not free or not targets:
+            return
+        now = [
+            VehicleNow(v.setup.vehicle, v.setup.vtype, _state(states[v.setup.vehicle]))
+            for v in free
+        ]
+        times = min_time_matrix(now, targets, self._map, cfg.formulation, cfg.parallel_tasks)
+        alloc = allocate(times, [v.vehicle for v in now], targets)
+        by_id = {v.vehicle: v for v in now}
+        tasks: list[ControlTask] = []
+        for a in alloc.assignments:
+            tgt = self._targets[a.target]
+            slowest = a.vehicles[int(np.argmax(a.member_times_s))]
+            for vid in a.vehicles:
+                vn = by_id[vid]
+                tasks.append(
+                    ControlTask(
+                        1 if vid == slowest else 2, vid, vn.state, vn.vtype, (tgt.x_m, tgt.y_m),
+                        t, a.time_s, formulation=cfg.formulation, n_p=cfg.n_p, p=cfg.p,
+                    )
+                )  # fmt: skip
+        loiter_new = []
+        for vid, j in alloc.loiter:
+            v = self._vehicles[vid]
+            if v.mode == "loitering" and v.target == j:
+                continue  # already loitering there: keep going round
+            tgt = self._targets[j]
+            vn = by_id[vid]
+            loiter_new.append((vid, j))
+            tasks.append(
+                ControlTask(
+                    3, vid, vn.state, vn.vtype, (tgt.x_m, tgt.y_m), t,
+                    radius_m=cfg.loiter_radius_m, formulation=cfg.formulation,
+                    n_p=cfg.n_p, p=cfg.p,
+                )
+            )  # fmt: skip
+        solutions = dict(
+            zip(
+                ((tk.vehicle, tk.problem) for tk in tasks),
+                self._map(run_control_task, tasks),
+                strict=True,
+            )
+        )
+        for a in alloc.assignments:
+            slowest = a.vehicles[int(np.argmax(a.member_times_s))]
+            self._attempts[a.target] = _Attempt(
+                a.target, a.vehicles, t, t + a.time_s, t + a.time_s, slowest
+            )
+            for vid in a.vehicles:
+                v = self._vehicles[vid]
+                sol = solutions.get((vid, 1)) or solutions.get((vid, 2))
+                v.mode, v.target, v.circle = "cooperating", a.target, None
+                # A member whose solve failed has no plan: it re-solves at the next step.
+                v.plan = sol.plan if sol is not None and sol.ok else None
+                v.last_replan_s = t if v.plan is not None else -math.inf
+        for vid, j in loiter_new:
+            v = self._vehicles[vid]
+            sol = solutions[(vid, 3)]
+            tgt = self._targets[j]
+            circ = sol.circulation if sol.ok else 1
+            v.mode, v.target = "loitering", j
+            v.circle = guidance.Circle(tgt.x_m, tgt.y_m, cfg.loiter_radius_m, circ)
+            v.plan = sol.plan if sol.ok else None
+        for vid in alloc.unallocated:
+            v = self._vehicles[vid]
+            v.mode, v.target, v.plan, v.circle = "straight", None, None, None
+        decision = Decision(
+            t,
+            time.perf_counter() - start,
+            tuple((a.target, a.vehicles, t + a.time_s) for a in alloc.assignments),
+            alloc.loiter,
+            alloc.unallocated,
+        )
+        self.decisions.append(decision)
+        events.append(decision)
+
+    def _replan(self, states: dict[int, Telemetry], t: float, events: list) -> None:
+        cfg = self.config
+        for att in self._attempts.values():
+            remaining = att.group_time_s - t
+            if remaining < cfg.final_approach_s:
+                continue
+            tgt = self._targets[att.target]
+            point = (tgt.x_m, tgt.y_m)
+            due = [
+                self._vehicles[vid] for vid in att.members
+                if vid not in att.arrivals and self._vehicles[vid].active
+                and t - self._vehicles[vid].last_replan_s >= cfg.replan_period_s - 1e-9
+            ]  # fmt: skip
+            for v in due:
+                v.last_replan_s = t
+                st = _state(states[v.setup.vehicle])
+                if _on_track(
+                    v.plan, st, v.setup.vtype, t, att.group_time_s, point, cfg.replan_miss_m
+                ):
+                    continue
+                start = time.perf_counter()
+                status = self._resolve_member(att, v, st, point, t)
+                events.append(
+                    Replan(t, v.setup.vehicle, time.perf_counter() - start, status,
+                           att.group_time_s)
+                )  # fmt: skip
+
+    def _resolve_member(self, att: _Attempt, v: _Vehicle, st: State, point, t: float) -> str:
+        """Re-solve one cooperating vehicle from its current state. The critical member (the
+        one whose minimum time is the group's) re-solves Problem 1 while it has no slack; the
+        others Problem 2 at the group's time. A member that can no longer make that time
+        becomes critical and the group's time moves to its minimum time."""
+        cfg = self.config
+        vt = v.setup.vtype
+        kw = {"n_p": cfg.n_p, "p": cfg.p, "t0_s": t}
+        vid = v.setup.vehicle
+        if vid == att.critical:
+            p1 = cptd.solve_problem1(st, point, vt, cfg.formulation, **kw)
+            if p1.ok and t + p1.time_s >= att.group_time_s - GROUP_TIME_TOL_S:
+                v.plan = p1.plan
+                self._move_group_time(att, vid, t + p1.time_s)
+                return "optimal"
+        warm = v.plan if isinstance(v.plan, RatePlan) else None
+        sol = cptd.solve_problem2(
+            st, point, vt, att.group_time_s - t, cfg.formulation, warm=warm, **kw
+        )
+        if sol.ok:
+            v.plan = sol.plan
+        elif sol.status == "infeasible":
+            p1 = cptd.solve_problem1(st, point, vt, cfg.formulation, **kw)
+            if p1.ok:
+                v.plan = p1.plan
+                att.critical = vid
+                self._move_group_time(att, vid, t + p1.time_s)
+        return sol.status
+
+    def _move_group_time(self, att: _Attempt, by: int, new_time_s: float) -> None:
+        """Delay the group's arrival (never advance it) when a member needs longer; the other
+        members re-solve at the next step."""
+        if new_time_s <= att.group_time_s + GROUP_TIME_TOL_S:
+            return
+        att.group_time_s = new_time_s
+        for vid in att.members:
+            if vid != by:
+                self._vehicles[vid].last_replan_s = -math.inf
+
+    # ------------------------------------------------------------------ actions of Table II
+
+    def _setpoint(self, v: _Vehicle, tm: Telemetry, t: float) -> Setpoint:
+        st = _state(tm)
+        vt = v.setup.vtype
+        if v.mode == "cooperating" and v.plan is not None:
+            theta_bar, v_bar = _follow(v.plan, st, vt, t, self.config.control_period_s)
+        elif v.mode == "loitering" and v.circle is not None:
+            if v.plan is not None and t < v.plan.t0_s + v.plan.duration_s:
+                theta_bar, v_bar = _follow(v.plan, st, vt, t, self.config.control_period_s)
+            else:
+                v.plan = None
+                theta_bar, v_bar = guidance.follow_circle(v.circle, st, vt)
+        else:
+            theta_bar, v_bar = guidance.fly_straight(st, vt)
+        return Setpoint(v.setup.vehicle, theta_to_compass_deg(theta_bar), v_bar, v.setup.altitude_m)
+
+
+def _state(tm: Telemetry) -> State:
+    return State(tm.x_m, tm.y_m, compass_deg_to_theta(tm.heading_deg), tm.speed_mps)
+
+
+def _follow(plan, st: State, vt: VehicleType, t: float, hold_s: float) -> tuple[float, float]:
+    if isinstance(plan, RatePlan):
+        return guidance.follow_plan(plan, st, vt, t, hold_s)
+    return plan.command_at(t)
+
+
+def _on_track(
+    plan,
+    st: State,
+    vt: VehicleType,
+    t: float,
+    group_time_s: float,
+    point: tuple[float, float],
+    tol_m: float,
+) -> bool:
+    """Does the rest of the plan, flown from the current state, still arrive at the point at the
+    group's time? (Only rate plans can be checked exactly; command plans are re-solved.)"""
+    if not isinstance(plan, RatePlan):
+        return False
+    if abs(plan.t0_s + plan.duration_s - group_time_s) > GROUP_TIME_TOL_S:
+        return False
+    rest = plan.after(t)
+    end = rest.final_state(st, vt)
+    return math.hypot(end.x_m - point[0], end.y_m - point[1]) <= tol_m

@@ -1,0 +1,92 @@
+"""The kinematic backend: model (1) under (2)-(3) itself, integrated for all vehicles at once.
+
+Setpoints are held (zero-order hold) between ``apply`` calls, as a real autopilot holds the last
+command. The heading lag with its rate limit and the speed lag are integrated by RK4 sub-steps of
+at most ``MAX_SUBSTEP_S`` on numpy arrays; altitude follows its setpoint at once (the model is
+planar). A failed vehicle keeps flying straight at its last speed, answering nothing."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from planners.model import compass_deg_to_theta, theta_to_compass_deg
+from planners.records import Setpoint, Telemetry
+from sitl_bridge.backends.base import VehicleInit
+
+MAX_SUBSTEP_S = 0.025
+
+
+class KinematicBackend:
+    name = "kinematic"
+
+    def __init__(self) -> None:
+        self._ids: list[int] = []
+        self._t = 0.0
+
+    def reset(self, vehicles: Sequence[VehicleInit]) -> None:
+        self._ids = [v.vehicle for v in vehicles]
+        self._index = {vid: i for i, vid in enumerate(self._ids)}
+        self._x = np.array(
+            [[v.x_m, v.y_m, compass_deg_to_theta(v.heading_deg), v.speed_mps] for v in vehicles],
+            dtype=float,
+        )
+        self._alt = np.array([v.altitude_m for v in vehicles], dtype=float)
+        self._theta_bar = self._x[:, 2].copy()
+        self._v_bar = self._x[:, 3].copy()
+        self._alpha_theta = np.array([v.vtype.alpha_theta for v in vehicles])
+        self._alpha_v = np.array([v.vtype.alpha_v for v in vehicles])
+        self._w = np.array([v.vtype.turn_rate_max_rps for v in vehicles])
+        self._vmin = np.array([v.vtype.v_min_mps for v in vehicles])
+        self._vmax = np.array([v.vtype.v_max_mps for v in vehicles])
+        self._active = np.ones(len(vehicles), dtype=bool)
+        self._t = 0.0
+
+    def apply(self, setpoints: Sequence[Setpoint]) -> None:
+        for sp in setpoints:
+            i = self._index[sp.vehicle]
+            if not self._active[i]:
+                continue
+            self._theta_bar[i] = compass_deg_to_theta(sp.heading_deg)
+            self._v_bar[i] = sp.speed_mps
+            self._alt[i] = sp.altitude_m
+
+    def _rhs(self, x: np.ndarray) -> np.ndarray:
+        err = (self._theta_bar - x[:, 2] + math.pi) % (2 * math.pi) - math.pi
+        rate = np.clip(self._alpha_theta * err, -self._w, self._w)
+        rate = np.where(self._active, rate, 0.0)
+        vb = np.clip(self._v_bar, self._vmin, self._vmax)
+        dv = np.where(self._active, self._alpha_v * (vb - x[:, 3]), 0.0)
+        return np.column_stack([x[:, 3] * np.cos(x[:, 2]), x[:, 3] * np.sin(x[:, 2]), rate, dv])
+
+    def advance(self, dt_s: float) -> None:
+        n = max(1, math.ceil(dt_s / MAX_SUBSTEP_S - 1e-9))
+        h = dt_s / n
+        x = self._x
+        for _ in range(n):
+            k1 = self._rhs(x)
+            k2 = self._rhs(x + 0.5 * h * k1)
+            k3 = self._rhs(x + 0.5 * h * k2)
+            k4 = self._rhs(x + h * k3)
+            x = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+        self._x = x
+        self._t += dt_s
+
+    def telemetry(self) -> list[Telemetry]:
+        return [
+            Telemetry(
+                vid, self._t, float(self._x[i, 0]), float(self._x[i, 1]), float(self._alt[i]),
+                theta_to_compass_deg(float(self._x[i, 2])), float(self._x[i, 3]),
+                bool(self._active[i]),
+            )
+            for i, vid in enumerate(self._ids)
+        ]  # fmt: skip
+
+    def fail(self, vehicle: int) -> None:
+        self._active[self._index[vehicle]] = False
+
+    @property
+    def time_s(self) -> float:
+        return self._t

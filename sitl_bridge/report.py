@@ -1,0 +1,176 @@
+"""Output files of a run: ``summary.json``, ``trajectory.csv``, ``trajectory.png``.
+
+Every file is written to a temporary name and renamed into place, so a directory never holds a
+half-written file. matplotlib is imported only for the figure."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from sitl_bridge.runner import RunResult
+
+TRAJECTORY_COLUMNS = (
+    "time_s", "vehicle", "x_m", "y_m", "altitude_m", "heading_deg", "speed_mps", "state", "target",
+)  # fmt: skip
+
+
+def summary(result: RunResult) -> dict[str, Any]:
+    """The ``summary.json`` contract of DESIGN.md (plus a few extra fields)."""
+    return {
+        "scenario": result.scenario,
+        "backend": result.backend,
+        "seed": result.seed,
+        "all_engaged": result.all_engaged,
+        "total_time_s": result.total_time_s,
+        "max_decision_compute_s": result.max_decision_compute_s,
+        "engagements": [
+            {
+                "target": a.target,
+                "vehicles": list(a.vehicles),
+                "assigned_at_s": a.assigned_at_s,
+                "planned_arrival_s": a.planned_arrival_s,
+                "arrivals_s": {str(v): t for v, t in a.arrivals_s},
+                "miss_m": {str(v): d for v, d in a.miss_m},
+                "spread_s": a.spread_s,
+                "engaged": a.engaged,
+                "reason": a.reason,
+            }
+            for a in result.attempts
+        ],
+        "faults": [{"vehicle": v, "time_s": t} for v, t in result.faults],
+        "unengaged_targets": [j for j, _ in result.unengaged],
+        "unengaged_reasons": {str(j): r for j, r in result.unengaged},
+        "decisions": len(result.decisions),
+        "replans": result.replans,
+        "end_time_s": result.end_time_s,
+        "wall_s": result.wall_s,
+    }
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def trajectory_csv(result: RunResult) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(TRAJECTORY_COLUMNS)
+    for r in result.trajectory:
+        w.writerow([
+            f"{r.time_s:.3f}", r.vehicle, f"{r.x_m:.3f}", f"{r.y_m:.3f}", f"{r.altitude_m:.2f}",
+            f"{r.heading_deg:.3f}", f"{r.speed_mps:.3f}", r.state,
+            "" if r.target is None else r.target,
+        ])  # fmt: skip
+    return buf.getvalue()
+
+
+def plot_trajectory(result: RunResult, path: Path) -> None:
+    """The paper's kind of figure: targets (+), start poses (o and a heading tick), paths."""
+    import math
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 7.0), dpi=110)
+    by_vehicle: dict[int, list] = {}
+    for r in result.trajectory:
+        by_vehicle.setdefault(r.vehicle, []).append(r)
+    for vid, rows in sorted(by_vehicle.items()):
+        xs = [r.x_m / 1000 for r in rows]
+        ys = [r.y_m / 1000 for r in rows]
+        (line,) = ax.plot(xs, ys, lw=1.1, label=f"vehicle {vid}")
+        dead = [r for r in rows if r.state == "inactive"]
+        if dead:
+            ax.plot(dead[0].x_m / 1000, dead[0].y_m / 1000, "x", color=line.get_color(), ms=9)
+    for s in result.starts:
+        th = math.radians(90.0 - s.heading_deg)
+        ax.plot(s.x_m / 1000, s.y_m / 1000, "o", mfc="none", mec="k", ms=7)
+        ax.plot(
+            [s.x_m / 1000, s.x_m / 1000 + 1.2 * math.cos(th)],
+            [s.y_m / 1000, s.y_m / 1000 + 1.2 * math.sin(th)],
+            "k-",
+            lw=1.5,
+        )
+        ax.annotate(
+            str(s.vehicle),
+            (s.x_m / 1000, s.y_m / 1000),
+            textcoords="offset points",
+            xytext=(-10, -12),
+            fontsize=8,
+        )
+    engaged = {a.target for a in result.attempts if a.engaged}
+    for t in result.targets:
+        ax.plot(
+            t.x_m / 1000, t.y_m / 1000, "+", color="k" if t.target in engaged else "r", ms=12, mew=2
+        )
+        ax.annotate(
+            str(t.target),
+            (t.x_m / 1000, t.y_m / 1000),
+            textcoords="offset points",
+            xytext=(6, 4),
+            fontsize=9,
+        )
+    total = result.total_time_s
+    ax.set_title(
+        f"{result.scenario} ({result.backend}): "
+        + (
+            f"all targets engaged at {total:.1f} s"
+            if total is not None
+            else f"{len(result.unengaged)} target(s) not engaged"
+        )
+    )
+    ax.set_xlabel("x (km, east)")
+    ax.set_ylabel("y (km, north)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=7, loc="best")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", bbox_inches="tight")
+    plt.close(fig)
+    _write_atomic(path, buf.getvalue())
+
+
+def write_outputs(result: RunResult, out_dir: str | Path, plot: bool = True) -> Path:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    _write_atomic(out / "summary.json", json.dumps(summary(result), indent=2).encode())
+    _write_atomic(out / "trajectory.csv", trajectory_csv(result).encode())
+    if plot:
+        plot_trajectory(result, out / "trajectory.png")
+    return out
+
+
+def engagement_table(result: RunResult) -> str:
+    """The short table ``sitl-bridge run`` prints."""
+    lines = [
+        f"{'target':>6} {'vehicles':>10} {'assigned s':>10} {'planned s':>10} "
+        f"{'arrived s':>10} {'spread s':>9} {'max miss m':>10}  result"
+    ]
+    for a in result.attempts:
+        arrived = max((t for _, t in a.arrivals_s), default=float("nan"))
+        miss = max((d for _, d in a.miss_m), default=float("nan"))
+        spread = "-" if a.spread_s is None else f"{a.spread_s:.3f}"
+        lines.append(
+            f"{a.target:>6} {','.join(map(str, a.vehicles)):>10} {a.assigned_at_s:>10.2f} "
+            f"{a.planned_arrival_s:>10.2f} {arrived:>10.2f} {spread:>9} {miss:>10.2f}  "
+            + ("engaged" if a.engaged else f"failed: {a.reason}")
+        )
+    total = result.total_time_s
+    lines.append(
+        f"all engaged: {result.all_engaged}   total time: "
+        + ("-" if total is None else f"{total:.2f} s")
+        + f"   max decision compute: {result.max_decision_compute_s:.4f} s"
+        + f"   faults: {', '.join(f'{v}@{t:.1f}s' for v, t in result.faults) or 'none'}"
+    )
+    for j, reason in result.unengaged:
+        lines.append(f"target {j} not engaged: {reason}")
+    return "\n".join(lines)
