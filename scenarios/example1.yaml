@@ -2,29 +2,29 @@
 # cooperate on each target, and every vehicle may fail (probability 0.05) each time it arrives
 # above a target.
 #
-# The paper's Fig. 3 gives the initial poses and target positions only as a picture, without
-# coordinates. These are placed by hand in an area of about 30 km x 25 km (x east, y north,
-# metres), vehicles in the south-west heading north-east, so that the total engagement time
-# is of the paper's order (254.42 s).
+# The paper's Fig. 3 gives the initial poses and the target positions only as a picture, without
+# coordinates. These are placed by hand in an area of about 25 km x 22 km (x east, y north,
+# metres; about 30 km across), the vehicles in the south-west heading north-east, so that the
+# total engagement time is of the paper's order (254.42 s).
 name: example1
 seed: 1
 origin: {lat_deg: -33.95, lon_deg: 151.18, alt_m: 0}
 vehicles:
   - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 45, speed_mps: 135, fault_probability: 0.05}
-  - {id: 2, type: type1, x_m: 4000, y_m: -2000, heading_deg: 30, speed_mps: 135, fault_probability: 0.05}
-  - {id: 3, type: type1, x_m: 8000, y_m: -3000, heading_deg: 10, speed_mps: 135, fault_probability: 0.05}
-  - {id: 4, type: type1, x_m: -2000, y_m: 5000, heading_deg: 70, speed_mps: 135, fault_probability: 0.05}
-  - {id: 5, type: type1, x_m: -3000, y_m: 10000, heading_deg: 90, speed_mps: 135, fault_probability: 0.05}
+  - {id: 2, type: type1, x_m: 3000, y_m: -1500, heading_deg: 30, speed_mps: 135, fault_probability: 0.05}
+  - {id: 3, type: type1, x_m: 6000, y_m: -2250, heading_deg: 10, speed_mps: 135, fault_probability: 0.05}
+  - {id: 4, type: type1, x_m: -1500, y_m: 3750, heading_deg: 70, speed_mps: 135, fault_probability: 0.05}
+  - {id: 5, type: type1, x_m: -2250, y_m: 7500, heading_deg: 90, speed_mps: 135, fault_probability: 0.05}
 targets:
-  - {id: 1, x_m: 6000, y_m: 12000, required: 2}
-  - {id: 2, x_m: 14000, y_m: 3000, required: 2}
-  - {id: 3, x_m: 20000, y_m: 14000, required: 2}
-  - {id: 4, x_m: 10000, y_m: 6000, required: 2}
-  - {id: 5, x_m: 25000, y_m: 6000, required: 2}
-  - {id: 6, x_m: 16000, y_m: 20000, required: 2}
-  - {id: 7, x_m: 27000, y_m: 18000, required: 2}
-  - {id: 8, x_m: 3000, y_m: 19000, required: 2}
-  - {id: 9, x_m: 5000, y_m: 8000, required: 2}
-  - {id: 10, x_m: 21000, y_m: 9000, required: 2}
+  - {id: 1, x_m: 4500, y_m: 9000, required: 2}
+  - {id: 2, x_m: 10500, y_m: 2250, required: 2}
+  - {id: 3, x_m: 15000, y_m: 10500, required: 2}
+  - {id: 4, x_m: 7500, y_m: 4500, required: 2}
+  - {id: 5, x_m: 18750, y_m: 4500, required: 2}
+  - {id: 6, x_m: 12000, y_m: 15000, required: 2}
+  - {id: 7, x_m: 20250, y_m: 13500, required: 2}
+  - {id: 8, x_m: 2250, y_m: 14250, required: 2}
+  - {id: 9, x_m: 3750, y_m: 6000, required: 2}
+  - {id: 10, x_m: 15750, y_m: 6750, required: 2}
 planner: {formulation: default, loiter_radius_m: 1500, capture_radius_m: 50,
           simultaneity_tolerance_s: 1.0, replan_period_s: 1.0, max_time_s: 3600}

@@ -102,6 +102,58 @@ def cmd_solve(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_run(args: argparse.Namespace) -> int:
+    from sitl_bridge.report import engagement_table, write_outputs
+    from sitl_bridge.runner import run, worker_pool
+    from sitl_bridge.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario)
+        if args.seed is not None:
+            scenario = scenario.with_seed(args.seed)
+    except ScenarioError as exc:
+        raise UsageError(str(exc)) from None
+    if args.workers is not None and args.workers < 1:
+        raise UsageError("--workers: must be >= 1")
+    out_dir = args.out or f"runs/{scenario.name}"
+    progress = _progress_bar(f"{scenario.name} ({args.backend})", scenario.planner.max_time_s)
+    with worker_pool(args.workers) as (map_fn, n):
+        result = run(scenario, args.backend, map_fn, n, progress=progress.update)
+    progress.close()
+    write_outputs(result, out_dir, plot=not args.no_plot)
+    print(engagement_table(result))
+    print(
+        f"outputs: {out_dir}/summary.json, trajectory.csv"
+        + ("" if args.no_plot else ", trajectory.png")
+    )
+    return 0
+
+
+class _Progress:
+    """Simulated-time progress on stderr (only on a terminal, so logs and CI stay clean)."""
+
+    def __init__(self, label: str, total_s: float) -> None:
+        self._bar = None
+        if sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=round(total_s), desc=label, unit="sim s", leave=False)
+        self._shown = 0
+
+    def update(self, t_s: float) -> None:
+        if self._bar is not None and int(t_s) > self._shown:
+            self._bar.update(int(t_s) - self._shown)
+            self._shown = int(t_s)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def _progress_bar(label: str, total_s: float) -> _Progress:
+    return _Progress(label, total_s)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sitl-bridge",
@@ -152,6 +204,31 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--n-p", type=int, default=5, help="paper formulation: pieces (n_p)")
     solve.add_argument("--p", type=int, default=10, help="paper formulation: steps per piece")
     solve.set_defaults(func=cmd_solve)
+
+    run = sub.add_parser(
+        "run",
+        help="fly one scenario and write summary.json, trajectory.csv, trajectory.png",
+        description=(
+            "Fly one scenario file (YAML, see scenarios/) to its end with the paper's control "
+            "strategy: dynamic allocation, time-optimal cooperative moves, loiter and straight "
+            "flight. Prints a table of engagements; exits 0 when it ran (whether or not every "
+            "target was engaged) and 2 with one 'error: FILE: key.path: reason' line for bad "
+            "input."
+        ),
+    )
+    run.add_argument("scenario", help="scenario file (YAML)")
+    run.add_argument(
+        "--backend", choices=("kinematic", "jsbsim"), default="kinematic",
+        help="kinematic: model (1) itself; jsbsim: JSBSim F-16s with our autopilot",
+    )  # fmt: skip
+    run.add_argument("--out", help="output directory (default runs/<scenario name>)")
+    run.add_argument("--seed", type=int, help="override the scenario's seed")
+    run.add_argument(
+        "--workers", type=int,
+        help="worker processes for the per-vehicle solves (default: one per core; 1: none)",
+    )  # fmt: skip
+    run.add_argument("--no-plot", action="store_true", help="skip trajectory.png")
+    run.set_defaults(func=cmd_run)
 
     return parser
 

@@ -587,12 +587,9 @@ class _Validator:
             first_index[tid] = i
             x_m = self.number(m, "x_m", p)
             y_m = self.number(m, "y_m", p)
+            # A target needing more vehicles than the scenario has is valid input: the run
+            # lists it among the unengaged targets, with the reason.
             required = self.integer(m, "required", p, 1, ge=1)
-            if required > n_vehicles:
-                self.fail(
-                    (*p, "required"),
-                    f"needs {required} vehicles but the scenario has only {n_vehicles}",
-                )
             specs.append(TargetSpec(tid, x_m, y_m, required))
         return tuple(specs)
 

@@ -207,12 +207,6 @@ INVALID = [
         "duplicate target id 1",
     ),
     ("required 0", _replace("y_m: 0}", "y_m: 0, required: 0}"), "targets[0].required", ">= 1"),
-    (
-        "required more than vehicles",
-        _replace("y_m: 0}", "y_m: 0, required: 2}"),
-        "targets[0].required",
-        "only 1",
-    ),
     ("no vehicles", _replace(MINIMAL.splitlines()[2], "  []"), "vehicles", "at least one"),
     ("vehicles null", "name: t\nvehicles:\ntargets: [{id: 1, x_m: 0, y_m: 0}]\n", "vehicles", ""),
     ("no targets", _replace("  - {id: 1, x_m: 1000, y_m: 0}", "  []"), "targets", "at least one"),

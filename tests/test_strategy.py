@@ -1,0 +1,262 @@
+"""The paper's control strategy end to end on model (1) (kinematic backend)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from planners.allocation import TargetNow, VehicleNow, allocate, min_time_matrix
+from planners.model import TYPE1, State
+from sitl_bridge.report import summary, write_outputs
+from sitl_bridge.runner import run
+from sitl_bridge.scenario import load_scenario, parse_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+SPREAD_MAX_S = 0.05
+MISS_MAX_M = 10.0
+
+
+def check_engagements(result) -> None:
+    for a in result.attempts:
+        if a.engaged:
+            assert a.spread_s is not None and a.spread_s <= SPREAD_MAX_S, a
+            assert max(d for _, d in a.miss_m) <= MISS_MAX_M, a
+            assert len(a.arrivals_s) == len(a.vehicles)
+
+
+def engageable_ok(result, scenario) -> None:
+    """Every target is engaged unless the faults left too few active vehicles for it."""
+    n_active = len(scenario.vehicles) - len(result.faults)
+    engaged = {a.target for a in result.attempts if a.engaged}
+    for t in scenario.targets:
+        if t.required <= n_active:
+            assert t.id in engaged, (t, result.unengaged)
+
+
+@pytest.mark.parametrize("name", ["example1", "example2", "example3"])
+def test_examples_engage_every_target_simultaneously(name, tmp_path):
+    scenario = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
+    result = run(scenario)
+    engageable_ok(result, scenario)
+    check_engagements(result)
+    # the paper's order of magnitude for the total time (254.42 s, 290.11 s)
+    assert result.total_time_s is None or 150.0 < result.total_time_s < 500.0
+    out = write_outputs(result, tmp_path / name)
+    data = json.loads((out / "summary.json").read_text())
+    for key in (
+        "scenario",
+        "backend",
+        "seed",
+        "all_engaged",
+        "total_time_s",
+        "max_decision_compute_s",
+        "engagements",
+        "faults",
+        "unengaged_targets",
+    ):
+        assert key in data
+    e = data["engagements"][0]
+    assert set(e) >= {
+        "target",
+        "vehicles",
+        "assigned_at_s",
+        "planned_arrival_s",
+        "arrivals_s",
+        "miss_m",
+        "spread_s",
+        "engaged",
+    }
+    header = (out / "trajectory.csv").read_text().splitlines()[0]
+    assert header == "time_s,vehicle,x_m,y_m,altitude_m,heading_deg,speed_mps,state,target"
+    assert (out / "trajectory.png").stat().st_size > 10_000
+
+
+def random_scenario(rng: np.random.Generator, index: int) -> str:
+    n_v = int(rng.integers(3, 13))
+    n_t = int(rng.integers(2, 21))
+    lines = [f"name: random{index}", f"seed: {index}", "vehicles:"]
+    for i in range(n_v):
+        typ = ("type1", "type2")[int(rng.integers(0, 2))]
+        lines.append(
+            f"  - {{id: {i + 1}, type: {typ}, x_m: {rng.uniform(-8000, 8000):.1f}, "
+            f"y_m: {rng.uniform(-8000, 8000):.1f}, heading_deg: {rng.uniform(0, 360):.1f}, "
+            f"speed_mps: {rng.uniform(121, 148):.1f}}}"
+        )
+    lines.append("targets:")
+    for j in range(n_t):
+        m = int(rng.integers(1, min(3, n_v) + 1))
+        lines.append(
+            f"  - {{id: {j + 1}, x_m: {rng.uniform(-15000, 15000):.1f}, "
+            f"y_m: {rng.uniform(-15000, 15000):.1f}, required: {m}}}"
+        )
+    return "\n".join(lines) + "\n"
+
+
+RANDOM = [random_scenario(np.random.default_rng(1000 + k), k) for k in range(20)]
+
+
+@pytest.mark.parametrize("index", range(len(RANDOM)))
+def test_random_scenarios_all_engaged_with_small_spread(index):
+    scenario = parse_scenario(RANDOM[index], f"random{index}")
+    result = run(scenario)
+    assert result.all_engaged, result.unengaged
+    check_engagements(result)
+    assert all(a.engaged for a in result.attempts)
+
+
+def test_fig2_case_one_vehicle_left_to_loiter():
+    """Section IV's Fig. 2: seven vehicles, four targets, three vehicles a target: two targets
+    get three vehicles each, the seventh loiters at the target it reaches first."""
+    rng = np.random.default_rng(7)
+    vehicles = [
+        VehicleNow(i + 1, TYPE1, State(*rng.uniform(-10000, 10000, 2), rng.uniform(-3, 3), 135.0))
+        for i in range(7)
+    ]
+    targets = [TargetNow(j + 1, *rng.uniform(-15000, 15000, 2), 3) for j in range(4)]
+    times = min_time_matrix(vehicles, targets)
+    alloc = allocate(times, [v.vehicle for v in vehicles], targets)
+    assert len(alloc.assignments) == 2
+    assert all(len(a.vehicles) == 3 for a in alloc.assignments)
+    assert len(alloc.loiter) == 1 and alloc.unallocated == ()
+    ((vid, tid),) = alloc.loiter
+    used = {v for a in alloc.assignments for v in a.vehicles}
+    assert vid not in used
+    remaining = [
+        j for j, t in enumerate(targets) if t.target not in {a.target for a in alloc.assignments}
+    ]
+    i = vid - 1
+    assert tid == targets[min(remaining, key=lambda j: times[i, j])].target
+    # the first assignment is the target that can be engaged first (step 4)
+    first = alloc.assignments[0]
+    for jj in range(4):
+        third = np.sort(times[:, jj])[2]
+        assert first.time_s <= third + 1e-9
+
+
+def _targets(*required: int) -> list[TargetNow]:
+    return [TargetNow(j + 1, 0.0, 0.0, m) for j, m in enumerate(required)]
+
+
+def test_step6_drops_targets_needing_more_vehicles_than_remain():
+    # 3 vehicles; target 1 (m=2) is engaged first, leaving one vehicle: target 2 (m=2) is
+    # dropped from the list and target 3 (m=1) is assigned to the last vehicle.
+    times = np.array([[10.0, 50.0, 30.0], [11.0, 40.0, 35.0], [90.0, 60.0, 20.0]])
+    alloc = allocate(times, [1, 2, 3], _targets(2, 2, 1))
+    assert [(a.target, a.vehicles) for a in alloc.assignments] == [(1, (1, 2)), (3, (3,))]
+    assert alloc.loiter == () and alloc.unallocated == ()
+
+
+def test_step6_leftovers_loiter_at_the_target_they_reach_first():
+    # after target 1 takes vehicles 1 and 2, vehicle 3 is alone and both remaining targets need
+    # 2: it loiters at the one it reaches first (target 3)
+    times = np.array([[10.0, 50.0, 30.0], [11.0, 40.0, 35.0], [90.0, 60.0, 20.0]])
+    alloc = allocate(times, [1, 2, 3], _targets(2, 2, 2))
+    assert [(a.target, a.vehicles) for a in alloc.assignments] == [(1, (1, 2))]
+    assert alloc.loiter == ((3, 3),)
+    assert alloc.assignments[0].time_s == 11.0  # the slowest member's time
+
+
+def test_step4_engages_first_the_target_that_can_be_engaged_first():
+    times = np.array([[100.0, 30.0], [100.0, 35.0], [5.0, 200.0]])
+    alloc = allocate(times, [1, 2, 3], _targets(2, 2))
+    assert alloc.assignments[0].target == 2 and alloc.assignments[0].vehicles == (1, 2)
+    assert alloc.loiter == ((3, 1),)
+
+
+SMALL = """
+name: small
+seed: 4
+vehicles:
+  - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 90, speed_mps: 135}
+  - {id: 2, type: type1, x_m: 0, y_m: 3000, heading_deg: 90, speed_mps: 135}
+  - {id: 3, type: type2, x_m: 0, y_m: -3000, heading_deg: 45, speed_mps: 130}
+targets:
+  - {id: 1, x_m: 12000, y_m: 2000, required: 2}
+  - {id: 2, x_m: 6000, y_m: -9000, required: 2}
+"""
+
+
+def test_cooperating_vehicle_failing_mid_flight_target_is_reallocated():
+    base = parse_scenario(SMALL, "small")
+    first = run(base)
+    a0 = first.attempts[0]
+    victim = a0.vehicles[0]
+    t_fault = 0.5 * (a0.assigned_at_s + a0.planned_arrival_s)
+    text = SMALL + f"faults:\n  - {{vehicle: {victim}, time_s: {t_fault}}}\n"
+    result = run(parse_scenario(text, "small-fault"))
+    assert result.faults == ((victim, pytest.approx(t_fault, abs=0.06)),)
+    failed = [a for a in result.attempts if a.target == a0.target and not a.engaged]
+    assert failed and f"vehicle {victim} lost" in failed[0].reason
+    later = [a for a in result.attempts if a.target == a0.target and a.engaged]
+    assert later, "the target is re-allocated and engaged by the remaining vehicles"
+    assert victim not in later[0].vehicles
+    assert later[0].assigned_at_s >= t_fault
+    check_engagements(result)
+
+
+def test_target_that_can_never_be_engaged_is_reported_and_the_run_ends():
+    text = SMALL.replace("y_m: -9000, required: 2", "y_m: -9000, required: 4")
+    result = run(parse_scenario(text, "impossible"))
+    assert not result.all_engaged
+    assert result.unengaged == ((2, "needs 4 vehicles, 3 active"),)
+    assert result.end_time_s < 600.0  # ended by itself, long before max_time_s
+    assert any(a.target == 1 and a.engaged for a in result.attempts)
+    assert summary(result)["total_time_s"] is None
+
+
+def test_target_unengageable_after_faults():
+    text = SMALL + "faults:\n  - {vehicle: 3, time_s: 1.0}\n  - {vehicle: 2, time_s: 2.0}\n"
+    result = run(parse_scenario(text, "faults"))
+    assert {j for j, _ in result.unengaged} == {1, 2}
+    assert all("1 active" in r for _, r in result.unengaged)
+
+
+def test_fault_probability_is_drawn_at_every_arrival_with_the_scenario_seed():
+    doc = yaml.safe_load((ROOT / "scenarios" / "example1.yaml").read_text())
+    for v in doc["vehicles"]:
+        v["fault_probability"] = 0.5
+    faults = []
+    for seed in (11, 12):
+        doc["seed"] = seed
+        faults.append(run(parse_scenario(yaml.safe_dump(doc), "p")).faults)
+    assert all(faults)  # p = 0.5 at every arrival: some vehicle fails
+    assert faults[0] != faults[1]  # and the draws follow the seed
+
+
+def _strip_timing(s: dict) -> dict:
+    s = dict(s)
+    for key in ("max_decision_compute_s", "wall_s"):
+        s.pop(key)
+    return s
+
+
+def test_same_scenario_and_seed_give_the_same_summary():
+    scenario = load_scenario(ROOT / "scenarios" / "example1.yaml")
+    a = _strip_timing(summary(run(scenario)))
+    b = _strip_timing(summary(run(scenario)))
+    assert a == b
+    c = _strip_timing(summary(run(scenario.with_seed(99))))
+    assert c["seed"] == 99
+
+
+def test_process_pool_gives_the_same_result_as_plain_map():
+    from sitl_bridge.runner import worker_pool
+
+    scenario = parse_scenario(SMALL, "small")
+    plain = _strip_timing(summary(run(scenario)))
+    with worker_pool(2) as (map_fn, n):
+        pooled = _strip_timing(summary(run(scenario, map_fn=map_fn, parallel_tasks=n)))
+    assert plain == pooled
+
+
+def test_decision_compute_time_is_measured():
+    result = run(load_scenario(ROOT / "scenarios" / "example3.yaml"))
+    assert result.decisions and all(d.compute_s > 0 for d in result.decisions)
+    assert math.isfinite(result.max_decision_compute_s)
+    first = result.decisions[0]
+    assert len(first.assignments) == 5  # ten vehicles, two a target
