@@ -144,7 +144,10 @@ def _terminal_residuals(problem: int, x, y, th, P):
 
 @functools.cache
 def _default_nlp(problem: int, n: int = N_PIECES) -> ca.Function:
-    u = ca.SX.sym("u", n)  # heading rate / w_max, in [-1, 1]
+    # Each piece is parametrised by its heading change rather than its rate: a long straight's
+    # rate moves its end by (length x duration) per unit, which made IPOPT crawl (measured on
+    # 40 Problem-2 cases: median 17-27 ms with rates, 8-13 ms with heading changes).
+    d = ca.SX.sym("d", n)  # heading change / (w_max T_SCALE_S); |d| <= s is constraint (3)
     q = ca.SX.sym("q", n)  # (v_bar - v_min) / (v_max - v_min), in [0, 1]
     s = ca.SX.sym("s", n)  # duration / T_SCALE_S
     P = ca.SX.sym("P", N_PARAMS)
@@ -152,27 +155,38 @@ def _default_nlp(problem: int, n: int = N_PIECES) -> ca.Function:
     av, vmin, vmax, w = P[5], P[6], P[7], P[8]
     energy = 0
     for k in range(n):
-        omega = u[k] * w
-        vb = vmin + q[k] * (vmax - vmin)
         tau = s[k] * T_SCALE_S
+        omega = d[k] * w * T_SCALE_S / (ca.fmax(tau, 0.0) + _TAU_EPS_S)
+        vb = vmin + q[k] * (vmax - vmin)
         energy += piece_energy(v, omega, vb, tau, av, vmin, vmax, w, CASADI_OPS)
         x, y, th, v = propagate_piece(x, y, th, v, omega, vb, tau, av, CASADI_OPS)
     g = _terminal_residuals(problem, x, y, th, P)
     if problem == 2:
         # A tiny quadratic term keeps the Hessian regular in the directions of pieces that
         # collapse to zero duration (measured: fewer failed starts, faster solves).
-        f = energy / T_SCALE_S + 1e-5 * ca.sumsqr(ca.vertcat(u, q))
+        f = energy / T_SCALE_S + 1e-5 * ca.sumsqr(ca.vertcat(d, q))
         g.append(ca.sum1(s) - P[9] / T_SCALE_S)
     else:
         f = ca.sum1(s)
-    nlp = {"x": ca.vertcat(u, q, s), "p": P, "f": f, "g": ca.vertcat(*g)}
+    g.extend([s - d, s + d])  # constraint (3): |heading change| <= w_max * duration
+    nlp = {"x": ca.vertcat(d, q, s), "p": P, "f": f, "g": ca.vertcat(*g)}
     return ca.nlpsol(f"default_p{problem}", "ipopt", nlp, _IPOPT_OPTS)
 
 
+_TAU_EPS_S = 1e-6  # with tau clipped at 0 (IPOPT relaxes bounds slightly), never divides by 0
+
+
 def _default_bounds(n: int = N_PIECES) -> tuple[np.ndarray, np.ndarray]:
-    lbx = np.concatenate([-np.ones(n), np.zeros(n), np.zeros(n)])
-    ubx = np.concatenate([np.ones(n), np.ones(n), np.full(n, 200.0)])
+    lbx = np.concatenate([-np.full(n, 200.0), np.zeros(n), np.zeros(n)])
+    ubx = np.concatenate([np.full(n, 200.0), np.ones(n), np.full(n, 200.0)])
     return lbx, ubx
+
+
+def _constraint_bounds(problem: int, n: int = N_PIECES) -> tuple[np.ndarray, np.ndarray]:
+    n_eq = 3 if problem == 2 else 2
+    lbg = np.zeros(n_eq + 2 * n)
+    ubg = np.concatenate([np.zeros(n_eq), np.full(2 * n, np.inf)])
+    return lbg, ubg
 
 
 def _pieces_to_z(pieces: list[tuple[float, float, float]], vt: VehicleType) -> np.ndarray:
@@ -184,21 +198,24 @@ def _pieces_to_z(pieces: list[tuple[float, float, float]], vt: VehicleType) -> n
     if len(pieces) > N_PIECES:
         raise ValueError(f"a warm start has {len(pieces)} pieces, more than {N_PIECES}")
     w, dv = vt.turn_rate_max_rps, vt.v_max_mps - vt.v_min_mps
-    u = [np.clip(om / w, -1.0, 1.0) for om, _, _ in pieces]
-    q = [np.clip((vb - vt.v_min_mps) / dv, 0.0, 1.0) for _, vb, _ in pieces]
     s = [tau / T_SCALE_S for _, _, tau in pieces]
-    return np.array(u + q + s)
+    d = [float(np.clip(om / w, -1.0, 1.0)) * sk for (om, _, _), sk in zip(pieces, s, strict=True)]
+    q = [np.clip((vb - vt.v_min_mps) / dv, 0.0, 1.0) for _, vb, _ in pieces]
+    return np.array(d + q + s)
 
 
 def _z_to_plan(z: np.ndarray, vt: VehicleType, t0_s: float) -> RatePlan:
+    """Decision vector to a plan, with exactly the rates the NLP's model used."""
     n = N_PIECES
     w, dv = vt.turn_rate_max_rps, vt.v_max_mps - vt.v_min_mps
-    u, q, s = z[:n], z[n : 2 * n], z[2 * n :]
+    d, q, s = z[:n], z[n : 2 * n], np.maximum(z[2 * n :], 0.0)
+    tau = s * T_SCALE_S
+    omega = d * w * T_SCALE_S / (tau + _TAU_EPS_S)
     return RatePlan(
         t0_s,
-        tuple(float(a * w) for a in u),
+        tuple(float(o) for o in np.clip(omega, -w, w)),
         tuple(float(vt.v_min_mps + b * dv) for b in q),
-        tuple(float(max(c, 0.0) * T_SCALE_S) for c in s),
+        tuple(float(t) for t in tau),
     )
 
 
@@ -232,14 +249,22 @@ def _solve_default_nlp(
 ) -> tuple[RatePlan | None, float, str]:
     """Run the NLP from each start; return the best plan whose exact end state meets the
     terminal condition (or the first such, with ``first_success``), its objective, and a
-    message."""
+    message. For the minimum-time problems a start that is itself feasible (the closed-form
+    extremals are) stays a candidate, so polishing never returns a slower plan than it began
+    from."""
     solver = _default_nlp(problem)
     lbx, ubx = _default_bounds()
-    ng = 3 if problem == 2 else 2
+    lbg, ubg = _constraint_bounds(problem)
     P = _params(state, center, vt, extra, circ)
     best: tuple[RatePlan | None, float, str] = (None, math.inf, "no start converged")
     for z0 in starts:
-        res = solver(x0=np.clip(z0, lbx, ubx), p=P, lbx=lbx, ubx=ubx, lbg=np.zeros(ng), ubg=0)
+        if problem != 2:
+            plan0 = _z_to_plan(z0, vt, t0_s)
+            good0, _ = _check_end(problem, plan0.final_state(state, vt), center, extra, circ)
+            f0 = plan0.duration_s / T_SCALE_S
+            if good0 and f0 < best[1]:
+                best = (plan0, f0, "start kept: the NLP found nothing faster")
+        res = solver(x0=np.clip(z0, lbx, ubx), p=P, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         stats = solver.stats()
         plan = _z_to_plan(np.asarray(res["x"]).ravel(), vt, t0_s)
         good, msg = _check_end(problem, plan.final_state(state, vt), center, extra, circ)
