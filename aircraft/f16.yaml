@@ -5,180 +5,186 @@ fuel_lbs_per_internal_tank: 1500.0
 altitudes_m:
 - 1000.0
 - 1600.0
-alpha_theta: 1.0406
-alpha_v: 0.0796
+alpha_theta: 0.7313
+alpha_v: 0.035
 v_min_mps: 121.0
 v_max_mps: 148.0
-turn_rate_max_dps: 14.28
-sustained_turn_rate_min_dps: 15.03
-fit_rms_heading_deg: 6.689
-fit_rms_speed_mps: 1.788
-max_altitude_error_m: 5.48
-step_max_altitude_error_m: 4.13
+turn_rate_max_dps: 12.97
+reference_model:
+  alpha_theta: 1.0
+  alpha_v: 0.035
+  turn_rate_max_dps: 13.0
+  v_min_mps: 121.0
+  v_max_mps: 148.0
+turn_fraction: 0.8
+sustained_turn_rate_min_dps: 12.99
+fit_rms_heading_deg: 2.506
+fit_rms_speed_mps: 0.07
+max_altitude_error_m: 16.98
+step_max_altitude_error_m: 16.98
 best_turn_rate_dps:
-  v121_h1000: 18.3
-  v135_h1000: 19.68
-  v148_h1000: 19.67
-  v121_h2500: 14.75
-  v135_h2500: 17.15
-  v148_h2500: 17.15
+  v121_h1000: 17.88
+  v135_h1000: 19.5
+  v148_h1000: 19.22
+  v121_h1600: 16.21
+  v135_h1600: 18.82
+  v148_h1600: 18.33
 best_turn_bank_deg:
   v121_h1000: 84.95
-  v135_h1000: 82.46
-  v148_h1000: 82.36
-  v121_h2500: 84.95
-  v135_h2500: 81.48
-  v148_h2500: 81.44
+  v135_h1000: 82.12
+  v148_h1000: 81.73
+  v121_h1600: 84.95
+  v135_h1600: 82.22
+  v148_h1600: 81.44
 sustained_turn_rate_dps:
-  v121_h1000: 18.38
-  v135_h1000: 19.03
-  v148_h1000: 19.9
-  v121_h2500: 15.03
-  v135_h2500: 17.3
-  v148_h2500: 16.74
+  v121_h1000: 12.99
+  v135_h1000: 12.99
+  v148_h1000: 12.99
+  v121_h1600: 12.99
+  v135_h1600: 12.99
+  v148_h1600: 12.99
 sustained_turn_altitude_error_m:
-  v121_h1000: 2.43
-  v135_h1000: 2.1
-  v148_h1000: 5.48
-  v121_h2500: 2.7
-  v135_h2500: 2.14
-  v148_h2500: 1.9
+  v121_h1000: 10.96
+  v135_h1000: 9.85
+  v148_h1000: 8.54
+  v121_h1600: 12.06
+  v135_h1600: 10.72
+  v148_h1600: 9.44
 sustained_fraction_of_best:
-  v121_h1000: 1.004
-  v135_h1000: 0.967
-  v148_h1000: 1.012
-  v121_h2500: 1.019
-  v135_h2500: 1.009
-  v148_h2500: 0.976
-autopilot_commanded_rate_dps: 30.0
+  v121_h1000: 0.727
+  v135_h1000: 0.666
+  v148_h1000: 0.676
+  v121_h1600: 0.801
+  v135_h1600: 0.69
+  v148_h1600: 0.709
 tracks:
 - kind: heading
   altitude_m: 1000.0
   step: 10.0
-  rms: 1.3895758421282407
-  max_altitude_error_m: 0.8925320395558174
+  rms: 0.798
+  max_altitude_error_m: 3.06
 - kind: heading
   altitude_m: 1000.0
   step: -10.0
-  rms: 1.4172376998286513
-  max_altitude_error_m: 1.037695038071206
+  rms: 0.905
+  max_altitude_error_m: 4.48
 - kind: heading
   altitude_m: 1000.0
   step: 30.0
-  rms: 4.915724782937172
-  max_altitude_error_m: 1.9646519126474686
+  rms: 2.328
+  max_altitude_error_m: 9.9
 - kind: heading
   altitude_m: 1000.0
   step: -30.0
-  rms: 4.591493201361934
-  max_altitude_error_m: 1.960452701529789
+  rms: 2.916
+  max_altitude_error_m: 16.98
 - kind: heading
   altitude_m: 1000.0
   step: 90.0
-  rms: 8.499108461399173
-  max_altitude_error_m: 2.0971610846102067
+  rms: 2.745
+  max_altitude_error_m: 9.85
 - kind: heading
   altitude_m: 1000.0
   step: -90.0
-  rms: 6.524877280148004
-  max_altitude_error_m: 2.839657208335325
+  rms: 3.167
+  max_altitude_error_m: 16.52
 - kind: heading
   altitude_m: 1000.0
   step: 179.0
-  rms: 8.539490370541833
-  max_altitude_error_m: 2.4707938929439024
+  rms: 2.674
+  max_altitude_error_m: 9.85
 - kind: heading
   altitude_m: 1000.0
   step: -179.0
-  rms: 10.35697361304577
-  max_altitude_error_m: 4.131294471302567
+  rms: 3.004
+  max_altitude_error_m: 16.52
 - kind: heading
   altitude_m: 1600.0
   step: 10.0
-  rms: 1.387372085028288
-  max_altitude_error_m: 0.7842317568063208
+  rms: 0.775
+  max_altitude_error_m: 2.89
 - kind: heading
   altitude_m: 1600.0
   step: -10.0
-  rms: 1.4175087722320194
-  max_altitude_error_m: 0.8615714401482819
+  rms: 0.827
+  max_altitude_error_m: 3.51
 - kind: heading
   altitude_m: 1600.0
   step: 30.0
-  rms: 4.785151519389297
-  max_altitude_error_m: 1.8724389587193855
+  rms: 2.387
+  max_altitude_error_m: 10.08
 - kind: heading
   altitude_m: 1600.0
   step: -30.0
-  rms: 4.641702977993928
-  max_altitude_error_m: 1.846972530785024
+  rms: 2.656
+  max_altitude_error_m: 12.39
 - kind: heading
   altitude_m: 1600.0
   step: 90.0
-  rms: 8.193276443203812
-  max_altitude_error_m: 1.9981154388665345
+  rms: 2.776
+  max_altitude_error_m: 10.72
 - kind: heading
   altitude_m: 1600.0
   step: -90.0
-  rms: 6.900254353192281
-  max_altitude_error_m: 2.073569332745592
+  rms: 2.932
+  max_altitude_error_m: 13.93
 - kind: heading
   altitude_m: 1600.0
   step: 179.0
-  rms: 7.953468178616454
-  max_altitude_error_m: 2.372553507813791
+  rms: 2.699
+  max_altitude_error_m: 10.72
 - kind: heading
   altitude_m: 1600.0
   step: -179.0
-  rms: 8.164395114819902
-  max_altitude_error_m: 2.9247828136176395
+  rms: 2.816
+  max_altitude_error_m: 13.93
 - kind: speed
   altitude_m: 1000.0
-  step: 13.000820248937686
-  rms: 0.7645841740131051
-  max_altitude_error_m: 0.10179055071773746
+  step: 13.0
+  rms: 0.029
+  max_altitude_error_m: 0.07
 - kind: speed
   altitude_m: 1000.0
-  step: -26.999348018478884
-  rms: 3.2731137601444864
-  max_altitude_error_m: 1.5211609845637213
+  step: -27.0
+  rms: 0.117
+  max_altitude_error_m: 0.13
 - kind: speed
   altitude_m: 1000.0
-  step: 14.00100218189013
-  rms: 0.8307108293356892
-  max_altitude_error_m: 0.12260650397240624
+  step: 14.0
+  rms: 0.037
+  max_altitude_error_m: 0.08
 - kind: speed
   altitude_m: 1000.0
-  step: -13.999179751062314
-  rms: 0.9254418343287671
-  max_altitude_error_m: 0.11413494280577652
+  step: -14.0
+  rms: 0.057
+  max_altitude_error_m: 0.1
 - kind: speed
   altitude_m: 1000.0
-  step: 27.00100218189013
-  rms: 1.6028260495378226
-  max_altitude_error_m: 0.1899865174890465
+  step: 27.0
+  rms: 0.058
+  max_altitude_error_m: 0.12
 - kind: speed
   altitude_m: 1600.0
-  step: 13.000942655087414
-  rms: 0.767020535966647
-  max_altitude_error_m: 0.1113430125863033
+  step: 13.0
+  rms: 0.031
+  max_altitude_error_m: 0.07
 - kind: speed
   altitude_m: 1600.0
-  step: -26.999234493351565
-  rms: 3.433894772031171
-  max_altitude_error_m: 1.464312819909992
+  step: -27.0
+  rms: 0.129
+  max_altitude_error_m: 0.14
 - kind: speed
   altitude_m: 1600.0
-  step: 14.00154245843322
-  rms: 0.8346123498725873
-  max_altitude_error_m: 0.13493058876997566
+  step: 14.0
+  rms: 0.036
+  max_altitude_error_m: 0.09
 - kind: speed
   altitude_m: 1600.0
-  step: -13.999057344912586
-  rms: 0.9399923892323384
-  max_altitude_error_m: 0.12299231061047067
+  step: -14.0
+  rms: 0.063
+  max_altitude_error_m: 0.11
 - kind: speed
   altitude_m: 1600.0
-  step: 27.00154245843322
-  rms: 1.6097028127919442
-  max_altitude_error_m: 0.20741809735295647
+  step: 27.0
+  rms: 0.059
+  max_altitude_error_m: 0.13

@@ -1,12 +1,19 @@
 """Identify model (1) for a JSBSim airframe flown by our autopilot.
 
-:func:`identify` flies heading steps (10, 30, 90, 180 deg, both ways) and speed steps across
-121..148 m/s at each altitude, fits model (1)'s alpha_theta, turn-rate limit and alpha_v by least
-squares of the simulated model against the JSBSim tracks, and measures, per speed and altitude,
-the airframe's best sustained level turn (bank angle raised by bisection while airspeed and
-altitude are still held with at most full afterburner, alpha within its limit) beside the
-sustained turn our autopilot flies when asked to turn continuously.
+:func:`identify` first measures, per speed and altitude, the airframe's best sustained level
+turn (bank angle raised by bisection while airspeed and altitude are still held with at most full
+afterburner, alpha within its limit). The autopilot is model-following
+(:mod:`sitl_bridge.backends.autopilot`): its reference model is model (1) with a turn-rate limit
+of ``turn_fraction`` times the lowest best turn over the speed range and altitude band (so the
+tracking has margin) unless a reference is given. With that reference it flies heading steps (10,
+30, 90, 180 deg, both ways) and speed steps across 121..148 m/s at each altitude, fits model (1)'s
+alpha_theta, turn-rate limit and alpha_v by least squares of the simulated model against the
+JSBSim tracks, and measures the sustained turn the autopilot flies when asked to turn
+continuously.
 :func:`write_identified` writes the result as YAML (``aircraft/<airframe>.yaml``).
+
+The backend (:class:`~sitl_bridge.backends.jsbsim_backend.JSBSimBackend`) reads the reference
+model back from the YAML, so it flies exactly the identified configuration.
 
 Run: ``python -m sitl_bridge.identify [--out aircraft/f16.yaml] [--fuel-lbs 500]``."""
 
@@ -15,7 +22,7 @@ from __future__ import annotations
 import argparse
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -23,14 +30,30 @@ import jsbsim
 import numpy as np
 import yaml
 
-from sitl_bridge.backends.autopilot import FT, AutopilotGains, F16Autopilot
+from sitl_bridge.backends.autopilot import FT, AutopilotGains, F16Autopilot, ReferenceModel
 from sitl_bridge.backends.jsbsim_backend import RATE_HZ, init_f16, new_f16
 
 SAMPLE_HZ = 10
 HEADING_STEPS_DEG = (10.0, 30.0, 90.0, 180.0)
 SPEED_STEPS_MPS = ((135.0, 148.0), (148.0, 121.0), (121.0, 135.0), (135.0, 121.0), (121.0, 148.0))
 TURN_SPEEDS_MPS = (121.0, 135.0, 148.0)
-COMMANDED_RATE_DPS = 30.0  # above what the airframe can do: the airframe sets the limit
+TURN_FRACTION = 0.8  # reference turn-rate limit / lowest best sustained turn in the band
+# Loop tuning for the fixed-bank best-turn measurement (airframe capability): the setpoint
+# tuning's pro-roll rudder and coordinated-yaw cancel are for fast roll-in, not for holding a
+# fixed bank at the edge of the envelope, where these measure the higher sustained turn.
+MEASURE_GAINS = {
+    "k_n": 0.5,
+    "ki_n": 0.3,
+    "k_q": 0.5,
+    "k_h": 0.25,
+    "k_hd": 0.8,
+    "k_p": 0.25,
+    "k_phi": 3.0,
+    "roll_accel_dps2": 1e4,
+    "k_ari": 0.0,
+    "w_rlp": 1.0,
+    "k_rcancel": 9.54,
+}
 
 
 @dataclass
@@ -48,11 +71,15 @@ class Track:
 
 
 def _start(
-    v: float, h: float, gains: AutopilotGains, fuel_lbs: float | None
+    v: float,
+    h: float,
+    gains: AutopilotGains,
+    fuel_lbs: float | None,
+    reference: ReferenceModel | None = None,
 ) -> tuple[jsbsim.FGFDMExec, F16Autopilot]:
     fdm = new_f16()
     thr = init_f16(fdm, -33.95, 151.18, h, 0.0, v, fuel_lbs)
-    ap = F16Autopilot(fdm, gains, 1.0 / RATE_HZ)
+    ap = F16Autopilot(fdm, gains, 1.0 / RATE_HZ, reference)
     ap.capture(0.0, thr)
     ap.set_setpoint(0.0, v, h)
     for _ in range(2 * RATE_HZ):  # settle
@@ -86,9 +113,14 @@ def _fly(
 
 
 def fly_heading_step(
-    step_deg: float, v: float, h: float, gains: AutopilotGains, fuel_lbs: float | None = None
+    step_deg: float,
+    v: float,
+    h: float,
+    gains: AutopilotGains,
+    fuel_lbs: float | None = None,
+    reference: ReferenceModel | None = None,
 ) -> Track:
-    fdm, ap = _start(v, h, gains, fuel_lbs)
+    fdm, ap = _start(v, h, gains, fuel_lbs, reference)
     h0 = math.degrees(fdm["flight-path/psi-gt-rad"]) % 360.0
     cmd = (h0 + step_deg) % 360.0
     ap.set_setpoint(math.radians(cmd), v, h)
@@ -99,9 +131,14 @@ def fly_heading_step(
 
 
 def fly_speed_step(
-    v0: float, v1: float, h: float, gains: AutopilotGains, fuel_lbs: float | None = None
+    v0: float,
+    v1: float,
+    h: float,
+    gains: AutopilotGains,
+    fuel_lbs: float | None = None,
+    reference: ReferenceModel | None = None,
 ) -> Track:
-    fdm, ap = _start(v0, h, gains, fuel_lbs)
+    fdm, ap = _start(v0, h, gains, fuel_lbs, reference)
     h0 = math.degrees(fdm["flight-path/psi-gt-rad"]) % 360.0
     ap.set_setpoint(math.radians(h0), v1, h)
     hd, sp, al = _fly(fdm, ap, 40.0)
@@ -232,7 +269,9 @@ def best_level_turn(
 ) -> tuple[float, float]:
     """The airframe's best sustained level turn at (v, h): the largest bank (bisection over
     60..85 deg) at which the autopilot still holds speed (within 1 m/s, at most full
-    afterburner) and altitude (within 15 m) with alpha below its limit. Returns (rate, bank)."""
+    afterburner) and altitude (within 15 m) with alpha below its limit, flown with
+    :data:`MEASURE_GAINS`. Returns (rate, bank)."""
+    gains = replace(gains, **MEASURE_GAINS)
     lo, hi = 60.0, 85.0
     rate = math.nan
     for _ in range(9):
@@ -254,10 +293,14 @@ def best_level_turn(
 
 
 def sustained_turn(
-    v: float, h: float, gains: AutopilotGains, fuel_lbs: float | None = None
+    v: float,
+    h: float,
+    gains: AutopilotGains,
+    fuel_lbs: float | None = None,
+    reference: ReferenceModel | None = None,
 ) -> dict[str, float]:
-    """Our autopilot asked to turn continuously at ``gains.turn_rate_max_dps``."""
-    fdm, ap = _start(v, h, gains, fuel_lbs)
+    """Our autopilot asked to turn continuously (it turns at the reference's limit)."""
+    fdm, ap = _start(v, h, gains, fuel_lbs, reference)
     return _turn(fdm, ap, v, h, 60.0, bank=False)
 
 
@@ -267,57 +310,80 @@ def sustained_turn(
 def identify(
     airframe: str = "f16",
     altitudes_m: Sequence[float] = (1000.0, 1600.0),
-    turn_altitudes_m: Sequence[float] = (1000.0, 2500.0),
+    turn_altitudes_m: Sequence[float] | None = None,
     gains: AutopilotGains | None = None,
     fuel_lbs: float | None = None,
     v_min_mps: float = 121.0,
     v_max_mps: float = 148.0,
+    reference: ReferenceModel | None = None,
+    turn_fraction: float = TURN_FRACTION,
 ) -> dict[str, Any]:
-    """Fly the step set and the turn-performance set and fit model (1). See the module doc."""
+    """Fly the turn-performance set and the step set and fit model (1). See the module doc.
+
+    ``reference``: the autopilot's reference model; ``None`` takes the default alpha_theta and
+    alpha_v of :class:`ReferenceModel`, the speed range given and a turn-rate limit of
+    ``turn_fraction`` times the lowest best sustained turn measured over ``turn_altitudes_m``
+    (default: ``altitudes_m``) and the speed range."""
     if airframe != "f16":
         raise ValueError(f"only the f16 airframe has an autopilot here, not {airframe!r}")
-    base = gains or AutopilotGains()
-    g = replace(base, turn_rate_max_dps=COMMANDED_RATE_DPS)
+    g = gains or AutopilotGains()
+    turn_alts = tuple(turn_altitudes_m) if turn_altitudes_m is not None else tuple(altitudes_m)
+    best: dict[str, float] = {}
+    best_bank: dict[str, float] = {}
+    for h in turn_alts:
+        for v in TURN_SPEEDS_MPS:
+            key = f"v{v:.0f}_h{h:.0f}"
+            rate, bank = best_level_turn(v, h, g, fuel_lbs)
+            best[key] = round(rate, 2)
+            best_bank[key] = round(bank, 2)
+    if reference is None:
+        d = ReferenceModel()
+        reference = ReferenceModel(
+            alpha_theta=d.alpha_theta,
+            alpha_v=d.alpha_v,
+            turn_rate_max_dps=round(turn_fraction * min(best.values()), 1),
+            v_min_mps=v_min_mps,
+            v_max_mps=v_max_mps,
+        )
     heading_tracks: list[Track] = []
     speed_tracks: list[Track] = []
     for h in altitudes_m:
         for s in HEADING_STEPS_DEG:
             for sign in (1.0, -1.0):
                 step = sign * s if s < 180.0 else sign * 179.0
-                heading_tracks.append(fly_heading_step(step, 135.0, h, g, fuel_lbs))
+                heading_tracks.append(fly_heading_step(step, 135.0, h, g, fuel_lbs, reference))
         for v0, v1 in SPEED_STEPS_MPS:
-            speed_tracks.append(fly_speed_step(v0, v1, h, g, fuel_lbs))
+            speed_tracks.append(fly_speed_step(v0, v1, h, g, fuel_lbs, reference))
     alpha_theta, rate_fit, rms_h = fit_heading(heading_tracks)
     alpha_v, rms_v = fit_speed(speed_tracks)
     per_track = [
         {
             "kind": tr.kind,
             "altitude_m": tr.altitude_m,
-            "step": (
+            "step": round(
                 float((tr.heading_cmd_deg - tr.heading_deg[0] + 180.0) % 360.0 - 180.0)
                 if tr.kind == "heading"
-                else float(tr.speed_cmd_mps - tr.speed_mps[0])
+                else float(tr.speed_cmd_mps - tr.speed_mps[0]),
+                2,
             ),
-            "rms": float(
-                np.sqrt(np.mean(_heading_residual(tr, alpha_theta, rate_fit) ** 2))
-                if tr.kind == "heading"
-                else np.sqrt(np.mean((tr.speed_mps - model_speed(tr, alpha_v)) ** 2))
+            "rms": round(
+                float(
+                    np.sqrt(np.mean(_heading_residual(tr, alpha_theta, rate_fit) ** 2))
+                    if tr.kind == "heading"
+                    else np.sqrt(np.mean((tr.speed_mps - model_speed(tr, alpha_v)) ** 2))
+                ),
+                3,
             ),
-            "max_altitude_error_m": float(np.max(np.abs(tr.alt_m - tr.altitude_m))),
+            "max_altitude_error_m": round(float(np.max(np.abs(tr.alt_m - tr.altitude_m))), 2),
         }
         for tr in heading_tracks + speed_tracks
     ]
-    best: dict[str, float] = {}
-    best_bank: dict[str, float] = {}
     ours: dict[str, float] = {}
     ours_alt: dict[str, float] = {}
-    for h in turn_altitudes_m:
+    for h in turn_alts:
         for v in TURN_SPEEDS_MPS:
             key = f"v{v:.0f}_h{h:.0f}"
-            rate, bank = best_level_turn(v, h, g, fuel_lbs)
-            best[key] = round(rate, 2)
-            best_bank[key] = round(bank, 2)
-            st = sustained_turn(v, h, g, fuel_lbs)
+            st = sustained_turn(v, h, g, fuel_lbs, reference)
             ours[key] = round(st["rate_dps"], 2)
             ours_alt[key] = round(st["alt_err_max_m"], 2)
     step_alt = max(p["max_altitude_error_m"] for p in per_track)
@@ -331,6 +397,8 @@ def identify(
         "v_min_mps": v_min_mps,
         "v_max_mps": v_max_mps,
         "turn_rate_max_dps": round(rate_fit, 2),
+        "reference_model": {k: float(val) for k, val in asdict(reference).items()},
+        "turn_fraction": turn_fraction,
         "sustained_turn_rate_min_dps": round(min(ours.values()), 2),
         "fit_rms_heading_deg": round(rms_h, 3),
         "fit_rms_speed_mps": round(rms_v, 3),
@@ -343,7 +411,6 @@ def identify(
         "sustained_fraction_of_best": {
             k: round(ours[k] / best[k], 3) if best[k] > 0 else None for k in best
         },
-        "autopilot_commanded_rate_dps": COMMANDED_RATE_DPS,
         "tracks": per_track,
     }
 
@@ -360,6 +427,7 @@ def write_identified(result: dict[str, Any], path: str | Path) -> None:
 
 
 def load_identified(path: str | Path) -> dict[str, Any]:
+    """The YAML written by :func:`write_identified`."""
     return yaml.safe_load(Path(path).read_text())
 
 
@@ -368,8 +436,16 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--out", default="aircraft/f16.yaml")
     ap.add_argument("--fuel-lbs", type=float, default=None, help="per internal tank")
     ap.add_argument("--altitudes", type=float, nargs="+", default=[1000.0, 1600.0])
+    ap.add_argument(
+        "--turn-fraction",
+        type=float,
+        default=TURN_FRACTION,
+        help="reference turn-rate limit as a fraction of the lowest best sustained turn",
+    )
     args = ap.parse_args(argv)
-    res = identify(altitudes_m=args.altitudes, fuel_lbs=args.fuel_lbs)
+    res = identify(
+        altitudes_m=args.altitudes, fuel_lbs=args.fuel_lbs, turn_fraction=args.turn_fraction
+    )
     write_identified(res, args.out)
     for k, val in res.items():
         if k != "tracks":

@@ -1,41 +1,34 @@
-"""JSBSim backend: model (1) with the identified parameters against the F-16, a random setpoint
-sequence, and fail()."""
+"""JSBSim backend: model (1) with the identified parameters against the F-16 (the backend reads
+its autopilot's reference model from aircraft/f16.yaml), a random setpoint sequence, and fail()."""
 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from planners.model import State, VehicleType, compass_deg_to_theta, simulate, theta_to_compass_deg
 from planners.records import Setpoint
 from sitl_bridge.backends.base import VehicleInit
-from sitl_bridge.backends.jsbsim_backend import JSBSimBackend
-
-COMMANDED = yaml.safe_load(
-    (Path(__file__).resolve().parents[1] / "aircraft" / "f16.yaml").read_text()
-)["autopilot_commanded_rate_dps"]
-AIRCRAFT_YAML = Path(__file__).resolve().parents[1] / "aircraft" / "f16.yaml"
+from sitl_bridge.backends.jsbsim_backend import (
+    JSBSimBackend,
+    identified_vehicle_type,
+    load_reference,
+)
 
 
 @pytest.fixture(scope="module")
 def vtype() -> VehicleType:
-    d = yaml.safe_load(AIRCRAFT_YAML.read_text())
-    return VehicleType(
-        "f16_identified",
-        d["alpha_theta"],
-        d["alpha_v"],
-        d["v_min_mps"],
-        d["v_max_mps"],
-        d["turn_rate_max_dps"],
-    )
+    return identified_vehicle_type("f16", "f16_identified")
+
+
+def test_backend_flies_the_identified_reference() -> None:
+    assert JSBSimBackend().reference == load_reference("f16")
 
 
 def _one(vtype: VehicleType, speed: float = 135.0, alt: float = 1000.0) -> JSBSimBackend:
-    b = JSBSimBackend(turn_rate_max_dps=COMMANDED)
+    b = JSBSimBackend()
     b.reset([VehicleInit(1, vtype, 0.0, 0.0, 0.0, speed, alt)])
     return b
 

@@ -67,7 +67,7 @@ class ReferenceModel:
 
     alpha_theta: float = 1.0  # 1/s
     alpha_v: float = 0.035  # 1/s
-    turn_rate_max_dps: float = 15.5
+    turn_rate_max_dps: float = 13.5
     v_min_mps: float = 121.0
     v_max_mps: float = 148.0
 
@@ -77,28 +77,32 @@ class AutopilotGains:
     """Tuning of :class:`F16Autopilot` (SI units, radians)."""
 
     # reference tracking: heading
-    t_lead_s: float = 0.5  # s, lead of the turn-rate feedforward on the reference
-    k_e: float = 1.5  # 1/s, heading error to turn rate
-    k_r: float = 0.7  # turn-rate error (psi_ref' - psi') to turn rate
+    t_lead_s: float = 1.0  # s, lead of the turn-rate feedforward on the reference
+    k_e: float = 1.29  # 1/s, heading error to turn rate
+    k_r: float = 0.55  # turn-rate error (psi_ref' - psi') to turn rate
     resync_heading_deg: float = 25.0
+    catch_up_dps: float = 9.6  # limit of the feedback part of the turn-rate command
     bank_max_deg: float = 83.0  # geometric bank limit
     # roll
-    k_phi: float = 3.0  # 1/s, bank error to roll-rate command
+    k_phi: float = 4.6  # 1/s, bank error to roll-rate command
     roll_rate_max_dps: float = 120.0
-    k_p: float = 0.25  # aileron per rad/s roll-rate error
+    roll_accel_dps2: float = 140.0  # deceleration of the roll-rate command near the bank
+    k_p: float = 0.0  # aileron per rad/s roll-rate error
     ki_phi: float = 0.1  # aileron per rad*s of bank error
     # pitch
-    k_n: float = 0.5  # elevator per g of load-factor error
-    ki_n: float = 0.3  # elevator per g*s
-    k_q: float = 0.5  # elevator per rad/s of pitch-rate deviation
+    k_n: float = 0.3  # elevator per g of load-factor error
+    ki_n: float = 0.28  # elevator per g*s
+    k_q: float = 0.8  # elevator per rad/s of pitch-rate deviation
     alpha_max_deg: float = 25.0
     k_alpha: float = 0.3  # g per deg of alpha beyond the limit
     n_max: float = 7.0
+    k_pull: float = 0.37  # share of the turn's load factor pulled ahead of the bank
+    n_over: float = 1.4  # cap of the load factor over the commanded turn's
     n_min: float = -1.0
     # altitude
-    k_h: float = 0.25  # 1/s, altitude error to vertical-speed command
+    k_h: float = 0.5  # 1/s, altitude error to vertical-speed command
     hdot_max: float = 20.0  # m/s
-    k_hd: float = 0.8  # 1/s, vertical-speed error to vertical acceleration
+    k_hd: float = 0.5  # 1/s, vertical-speed error to vertical acceleration
     ki_h: float = 0.02  # 1/s^2 integral of altitude error (m/s^2 per m*s)
     # speed
     resync_speed_mps: float = 6.0
@@ -108,6 +112,11 @@ class AutopilotGains:
     thr_n2: float = 0.04  # throttle per (n^2 - 1) feedforward for induced drag
     thr_trim: float = 0.2
     tau_r: float = 1.5  # s, yaw-damper washout
+    w_rlp: float = 0.0  # weight of the washout (vs the kinematic yaw rate) in the cancel
+    k_beta: float = 0.0  # rudder per rad of sideslip
+    k_ari: float = -24.4  # rudder per aileron (pro-roll: sideslip helps the roll)
+    ari_mix: float = 1.0  # pro-roll rudder from the aileron (1) or the roll-rate error (0)
+    k_rcancel: float = 100.0  # rudder per rad/s: cancels the yaw damper about the coordinated rate
     # adaptive bank limit (thrust and lift limits)
     k_bank_h: float = 0.01  # rad/s of bank limit per m of altitude deficit at the alpha limit
     k_bank_v: float = 0.02  # rad/s of bank limit per m/s of speed deficit at full throttle
@@ -175,6 +184,7 @@ class F16Autopilot:
         "velocities/r-rad_sec",
         "accelerations/n-pilot-x-norm",
         "accelerations/Ny",
+        "aero/beta-rad",
     )
     _WRITE = (
         "fcs/aileron-cmd-norm",
@@ -271,6 +281,7 @@ class F16Autopilot:
         r = i[10].get_double_value()
         nx = i[11].get_double_value()
         ny = i[12].get_double_value()
+        beta = i[13].get_double_value()
         if v < 30.0:
             v = 30.0
         cphi = math.cos(phi)
@@ -349,7 +360,13 @@ class F16Autopilot:
 
         # ---- heading: reference turn rate (with lead) + heading-error feedback -> bank
         psi_dot = (q * sphi + r * cphi) / cth  # Euler heading rate
-        omega_c = r_lead + g.k_e * e_psi + g.k_r * (r_ref - psi_dot)
+        fb = g.k_e * e_psi + g.k_r * (r_ref - psi_dot)
+        fb_max = math.radians(g.catch_up_dps)
+        if fb > fb_max:
+            fb = fb_max
+        elif fb < -fb_max:
+            fb = -fb_max
+        omega_c = r_lead + fb
         # vertical specific force not carried by Nz (thrust + lift along body x when pitched up,
         # side force): the turn rate at bank phi is g (1 - c_v) tan(phi) / (V cos(theta))
         c_v = math.sin(theta) * nx - sphi * cth * ny
@@ -369,7 +386,13 @@ class F16Autopilot:
         # ---- roll
         e_phi = phi_c - phi
         pmax = math.radians(g.roll_rate_max_dps)
-        p_c = g.k_phi * e_phi
+        # linear near the command, a constant-deceleration (square-root) law further out
+        a_e = abs(e_phi)
+        p_mag = g.k_phi * a_e
+        p_dec = math.sqrt(2.0 * math.radians(g.roll_accel_dps2) * a_e)
+        if p_dec < p_mag:
+            p_mag = p_dec
+        p_c = p_mag if e_phi >= 0.0 else -p_mag
         if p_c > pmax:
             p_c = pmax
         elif p_c < -pmax:
@@ -402,6 +425,15 @@ class F16Autopilot:
         if cc < 0.15:
             cc = 0.15
         n_c = (1.0 + az_c / G - c_v) / cc
+        if self.bank_override is None:
+            # the load factor of the commanded turn: pull part of it before the bank is there
+            # (roll-in), and never much more (a bank beyond the command must not become g)
+            av = 1.0 + az_c / G - c_v
+            n_turn = math.sqrt((v * omega_c / G) ** 2 + av * av)
+            if n_turn > n_c:
+                n_c += g.k_pull * (n_turn - n_c)
+            elif n_c > g.n_over * n_turn:
+                n_c = g.n_over * n_turn
         if n_c > g.n_max:
             n_c = g.n_max
         elif n_c < g.n_min:
@@ -431,7 +463,12 @@ class F16Autopilot:
         # about 0.1055 * (rudder_cmd + 100 r + 0.25 n_y); its 100 r term would fight any steady
         # turn. We cancel its low-pass part, so that it damps only r - r_lp (a washout damper).
         self._r_lp += (r - self._r_lp) * (dt / g.tau_r)
-        rud = -9.54 * self._r_lp
+        r_kin = G * sphi * cth / v + p * math.tan(alpha)
+        rud = (
+            -g.k_rcancel * (g.w_rlp * self._r_lp + (1.0 - g.w_rlp) * r_kin)
+            + g.k_beta * beta
+            + g.k_ari * (g.ari_mix * ail + (1.0 - g.ari_mix) * _ROLL_NORM * (p_c - p))
+        )
 
         out = self._out
         out[0].set_double_value(ail)

@@ -4,22 +4,34 @@
 
 Local frame: x east, y north (metres) around an origin given in the constructor; positions are
 converted to and from geodetic latitude/longitude with a flat-earth (local tangent plane)
-approximation using the WGS-84 radii of curvature at the origin."""
+approximation using the WGS-84 radii of curvature at the origin.
+
+Configuration. The autopilot follows model (1) as a reference model (see
+:mod:`sitl_bridge.backends.autopilot`); by default its parameters are read from
+``aircraft/<airframe>.yaml`` (section ``reference_model``, written by ``sitl-bridge identify``),
+so the backend flies exactly the configuration that was identified.
+:func:`identified_vehicle_type` gives the identified model (1) parameters as a
+:class:`~planners.model.VehicleType` for planners flying this backend."""
 
 from __future__ import annotations
 
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import jsbsim
+import yaml
 
+from planners.model import VehicleType
 from planners.records import Setpoint, Telemetry
-from sitl_bridge.backends.autopilot import FT, AutopilotGains, F16Autopilot
+from sitl_bridge.backends.autopilot import FT, AutopilotGains, F16Autopilot, ReferenceModel
 from sitl_bridge.backends.base import VehicleInit
 
 RATE_HZ = 120
+AIRCRAFT_DIR = Path(__file__).resolve().parents[2] / "aircraft"
 _WGS84_A = 6378137.0
 _WGS84_E2 = 6.69437999014e-3
 
@@ -46,6 +58,54 @@ class FlatEarth:
     def to_xy(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
         m, n = self._radii
         return math.radians(lon_deg - self.lon0_deg) * n, math.radians(lat_deg - self.lat0_deg) * m
+
+
+def aircraft_yaml(airframe: str = "f16") -> Path:
+    """Path of the identification result of ``airframe`` (``aircraft/<airframe>.yaml``)."""
+    return AIRCRAFT_DIR / f"{airframe}.yaml"
+
+
+def _load_yaml(airframe: str) -> dict[str, Any] | None:
+    p = aircraft_yaml(airframe)
+    if not p.is_file():
+        return None
+    return yaml.safe_load(p.read_text())
+
+
+def load_reference(airframe: str = "f16") -> ReferenceModel:
+    """The autopilot's reference model as identified (``reference_model`` in
+    ``aircraft/<airframe>.yaml``); the built-in default when there is no such file."""
+    d = _load_yaml(airframe)
+    if not d or "reference_model" not in d:
+        return ReferenceModel()
+    r = d["reference_model"]
+    return ReferenceModel(
+        alpha_theta=float(r["alpha_theta"]),
+        alpha_v=float(r["alpha_v"]),
+        turn_rate_max_dps=float(r["turn_rate_max_dps"]),
+        v_min_mps=float(r["v_min_mps"]),
+        v_max_mps=float(r["v_max_mps"]),
+    )
+
+
+def identified_vehicle_type(airframe: str = "f16", name: str = "f16") -> VehicleType:
+    """Model (1) as identified for ``airframe`` under our autopilot (``aircraft/<airframe>.yaml``:
+    fitted alpha_theta, alpha_v, turn-rate limit and the speed range), for planners flying the
+    JSBSim backend."""
+    d = _load_yaml(airframe)
+    if d is None:
+        raise FileNotFoundError(
+            f"{aircraft_yaml(airframe)} not found; run python -m sitl_bridge.identify"
+        )
+    return VehicleType(
+        name,
+        float(d["alpha_theta"]),
+        float(d["alpha_v"]),
+        float(d["v_min_mps"]),
+        float(d["v_max_mps"]),
+        float(d["turn_rate_max_dps"]),
+        airframe=airframe,
+    )
 
 
 def new_f16(root_dir: str | None = None) -> jsbsim.FGFDMExec:
@@ -121,8 +181,10 @@ class _Vehicle:
 class JSBSimBackend:
     """The Backend protocol (:mod:`sitl_bridge.backends.base`) over JSBSim F-16s.
 
-    ``turn_rate_max_dps``: the autopilot's commanded turn-rate limit; ``None`` takes each
-    vehicle's ``vtype.turn_rate_max_dps``. ``fuel_lbs``: per internal tank (file default 1500)."""
+    ``reference``: the autopilot's reference model (model (1) parameters it makes the airframe
+    follow); ``None`` reads it from ``aircraft/<airframe>.yaml`` (see :func:`load_reference`), the
+    same for every vehicle whatever its ``vtype``. Speed setpoints are clipped to the reference's
+    speed range. ``fuel_lbs``: per internal tank (file default 1500)."""
 
     name = "jsbsim"
 
@@ -131,13 +193,15 @@ class JSBSimBackend:
         origin_lat_deg: float = -33.95,
         origin_lon_deg: float = 151.18,
         gains: AutopilotGains | None = None,
-        turn_rate_max_dps: float | None = None,
+        reference: ReferenceModel | None = None,
         fuel_lbs: float | None = None,
         root_dir: str | None = None,
+        airframe: str = "f16",
     ) -> None:
         self.frame = FlatEarth(origin_lat_deg, origin_lon_deg)
         self.gains = gains or AutopilotGains()
-        self.turn_rate_max_dps = turn_rate_max_dps
+        self.airframe = airframe
+        self.reference = reference if reference is not None else load_reference(airframe)
         self.fuel_lbs = fuel_lbs
         self.root_dir = root_dir
         self._vehicles: list[_Vehicle] = []
@@ -153,13 +217,7 @@ class JSBSimBackend:
             thr = init_f16(
                 fdm, lat, lon, vi.altitude_m, vi.heading_deg, vi.speed_mps, self.fuel_lbs
             )
-            rate = self.turn_rate_max_dps
-            if rate is None:
-                rate = vi.vtype.turn_rate_max_dps
-            gains = self.gains
-            if gains.turn_rate_max_dps != rate:
-                gains = replace(gains, turn_rate_max_dps=rate)
-            ap = F16Autopilot(fdm, gains, 1.0 / RATE_HZ)
+            ap = F16Autopilot(fdm, self.gains, 1.0 / RATE_HZ, self.reference)
             ap.capture(0.0, thr)
             ap.set_setpoint(math.radians(vi.heading_deg), vi.speed_mps, vi.altitude_m)
             self._vehicles.append(_Vehicle(vi, fdm, ap))
@@ -171,8 +229,8 @@ class JSBSimBackend:
             veh = self._by_id.get(sp.vehicle)
             if veh is None or not veh.ap.active:
                 continue
-            vt = veh.init.vtype
-            speed = min(max(sp.speed_mps, vt.v_min_mps), vt.v_max_mps)
+            ref = self.reference
+            speed = min(max(sp.speed_mps, ref.v_min_mps), ref.v_max_mps)
             veh.ap.set_setpoint(math.radians(sp.heading_deg % 360.0), speed, sp.altitude_m)
 
     def advance(self, dt_s: float) -> None:
@@ -237,4 +295,5 @@ class JSBSimBackend:
         return self._by_id[vehicle].fdm
 
     def autopilot(self, vehicle: int) -> F16Autopilot:
+        """The autopilot of ``vehicle``."""
         return self._by_id[vehicle].ap
