@@ -85,12 +85,13 @@ def plot_trajectory(result: RunResult, path: Path) -> None:
     for r in result.trajectory:
         by_vehicle.setdefault(r.vehicle, []).append(r)
     for vid, rows in sorted(by_vehicle.items()):
-        xs = [r.x_m / 1000 for r in rows]
-        ys = [r.y_m / 1000 for r in rows]
+        dead = next((k for k, r in enumerate(rows) if r.state == "inactive"), None)
+        flown = rows if dead is None else rows[: dead + 1]  # an inactive vehicle ends at an x
+        xs = [r.x_m / 1000 for r in flown]
+        ys = [r.y_m / 1000 for r in flown]
         (line,) = ax.plot(xs, ys, lw=1.1, label=f"vehicle {vid}")
-        dead = [r for r in rows if r.state == "inactive"]
-        if dead:
-            ax.plot(dead[0].x_m / 1000, dead[0].y_m / 1000, "x", color=line.get_color(), ms=9)
+        if dead is not None:
+            ax.plot(xs[-1], ys[-1], "x", color=line.get_color(), ms=9, mew=2)
     for s in result.starts:
         th = math.radians(90.0 - s.heading_deg)
         ax.plot(s.x_m / 1000, s.y_m / 1000, "o", mfc="none", mec="k", ms=7)

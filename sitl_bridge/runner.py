@@ -18,6 +18,7 @@ import numpy as np
 
 from planners import cptd
 from planners.allocation import MapFn, TargetNow
+from planners.model import BUILTIN_TYPES, VehicleType
 from planners.strategy import (
     Arrival,
     AttemptRecord,
@@ -92,10 +93,20 @@ def make_backend(name: str, scenario: Scenario) -> Backend:
     raise ValueError(f"unknown backend {name!r}; choose from {BACKENDS}")
 
 
-def planning_types(scenario: Scenario, backend: str) -> dict[int, object]:
-    """The vehicle type each vehicle's planner uses (the scenario's, for both backends until
-    the identified envelope is wired in by the JSBSim issue)."""
-    return {v.id: scenario.vehicle_type(v) for v in scenario.vehicles}
+def planning_types(scenario: Scenario, backend: str) -> dict[int, VehicleType]:
+    """The vehicle type each vehicle's planner uses. On the kinematic backend: the scenario's.
+    On JSBSim: the envelope identified for the vehicle's airframe (``aircraft/<airframe>.yaml``),
+    unless the scenario file redefines that type (then the file's values are what it asks
+    for)."""
+    types: dict[int, VehicleType] = {}
+    for v in scenario.vehicles:
+        vt = scenario.vehicle_type(v)
+        if backend == "jsbsim" and BUILTIN_TYPES.get(vt.name) == vt:
+            from sitl_bridge.backends.jsbsim_backend import identified_vehicle_type
+
+            vt = identified_vehicle_type(vt.airframe, name=f"{vt.airframe}-identified")
+        types[v.id] = vt
+    return types
 
 
 def _warm_solvers() -> None:

@@ -1,0 +1,52 @@
+"""The whole strategy on JSBSim F-16s (in-process link), beside the kinematic backend."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from sitl_bridge.runner import planning_types, run
+from sitl_bridge.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_example1_on_jsbsim_engages_every_engageable_target():
+    scenario = load_scenario(ROOT / "scenarios" / "example1.yaml")
+    result = run(scenario, backend="jsbsim")
+    n_active = len(scenario.vehicles) - len(result.faults)
+    engaged = {a.target for a in result.attempts if a.engaged}
+    for t in scenario.targets:
+        if t.required <= n_active:
+            assert t.id in engaged, (t, result.unengaged, result.attempts)
+    spreads = [a.spread_s for a in result.attempts if a.engaged]
+    misses = [d for a in result.attempts if a.engaged for _, d in a.miss_m]
+    # engaged means within the scenario's simultaneity tolerance and capture radius
+    assert max(spreads) <= scenario.planner.simultaneity_tolerance_s
+    assert max(misses) <= scenario.planner.capture_radius_m
+    print(
+        f"jsbsim example1: total {result.total_time_s:.2f} s, worst spread "
+        f"{max(spreads):.4f} s, worst miss {max(misses):.2f} m"
+    )
+
+
+def test_planners_on_jsbsim_use_the_identified_envelope():
+    scenario = load_scenario(ROOT / "scenarios" / "example1.yaml")
+    kin = planning_types(scenario, "kinematic")
+    jsb = planning_types(scenario, "jsbsim")
+    assert kin[1].name == "type1" and kin[1].turn_rate_max_dps == 20.0
+    assert jsb[1].name == "f16-identified"
+    assert jsb[1].turn_rate_max_dps < 20.0  # the F-16 is lift-limited at these speeds
+    # a scenario that redefines the type keeps its own values on JSBSim too
+    text = (
+        (ROOT / "scenarios" / "example1.yaml")
+        .read_text()
+        .replace(
+            "origin:",
+            "vehicle_types:\n  type1: {alpha_theta: 0.9, alpha_v: 0.05, v_min_mps: 125,"
+            " v_max_mps: 145, turn_rate_max_dps: 11}\norigin:",
+        )
+    )
+    from sitl_bridge.scenario import parse_scenario
+
+    custom = planning_types(parse_scenario(text, "custom"), "jsbsim")
+    assert custom[1].turn_rate_max_dps == 11.0
