@@ -20,6 +20,14 @@ class UsageError(Exception):
     """Bad command-line input; printed as one ``error:`` line, exit code 2."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one ``error:`` line (exit 2) like every other bad input;
+    ``--help`` shows the usage."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"error: {self.prog}: {message} (see --help)\n")
+
+
 def _floats(text: str, count: int, what: str) -> list[float]:
     parts = text.split(",")
     if len(parts) != count:
@@ -129,40 +137,73 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_batch(args: argparse.Namespace) -> int:
+    from sitl_bridge.batch import describe, parse_seeds, run_batch
+    from sitl_bridge.scenario import ScenarioError, load_scenario
+
+    try:
+        seeds = parse_seeds(args.seeds) if args.seeds else None
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if args.workers is not None and args.workers < 1:
+        raise UsageError("--workers: must be >= 1")
+    jobs = []
+    for path in args.scenarios:
+        try:
+            sc = load_scenario(path)
+            for seed in seeds if seeds is not None else (sc.seed,):
+                jobs.append((sc.with_seed(seed), args.backend))
+        except ScenarioError as exc:
+            raise UsageError(str(exc)) from None
+    progress = _progress_bar(f"batch ({args.backend})", len(jobs), unit="run")
+    try:
+        rows = run_batch(
+            jobs, args.out, args.workers, args.ray, use_ray=args.ray is not None,
+            on_done=lambda _row: progress.update(progress.shown + 1),
+        )  # fmt: skip
+    except RuntimeError as exc:
+        raise UsageError(f"--ray: {exc}") from None
+    finally:
+        progress.close()
+    print(describe(rows))
+    print(f"outputs: {args.out}/batch.csv, {args.out}/runs/")
+    return 0
+
+
 class _Progress:
     """Simulated-time progress on stderr (only on a terminal, so logs and CI stay clean)."""
 
-    def __init__(self, label: str, total_s: float) -> None:
+    def __init__(self, label: str, total: float, unit: str) -> None:
         self._bar = None
         if sys.stderr.isatty():
             from tqdm import tqdm
 
-            self._bar = tqdm(total=round(total_s), desc=label, unit="sim s", leave=False)
-        self._shown = 0
+            self._bar = tqdm(total=round(total), desc=label, unit=unit, leave=False)
+        self.shown = 0
 
-    def update(self, t_s: float) -> None:
-        if self._bar is not None and int(t_s) > self._shown:
-            self._bar.update(int(t_s) - self._shown)
-            self._shown = int(t_s)
+    def update(self, value: float) -> None:
+        if self._bar is not None and int(value) > self.shown:
+            self._bar.update(int(value) - self.shown)
+        self.shown = max(self.shown, int(value))
 
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()
 
 
-def _progress_bar(label: str, total_s: float) -> _Progress:
-    return _Progress(label, total_s)
+def _progress_bar(label: str, total: float, unit: str = "sim s") -> _Progress:
+    return _Progress(label, total, unit)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="sitl-bridge",
         description=(
             "Cooperative UAV guidance, software in the loop: time-optimal planners (the paper's "
             "model (1), CPTD with CasADi) flying kinematic or JSBSim aircraft."
         ),
     )
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     solve = sub.add_parser(
         "solve",
@@ -230,10 +271,32 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-plot", action="store_true", help="skip trajectory.png")
     run.set_defaults(func=cmd_run)
 
+    batch = sub.add_parser(
+        "batch",
+        help="run many scenarios x seeds headless; batch.csv and a printed summary",
+        description=(
+            "Run every scenario for every seed (headless, as fast as the CPU allows), in "
+            "worker processes or on a Ray cluster. Writes DIR/batch.csv (one row a run) and "
+            "DIR/runs/<scenario>_seed<N>_<backend>.json (each run's summary.json)."
+        ),
+    )
+    batch.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="scenario files")
+    batch.add_argument("--seeds", metavar="A:B", help="seeds A..B-1 (default: each file's)")
+    batch.add_argument("--backend", choices=("kinematic", "jsbsim"), default="kinematic")
+    batch.add_argument(
+        "--workers", type=int, help="worker processes (default: one per core; 1: none)"
+    )
+    batch.add_argument(
+        "--ray", nargs="?", const="", metavar="ADDRESS",
+        help="run on Ray (a local cluster, or the one at ADDRESS); needs the 'ray' extra",
+    )  # fmt: skip
+    batch.add_argument("--out", default="runs/batch", help="output directory")
+    batch.set_defaults(func=cmd_batch)
+
     return parser
 
 
-_COORD_OPTIONS = ("--pose", "--target")
+_COORD_OPTIONS = ("--pose", "--target", "--seeds")
 
 
 def _join_negative_coordinates(argv: Sequence[str]) -> list[str]:
@@ -251,7 +314,10 @@ def _join_negative_coordinates(argv: Sequence[str]) -> list[str]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(_join_negative_coordinates(sys.argv[1:] if argv is None else argv))
+    try:
+        args = parser.parse_args(_join_negative_coordinates(sys.argv[1:] if argv is None else argv))
+    except SystemExit as exc:  # --help (0) or a usage error (2), already printed
+        return int(exc.code or 0)
     try:
         return int(args.func(args) or 0)
     except UsageError as exc:

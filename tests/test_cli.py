@@ -1,0 +1,148 @@
+"""The ``sitl-bridge`` command line: solve, run and batch, and bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sitl_bridge.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SMALL = """name: small
+seed: 4
+vehicles:
+  - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 90, speed_mps: 135}
+  - {id: 2, type: type1, x_m: 0, y_m: 3000, heading_deg: 90, speed_mps: 135}
+targets:
+  - {id: 1, x_m: 9000, y_m: 2000, required: 2}
+  - {id: 2, x_m: -4000, y_m: 6000, required: 1}
+"""
+
+
+def test_solve_prints_one_json_object(capsys):
+    assert main(["solve", "--pose", "0,0,90,135", "--target", "-12000,4000"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["status"] == "optimal" and out["formulation"] == "default"
+    assert out["time_s"] >= out["dubins_lower_bound_s"] >= out["straight_line_time_s"] - 1e-9
+    assert out["wall_s"] > 0
+
+
+@pytest.mark.parametrize(
+    ("argv", "status"),
+    [
+        (["--problem", "2", "--time-s", "60"], "infeasible"),
+        (["--problem", "2", "--time-s", "120"], "optimal"),
+        (["--problem", "3", "--radius-m", "1500", "--circulation", "cw"], "optimal"),
+        (["--formulation", "paper"], "failed"),  # a target behind: paper cannot turn around
+    ],
+)
+def test_solve_problems_and_formulations(capsys, argv, status):
+    base = ["solve", "--type", "type2", "--pose", "0,0,90,135", "--target", "-9000,2000"]
+    assert main(base + argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["status"] == status
+    if status != "optimal":
+        assert out["time_s"] is None
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["solve", "--pose", "0,0,x,135", "--target", "1,2"],
+        ["solve", "--pose", "0,0,90", "--target", "1,2"],
+        ["solve", "--pose", "0,0,90,200", "--target", "1,2"],
+        ["solve", "--pose", "0,0,90,135", "--target", "1,2", "--type", "type9"],
+        ["solve", "--pose", "0,0,90,135", "--target", "1,2", "--problem", "2"],
+        ["solve", "--pose", "0,0,90,nan", "--target", "1,2"],
+    ],
+)
+def test_solve_bad_input_exit_2_one_line(capsys, argv):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: --")
+
+
+def test_run_writes_outputs_and_prints_a_table(tmp_path, capsys):
+    path = tmp_path / "small.yaml"
+    path.write_text(SMALL)
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--workers", "1"]) == 0
+    printed = capsys.readouterr().out
+    assert "engaged" in printed and "total time" in printed
+    data = json.loads((out / "summary.json").read_text())
+    assert data["all_engaged"] is True and data["backend"] == "kinematic"
+    assert (out / "trajectory.png").exists() and (out / "trajectory.csv").exists()
+
+
+BAD = [
+    ("syntax", "name: [unclosed\n", "<root>"),
+    ("not a mapping", "- 1\n- 2\n", "<root>"),
+    ("unknown key", SMALL + "colour: red\n", "colour"),
+    ("wrong type", SMALL.replace("speed_mps: 135}", "speed_mps: fast}", 1), "speed_mps"),
+    ("non-finite", SMALL.replace("x_m: 9000", "x_m: .nan"), "x_m"),
+    ("negative speed", SMALL.replace("speed_mps: 135}", "speed_mps: -5}", 1), "speed_mps"),
+    ("duplicate id", SMALL.replace("{id: 2, type", "{id: 1, type"), "vehicles[1].id"),
+    ("unknown type", SMALL.replace("type: type1", "type: jet", 1), "vehicles[0].type"),
+    ("required 0", SMALL.replace("required: 1", "required: 0"), "required"),
+    ("no targets", SMALL.split("targets:")[0] + "targets: []\n", "targets"),
+    ("tag", SMALL.replace("name: small", "name: !!python/name:os.system small"), "name"),
+]
+
+
+@pytest.mark.parametrize(("case", "text", "key"), BAD, ids=[b[0] for b in BAD])
+def test_run_bad_scenario_exit_2_one_line_no_outputs(tmp_path, case, text, key):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "sitl_bridge.cli", "run", str(path), "--out", str(out)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr  # no traceback
+    assert lines[0].startswith(f"error: {path}: ") and key in lines[0]
+    assert not out.exists()
+
+
+def test_batch_runs_seeds_in_parallel_and_writes_batch_csv(tmp_path, capsys):
+    path = tmp_path / "small.yaml"
+    path.write_text(SMALL)
+    out = tmp_path / "batch"
+    argv = ["batch", str(path), "--seeds", "3:6", "--workers", "2", "--out", str(out)]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "runs: 3" in printed and "all targets engaged: 3/3" in printed
+    rows = list(csv.DictReader((out / "batch.csv").open()))
+    assert [int(r["seed"]) for r in rows] == [3, 4, 5]
+    assert all(r["all_engaged"] == "True" for r in rows)
+    assert len(list((out / "runs").glob("small_seed*_kinematic.json"))) == 3
+    # the same seeds alone give the same rows (timing aside): runs are independent
+    again = tmp_path / "again"
+    assert main(["batch", str(path), "--seeds", "4", "--workers", "1", "--out", str(again)]) == 0
+    one = next(csv.DictReader((again / "batch.csv").open()))
+    assert one["total_time_s"] == rows[1]["total_time_s"]
+
+
+@pytest.mark.parametrize("seeds", ["5:2", "x", "-1:3"])
+def test_batch_bad_seeds(tmp_path, capsys, seeds):
+    path = tmp_path / "small.yaml"
+    path.write_text(SMALL)
+    assert main(["batch", str(path), "--seeds", seeds, "--out", str(tmp_path / "b")]) == 2
+    assert capsys.readouterr().err.startswith("error: --seeds")
+    assert not (tmp_path / "b").exists()
+
+
+def test_help_explains_every_command():
+    for cmd in ("run", "solve", "batch"):
+        proc = subprocess.run(
+            [sys.executable, "-m", "sitl_bridge.cli", cmd, "--help"],
+            capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        assert proc.returncode == 0 and "usage:" in proc.stdout
