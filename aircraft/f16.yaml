@@ -5,7 +5,7 @@ fuel_lbs_per_internal_tank: 1500.0
 altitudes_m:
 - 1000.0
 - 1600.0
-alpha_theta: 0.7313
+alpha_theta: 0.625
 alpha_v: 0.035
 v_min_mps: 121.0
 v_max_mps: 148.0
@@ -18,10 +18,10 @@ reference_model:
   v_max_mps: 148.0
 turn_fraction: 0.8
 sustained_turn_rate_min_dps: 12.99
-fit_rms_heading_deg: 2.506
+fit_rms_heading_deg: 3.108
 fit_rms_speed_mps: 0.07
-max_altitude_error_m: 16.98
-step_max_altitude_error_m: 16.98
+max_altitude_error_m: 20.56
+step_max_altitude_error_m: 20.56
 best_turn_rate_dps:
   v121_h1000: 17.88
   v135_h1000: 19.5
@@ -44,12 +44,12 @@ sustained_turn_rate_dps:
   v135_h1600: 12.99
   v148_h1600: 12.99
 sustained_turn_altitude_error_m:
-  v121_h1000: 10.96
-  v135_h1000: 9.85
-  v148_h1000: 8.54
-  v121_h1600: 12.06
-  v135_h1600: 10.72
-  v148_h1600: 9.44
+  v121_h1000: 13.7
+  v135_h1000: 13.33
+  v148_h1000: 13.43
+  v121_h1600: 14.58
+  v135_h1600: 14.42
+  v148_h1600: 13.77
 sustained_fraction_of_best:
   v121_h1000: 0.727
   v135_h1000: 0.666
@@ -61,83 +61,83 @@ tracks:
 - kind: heading
   altitude_m: 1000.0
   step: 10.0
-  rms: 0.798
-  max_altitude_error_m: 3.06
+  rms: 0.739
+  max_altitude_error_m: 3.26
 - kind: heading
   altitude_m: 1000.0
   step: -10.0
-  rms: 0.905
-  max_altitude_error_m: 4.48
+  rms: 0.829
+  max_altitude_error_m: 5.23
 - kind: heading
   altitude_m: 1000.0
   step: 30.0
-  rms: 2.328
-  max_altitude_error_m: 9.9
+  rms: 2.301
+  max_altitude_error_m: 11.45
 - kind: heading
   altitude_m: 1000.0
   step: -30.0
-  rms: 2.916
-  max_altitude_error_m: 16.98
+  rms: 3.317
+  max_altitude_error_m: 17.61
 - kind: heading
   altitude_m: 1000.0
   step: 90.0
-  rms: 2.745
-  max_altitude_error_m: 9.85
+  rms: 3.13
+  max_altitude_error_m: 13.33
 - kind: heading
   altitude_m: 1000.0
   step: -90.0
-  rms: 3.167
-  max_altitude_error_m: 16.52
+  rms: 4.575
+  max_altitude_error_m: 20.56
 - kind: heading
   altitude_m: 1000.0
   step: 179.0
-  rms: 2.674
-  max_altitude_error_m: 9.85
+  rms: 3.021
+  max_altitude_error_m: 13.33
 - kind: heading
   altitude_m: 1000.0
   step: -179.0
-  rms: 3.004
-  max_altitude_error_m: 16.52
+  rms: 4.24
+  max_altitude_error_m: 20.56
 - kind: heading
   altitude_m: 1600.0
   step: 10.0
-  rms: 0.775
-  max_altitude_error_m: 2.89
+  rms: 0.704
+  max_altitude_error_m: 3.07
 - kind: heading
   altitude_m: 1600.0
   step: -10.0
-  rms: 0.827
-  max_altitude_error_m: 3.51
+  rms: 0.73
+  max_altitude_error_m: 3.55
 - kind: heading
   altitude_m: 1600.0
   step: 30.0
-  rms: 2.387
-  max_altitude_error_m: 10.08
+  rms: 2.458
+  max_altitude_error_m: 13.03
 - kind: heading
   altitude_m: 1600.0
   step: -30.0
-  rms: 2.656
-  max_altitude_error_m: 12.39
+  rms: 2.997
+  max_altitude_error_m: 16.05
 - kind: heading
   altitude_m: 1600.0
   step: 90.0
-  rms: 2.776
-  max_altitude_error_m: 10.72
+  rms: 3.321
+  max_altitude_error_m: 14.42
 - kind: heading
   altitude_m: 1600.0
   step: -90.0
-  rms: 2.932
-  max_altitude_error_m: 13.93
+  rms: 4.046
+  max_altitude_error_m: 17.79
 - kind: heading
   altitude_m: 1600.0
   step: 179.0
-  rms: 2.699
-  max_altitude_error_m: 10.72
+  rms: 3.172
+  max_altitude_error_m: 14.42
 - kind: heading
   altitude_m: 1600.0
   step: -179.0
-  rms: 2.816
-  max_altitude_error_m: 13.93
+  rms: 3.771
+  max_altitude_error_m: 17.79
 - kind: speed
   altitude_m: 1000.0
   step: 13.0
@@ -171,7 +171,7 @@ tracks:
 - kind: speed
   altitude_m: 1600.0
   step: -27.0
-  rms: 0.129
+  rms: 0.128
   max_altitude_error_m: 0.14
 - kind: speed
   altitude_m: 1600.0

@@ -803,54 +803,32 @@ def solve_problem2(
     start = time.perf_counter()
     if not (math.isfinite(time_s) and time_s > 0.0):
         return Solution(2, "infeasible", formulation, None, None, message="time_s must be > 0")
+    plan, msg = None, ""
     if formulation == "paper":
         plan, msg = _solve_paper(2, state, target, vt, n_p, p, time_s, 0, t0_s, 0.3)
-        sol_status = "optimal" if plan is not None else "failed"
-    else:
-        starts = []
-        if warm is not None:
-            starts.append(_pieces_to_z(_shift_plan(warm, t0_s, time_s), vt))
-        plan = None
-        if starts:
+    elif warm is not None:
+        start_z = [_pieces_to_z(_shift_plan(warm, t0_s, time_s), vt)]
+        plan, _, msg = _solve_default_nlp(2, state, target, vt, start_z, time_s, t0_s=t0_s)
+    if plan is None:
+        # Either T is below the minimum time (the answer is 'infeasible', by the paper's
+        # theorem) or the starts built from the minimum-time plan are needed.
+        if min_time is None:
+            min_time = solve_problem1(state, target, vt, t0_s=t0_s)
+        if min_time.ok and time_s < min_time.time_s - 1e-6:
+            return Solution(
+                2, "infeasible", formulation, None, None, wall_s=time.perf_counter() - start,
+                message=f"time_s below the minimum time {min_time.time_s:.3f} s",
+            )  # fmt: skip
+        if formulation == "default" and min_time.ok:
+            starts = _problem2_starts(state, target, vt, time_s, min_time.plan)
             plan, _, msg = _solve_default_nlp(
                 2, state, target, vt, starts, time_s, t0_s=t0_s, first_success=True
             )
-        if plan is None:
-            if min_time is None:
-                min_time = solve_problem1(state, target, vt, t0_s=t0_s)
-            if min_time.ok and time_s < min_time.time_s - 1e-6:
-                return Solution(
-                    2,
-                    "infeasible",
-                    formulation,
-                    None,
-                    None,
-                    wall_s=time.perf_counter() - start,
-                    message=f"time_s below the minimum time {min_time.time_s:.3f} s",
-                )
-            if min_time.ok:
-                starts = _problem2_starts(state, target, vt, time_s, min_time.plan)
-                plan, _, msg = _solve_default_nlp(
-                    2, state, target, vt, starts, time_s, t0_s=t0_s, first_success=True
-                )
-            else:
-                msg = "minimum time unknown: " + min_time.message
-        sol_status = "optimal" if plan is not None else "failed"
+        elif not min_time.ok:
+            msg = "minimum time unknown: " + min_time.message
     wall = time.perf_counter() - start
     if plan is None:
-        if formulation == "paper":
-            p1 = solve_problem1(state, target, vt, t0_s=t0_s)
-            if p1.ok and time_s < p1.time_s - 1e-6:
-                return Solution(
-                    2,
-                    "infeasible",
-                    formulation,
-                    None,
-                    None,
-                    wall_s=wall,
-                    message=f"time_s below the minimum time {p1.time_s:.3f} s",
-                )
-        return Solution(2, sol_status, formulation, None, None, wall_s=wall, message=msg)
+        return Solution(2, "failed", formulation, None, None, wall_s=wall, message=msg)
     return Solution(
         2,
         "optimal",

@@ -42,6 +42,9 @@ GROUP_TIME_TOL_S = 2e-3  # arrival-time changes below this do not move the group
 
 @dataclass(frozen=True)
 class StrategyConfig:
+    """Planner settings: the scenario file's ``planner:`` section (defaults: Table IV and the
+    design's), plus internal knobs that the file does not expose."""
+
     formulation: str = "default"
     n_p: int = 5
     p: int = 10
@@ -49,11 +52,12 @@ class StrategyConfig:
     capture_radius_m: float = 50.0
     simultaneity_tolerance_s: float = 1.0
     replan_period_s: float = 1.0
+    max_time_s: float = 3600.0  # the run's guard (used by the runner)
+    control_period_s: float = 0.05  # how long each setpoint is held (0: continuously updated)
     final_approach_s: float = 2.0  # no re-solve closer to the arrival than this
     replan_miss_m: float = 1.0  # re-solve only when the plan, from the current state, misses more
     attempt_grace_s: float = 20.0  # an attempt fails if a member has not arrived this long after
     parallel_tasks: int = 1  # how many tasks step (i) is split into for the map callable
-    control_period_s: float = 0.0  # how long each setpoint is held (0: continuously updated)
 
 
 @dataclass(frozen=True)

@@ -51,6 +51,7 @@ MEASURE_GAINS = {
     "k_phi": 3.0,
     "roll_accel_dps2": 1e4,
     "k_ari": 0.0,
+    "k_pb": 0.0,
     "w_rlp": 1.0,
     "k_rcancel": 9.54,
 }

@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -25,7 +25,6 @@ from planners.strategy import (
     Decision,
     Replan,
     Strategy,
-    StrategyConfig,
     VehicleSetup,
 )
 from sitl_bridge.backends.base import Backend, VehicleInit
@@ -155,13 +154,7 @@ def run(
     sim = make_backend(backend, scenario)
     sim.reset(starts)
     strategy = Strategy(
-        StrategyConfig(
-            formulation=cfg.formulation, n_p=cfg.n_p, p=cfg.p,
-            loiter_radius_m=cfg.loiter_radius_m, capture_radius_m=cfg.capture_radius_m,
-            simultaneity_tolerance_s=cfg.simultaneity_tolerance_s,
-            replan_period_s=cfg.replan_period_s, parallel_tasks=parallel_tasks,
-            control_period_s=cfg.control_period_s,
-        ),
+        replace(cfg, parallel_tasks=parallel_tasks),
         [VehicleSetup(v.id, types[v.id], v.altitude_m) for v in scenario.vehicles],
         targets,
         map_fn,

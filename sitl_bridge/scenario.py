@@ -29,6 +29,7 @@ from yaml.events import MappingStartEvent, ScalarEvent, SequenceStartEvent
 from yaml.nodes import MappingNode, Node, ScalarNode
 
 from planners.model import BUILTIN_TYPES, VehicleType
+from planners.strategy import StrategyConfig as PlannerConfig
 
 __all__ = [
     "FORMULATIONS",
@@ -144,21 +145,6 @@ class FaultSpec:
 
     vehicle: int
     time_s: float
-
-
-@dataclass(frozen=True)
-class PlannerConfig:
-    """Planner settings; defaults are the paper's Table IV and the design's."""
-
-    formulation: str = "default"
-    n_p: int = 5
-    p: int = 10
-    loiter_radius_m: float = 1500.0
-    capture_radius_m: float = 50.0
-    simultaneity_tolerance_s: float = 1.0
-    replan_period_s: float = 1.0
-    max_time_s: float = 3600.0
-    control_period_s: float = 0.05
 
 
 @dataclass(frozen=True)

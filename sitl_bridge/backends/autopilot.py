@@ -30,8 +30,11 @@ level turn above about 9 deg/s is reachable at these speeds. We therefore set
 ``fcs/fbw-override = 1`` (which the file provides: elevator and aileron commands go straight to
 the surfaces) and close our own loops:
 
-* roll: bank command -> roll-rate command -> aileron (proportional on roll-rate error plus a
-  small integral on bank error);
+* roll: bank command -> roll-rate command (linear near the command, a constant-deceleration law
+  further out) -> aileron (feedforward of the roll-rate command, a small integral on bank
+  error, and roll-rate feedback only while rolling away from wings level faster than commanded:
+  it brakes the roll-in, where the pro-roll rudder's sideslip otherwise rolls the aircraft past
+  the bank command, by up to 15 deg);
 * pitch: load-factor command -> elevator (PI on ``accelerations/Nz`` plus pitch-rate damping
   about the kinematic turn pitch rate), with a min-select angle-of-attack limiter;
 * altitude: altitude error -> vertical-speed command -> vertical-acceleration command -> load
@@ -54,9 +57,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from math import atan, cos, sin, sqrt, tan
 
 G = 9.80665
 FT = 0.3048
+_PI = math.pi
 _TWO_PI = 2.0 * math.pi
 _ROLL_NORM = 0.31821  # fcs/roll-rate-norm gain of the F-16 file
 
@@ -86,8 +91,9 @@ class AutopilotGains:
     # roll
     k_phi: float = 4.6  # 1/s, bank error to roll-rate command
     roll_rate_max_dps: float = 120.0
-    roll_accel_dps2: float = 140.0  # deceleration of the roll-rate command near the bank
+    roll_accel_dps2: float = 100.0  # deceleration of the roll-rate command near the bank
     k_p: float = 0.0  # aileron per rad/s roll-rate error
+    k_pb: float = 1.0  # aileron per rad/s of roll rate beyond the command (braking only)
     ki_phi: float = 0.1  # aileron per rad*s of bank error
     # pitch
     k_n: float = 0.3  # elevator per g of load-factor error
@@ -142,6 +148,52 @@ def predicted_rate(err: float, alpha: float, wmax: float, ahead_s: float) -> flo
     return alpha * err * math.exp(-alpha * ahead_s)
 
 
+# the gains and reference-model parameters step() uses, in the order it unpacks them
+_STEP_GAINS = (
+    "resync_speed_mps",
+    "t_lead_s",
+    "thr_trim",
+    "k_acc",
+    "thr_n2",
+    "k_v",
+    "ki_v",
+    "dv_tol",
+    "k_bank_v",
+    "k_bank_h",
+    "k_bank_up",
+    "k_e",
+    "k_r",
+    "k_phi",
+    "ki_phi",
+    "k_p",
+    "k_pb",
+    "k_h",
+    "hdot_max",
+    "ki_h",
+    "k_hd",
+    "k_pull",
+    "n_over",
+    "n_max",
+    "n_min",
+    "k_alpha",
+    "ki_n",
+    "k_n",
+    "k_q",
+    "tau_r",
+    "k_rcancel",
+    "w_rlp",
+    "k_beta",
+    "k_ari",
+    "ari_mix",
+)
+_STEP_REF = (
+    "v_min_mps",
+    "v_max_mps",
+    "alpha_v",
+    "alpha_theta",
+)
+
+
 class F16Autopilot:
     """Model-following heading / airspeed / altitude autopilot on one ``jsbsim.FGFDMExec``
     (already loaded and initialised). Call :meth:`step` once before every ``fdm.run()``."""
@@ -150,13 +202,16 @@ class F16Autopilot:
         "_bank_lim",
         "_bank_thrust",
         "_decay_v",
+        "_gk",
         "_i_h",
         "_i_n",
         "_i_phi",
         "_i_v",
         "_in",
+        "_k",
         "_out",
         "_r_lp",
+        "_rk",
         "active",
         "alt_c",
         "bank_override",
@@ -205,11 +260,26 @@ class F16Autopilot:
         self.ref = reference or ReferenceModel()
         self.dt = dt
         self._decay_v = math.exp(-self.ref.alpha_v * dt)
+        g, rad = self.gains, math.radians
+        # constants of step(), read once (gains and reference are frozen): attribute look-ups
+        # are a good part of the loop's cost
+        self._gk = tuple(getattr(g, n) for n in _STEP_GAINS)
+        self._rk = tuple(getattr(self.ref, n) for n in _STEP_REF)
+        self._k = (
+            rad(self.ref.turn_rate_max_dps),
+            rad(g.resync_heading_deg),
+            rad(g.bank_max_deg),
+            rad(g.alpha_max_deg),
+            rad(g.catch_up_dps),
+            rad(g.roll_rate_max_dps),
+            2.0 * rad(g.roll_accel_dps2),
+        )
         pm = fdm.get_property_manager()  # type: ignore[attr-defined]
         self._in = tuple(pm.get_node(n, True) for n in self._READ)
         self._out = tuple(pm.get_node(n, True) for n in self._WRITE)
         self.active = True
         fdm["fcs/fbw-override"] = 1.0  # type: ignore[index]
+        self._out[4].set_double_value(0.0)  # speed brake: no aerodynamic effect in the file
         self.heading_c = 0.0
         self.speed_c = 0.0
         self.alt_c = 0.0
@@ -264,9 +334,46 @@ class F16Autopilot:
         """One 120 Hz frame: advance the reference model, then the loops."""
         if not self.active:
             return
-        g = self.gains
-        ref = self.ref
+        (
+            resync_speed_mps,
+            t_lead_s,
+            thr_trim,
+            k_acc,
+            thr_n2,
+            k_v,
+            ki_v,
+            dv_tol,
+            k_bank_v,
+            k_bank_h,
+            k_bank_up,
+            k_e,
+            k_r,
+            k_phi,
+            ki_phi,
+            k_p,
+            k_pb,
+            k_h,
+            hdot_max,
+            ki_h,
+            k_hd,
+            k_pull,
+            n_over,
+            n_max,
+            n_min,
+            k_alpha,
+            ki_n,
+            k_n,
+            k_q,
+            tau_r,
+            k_rcancel,
+            w_rlp,
+            k_beta,
+            k_ari,
+            ari_mix,
+        ) = self._gk
+        v_min_mps, v_max_mps, alpha_v, alpha_theta = self._rk
         dt = self.dt
+        wmax, lim_h, bmax, alpha_lim, fb_max, pmax, two_acc = self._k
         i = self._in
         v = i[0].get_double_value() * FT
         psi = i[1].get_double_value()
@@ -281,76 +388,74 @@ class F16Autopilot:
         r = i[10].get_double_value()
         nx = i[11].get_double_value()
         ny = i[12].get_double_value()
-        beta = i[13].get_double_value()
+        beta = i[13].get_double_value() if k_beta else 0.0  # unused at the default gains
         if v < 30.0:
             v = 30.0
-        cphi = math.cos(phi)
-        sphi = math.sin(phi)
-        cth = math.cos(theta)
+        cphi = cos(phi)
+        sphi = sin(phi)
+        cth = cos(theta)
 
         # ---- reference model (1): speed (exact step of the linear lag), re-synchronised
         vbar = self.speed_c
-        if vbar < ref.v_min_mps:
-            vbar = ref.v_min_mps
-        elif vbar > ref.v_max_mps:
-            vbar = ref.v_max_mps
+        if vbar < v_min_mps:
+            vbar = v_min_mps
+        elif vbar > v_max_mps:
+            vbar = v_max_mps
         v_ref = self.v_ref
-        lim = g.resync_speed_mps
+        lim = resync_speed_mps
         if v_ref > v + lim:
             v_ref = v + lim
         elif v_ref < v - lim:
             v_ref = v - lim
-        vdot_ref = ref.alpha_v * (vbar - v_ref)
+        vdot_ref = alpha_v * (vbar - v_ref)
         v_ref = vbar + (v_ref - vbar) * self._decay_v
         self.v_ref = v_ref
 
         # ---- reference model (1): heading, re-synchronised
-        wmax = math.radians(ref.turn_rate_max_dps)
-        lim = math.radians(g.resync_heading_deg)
-        e_psi = (self.psi_ref - psi + math.pi) % _TWO_PI - math.pi
-        if e_psi > lim:
-            self.psi_ref = psi + lim
-        elif e_psi < -lim:
-            self.psi_ref = psi - lim
-        e_cmd = (self.heading_c - self.psi_ref + math.pi) % _TWO_PI - math.pi
-        r_ref = ref.alpha_theta * e_cmd
+        psi_ref = self.psi_ref
+        e_psi = (psi_ref - psi + _PI) % _TWO_PI - _PI
+        if e_psi > lim_h:
+            psi_ref = psi + lim_h
+            e_psi = lim_h
+        elif e_psi < -lim_h:
+            psi_ref = psi - lim_h
+            e_psi = -lim_h
+        e_cmd = (self.heading_c - psi_ref + _PI) % _TWO_PI - _PI
+        r_ref = alpha_theta * e_cmd
         if r_ref > wmax:
             r_ref = wmax
         elif r_ref < -wmax:
             r_ref = -wmax
-        r_lead = predicted_rate(e_cmd, ref.alpha_theta, wmax, g.t_lead_s)
-        self.psi_ref += r_ref * dt
-        e_psi = (self.psi_ref - psi + math.pi) % _TWO_PI - math.pi
+        r_lead = predicted_rate(e_cmd, alpha_theta, wmax, t_lead_s)
+        self.psi_ref = psi_ref + r_ref * dt
+        e_psi += r_ref * dt  # still within +-pi (|e_psi| <= resync limit)
 
         # ---- airspeed: throttle = trim + feedforward + PI on the reference
         ev = v_ref - v
         n_est = nz if nz > 1.0 else 1.0
-        thr_ff = g.thr_trim + g.k_acc * vdot_ref + g.thr_n2 * (n_est * n_est - 1.0)
-        thr = thr_ff + g.k_v * ev + self._i_v
+        thr_ff = thr_trim + k_acc * vdot_ref + thr_n2 * (n_est * n_est - 1.0)
+        thr = thr_ff + k_v * ev + self._i_v
         sat_hi = thr >= 1.0
         if thr > 1.0:
             thr = 1.0
         elif thr < 0.0:
             thr = 0.0
         if not ((sat_hi and ev > 0.0) or (thr <= 0.0 and ev < 0.0)):
-            self._i_v += g.ki_v * ev * dt
-        brake = 0.0
+            self._i_v += ki_v * ev * dt
 
         # ---- bank limit, adaptive: give bank back when the turn is not sustainable, i.e. at full
         # throttle with airspeed decaying (thrust limit) or at the alpha limit below the target
         # altitude (lift limit); take it again while thrust and alpha are in hand.
-        bmax = math.radians(g.bank_max_deg)
-        alpha_lim = math.radians(g.alpha_max_deg)
         eh = self.alt_c - h
         deficit = 0.0
-        if sat_hi and ev > g.dv_tol:
-            deficit = g.k_bank_v * (ev - g.dv_tol)
+        if sat_hi and ev > dv_tol:
+            deficit = k_bank_v * (ev - dv_tol)
         if alpha > alpha_lim - 0.02 and eh > 3.0:
-            deficit += g.k_bank_h * (eh - 3.0)
+            deficit += k_bank_h * (eh - 3.0)
         if deficit > 0.0:
             self._bank_thrust -= deficit * dt
         elif thr < 0.97 and alpha < alpha_lim - 0.03:
-            self._bank_thrust += g.k_bank_up * dt
+            self._bank_thrust += k_bank_up * dt
         if self._bank_thrust > bmax:
             self._bank_thrust = bmax
         elif self._bank_thrust < 0.35:
@@ -360,8 +465,7 @@ class F16Autopilot:
 
         # ---- heading: reference turn rate (with lead) + heading-error feedback -> bank
         psi_dot = (q * sphi + r * cphi) / cth  # Euler heading rate
-        fb = g.k_e * e_psi + g.k_r * (r_ref - psi_dot)
-        fb_max = math.radians(g.catch_up_dps)
+        fb = k_e * e_psi + k_r * (r_ref - psi_dot)
         if fb > fb_max:
             fb = fb_max
         elif fb < -fb_max:
@@ -369,13 +473,13 @@ class F16Autopilot:
         omega_c = r_lead + fb
         # vertical specific force not carried by Nz (thrust + lift along body x when pitched up,
         # side force): the turn rate at bank phi is g (1 - c_v) tan(phi) / (V cos(theta))
-        c_v = math.sin(theta) * nx - sphi * cth * ny
+        c_v = sin(theta) * nx - sphi * cth * ny
         f_v = 1.0 - c_v
         if f_v < 0.5:
             f_v = 0.5
         elif f_v > 1.2:
             f_v = 1.2
-        phi_c = math.atan(omega_c * v * cth / (G * f_v))
+        phi_c = atan(omega_c * v * cth / (G * f_v))
         if self.bank_override is not None:
             phi_c = self.bank_override
         elif phi_c > blim:
@@ -385,11 +489,10 @@ class F16Autopilot:
 
         # ---- roll
         e_phi = phi_c - phi
-        pmax = math.radians(g.roll_rate_max_dps)
         # linear near the command, a constant-deceleration (square-root) law further out
         a_e = abs(e_phi)
-        p_mag = g.k_phi * a_e
-        p_dec = math.sqrt(2.0 * math.radians(g.roll_accel_dps2) * a_e)
+        p_mag = k_phi * a_e
+        p_dec = sqrt(two_acc * a_e)
         if p_dec < p_mag:
             p_mag = p_dec
         p_c = p_mag if e_phi >= 0.0 else -p_mag
@@ -397,63 +500,68 @@ class F16Autopilot:
             p_c = pmax
         elif p_c < -pmax:
             p_c = -pmax
-        self._i_phi += g.ki_phi * e_phi * dt
+        self._i_phi += ki_phi * e_phi * dt
         if self._i_phi > 0.2:
             self._i_phi = 0.2
         elif self._i_phi < -0.2:
             self._i_phi = -0.2
         # the file's roll channel is a roll-rate command (stick 1 = 1 / 0.31821 rad/s)
-        ail = _ROLL_NORM * p_c + g.k_p * (p_c - p) + self._i_phi
+        e_p = p_c - p
+        ail = _ROLL_NORM * p_c + k_p * e_p + self._i_phi
+        if e_p * p < 0.0 and phi * p > 0.0:  # rolling out to a bank faster than commanded
+            ail += k_pb * e_p
         if ail > 1.0:
             ail = 1.0
         elif ail < -1.0:
             ail = -1.0
 
         # ---- altitude -> load factor
-        hdot_c = g.k_h * eh
-        if hdot_c > g.hdot_max:
-            hdot_c = g.hdot_max
-        elif hdot_c < -g.hdot_max:
-            hdot_c = -g.hdot_max
-        self._i_h += g.ki_h * eh * dt
-        if self._i_h > 3.0:
-            self._i_h = 3.0
-        elif self._i_h < -3.0:
-            self._i_h = -3.0
-        az_c = g.k_hd * (hdot_c - hdot) + self._i_h
+        hdot_c = k_h * eh
+        if hdot_c > hdot_max:
+            hdot_c = hdot_max
+        elif hdot_c < -hdot_max:
+            hdot_c = -hdot_max
+        i_h = self._i_h + ki_h * eh * dt
+        if i_h > 3.0:
+            i_h = 3.0
+        elif i_h < -3.0:
+            i_h = -3.0
+        self._i_h = i_h
+        az_c = k_hd * (hdot_c - hdot) + i_h
         cc = cphi * cth
         if cc < 0.15:
             cc = 0.15
-        n_c = (1.0 + az_c / G - c_v) / cc
+        av = 1.0 + az_c / G - c_v
+        n_c = av / cc
         if self.bank_override is None:
             # the load factor of the commanded turn: pull part of it before the bank is there
             # (roll-in), and never much more (a bank beyond the command must not become g)
-            av = 1.0 + az_c / G - c_v
-            n_turn = math.sqrt((v * omega_c / G) ** 2 + av * av)
+            n_h = v * omega_c / G
+            n_turn = sqrt(n_h * n_h + av * av)
             if n_turn > n_c:
-                n_c += g.k_pull * (n_turn - n_c)
-            elif n_c > g.n_over * n_turn:
-                n_c = g.n_over * n_turn
-        if n_c > g.n_max:
-            n_c = g.n_max
-        elif n_c < g.n_min:
-            n_c = g.n_min
+                n_c += k_pull * (n_turn - n_c)
+            elif n_c > n_over * n_turn:
+                n_c = n_over * n_turn
+        if n_c > n_max:
+            n_c = n_max
+        elif n_c < n_min:
+            n_c = n_min
 
         if self.n_override is not None:
             n_c = self.n_override
 
         # ---- pitch: load factor PI, q damping, alpha limiter (min select)
         e_n = n_c - nz
-        e_a = g.k_alpha * (math.radians(g.alpha_max_deg) - alpha) * (180.0 / math.pi)
+        e_a = k_alpha * (alpha_lim - alpha) * (180.0 / _PI)
         if e_a < e_n:
             e_n = e_a
         q_kin = G * (nz - cth * cphi) / v
-        self._i_n -= g.ki_n * e_n * dt
+        self._i_n -= ki_n * e_n * dt
         if self._i_n > 0.44:
             self._i_n = 0.44
         elif self._i_n < -1.0:
             self._i_n = -1.0
-        elev = self._i_n - g.k_n * e_n + g.k_q * (q - q_kin)
+        elev = self._i_n - k_n * e_n + k_q * (q - q_kin)
         if elev > 0.44:
             elev = 0.44
         elif elev < -1.0:
@@ -462,12 +570,12 @@ class F16Autopilot:
         # ---- yaw. The file's yaw damper (which cannot be overridden) drives the rudder with
         # about 0.1055 * (rudder_cmd + 100 r + 0.25 n_y); its 100 r term would fight any steady
         # turn. We cancel its low-pass part, so that it damps only r - r_lp (a washout damper).
-        self._r_lp += (r - self._r_lp) * (dt / g.tau_r)
-        r_kin = G * sphi * cth / v + p * math.tan(alpha)
+        self._r_lp += (r - self._r_lp) * (dt / tau_r)
+        r_kin = G * sphi * cth / v + p * tan(alpha)
         rud = (
-            -g.k_rcancel * (g.w_rlp * self._r_lp + (1.0 - g.w_rlp) * r_kin)
-            + g.k_beta * beta
-            + g.k_ari * (g.ari_mix * ail + (1.0 - g.ari_mix) * _ROLL_NORM * (p_c - p))
+            -k_rcancel * (w_rlp * self._r_lp + (1.0 - w_rlp) * r_kin)
+            + k_beta * beta
+            + k_ari * (ari_mix * ail + (1.0 - ari_mix) * _ROLL_NORM * (p_c - p))
         )
 
         out = self._out
@@ -475,4 +583,3 @@ class F16Autopilot:
         out[1].set_double_value(elev)
         out[2].set_double_value(rud)
         out[3].set_double_value(thr)
-        out[4].set_double_value(brake)
