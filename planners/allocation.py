@@ -46,6 +46,11 @@ class Assignment:
     time_s: float
     member_times_s: tuple[float, ...]
 
+    @property
+    def slowest(self) -> int:
+        """The member whose minimum time is the group's."""
+        return self.vehicles[int(np.argmax(self.member_times_s))]
+
 
 @dataclass(frozen=True)
 class Allocation:

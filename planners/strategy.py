@@ -23,8 +23,6 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from planners import cptd, guidance
 from planners.allocation import MapFn, TargetNow, VehicleNow, allocate, min_time_matrix
 from planners.model import (
@@ -178,6 +176,10 @@ class _Vehicle:
     last_replan_s: float = -math.inf
     prev: tuple[float, float, float] | None = None  # (t, x, y) of the previous step
 
+    def release(self, mode: str = "straight") -> None:
+        """Back to unallocated and non-cooperating (or inactive), with no plan."""
+        self.mode, self.target, self.plan, self.circle = mode, None, None, None
+
 
 @dataclass
 class _Attempt:
@@ -258,7 +260,7 @@ class Strategy:
                     att = self._attempts[v.target]
                     if v.setup.vehicle not in att.arrivals:
                         self._close(att, t, False, f"vehicle {v.setup.vehicle} lost")
-                v.mode, v.target, v.plan, v.circle = "inactive", None, None, None
+                v.release("inactive")
                 self._need_allocation = True
 
     def _arrivals(self, states: dict[int, Telemetry], t: float, events: list) -> None:
@@ -310,7 +312,7 @@ class Strategy:
         for vid in att.members:
             v = self._vehicles[vid]
             if v.active:
-                v.mode, v.target, v.plan, v.circle = "straight", None, None, None
+                v.release()
         self._need_allocation = True
 
     def _check_done(self) -> None:
@@ -326,7 +328,7 @@ class Strategy:
             self.done = True
             for v in self._vehicles.values():  # terminal condition: straight at v_min
                 if v.active:
-                    v.mode, v.target, v.plan, v.circle = "straight", None, None, None
+                    v.release()
 
     # ------------------------------------------------------------------ decisions
 
@@ -354,12 +356,11 @@ class Strategy:
         tasks: list[ControlTask] = []
         for a in alloc.assignments:
             tgt = self._targets[a.target]
-            slowest = a.vehicles[int(np.argmax(a.member_times_s))]
             for vid in a.vehicles:
                 vn = by_id[vid]
                 tasks.append(
                     ControlTask(
-                        1 if vid == slowest else 2, vid, vn.state, vn.vtype, (tgt.x_m, tgt.y_m),
+                        1 if vid == a.slowest else 2, vid, vn.state, vn.vtype, (tgt.x_m, tgt.y_m),
                         t, a.time_s, formulation=cfg.formulation, n_p=cfg.n_p, p=cfg.p,
                     )
                 )  # fmt: skip
@@ -386,9 +387,8 @@ class Strategy:
             )
         )
         for a in alloc.assignments:
-            slowest = a.vehicles[int(np.argmax(a.member_times_s))]
             self._attempts[a.target] = _Attempt(
-                a.target, a.vehicles, t, t + a.time_s, t + a.time_s, slowest
+                a.target, a.vehicles, t, t + a.time_s, t + a.time_s, a.slowest
             )
             for vid in a.vehicles:
                 v = self._vehicles[vid]
@@ -406,8 +406,7 @@ class Strategy:
             v.circle = guidance.Circle(tgt.x_m, tgt.y_m, cfg.loiter_radius_m, circ)
             v.plan = sol.plan if sol.ok else None
         for vid in alloc.unallocated:
-            v = self._vehicles[vid]
-            v.mode, v.target, v.plan, v.circle = "straight", None, None, None
+            self._vehicles[vid].release()
         decision = Decision(
             t,
             time.perf_counter() - start,

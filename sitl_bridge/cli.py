@@ -124,7 +124,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise UsageError("--workers: must be >= 1")
     out_dir = args.out or f"runs/{scenario.name}"
-    progress = _progress_bar(f"{scenario.name} ({args.backend})", scenario.planner.max_time_s)
+    progress = _Progress(f"{scenario.name} ({args.backend})", scenario.planner.max_time_s)
     with worker_pool(args.workers) as (map_fn, n):
         result = run(scenario, args.backend, map_fn, n, progress=progress.update)
     progress.close()
@@ -155,7 +155,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
                 jobs.append((sc.with_seed(seed), args.backend))
         except ScenarioError as exc:
             raise UsageError(str(exc)) from None
-    progress = _progress_bar(f"batch ({args.backend})", len(jobs), unit="run")
+    progress = _Progress(f"batch ({args.backend})", len(jobs), unit="run")
     try:
         rows = run_batch(
             jobs, args.out, args.workers, args.ray, use_ray=args.ray is not None,
@@ -173,7 +173,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
 class _Progress:
     """Simulated-time progress on stderr (only on a terminal, so logs and CI stay clean)."""
 
-    def __init__(self, label: str, total: float, unit: str) -> None:
+    def __init__(self, label: str, total: float, unit: str = "sim s") -> None:
         self._bar = None
         if sys.stderr.isatty():
             from tqdm import tqdm
@@ -189,10 +189,6 @@ class _Progress:
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()
-
-
-def _progress_bar(label: str, total: float, unit: str = "sim s") -> _Progress:
-    return _Progress(label, total, unit)
 
 
 def build_parser() -> argparse.ArgumentParser:

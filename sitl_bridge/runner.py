@@ -163,6 +163,13 @@ def run(
     scheduled = sorted((f.time_s, f.vehicle) for f in scenario.faults)
     faults: list[tuple[int, float]] = []
     failed: set[int] = set()
+
+    def fail(vid: int, at_s: float) -> None:
+        if vid not in failed:
+            sim.fail(vid)
+            failed.add(vid)
+            faults.append((vid, at_s))
+
     rows: list[TrajectoryRow] = []
     replans = 0
     next_record = 0.0
@@ -172,12 +179,8 @@ def run(
         telemetry = sim.telemetry()
         out = strategy.step(telemetry, t)
         for ev in out.events:
-            if isinstance(ev, Arrival):
-                draw = rng.random()
-                if draw < fault_p[ev.vehicle] and ev.vehicle not in failed:
-                    sim.fail(ev.vehicle)
-                    failed.add(ev.vehicle)
-                    faults.append((ev.vehicle, ev.time_s))
+            if isinstance(ev, Arrival) and rng.random() < fault_p[ev.vehicle]:
+                fail(ev.vehicle, ev.time_s)
             elif isinstance(ev, Replan):
                 replans += 1
         if t >= next_record - 1e-9 or out.done:
@@ -204,15 +207,13 @@ def run(
         t = sim.time_s
         while scheduled and scheduled[0][0] <= t:
             t_fault, vid = scheduled.pop(0)
-            if vid not in failed:
-                sim.fail(vid)
-                failed.add(vid)
-                faults.append((vid, t_fault))
+            fail(vid, t_fault)
         if progress is not None:
             progress(t)
-    unengaged = {j: r for j, r in strategy.unengageable.items()}
+    unengaged = dict(strategy.unengageable)
+    engaged = strategy.engaged_targets
     for tgt in targets:
-        if tgt.target not in strategy.engaged_targets and tgt.target not in unengaged:
+        if tgt.target not in engaged and tgt.target not in unengaged:
             unengaged[tgt.target] = f"not engaged by max_time_s = {cfg.max_time_s} s"
     return RunResult(
         scenario.name, backend, scenario.seed, tuple(strategy.records), tuple(faults),
