@@ -352,6 +352,13 @@ class Strategy:
         ]
         times = min_time_matrix(now, targets, self._map, cfg.formulation, cfg.parallel_tasks)
         alloc = allocate(times, [v.vehicle for v in now], targets)
+        if not alloc.assignments and not alloc.loiter and not self._attempts:
+            # No free vehicle can reach any open target (only the paper's formulation, which
+            # cannot turn a vehicle around, leaves such gaps): flying straight on cannot help.
+            for tgt in targets:
+                self.unengageable.setdefault(
+                    tgt.target, f"no vehicle can reach it ({cfg.formulation} formulation)"
+                )
         by_id = {v.vehicle: v for v in now}
         tasks: list[ControlTask] = []
         for a in alloc.assignments:

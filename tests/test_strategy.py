@@ -260,3 +260,18 @@ def test_decision_compute_time_is_measured():
     assert math.isfinite(result.max_decision_compute_s)
     first = result.decisions[0]
     assert len(first.assignments) == 5  # ten vehicles, two a target
+
+
+def test_paper_formulation_runs_and_reports_targets_it_cannot_turn_to():
+    """The paper's formulation flies what it can; a target behind every vehicle is reported
+    (the default formulation engages it), and the run ends by itself."""
+    text = SMALL.replace("x_m: 6000, y_m: -9000", "x_m: -15000, y_m: 1000") + (
+        "planner: {formulation: paper}\n"
+    )
+    paper = run(parse_scenario(text, "paper"))
+    assert any(a.target == 1 and a.engaged for a in paper.attempts)
+    assert dict(paper.unengaged) == {2: "no vehicle can reach it (paper formulation)"}
+    assert paper.end_time_s < 300.0
+    default = run(parse_scenario(text.replace("formulation: paper", "formulation: default"), "d"))
+    assert default.all_engaged
+    check_engagements(default)
