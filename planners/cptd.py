@@ -23,14 +23,15 @@ Two formulations:
 
 ``default``
     Free switching times: ``N_PIECES`` pieces, each with its own duration, a constant heading
-    *rate* in [-turn_rate_max, turn_rate_max] (theta_bar = theta + rate / alpha_theta, so (3)
-    holds exactly) and a constant speed command in [v_min, v_max] (so (2) holds). Each piece is
-    integrated exactly (:func:`planners.model.propagate_piece`), so the optimiser sees model (1)
-    without discretisation error. For Problem 1 the project first tries the closed-form
-    turn-then-straight extremal (full-rate turn and straight at v_max, with the speed lag), kept
-    only when it satisfies Pontryagin's conditions for the speed command; otherwise (targets near
-    the turning circle or behind, where slowing to turn tighter pays) the NLP is solved from
-    Dubins-type warm starts.
+    *rate* (theta_bar = theta + rate / alpha_theta), decided as the piece's heading change with
+    |change| <= turn_rate_max x duration, so (3) holds exactly, and a constant speed command in
+    [v_min, v_max] (so (2) holds). Each piece is integrated exactly
+    (:func:`planners.model.propagate_piece`), so the optimiser sees model (1) without
+    discretisation error. For Problem 1 the project first tries the closed-form extremal
+    (full-rate turn, its first part at v_min if that pays, then straight at v_max, with the
+    speed lag), kept only when it satisfies Pontryagin's conditions for the speed command;
+    otherwise (targets near or inside the turning circle) the NLP is solved from Dubins-type
+    warm starts.
 
 Each NLP is built once per (problem, formulation, size) and called with parameters.
 """
@@ -46,7 +47,7 @@ from types import SimpleNamespace
 import casadi as ca
 import numpy as np
 
-from planners.dubins import cs_to_circle, turn_center
+from planners.dubins import cs_to_circle
 from planners.model import (
     TWO_PI,
     CommandPlan,
@@ -680,9 +681,7 @@ def _paper_nlp(problem: int, n_p: int, p: int) -> ca.Function:
     g = _terminal_residuals(problem, x, y, th, P) + g_rate
     f = energy / T_SCALE_S if problem == 2 else Ts
     nlp = {"x": decision, "p": P, "f": f, "g": ca.vertcat(*g)}
-    fn = ca.nlpsol(f"paper_p{problem}_{n_p}_{p}", "ipopt", nlp, _IPOPT_OPTS)
-    # A second function for the end state, to check solutions exactly as they are modelled.
-    return fn
+    return ca.nlpsol(f"paper_p{problem}_{n_p}_{p}", "ipopt", nlp, _IPOPT_OPTS)
 
 
 def _solve_paper(
@@ -933,5 +932,4 @@ __all__ = [
     "solve_problem1",
     "solve_problem2",
     "solve_problem3",
-    "turn_center",
 ]
