@@ -170,6 +170,23 @@ def cmd_batch(args: argparse.Namespace) -> int:
     return 0
 
 
+AIRFRAMES = ("f16",)
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    if args.airframe not in AIRFRAMES:
+        raise UsageError(
+            f"identify: unknown airframe {args.airframe!r}; our autopilot flies {AIRFRAMES}"
+        )
+    from sitl_bridge import identify
+
+    rest = list(args.options)
+    if "--out" not in rest:
+        rest = ["--out", f"aircraft/{args.airframe}.yaml", *rest]
+    identify.main(rest)
+    return 0
+
+
 class _Progress:
     """Simulated-time progress on stderr (only on a terminal, so logs and CI stay clean)."""
 
@@ -288,6 +305,22 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     batch.add_argument("--out", default="runs/batch", help="output directory")
     batch.set_defaults(func=cmd_batch)
+
+    ident = sub.add_parser(
+        "identify",
+        help="fit model (1) to a JSBSim airframe flown by our autopilot",
+        description=(
+            "Fly step responses (heading steps of 10-180 deg both ways, speed steps across "
+            "121-148 m/s, at each altitude) and maximum-performance level turns with JSBSim, fit "
+            "model (1) (alpha_theta, alpha_v, turn-rate limit, speed range) and write "
+            "aircraft/AIRFRAME.yaml, which the jsbsim backend and its planners use. Options after "
+            "AIRFRAME go to the identification: --out FILE, --fuel-lbs LBS (per internal tank), "
+            "--altitudes M [M ...], --turn-fraction F."
+        ),
+    )
+    ident.add_argument("airframe", help=f"airframe ({', '.join(AIRFRAMES)})")
+    ident.add_argument("options", nargs=argparse.REMAINDER, help="identification options")
+    ident.set_defaults(func=cmd_identify)
 
     return parser
 
