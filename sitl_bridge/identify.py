@@ -37,7 +37,7 @@ SAMPLE_HZ = 10
 HEADING_STEPS_DEG = (10.0, 30.0, 90.0, 180.0)
 SPEED_STEPS_MPS = ((135.0, 148.0), (148.0, 121.0), (121.0, 135.0), (135.0, 121.0), (121.0, 148.0))
 TURN_SPEEDS_MPS = (121.0, 135.0, 148.0)
-TURN_FRACTION = 0.8  # reference turn-rate limit / lowest best sustained turn in the band
+TURN_FRACTION = 0.85  # reference turn-rate limit / lowest best sustained turn in the band
 # Loop tuning for the fixed-bank best-turn measurement (airframe capability): the setpoint
 # tuning's pro-roll rudder and coordinated-yaw cancel are for fast roll-in, not for holding a
 # fixed bank at the edge of the envelope, where these measure the higher sustained turn.
@@ -52,6 +52,8 @@ MEASURE_GAINS = {
     "roll_accel_dps2": 1e4,
     "k_ari": 0.0,
     "k_pb": 0.0,
+    "t_nlead": 0.0,
+    "cc_alt": 0.15,
     "w_rlp": 1.0,
     "k_rcancel": 9.54,
 }

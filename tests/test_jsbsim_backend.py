@@ -54,6 +54,28 @@ def test_heading_step_matches_model(vtype: VehicleType) -> None:
     assert float(dist.max()) < 100.0, f"max distance {dist.max():.1f} m"
 
 
+def test_left_heading_step_matches_model(vtype: VehicleType) -> None:
+    """The same 90-deg step to the left (the file's aileron-driven flaperon lift makes the two
+    directions differ)."""
+    b = _one(vtype)
+    b.apply([Setpoint(1, 270.0, 135.0, 1000.0)])
+    track = []
+    for _ in range(60):
+        b.advance(1.0)
+        t = b.telemetry()[0]
+        track.append((t.x_m, t.y_m))
+    theta_bar = compass_deg_to_theta(270.0)
+    _ts, xs = simulate(
+        State(0.0, 0.0, compass_deg_to_theta(0.0), 135.0),
+        vtype,
+        lambda _t, _x: (theta_bar, 135.0),
+        60.0,
+        dt_s=0.05,
+    )
+    dist = np.hypot(*(np.array(track) - xs[20::20, :2]).T)
+    assert float(dist.max()) < 100.0, f"max distance {dist.max():.1f} m"
+
+
 def test_random_setpoints_stay_in_envelope(vtype: VehicleType) -> None:
     rng = np.random.default_rng(12345)
     b = _one(vtype, alt=1500.0)

@@ -38,11 +38,21 @@ the surfaces) and close our own loops:
 * pitch: load-factor command -> elevator (PI on ``accelerations/Nz`` plus pitch-rate damping
   about the kinematic turn pitch rate), with a min-select angle-of-attack limiter;
 * altitude: altitude error -> vertical-speed command -> vertical-acceleration command -> load
-  factor ``(1 + a_z/g) / (cos(bank) cos(pitch))``;
+  factor ``1 / cos(bank_pred) + (a_z/g) / max(cos(bank), cc_alt)`` (pitch and the vertical
+  force not carried by Nz aside): the level-turn g at the bank predicted ``t_nlead`` ahead while
+  rolling in (so the g builds with the bank, not before it, where it would only climb), and an
+  altitude correction whose 1/cos(bank) gain is capped (otherwise a few metres high at 80 deg of
+  bank take most of the turn's g away, and the heading falls behind);
 * bank limit: geometric, and an adaptive thrust/lift limit that gives the turn back when the
   engine is at full afterburner and speed decays, or alpha is at its limit below the altitude;
 * yaw: the file's yaw damper stays on (it cannot be overridden); it feeds back ``100 r``, which
   in a steady turn would fight the turn, so the rudder command cancels its low-pass part.
+
+The F-16 file's aileron also moves the flaperons symmetrically (``fcs/flaperon-mix-rad`` sums
+the left and right flaperon, in which the aileron has the same sign), so it changes lift: about
+-1.2 g at aileron +0.6 (right roll) and +1.2 g at -0.6 (left roll) at 135 m/s. Rolling in, the
+load-factor loop sees this as a disturbance; that is the left/right asymmetry of the steps. (Not
+fighting it, i.e. taking it out of the Nz error, measured worse, especially to the left.)
 
 The F-16 file's speed brake has no aerodynamic effect (its drag and moment terms read
 ``fcs/speedbrake-pos-rad``, which nothing writes), so idle thrust is all the deceleration there
@@ -82,11 +92,11 @@ class AutopilotGains:
     """Tuning of :class:`F16Autopilot` (SI units, radians)."""
 
     # reference tracking: heading
-    t_lead_s: float = 1.0  # s, lead of the turn-rate feedforward on the reference
+    t_lead_s: float = 1.3  # s, lead of the turn-rate feedforward on the reference
     k_e: float = 1.29  # 1/s, heading error to turn rate
     k_r: float = 0.55  # turn-rate error (psi_ref' - psi') to turn rate
     resync_heading_deg: float = 25.0
-    catch_up_dps: float = 9.6  # limit of the feedback part of the turn-rate command
+    catch_up_dps: float = 13.0  # limit of the feedback part of the turn-rate command
     bank_max_deg: float = 83.0  # geometric bank limit
     # roll
     k_phi: float = 4.6  # 1/s, bank error to roll-rate command
@@ -102,9 +112,11 @@ class AutopilotGains:
     alpha_max_deg: float = 25.0
     k_alpha: float = 0.3  # g per deg of alpha beyond the limit
     n_max: float = 7.0
-    k_pull: float = 0.37  # share of the turn's load factor pulled ahead of the bank
+    k_pull: float = 0.0  # share of the turn's load factor pulled ahead of the bank
     n_over: float = 1.4  # cap of the load factor over the commanded turn's
     n_min: float = -1.0
+    t_nlead: float = 0.8  # s, bank prediction (phi + p t) for the level-turn load factor
+    cc_alt: float = 0.4  # floor of cos(bank) cos(pitch) dividing the altitude correction
     # altitude
     k_h: float = 0.5  # 1/s, altitude error to vertical-speed command
     hdot_max: float = 20.0  # m/s
@@ -120,7 +132,7 @@ class AutopilotGains:
     tau_r: float = 1.5  # s, yaw-damper washout
     w_rlp: float = 0.0  # weight of the washout (vs the kinematic yaw rate) in the cancel
     k_beta: float = 0.0  # rudder per rad of sideslip
-    k_ari: float = -24.4  # rudder per aileron (pro-roll: sideslip helps the roll)
+    k_ari: float = -36.0  # rudder per aileron (pro-roll: sideslip helps the roll)
     ari_mix: float = 1.0  # pro-roll rudder from the aileron (1) or the roll-rate error (0)
     k_rcancel: float = 100.0  # rudder per rad/s: cancels the yaw damper about the coordinated rate
     # adaptive bank limit (thrust and lift limits)
@@ -175,6 +187,8 @@ _STEP_GAINS = (
     "n_over",
     "n_max",
     "n_min",
+    "t_nlead",
+    "cc_alt",
     "k_alpha",
     "ki_n",
     "k_n",
@@ -360,6 +374,8 @@ class F16Autopilot:
             n_over,
             n_max,
             n_min,
+            t_nlead,
+            cc_alt,
             k_alpha,
             ki_n,
             k_n,
@@ -532,7 +548,18 @@ class F16Autopilot:
         if cc < 0.15:
             cc = 0.15
         av = 1.0 + az_c / G - c_v
-        n_c = av / cc
+        # level-turn load factor at the bank t_nlead ahead (rolling in, at most the command), so
+        # that the g builds with the bank and not before it; the altitude correction is divided
+        # by cos(bank) only down to cc_alt, so that it cannot take a steep turn's g away
+        ccl = cc
+        phi_p = phi + p * t_nlead
+        if phi_p * phi_p > phi * phi:  # rolling in
+            if phi_p * phi_c > phi_c * phi_c:
+                phi_p = phi_c
+            c_p = cos(phi_p) * cth
+            if c_p < ccl:
+                ccl = c_p if c_p > 0.15 else 0.15
+        n_c = (1.0 - c_v) / ccl + (az_c / G) / (cc if cc > cc_alt else cc_alt)
         if self.bank_override is None:
             # the load factor of the commanded turn: pull part of it before the bank is there
             # (roll-in), and never much more (a bank beyond the command must not become g)
