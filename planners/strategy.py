@@ -7,7 +7,8 @@ link is behind the telemetry. Per-vehicle work (step (i), Problem 1 rows; step (
 and 3) goes through the ``map``-like callable handed in (a process pool, or plain ``map``).
 
 Arrival (DESIGN.md): a vehicle arrives at its target at the time of its closest horizontal
-approach during the pass that comes within ``capture_radius_m``; the miss is that distance. An
+approach during the pass that comes within ``capture_radius_m`` (passes more than
+``early_pass_s`` before the group's time do not count); the miss is that distance. An
 attempt engages its target when every cooperating vehicle has arrived and the spread (latest
 minus earliest arrival) is within ``simultaneity_tolerance_s``; otherwise it fails and the target
 goes back to 'unassigned'. Cooperating vehicles re-solve Problem 2 from their current state every
@@ -55,6 +56,7 @@ class StrategyConfig:
     final_approach_s: float = 2.0  # no re-solve closer to the arrival than this
     replan_miss_m: float = 1.0  # re-solve only when the plan, from the current state, misses more
     attempt_grace_s: float = 20.0  # an attempt fails if a member has not arrived this long after
+    early_pass_s: float = 10.0  # a pass this long before the group's time is not its arrival
     parallel_tasks: int = 1  # how many tasks step (i) is split into for the map callable
 
 
@@ -278,8 +280,10 @@ class Strategy:
                 seg2 = dx * dx + dy * dy
                 s = 0.0 if seg2 == 0 else min(max(-(px * dx + py * dy) / seg2, 0.0), 1.0)
                 d = math.hypot(px + s * dx, py + s * dy)
-                if s < 1.0 and d <= r_cap:
-                    t_arr = t0 + s * (t - t0)
+                t_arr = t0 + s * (t - t0)
+                # a pass long before the group's time (say, a vehicle that starts next to its
+                # target and must come back at the group's time) is not the planned arrival
+                if s < 1.0 and d <= r_cap and t_arr >= att.group_time_s - self.config.early_pass_s:
                     att.arrivals[vid] = t_arr
                     att.misses[vid] = d
                     events.append(Arrival(t_arr, vid, att.target, d))

@@ -275,3 +275,21 @@ def test_paper_formulation_runs_and_reports_targets_it_cannot_turn_to():
     default = run(parse_scenario(text.replace("formulation: paper", "formulation: default"), "d"))
     assert default.all_engaged
     check_engagements(default)
+
+
+def test_a_vehicle_starting_on_its_target_comes_back_at_the_groups_time():
+    """Found by a 60-scenario batch: a vehicle that starts inside the capture radius must not
+    count that first pass as its arrival; it arrives with the group."""
+    text = """name: on-target
+vehicles:
+  - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 90, speed_mps: 135}
+  - {id: 2, type: type2, x_m: 0, y_m: 9000, heading_deg: 180, speed_mps: 130}
+targets:
+  - {id: 1, x_m: 30, y_m: 10, required: 2}
+"""
+    result = run(parse_scenario(text, "on-target"))
+    assert result.all_engaged
+    (a,) = result.attempts
+    assert a.engaged and a.spread_s <= SPREAD_MAX_S
+    assert min(t for _, t in a.arrivals_s) > 30.0  # not the pass at t = 0
+    check_engagements(result)
