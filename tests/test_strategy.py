@@ -293,3 +293,27 @@ targets:
     assert a.engaged and a.spread_s <= SPREAD_MAX_S
     assert min(t for _, t in a.arrivals_s) > 30.0  # not the pass at t = 0
     check_engagements(result)
+
+
+def test_leftover_vehicle_loiters_on_the_circle_at_minimum_speed():
+    """Table II: allocated but not cooperating -> Problem 3 onto the loiter circle, then round
+    it at v_min by feedback, until a re-allocation makes it cooperate."""
+    text = """name: loiter
+vehicles:
+  - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 90, speed_mps: 135}
+  - {id: 2, type: type1, x_m: 0, y_m: 2000, heading_deg: 90, speed_mps: 135}
+  - {id: 3, type: type2, x_m: 26000, y_m: 24000, heading_deg: 0, speed_mps: 135}
+targets:
+  - {id: 1, x_m: 20000, y_m: 1000, required: 2}
+  - {id: 2, x_m: 26000, y_m: 30000, required: 2}
+"""
+    result = run(parse_scenario(text, "loiter"))
+    assert result.decisions[0].loiter == ((3, 2),)
+    rows = [r for r in result.trajectory if r.vehicle == 3 and r.state == "loitering"]
+    assert rows and rows[-1].time_s - rows[0].time_s > 60.0
+    on_circle = [r for r in rows if r.time_s > rows[0].time_s + 60.0]
+    dist = [math.hypot(r.x_m - 26000.0, r.y_m - 30000.0) for r in on_circle]
+    assert max(abs(d - 1500.0) for d in dist) < 30.0
+    assert on_circle[-1].speed_mps < 122.0  # v_min = 121 after the speed lag
+    assert result.all_engaged  # and it cooperates on target 2 once target 1 is engaged
+    check_engagements(result)
