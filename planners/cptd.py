@@ -431,6 +431,14 @@ def closed_form_min_time(x0, y0, th0, v0, tx, ty, vt: VehicleType, n_grid: int =
             best[key] = np.where(better, val, best[key])
         best["s"] = np.where(better, turn, best["s"])
         valid = np.where(better, ok, valid)
+    # The turn-then-straight family is only the whole story when the target lies outside both
+    # turning circles: inside (or at the edge of) one, turning the short way needs two turns
+    # (the CC family) or a tighter, slower turn, which the NLP explores instead.
+    r = 1.05 * vmax / w
+    for turn in (1.0, -1.0):
+        cx = flat[0] - turn * (vmax / w) * np.sin(flat[2])
+        cy = flat[1] + turn * (vmax / w) * np.cos(flat[2])
+        valid &= np.hypot(flat[4] - cx, flat[5] - cy) >= r
     out = {k: v.reshape(shape) for k, v in best.items()}
     return ClosedForm(out["t"], out["t0"], out["t1"], out["t2"], out["s"], valid.reshape(shape))
 

@@ -188,6 +188,38 @@ def test_problem1_near_targets(target):
     assert closest_approach(ts, xs, target)[1] <= 5.0
 
 
+def near_pairs(n: int, seed: int):
+    """Targets 150 m - 3 km away at all bearings: near and inside the turning circles."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        d, b = rng.uniform(150.0, 3000.0), rng.uniform(-math.pi, math.pi)
+        state = State(0.0, 0.0, rng.uniform(-math.pi, math.pi), rng.uniform(121.0, 148.0))
+        out.append((state, (d * math.cos(b), d * math.sin(b)), (TYPE1, TYPE2)[k % 2]))
+    return out
+
+
+@pytest.mark.parametrize("index", range(20))
+def test_problem1_near_random_targets_within_half_percent_of_reference(index):
+    """Found in review: the closed form once accepted turning the long way to a target beside
+    the vehicle (21.03 s where 12.13 s flies); near targets now go to the NLP."""
+    state, target, vt = near_pairs(20, 314)[index]
+    sol = cptd.solve_problem1(state, target, vt)
+    assert sol.ok
+    ref = reference_min_time(state, target, vt, n=240)
+    assert sol.time_s <= ref * 1.005
+    ts, xs = resimulate(sol.plan, state, vt)
+    assert closest_approach(ts, xs, target)[1] <= 5.0
+
+
+def test_problem1_reported_case_turns_the_short_way():
+    from planners.model import compass_deg_to_theta
+
+    state = State(0.0, 0.0, compass_deg_to_theta(274.0), 135.0)
+    sol = cptd.solve_problem1(state, (-146.0, -632.0), TYPE1)
+    assert sol.ok and sol.time_s < 12.5
+
+
 def test_batch_closed_form_equals_single_calls():
     states = [p[0] for p in PAIRS[:10] if p[2] is TYPE1]
     targets = [p[1] for p in PAIRS[:10]]
