@@ -57,6 +57,7 @@ class StrategyConfig:
     replan_miss_m: float = 1.0  # re-solve only when the plan, from the current state, misses more
     attempt_grace_s: float = 20.0  # an attempt fails if a member has not arrived this long after
     early_pass_s: float = 10.0  # a pass this long before the group's time is not its arrival
+    max_slip_s: float = 60.0  # an attempt whose group time moved later than this has failed
     parallel_tasks: int = 1  # how many tasks step (i) is split into for the map callable
 
 
@@ -230,11 +231,26 @@ class Strategy:
     # ------------------------------------------------------------------ step
 
     def step(self, telemetry: Sequence[Telemetry], time_s: float) -> StepOutput:
+        """One control step: :meth:`observe`, then :meth:`act`."""
+        return self.act(telemetry, time_s, self.observe(telemetry, time_s))
+
+    def observe(self, telemetry: Sequence[Telemetry], time_s: float) -> list[object]:
+        """Take in telemetry: lost vehicles, arrivals, attempts resolved. May be called again
+        at the same time with fresher telemetry (e.g. after the world failed a vehicle that
+        just arrived) before :meth:`act`."""
         states = {tm.vehicle: tm for tm in telemetry}
         events: list[object] = []
         self._faults(states, time_s, events)
         self._arrivals(states, time_s, events)
         self._resolve(time_s)
+        return events
+
+    def act(
+        self, telemetry: Sequence[Telemetry], time_s: float, events: Sequence[object] = ()
+    ) -> StepOutput:
+        """Decide: re-allocate if needed, re-plan, and give every active vehicle a setpoint."""
+        states = {tm.vehicle: tm for tm in telemetry}
+        events = list(events)
         if self._need_allocation and not self.done:
             self._allocate(states, time_s, events)
         self._replan(states, time_s, events)
@@ -242,13 +258,18 @@ class Strategy:
         setpoints = tuple(
             self._setpoint(v, states[v.setup.vehicle], time_s)
             for v in self._vehicles.values()
-            if v.setup.vehicle in states
+            if v.active and v.setup.vehicle in states
         )
         for v in self._vehicles.values():
             tm = states.get(v.setup.vehicle)
             if tm is not None:
                 v.prev = (time_s, tm.x_m, tm.y_m)
         return StepOutput(setpoints, tuple(events), self.done)
+
+    def finish(self, time_s: float) -> None:
+        """The run is over (its time limit): attempts still open are recorded as failed."""
+        for att in list(self._attempts.values()):
+            self._close(att, time_s, False, "the run ended before every member arrived")
 
     # ------------------------------------------------------------------ states of Table I
 
@@ -298,6 +319,9 @@ class Strategy:
             elif t > att.group_time_s + self.config.attempt_grace_s:
                 missing = [v for v in att.members if v not in att.arrivals]
                 self._close(att, t, False, f"vehicles {missing} did not arrive")
+            elif att.group_time_s - att.planned_arrival_s > self.config.max_slip_s:
+                slip = att.group_time_s - att.planned_arrival_s
+                self._close(att, t, False, f"the group's time slipped by {slip:.1f} s")
 
     def _close(self, att: _Attempt, t: float, engaged: bool, reason: str) -> None:
         spread = None
@@ -313,6 +337,9 @@ class Strategy:
         del self._attempts[att.target]
         if engaged:
             self._engaged[att.target] = max(att.arrivals.values())
+            for v in self._vehicles.values():  # nothing left to wait for at this target
+                if v.mode == "loitering" and v.target == att.target:
+                    v.release()
         for vid in att.members:
             v = self._vehicles[vid]
             if v.active:

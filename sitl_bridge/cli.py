@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from collections.abc import Sequence
 from dataclasses import asdict
@@ -73,6 +74,12 @@ def cmd_solve(args: argparse.Namespace) -> int:
             f"--pose: speed {speed} m/s outside {vt.name}'s {vt.v_min_mps}..{vt.v_max_mps} m/s"
         )
     state = State(x, y, compass_deg_to_theta(heading_deg), speed)
+    from sitl_bridge.scenario import MAX_N_P, MAX_P
+
+    if not 1 <= args.n_p <= MAX_N_P:
+        raise UsageError(f"--n-p: must be 1..{MAX_N_P}, got {args.n_p}")
+    if not 1 <= args.p <= MAX_P:
+        raise UsageError(f"--p: must be 1..{MAX_P}, got {args.p}")
     common = {"n_p": args.n_p, "p": args.p}
     out: dict = {}
     if args.problem == 1:
@@ -83,10 +90,12 @@ def cmd_solve(args: argparse.Namespace) -> int:
     elif args.problem == 2:
         if args.time_s is None:
             raise UsageError("--time-s: required for --problem 2")
+        if not (math.isfinite(args.time_s) and args.time_s > 0):
+            raise UsageError(f"--time-s: must be a finite number > 0, got {args.time_s}")
         sol = cptd.solve_problem2(state, (tx, ty), vt, args.time_s, args.formulation, **common)
     else:
-        if not args.radius_m > 0:
-            raise UsageError("--radius-m: must be > 0")
+        if not (math.isfinite(args.radius_m) and args.radius_m > 0):
+            raise UsageError(f"--radius-m: must be a finite number > 0, got {args.radius_m}")
         circ = {"ccw": 1, "cw": -1, "auto": 0}[args.circulation]
         sol = cptd.solve_problem3(
             state, (tx, ty), args.radius_m, vt, circ, args.formulation, **common
@@ -124,6 +133,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise UsageError("--workers: must be >= 1")
     out_dir = args.out or f"runs/{scenario.name}"
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        raise UsageError(f"--out: {out_dir} exists and is not a directory")
     progress = _Progress(f"{scenario.name} ({args.backend})", scenario.planner.max_time_s)
     with worker_pool(args.workers) as (map_fn, n):
         result = run(scenario, args.backend, map_fn, n, progress=progress.update)
@@ -148,13 +159,19 @@ def cmd_batch(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise UsageError("--workers: must be >= 1")
     jobs = []
+    names: dict[str, str] = {}
     for path in args.scenarios:
         try:
             sc = load_scenario(path)
-            for seed in seeds if seeds is not None else (sc.seed,):
-                jobs.append((sc.with_seed(seed), args.backend))
         except ScenarioError as exc:
             raise UsageError(str(exc)) from None
+        if names.setdefault(sc.name, path) != path:
+            raise UsageError(f"{path}: name: {sc.name!r} is also the name of "
+                             f"{names[sc.name]} (runs are filed by name and seed)")  # fmt: skip
+        for seed in seeds if seeds is not None else (sc.seed,):
+            jobs.append((sc.with_seed(seed), args.backend))
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise UsageError(f"--out: {args.out} exists and is not a directory")
     progress = _Progress(f"batch ({args.backend})", len(jobs), unit="run")
     try:
         rows = run_batch(

@@ -176,13 +176,20 @@ def run(
     dt = cfg.control_period_s
     t = 0.0
     while True:
+        while scheduled and scheduled[0][0] <= t + 1e-9:  # a fault at 0 precedes any decision
+            t_fault, vid = scheduled.pop(0)
+            fail(vid, t_fault)
         telemetry = sim.telemetry()
-        out = strategy.step(telemetry, t)
-        for ev in out.events:
+        events = strategy.observe(telemetry, t)
+        failed_before = len(failed)
+        for ev in events:
             if isinstance(ev, Arrival) and rng.random() < fault_p[ev.vehicle]:
                 fail(ev.vehicle, ev.time_s)
-            elif isinstance(ev, Replan):
-                replans += 1
+        if len(failed) > failed_before:  # the strategy hears of it before its next decision
+            telemetry = sim.telemetry()
+            events += strategy.observe(telemetry, t)
+        out = strategy.act(telemetry, t, events)
+        replans += sum(isinstance(ev, Replan) for ev in out.events)
         if t >= next_record - 1e-9 or out.done:
             for tm in telemetry:
                 mode, target = strategy.vehicle_mode(tm.vehicle)
@@ -205,18 +212,18 @@ def run(
         sim.apply(out.setpoints)
         sim.advance(dt)
         t = sim.time_s
-        while scheduled and scheduled[0][0] <= t:
-            t_fault, vid = scheduled.pop(0)
-            fail(vid, t_fault)
         if progress is not None:
             progress(t)
+    strategy.finish(t)
     unengaged = dict(strategy.unengageable)
     engaged = strategy.engaged_targets
     for tgt in targets:
         if tgt.target not in engaged and tgt.target not in unengaged:
             unengaged[tgt.target] = f"not engaged by max_time_s = {cfg.max_time_s} s"
     return RunResult(
-        scenario.name, backend, scenario.seed, tuple(strategy.records), tuple(faults),
+        scenario.name, backend, scenario.seed,
+        tuple(sorted(strategy.records, key=lambda a: (a.assigned_at_s, a.target))),
+        tuple(faults),
         tuple(strategy.decisions), replans, tuple(sorted(unengaged.items())), t,
         time.perf_counter() - wall0, tuple(rows), targets, starts,
     )  # fmt: skip

@@ -20,6 +20,7 @@ import dataclasses
 import difflib
 import math
 import os
+import re
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any, NoReturn
@@ -54,6 +55,13 @@ ALTITUDE_STEP_M = 150.0
 
 
 # --------------------------------------------------------------------------- errors
+
+
+MAX_ALPHA = 20.0  # 1/s
+MAX_LEAD_DEG = 90.0
+MAX_N_P = 20  # the paper formulation's problem grows as n_p * p
+MAX_P = 50
+_SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
 
 
 class ScenarioError(ValueError):
@@ -446,6 +454,9 @@ class _Validator:
             what="a mapping at the top of the document",
         )
         name = self.string(root, "name", ())
+        if not _SAFE_NAME.fullmatch(name):
+            self.fail(("name",), f"use letters, digits, '.', '_' or '-' (it names output files), "
+                      f"got {name!r}")  # fmt: skip
         seed = self.integer(root, "seed", (), 0, ge=0)
         origin = self.origin(root.get("origin"))
         types = self.vehicle_types(root.get("vehicle_types"))
@@ -489,13 +500,22 @@ class _Validator:
                 self.fail((*path, str(name)), "a type name must be a non-empty string")
             p = (*path, name)
             m = self.mapping(entry, p, (*keys, "airframe"), keys)
-            alpha_theta = self.number(m, "alpha_theta", p, gt=0.0)
-            alpha_v = self.number(m, "alpha_v", p, gt=0.0)
+            # Lags faster than 0.05 s are not modelled: the kinematic backend steps at 25 ms.
+            alpha_theta = self.number(m, "alpha_theta", p, gt=0.0, le=MAX_ALPHA)
+            alpha_v = self.number(m, "alpha_v", p, gt=0.0, le=MAX_ALPHA)
             v_min = self.number(m, "v_min_mps", p, gt=0.0)
             v_max = self.number(m, "v_max_mps", p, gt=0.0)
             if not v_max > v_min:
                 self.fail((*p, "v_max_mps"), f"must be > v_min_mps ({v_min:g}), got {v_max:g}")
             turn_rate = self.number(m, "turn_rate_max_dps", p, gt=0.0)
+            # theta_bar leads theta by rate / alpha_theta: past 90 deg a heading command would
+            # wrap round the compass and turn the vehicle the wrong way.
+            if turn_rate / alpha_theta >= MAX_LEAD_DEG:
+                self.fail(
+                    (*p, "turn_rate_max_dps"),
+                    f"turn_rate_max_dps / alpha_theta must be below {MAX_LEAD_DEG:g} deg "
+                    f"(the heading command's lead), got {turn_rate / alpha_theta:g}",
+                )
             airframe = self.string(m, "airframe", p, "f16")
             types[name] = VehicleType(name, alpha_theta, alpha_v, v_min, v_max, turn_rate, airframe)
         return FrozenMapping(types)
@@ -599,8 +619,8 @@ class _Validator:
                 (*path, "formulation"),
                 f"must be one of {', '.join(FORMULATIONS)}, got {formulation!r}",
             )
-        n_p = self.integer(m, "n_p", path, d.n_p, ge=1)
-        p = self.integer(m, "p", path, d.p, ge=1)
+        n_p = self.integer(m, "n_p", path, d.n_p, ge=1, le=MAX_N_P)
+        p = self.integer(m, "p", path, d.p, ge=1, le=MAX_P)
         floats = {k: self.number(m, k, path, getattr(d, k), gt=0.0) for k in positive}
         if floats["control_period_s"] > floats["replan_period_s"]:
             self.fail(

@@ -146,3 +146,36 @@ def test_help_explains_every_command():
             capture_output=True, text=True, timeout=60,
         )  # fmt: skip
         assert proc.returncode == 0 and "usage:" in proc.stdout
+
+
+def test_batch_rejects_two_files_with_one_name(tmp_path, capsys):
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    a.write_text(SMALL)
+    b.write_text(SMALL.replace("x_m: 9000", "x_m: 8000"))
+    assert main(["batch", str(a), str(b), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {b}: name:") and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [
+        ["--n-p", "-1"],
+        ["--p", "0"],
+        ["--problem", "2", "--time-s", "nan"],
+        ["--problem", "2", "--time-s", "-5"],
+        ["--problem", "3", "--radius-m", "inf"],
+    ],
+)
+def test_solve_rejects_bad_numbers_with_one_line(capsys, extra):
+    assert main(["solve", "--pose", "0,0,90,135", "--target", "5000,0", *extra]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: --")
+
+
+def test_run_out_must_be_a_directory(tmp_path, capsys):
+    path = tmp_path / "small.yaml"
+    path.write_text(SMALL)
+    (tmp_path / "file").write_text("x")
+    assert main(["run", str(path), "--out", str(tmp_path / "file")]) == 2
+    assert "is not a directory" in capsys.readouterr().err

@@ -305,3 +305,39 @@ def test_tag_error_names_the_line_and_does_not_construct() -> None:
         parse_scenario(text, SOURCE)
     assert info.value.key_path == "planner"
     assert "line 6" in info.value.reason
+
+
+TYPE_ENTRY = (
+    "vehicle_types:\n  t: {{alpha_theta: {a}, alpha_v: {av}, v_min_mps: 121, "
+    "v_max_mps: 148, turn_rate_max_dps: {w}}}\n"
+)
+
+
+@pytest.mark.parametrize(
+    ("entry", "key", "reason"),
+    [
+        # the heading command leads by rate/alpha_theta: 60/0.3 = 200 deg would wrap round
+        (TYPE_ENTRY.format(a=0.3, av=0.2, w=60), "vehicle_types.t.turn_rate_max_dps", "lead"),
+        # lags faster than the kinematic backend's step are not modelled
+        (TYPE_ENTRY.format(a=1.0, av=300, w=20), "vehicle_types.t.alpha_v", "<= 20"),
+    ],
+)
+def test_vehicle_types_the_planners_cannot_fly_are_rejected(entry, key, reason) -> None:
+    text = entry + MINIMAL
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(text, SOURCE)
+    assert err.value.key_path == key and reason in err.value.reason
+
+
+@pytest.mark.parametrize("name", ["a/b", "..", "x y", ""])
+def test_scenario_names_must_be_safe_file_names(name) -> None:
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(_replace("name: tiny", f"name: '{name}'"), SOURCE)
+    assert err.value.key_path == "name"
+
+
+@pytest.mark.parametrize(("key", "value"), [("n_p", 21), ("p", 51)])
+def test_paper_discretisation_is_bounded(key, value) -> None:
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(MINIMAL + f"planner: {{{key}: {value}}}\n", SOURCE)
+    assert err.value.key_path == f"planner.{key}"

@@ -317,3 +317,39 @@ targets:
     assert on_circle[-1].speed_mps < 122.0  # v_min = 121 after the speed lag
     assert result.all_engaged  # and it cooperates on target 2 once target 1 is engaged
     check_engagements(result)
+
+
+def test_fault_at_time_zero_means_the_vehicle_never_takes_part():
+    text = SMALL + "faults:\n  - {vehicle: 1, time_s: 0}\n"
+    result = run(parse_scenario(text, "fault0"))
+    assert result.faults == ((1, 0.0),)
+    assert all(1 not in a.vehicles for a in result.attempts)
+    assert all(1 not in d.unallocated for d in result.decisions)
+    assert not any(a for a in result.attempts if not a.engaged)  # no doomed attempt
+
+
+def test_a_vehicle_failing_at_its_arrival_is_not_allocated_again():
+    """Review finding: the fault drawn at an arrival used to reach the strategy only after it had
+    already re-allocated that vehicle, recording a doomed attempt."""
+    scenario = load_scenario(ROOT / "scenarios" / "example1.yaml")
+    result = run(scenario)
+    assert result.faults  # example1's seed makes vehicle 5 fail at an arrival
+    for vid, t_fault in result.faults:
+        later = [a for a in result.attempts if vid in a.vehicles and a.assigned_at_s >= t_fault]
+        assert later == []
+    assert all(a.engaged for a in result.attempts)
+
+
+def test_engagements_are_listed_in_order_of_assignment():
+    result = run(load_scenario(ROOT / "scenarios" / "example1.yaml"))
+    keys = [(a.assigned_at_s, a.target) for a in result.attempts]
+    assert keys == sorted(keys)
+
+
+def test_an_attempt_open_when_the_run_ends_is_recorded_as_failed():
+    text = SMALL + "planner: {max_time_s: 30}\n"
+    result = run(parse_scenario(text, "short"))
+    assert result.end_time_s <= 30.0 + 1e-6
+    open_at_end = [a for a in result.attempts if a.reason.startswith("the run ended")]
+    assert open_at_end and not any(a.engaged for a in open_at_end)
+    assert {j for j, _ in result.unengaged} == {1, 2}
