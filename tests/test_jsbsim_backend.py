@@ -33,15 +33,18 @@ def _one(vtype: VehicleType, speed: float = 135.0, alt: float = 1000.0) -> JSBSi
     return b
 
 
-def test_heading_step_matches_model(vtype: VehicleType) -> None:
+@pytest.mark.parametrize("heading_deg", [90.0, 270.0], ids=["right", "left"])
+def test_heading_step_matches_model(vtype: VehicleType, heading_deg: float) -> None:
+    """A 90-deg heading step either way (the file's aileron-driven flaperon lift makes the two
+    directions differ): model (1) with the identified parameters stays within 100 m."""
     b = _one(vtype)
-    b.apply([Setpoint(1, 90.0, 135.0, 1000.0)])
+    b.apply([Setpoint(1, heading_deg, 135.0, 1000.0)])
     track = []
     for _ in range(60):
         b.advance(1.0)
         t = b.telemetry()[0]
         track.append((t.x_m, t.y_m))
-    theta_bar = compass_deg_to_theta(90.0)
+    theta_bar = compass_deg_to_theta(heading_deg)
     _ts, xs = simulate(
         State(0.0, 0.0, compass_deg_to_theta(0.0), 135.0),
         vtype,
@@ -51,28 +54,6 @@ def test_heading_step_matches_model(vtype: VehicleType) -> None:
     )
     model = xs[20::20, :2]  # once a second
     dist = np.hypot(*(np.array(track) - model).T)
-    assert float(dist.max()) < 100.0, f"max distance {dist.max():.1f} m"
-
-
-def test_left_heading_step_matches_model(vtype: VehicleType) -> None:
-    """The same 90-deg step to the left (the file's aileron-driven flaperon lift makes the two
-    directions differ)."""
-    b = _one(vtype)
-    b.apply([Setpoint(1, 270.0, 135.0, 1000.0)])
-    track = []
-    for _ in range(60):
-        b.advance(1.0)
-        t = b.telemetry()[0]
-        track.append((t.x_m, t.y_m))
-    theta_bar = compass_deg_to_theta(270.0)
-    _ts, xs = simulate(
-        State(0.0, 0.0, compass_deg_to_theta(0.0), 135.0),
-        vtype,
-        lambda _t, _x: (theta_bar, 135.0),
-        60.0,
-        dt_s=0.05,
-    )
-    dist = np.hypot(*(np.array(track) - xs[20::20, :2]).T)
     assert float(dist.max()) < 100.0, f"max distance {dist.max():.1f} m"
 
 
