@@ -200,7 +200,15 @@ def cmd_identify(args: argparse.Namespace) -> int:
     rest = list(args.options)
     if "--out" not in rest:
         rest = ["--out", f"aircraft/{args.airframe}.yaml", *rest]
-    identify.main(rest)
+    try:
+        opts = identify.build_parser().parse_args(rest)
+    except SystemExit as exc:  # --help (0) or a usage error (2), already printed
+        return int(exc.code or 0)
+    try:
+        identify.check_args(opts)
+    except ValueError as exc:
+        raise UsageError(f"identify: {exc}") from None
+    identify.run_identify(opts, " ".join(["sitl-bridge identify", args.airframe, *rest]))
     return 0
 
 

@@ -1,26 +1,39 @@
 """Identify model (1) for a JSBSim airframe flown by our autopilot.
 
 :func:`identify` first measures, per speed and altitude, the airframe's best sustained level
-turn (bank angle raised by bisection while airspeed and altitude are still held with at most full
-afterburner, alpha within its limit). The autopilot is model-following
-(:mod:`sitl_bridge.backends.autopilot`): its reference model is model (1) with a turn-rate limit
-of ``turn_fraction`` times the lowest best turn over the speed range and altitude band (so the
-tracking has margin) unless a reference is given. With that reference it flies heading steps (10,
-30, 90, 180 deg, both ways) and speed steps across 121..148 m/s at each altitude, fits model (1)'s
-alpha_theta, turn-rate limit and alpha_v by least squares of the simulated model against the
-JSBSim tracks, and measures the sustained turn the autopilot flies when asked to turn
-continuously.
-:func:`write_identified` writes the result as YAML (``aircraft/<airframe>.yaml``).
+turn (:func:`best_level_turn`: the highest turn rate among level turns that still hold airspeed
+with at most full afterburner and altitude, alpha within its limit). The autopilot is
+model-following (:mod:`sitl_bridge.backends.autopilot`); its reference model is model (1) with a
+turn-rate limit of ``turn_fraction`` times the lowest best turn in the band, or, scheduled on
+airspeed and altitude, that fraction of the best turn at each point (unless a reference is
+given). With that reference it flies heading steps (10, 30, 90,
+180 deg, both ways, at 135 m/s) and speed steps across 121..148 m/s at each altitude, fits model
+(1)'s alpha_theta, turn-rate limit and alpha_v by least squares of the simulated model against
+the JSBSim tracks, and measures the sustained turn the autopilot flies when asked to turn
+continuously. Planners get the fitted alpha_theta and alpha_v and, as ``turn_rate_max_dps``,
+the lowest sustained turn over the speed range and altitude band (what the aircraft can always
+do).
 
-The backend (:class:`~sitl_bridge.backends.jsbsim_backend.JSBSimBackend`) reads the reference
-model back from the YAML, so it flies exactly the identified configuration.
+``turn_fraction`` trades the two things model (1) cannot have at once on this airframe: the jet
+needs about 1.5 s to roll into a steep turn (roll acceleration about 100 deg/s^2 at full aileron)
+while model (1) turns at its full rate at once, so a heading fit within 2 deg needs the margin of
+a reference well below the airframe's best turn (default 0.7 of the lowest best turn: fit 1.9
+deg, 62-70 % of the best turn), and turning at 90 % of the best leaves no margin to catch up that
+lag (0.92 scheduled: 92 % everywhere, fit 4.6 deg).
+README.md has the whole table.
 
-Run: ``python -m sitl_bridge.identify [--out aircraft/f16.yaml] [--fuel-lbs 500]``."""
+:func:`write_identified` writes the result as YAML (``aircraft/<airframe>.yaml``). The backend
+(:class:`~sitl_bridge.backends.jsbsim_backend.JSBSimBackend`) reads the reference model back
+from the YAML, so it flies exactly the identified configuration.
+
+Run: ``sitl-bridge identify f16 [--out FILE] [--fuel-lbs 500] [--turn-fraction F] [--scheduled]``.
+"""
 
 from __future__ import annotations
 
 import argparse
 import math
+import sys
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -37,7 +50,7 @@ SAMPLE_HZ = 10
 HEADING_STEPS_DEG = (10.0, 30.0, 90.0, 180.0)
 SPEED_STEPS_MPS = ((135.0, 148.0), (148.0, 121.0), (121.0, 135.0), (135.0, 121.0), (121.0, 148.0))
 TURN_SPEEDS_MPS = (121.0, 135.0, 148.0)
-TURN_FRACTION = 0.85  # reference turn-rate limit / lowest best sustained turn in the band
+TURN_FRACTION = 0.7  # reference turn-rate limit / best sustained turn (the lowest, or each one)
 # Loop tuning for the fixed-bank best-turn measurement (airframe capability): the setpoint
 # tuning's pro-roll rudder and coordinated-yaw cancel are for fast roll-in, not for holding a
 # fixed bank at the edge of the envelope, where these measure the higher sustained turn.
@@ -267,32 +280,54 @@ def _turn(
     }
 
 
+BANK_SCAN_DEG = tuple(float(b) for b in range(70, 89))
+RATE_SCAN_DPS = tuple(14.0 + 0.5 * k for k in range(17))
+
+
+def _sustained_ok(r: dict[str, float], alpha_max_deg: float) -> bool:
+    """A level turn that holds its speed (within 1 m/s, on average and at the end) and altitude
+    (within 15 m) with alpha within its limit."""
+    return (
+        abs(r["speed_err_mps"]) < 1.0
+        and abs(r["speed_end_err_mps"]) < 1.0
+        and r["alt_err_max_m"] < 15.0
+        and r["alpha_max_deg"] < alpha_max_deg + 0.5
+    )
+
+
 def best_level_turn(
     v: float, h: float, gains: AutopilotGains, fuel_lbs: float | None = None
 ) -> tuple[float, float]:
-    """The airframe's best sustained level turn at (v, h): the largest bank (bisection over
-    60..85 deg) at which the autopilot still holds speed (within 1 m/s, at most full
-    afterburner) and altitude (within 15 m) with alpha below its limit, flown with
-    :data:`MEASURE_GAINS`. Returns (rate, bank)."""
-    gains = replace(gains, **MEASURE_GAINS)
-    lo, hi = 60.0, 85.0
-    rate = math.nan
-    for _ in range(9):
-        mid = 0.5 * (lo + hi)
-        fdm, ap = _start(v, h, gains, fuel_lbs)
-        ap.bank_override = math.radians(mid)
-        r = _turn(fdm, ap, v, h, 45.0, bank=True)
-        ok = (
-            abs(r["speed_err_mps"]) < 1.0
-            and abs(r["speed_end_err_mps"]) < 1.0
-            and r["alt_err_max_m"] < 15.0
-            and r["alpha_max_deg"] < gains.alpha_max_deg
-        )
-        if ok:
-            lo, rate = mid, r["rate_dps"]
-        else:
-            hi = mid
-    return rate, lo
+    """The airframe's best sustained level turn at (v, h): the highest turn rate among level turns
+    that hold speed (at most full afterburner) and altitude with alpha within its limit, i.e. the
+    edge of the envelope where thrust or alpha runs out. Two scans, flown for 45 s and 60 s:
+    a fixed bank (70..88 deg by 1 deg, then by 0.25 deg around the best; :data:`MEASURE_GAINS`),
+    and our autopilot asked to turn at a
+    constant reference limit (14..22 deg/s, with the geometric bank limit raised to 88 deg).
+    Returns (rate_dps, bank_deg of the best turn; nan for a turn from the second scan)."""
+    best, best_bank = math.nan, math.nan
+    fixed = replace(gains, **MEASURE_GAINS)
+
+    def scan(banks: Sequence[float]) -> None:
+        nonlocal best, best_bank
+        for bank in banks:
+            fdm, ap = _start(v, h, fixed, fuel_lbs)
+            ap.bank_override = math.radians(bank)
+            r = _turn(fdm, ap, v, h, 45.0, bank=True)
+            if _sustained_ok(r, gains.alpha_max_deg) and not r["rate_dps"] <= best:
+                best, best_bank = r["rate_dps"], bank
+
+    scan(BANK_SCAN_DEG)
+    if math.isfinite(best_bank):  # then 0.25 deg around the best
+        centre = best_bank
+        scan([centre + 0.25 * k for k in (-3, -2, -1, 1, 2, 3)])
+    wide = replace(gains, bank_max_deg=88.0)
+    for w in RATE_SCAN_DPS:
+        fdm, ap = _start(v, h, wide, fuel_lbs, ReferenceModel(turn_rate_max_dps=w))
+        r = _turn(fdm, ap, v, h, 60.0, bank=False)
+        if _sustained_ok(r, gains.alpha_max_deg) and not r["rate_dps"] <= best:
+            best, best_bank = r["rate_dps"], math.nan
+    return best, best_bank
 
 
 def sustained_turn(
@@ -320,34 +355,57 @@ def identify(
     v_max_mps: float = 148.0,
     reference: ReferenceModel | None = None,
     turn_fraction: float = TURN_FRACTION,
+    scheduled: bool = False,
 ) -> dict[str, Any]:
     """Fly the turn-performance set and the step set and fit model (1). See the module doc.
 
     ``reference``: the autopilot's reference model; ``None`` takes the default alpha_theta and
     alpha_v of :class:`ReferenceModel`, the speed range given and a turn-rate limit of
-    ``turn_fraction`` times the lowest best sustained turn measured over ``turn_altitudes_m``
-    (default: ``altitudes_m``) and the speed range."""
+    ``turn_fraction`` times the best sustained turn measured at :data:`TURN_SPEEDS_MPS` and
+    ``turn_altitudes_m`` (default: ``altitudes_m``): one limit, from the lowest best turn (the
+    airframe then answers like model (1) with one turn rate everywhere), or, ``scheduled``, a
+    limit scheduled on airspeed and altitude from the best turn at each point."""
     if airframe != "f16":
         raise ValueError(f"only the f16 airframe has an autopilot here, not {airframe!r}")
+    if not 0.0 < turn_fraction <= 1.0:
+        raise ValueError(f"turn_fraction must be in (0, 1], not {turn_fraction}")
     g = gains or AutopilotGains()
-    turn_alts = tuple(turn_altitudes_m) if turn_altitudes_m is not None else tuple(altitudes_m)
+    turn_alts = tuple(sorted(turn_altitudes_m if turn_altitudes_m is not None else altitudes_m))
     best: dict[str, float] = {}
     best_bank: dict[str, float] = {}
     for h in turn_alts:
         for v in TURN_SPEEDS_MPS:
             key = f"v{v:.0f}_h{h:.0f}"
             rate, bank = best_level_turn(v, h, g, fuel_lbs)
+            if not math.isfinite(rate):
+                raise RuntimeError(f"no sustained level turn found at {v} m/s, {h} m")
             best[key] = round(rate, 2)
             best_bank[key] = round(bank, 2)
     if reference is None:
         d = ReferenceModel()
-        reference = ReferenceModel(
-            alpha_theta=d.alpha_theta,
-            alpha_v=d.alpha_v,
-            turn_rate_max_dps=round(turn_fraction * min(best.values()), 1),
-            v_min_mps=v_min_mps,
-            v_max_mps=v_max_mps,
+        rows = tuple(
+            tuple(round(turn_fraction * best[f"v{v:.0f}_h{h:.0f}"], 2) for v in TURN_SPEEDS_MPS)
+            for h in turn_alts
         )
+        if scheduled:
+            reference = ReferenceModel(
+                alpha_theta=d.alpha_theta,
+                alpha_v=d.alpha_v,
+                turn_rate_max_dps=min(min(r) for r in rows),
+                v_min_mps=v_min_mps,
+                v_max_mps=v_max_mps,
+                schedule_speeds_mps=TURN_SPEEDS_MPS,
+                schedule_altitudes_m=turn_alts,
+                schedule_rates_dps=rows,
+            )
+        else:
+            reference = ReferenceModel(
+                alpha_theta=d.alpha_theta,
+                alpha_v=d.alpha_v,
+                turn_rate_max_dps=round(turn_fraction * min(best.values()), 1),
+                v_min_mps=v_min_mps,
+                v_max_mps=v_max_mps,
+            )
     heading_tracks: list[Track] = []
     speed_tracks: list[Track] = []
     for h in altitudes_m:
@@ -390,6 +448,16 @@ def identify(
             ours[key] = round(st["rate_dps"], 2)
             ours_alt[key] = round(st["alt_err_max_m"], 2)
     step_alt = max(p["max_altitude_error_m"] for p in per_track)
+    # planners get what the aircraft sustains everywhere in the band (altitude held)
+    rate_plan = min(ours.values())
+    n_h = sum(len(tr.t) for tr in heading_tracks)
+    rms_plan = math.sqrt(
+        sum(
+            float(np.sum(_heading_residual(tr, alpha_theta, rate_plan) ** 2))
+            for tr in heading_tracks
+        )
+        / n_h
+    )
     return {
         "airframe": airframe,
         "jsbsim_version": jsbsim.__version__,
@@ -399,11 +467,14 @@ def identify(
         "alpha_v": round(alpha_v, 4),
         "v_min_mps": v_min_mps,
         "v_max_mps": v_max_mps,
-        "turn_rate_max_dps": round(rate_fit, 2),
-        "reference_model": {k: float(val) for k, val in asdict(reference).items()},
+        "turn_rate_max_dps": round(rate_plan, 2),
+        "fit_turn_rate_dps": round(rate_fit, 2),
+        "reference_model": _plain(asdict(reference)),
         "turn_fraction": turn_fraction,
+        "turn_limit_scheduled": bool(reference.schedule_speeds_mps),
         "sustained_turn_rate_min_dps": round(min(ours.values()), 2),
         "fit_rms_heading_deg": round(rms_h, 3),
+        "planning_rms_heading_deg": round(rms_plan, 3),
         "fit_rms_speed_mps": round(rms_v, 3),
         "max_altitude_error_m": round(max(step_alt, *ours_alt.values()), 2),
         "step_max_altitude_error_m": round(step_alt, 2),
@@ -418,15 +489,25 @@ def identify(
     }
 
 
-def write_identified(result: dict[str, Any], path: str | Path) -> None:
-    """Write ``result`` as YAML (the model (1) parameters first)."""
+def _plain(value: Any) -> Any:
+    """Floats and lists (YAML-safe) from the tuples of a ReferenceModel."""
+    if isinstance(value, dict):
+        return {k: _plain(x) for k, x in value.items()}
+    if isinstance(value, (tuple, list)):
+        return [_plain(x) for x in value]
+    return float(value)
+
+
+def write_identified(result: dict[str, Any], path: str | Path, command: str = "") -> None:
+    """Write ``result`` as YAML (the model (1) parameters first), ``command`` (how it was made)
+    in the header comment; written to a temporary file and renamed into place."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    header = (
-        "# Model (1) identified for JSBSim's F-16 under our autopilot "
-        "(python -m sitl_bridge.identify).\n"
-    )
-    p.write_text(header + yaml.safe_dump(result, sort_keys=False))
+    header = "# Model (1) identified for JSBSim's F-16 under our autopilot"
+    header += f": {command}\n" if command else ".\n"
+    tmp = p.with_name(p.name + ".tmp")
+    tmp.write_text(header + yaml.safe_dump(result, sort_keys=False))
+    tmp.replace(p)
 
 
 def load_identified(path: str | Path) -> dict[str, Any]:
@@ -434,25 +515,77 @@ def load_identified(path: str | Path) -> dict[str, Any]:
     return yaml.safe_load(Path(path).read_text())
 
 
-def main(argv: Sequence[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="aircraft/f16.yaml")
-    ap.add_argument("--fuel-lbs", type=float, default=None, help="per internal tank")
-    ap.add_argument("--altitudes", type=float, nargs="+", default=[1000.0, 1600.0])
+def build_parser() -> argparse.ArgumentParser:
+    """The options of ``sitl-bridge identify f16``."""
+    ap = argparse.ArgumentParser(
+        prog="sitl-bridge identify f16", description=__doc__.splitlines()[0]
+    )
+    ap.add_argument("--out", default="aircraft/f16.yaml", help="YAML file to write")
+    ap.add_argument(
+        "--fuel-lbs", type=float, default=None, help="fuel per internal tank (file: 1500)"
+    )
+    ap.add_argument(
+        "--altitudes",
+        type=float,
+        nargs="+",
+        default=[1000.0, 1600.0],
+        help="altitudes (m) of the steps and turns (default: 1000 1600)",
+    )
     ap.add_argument(
         "--turn-fraction",
         type=float,
         default=TURN_FRACTION,
-        help="reference turn-rate limit as a fraction of the lowest best sustained turn",
+        help=(
+            "reference turn-rate limit as a fraction of the best sustained turn at each speed "
+            "(the lowest over the band, or each one with --scheduled), in (0, 1] "
+            f"(default {TURN_FRACTION}: a close model (1) fit; 0.92 --scheduled: turns near the "
+            "airframe's best everywhere, a looser fit)"
+        ),
     )
-    args = ap.parse_args(argv)
+    ap.add_argument(
+        "--scheduled",
+        action="store_true",
+        help="schedule the turn-rate limit on airspeed and altitude (the best turn at each point)",
+    )
+    return ap
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """:class:`ValueError` for option values the identification cannot fly."""
+    if not 0.0 < args.turn_fraction <= 1.0:
+        raise ValueError(f"--turn-fraction must be in (0, 1], not {args.turn_fraction:g}")
+    if args.fuel_lbs is not None and not 0.0 < args.fuel_lbs <= 1500.0:
+        raise ValueError(
+            f"--fuel-lbs must be in (0, 1500] per internal tank, not {args.fuel_lbs:g}"
+        )
+    for h in args.altitudes:
+        if not 300.0 <= h <= 6000.0:
+            raise ValueError(f"--altitudes must be within 300..6000 m, not {h:g}")
+
+
+def run_identify(args: argparse.Namespace, command: str) -> None:
+    """Identify with checked ``args``, write the YAML (``command`` in its header), print it."""
     res = identify(
-        altitudes_m=args.altitudes, fuel_lbs=args.fuel_lbs, turn_fraction=args.turn_fraction
+        altitudes_m=args.altitudes,
+        fuel_lbs=args.fuel_lbs,
+        turn_fraction=args.turn_fraction,
+        scheduled=args.scheduled,
     )
-    write_identified(res, args.out)
+    write_identified(res, args.out, command)
     for k, val in res.items():
         if k != "tracks":
             print(f"{k}: {val}")
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    ap = build_parser()
+    opts = sys.argv[1:] if argv is None else list(argv)
+    args = ap.parse_args(opts)
+    try:
+        check_args(args)
+    except ValueError as exc:
+        ap.error(str(exc))
+    run_identify(args, " ".join(["sitl-bridge identify f16", *opts]))
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ from planners.strategy import (
     Strategy,
     VehicleSetup,
 )
+from sitl_bridge.airframes import identified_vehicle_type
 from sitl_bridge.backends.base import Backend, VehicleInit
 from sitl_bridge.scenario import Scenario
 
@@ -101,9 +102,7 @@ def planning_types(scenario: Scenario, backend: str) -> dict[int, VehicleType]:
     for v in scenario.vehicles:
         vt = scenario.vehicle_type(v)
         if backend == "jsbsim" and BUILTIN_TYPES.get(vt.name) == vt:
-            from sitl_bridge.backends.jsbsim_backend import identified_vehicle_type
-
-            vt = identified_vehicle_type(vt.airframe, name=f"{vt.airframe}-identified")
+            vt = identified_vehicle_type(vt.airframe)
         types[v.id] = vt
     return types
 
@@ -180,6 +179,10 @@ def run(
             t_fault, vid = scheduled.pop(0)
             fail(vid, t_fault)
         telemetry = sim.telemetry()
+        for tm in telemetry:  # lost on the backend's side (e.g. out of fuel on JSBSim)
+            if not tm.active and tm.vehicle not in failed:
+                failed.add(tm.vehicle)
+                faults.append((tm.vehicle, t))
         events = strategy.observe(telemetry, t)
         failed_before = len(failed)
         for ev in events:

@@ -31,6 +31,7 @@ from yaml.nodes import MappingNode, Node, ScalarNode
 
 from planners.model import BUILTIN_TYPES, VehicleType
 from planners.strategy import StrategyConfig as PlannerConfig
+from sitl_bridge.airframes import configurations, identified_vehicle_type
 
 __all__ = [
     "FORMULATIONS",
@@ -499,6 +500,11 @@ class _Validator:
             if not isinstance(name, str) or not name.strip():
                 self.fail((*path, str(name)), "a type name must be a non-empty string")
             p = (*path, name)
+            if isinstance(entry, Mapping) and set(entry) == {"airframe"}:
+                # only an airframe: the model (1) identified for it, on every backend
+                airframe = self.airframe(entry, p)
+                types[name] = identified_vehicle_type(airframe, name)
+                continue
             m = self.mapping(entry, p, (*keys, "airframe"), keys)
             # Lags faster than 0.05 s are not modelled: the kinematic backend steps at 25 ms.
             alpha_theta = self.number(m, "alpha_theta", p, gt=0.0, le=MAX_ALPHA)
@@ -516,9 +522,21 @@ class _Validator:
                     f"turn_rate_max_dps / alpha_theta must be below {MAX_LEAD_DEG:g} deg "
                     f"(the heading command's lead), got {turn_rate / alpha_theta:g}",
                 )
-            airframe = self.string(m, "airframe", p, "f16")
+            airframe = self.airframe(m, p)
             types[name] = VehicleType(name, alpha_theta, alpha_v, v_min, v_max, turn_rate, airframe)
         return FrozenMapping(types)
+
+    def airframe(self, m: Mapping[str, Any], p: _Path) -> str:
+        """An identified airframe configuration (``aircraft/<name>.yaml``), default ``f16``."""
+        airframe = self.string(m, "airframe", p, "f16")
+        known = configurations()
+        if airframe not in known:
+            self.fail(
+                (*p, "airframe"),
+                f"no identified airframe {airframe!r} (aircraft/{airframe}.yaml); "
+                f"known: {', '.join(known)}",
+            )
+        return airframe
 
     def vehicles(self, value: Any, types: Mapping[str, VehicleType]) -> tuple[VehicleSpec, ...]:
         path: _Path = ("vehicles",)

@@ -10,6 +10,7 @@ import pytest
 
 from planners.model import State, VehicleType, compass_deg_to_theta, simulate, theta_to_compass_deg
 from planners.records import Setpoint
+from sitl_bridge.backends.autopilot import ReferenceModel
 from sitl_bridge.backends.base import VehicleInit
 from sitl_bridge.backends.jsbsim_backend import (
     JSBSimBackend,
@@ -23,8 +24,49 @@ def vtype() -> VehicleType:
     return identified_vehicle_type("f16", "f16_identified")
 
 
-def test_backend_flies_the_identified_reference() -> None:
-    assert JSBSimBackend().reference == load_reference("f16")
+def test_backend_flies_the_identified_configuration(vtype: VehicleType) -> None:
+    b = JSBSimBackend()
+    assert b.configuration("f16") == (load_reference("f16"), 1500.0)
+    b.reset([VehicleInit(1, vtype, 0.0, 0.0, 0.0, 135.0, 1000.0)])
+    assert b.autopilot(1).ref == load_reference("f16")
+    assert b.fdm(1)["propulsion/tank[0]/contents-lbs"] == pytest.approx(1500.0, abs=1.0)
+
+
+def test_turn_rate_schedule_interpolates_and_holds_at_the_ends() -> None:
+    r = ReferenceModel(
+        turn_rate_max_dps=8.0,
+        schedule_speeds_mps=(121.0, 135.0, 148.0),
+        schedule_altitudes_m=(1000.0, 1600.0),
+        schedule_rates_dps=((10.0, 12.0, 11.0), (8.0, 10.0, 9.0)),
+    )
+    assert r.turn_rate_dps(135.0, 1000.0) == 12.0
+    assert r.turn_rate_dps(128.0, 1000.0) == pytest.approx(11.0)
+    assert r.turn_rate_dps(135.0, 1300.0) == pytest.approx(11.0)
+    assert r.turn_rate_dps(100.0, 500.0) == 10.0
+    assert r.turn_rate_dps(200.0, 3000.0) == 9.0
+    assert ReferenceModel(turn_rate_max_dps=7.0).turn_rate_dps(135.0, 1000.0) == 7.0
+    bad = [
+        dict(schedule_rates_dps=((10.0,),)),  # one rate for two speeds
+        dict(schedule_rates_dps=((10.0, 12.0), (9.0, 11.0))),  # two rows for one altitude
+        dict(schedule_speeds_mps=(121.0, 121.0)),
+        dict(schedule_rates_dps=((10.0, 0.0),)),
+    ]
+    for kw in bad:
+        args = dict(
+            schedule_speeds_mps=(121.0, 135.0),
+            schedule_altitudes_m=(1000.0,),
+            schedule_rates_dps=((10.0, 12.0),),
+        )
+        args.update(kw)
+        with pytest.raises(ValueError):
+            ReferenceModel(**args)
+
+
+def test_backend_reads_the_schedule() -> None:
+    assert not load_reference("f16").schedule_speeds_mps  # the default: one turn-rate limit
+    ref = load_reference("f16-agile")
+    assert len(ref.schedule_speeds_mps) == 3 and len(ref.schedule_altitudes_m) == 2
+    assert ref.turn_rate_max_dps == min(min(row) for row in ref.schedule_rates_dps)
 
 
 def _one(vtype: VehicleType, speed: float = 135.0, alt: float = 1000.0) -> JSBSimBackend:
@@ -96,4 +138,17 @@ def test_fail_stops_answering(vtype: VehicleType) -> None:
     t = b.telemetry()[0]
     assert not t.active
     assert abs((t.heading_deg - h0 + 180.0) % 360.0 - 180.0) < 10.0
+    assert b.fdm(1)["fcs/throttle-cmd-norm"] == 0.0
+
+
+def test_a_vehicle_out_of_fuel_is_lost(vtype: VehicleType) -> None:
+    b = JSBSimBackend(fuel_lbs=6.0)  # 12 lbs in all: a few seconds of flight
+    b.reset([VehicleInit(1, vtype, 0.0, 0.0, 0.0, 148.0, 1000.0)])
+    b.apply([Setpoint(1, 0.0, 148.0, 1000.0)])
+    for _ in range(120):
+        b.advance(1.0)
+        if not b.telemetry()[0].active:
+            break
+    assert not b.telemetry()[0].active
+    assert b.fuel_left_lbs(1) < 5.0
     assert b.fdm(1)["fcs/throttle-cmd-norm"] == 0.0

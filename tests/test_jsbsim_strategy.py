@@ -4,14 +4,27 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from sitl_bridge.runner import planning_types, run
-from sitl_bridge.scenario import load_scenario
+from sitl_bridge.scenario import load_scenario, parse_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_example1_on_jsbsim_engages_every_engageable_target():
-    scenario = load_scenario(ROOT / "scenarios" / "example1.yaml")
+def _example1(airframe: str):
+    path = ROOT / "scenarios" / "example1.yaml"
+    if airframe == "f16":
+        return load_scenario(path)
+    types = f"vehicle_types:\n  type1: {{airframe: {airframe}}}\norigin:"
+    return parse_scenario(path.read_text().replace("origin:", types, 1), f"example1-{airframe}")
+
+
+@pytest.mark.parametrize("airframe", ["f16", "f16-agile", "f16-agile-light"])
+def test_example1_on_jsbsim_engages_every_engageable_target(airframe):
+    scenario = _example1(airframe)
+    if airframe != "f16":  # the planners fly the configuration's identified model (1)
+        assert planning_types(scenario, "jsbsim")[1].airframe == airframe
     result = run(scenario, backend="jsbsim")
     n_active = len(scenario.vehicles) - len(result.faults)
     engaged = {a.target for a in result.attempts if a.engaged}
@@ -24,7 +37,7 @@ def test_example1_on_jsbsim_engages_every_engageable_target():
     assert max(spreads) <= scenario.planner.simultaneity_tolerance_s
     assert max(misses) <= scenario.planner.capture_radius_m
     print(
-        f"jsbsim example1: total {result.total_time_s:.2f} s, worst spread "
+        f"jsbsim example1 ({airframe}): total {result.total_time_s:.2f} s, worst spread "
         f"{max(spreads):.4f} s, worst miss {max(misses):.2f} m"
     )
 
@@ -46,7 +59,5 @@ def test_planners_on_jsbsim_use_the_identified_envelope():
             " v_max_mps: 145, turn_rate_max_dps: 11}\norigin:",
         )
     )
-    from sitl_bridge.scenario import parse_scenario
-
     custom = planning_types(parse_scenario(text, "custom"), "jsbsim")
     assert custom[1].turn_rate_max_dps == 11.0

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import pickle
 import textwrap
+from pathlib import Path
 
 import pytest
+import yaml
 
 from planners.model import BUILTIN_TYPES, VehicleType
 from sitl_bridge.scenario import (
@@ -21,6 +23,7 @@ from sitl_bridge.scenario import (
 )
 
 SOURCE = "scenarios/test.yaml"
+ROOT = Path(__file__).resolve().parents[1]
 
 FULL = """\
 name: example1
@@ -341,3 +344,31 @@ def test_paper_discretisation_is_bounded(key, value) -> None:
     with pytest.raises(ScenarioError) as err:
         parse_scenario(MINIMAL + f"planner: {{{key}: {value}}}\n", SOURCE)
     assert err.value.key_path == f"planner.{key}"
+
+
+def test_a_type_given_by_airframe_alone_is_the_identified_model() -> None:
+    text = "vehicle_types:\n  agile: {airframe: f16-agile}\n" + MINIMAL.replace(
+        "type: type1", "type: agile", 1
+    )
+    sc = parse_scenario(text, SOURCE)
+    vt = sc.vehicle_type(sc.vehicles[0])
+    ident = yaml.safe_load((ROOT / "aircraft" / "f16-agile.yaml").read_text())
+    assert vt.name == "agile" and vt.airframe == "f16-agile"
+    assert vt.turn_rate_max_dps == ident["turn_rate_max_dps"]
+    assert vt.alpha_theta == ident["alpha_theta"] and vt.v_max_mps == ident["v_max_mps"]
+
+
+@pytest.mark.parametrize(
+    "entry",
+    [
+        "{airframe: b747}",
+        "{alpha_theta: 1, alpha_v: 0.2, v_min_mps: 121, v_max_mps: 148, turn_rate_max_dps: 15, "
+        "airframe: f16-nope}",
+    ],
+)
+def test_unknown_airframes_are_rejected(entry: str) -> None:
+    text = f"vehicle_types:\n  t: {entry}\n" + MINIMAL
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(text, SOURCE)
+    assert err.value.key_path == "vehicle_types.t.airframe"
+    assert "known: f16" in err.value.reason

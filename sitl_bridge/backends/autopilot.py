@@ -67,6 +67,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import pairwise
 from math import atan, cos, sin, sqrt, tan
 
 G = 9.80665
@@ -78,13 +79,65 @@ _ROLL_NORM = 0.31821  # fcs/roll-rate-norm gain of the F-16 file
 
 @dataclass(frozen=True)
 class ReferenceModel:
-    """Model (1) as the autopilot's reference: the airframe's planning parameters."""
+    """Model (1) as the autopilot's reference: the airframe's planning parameters.
+
+    The turn-rate limit is ``turn_rate_max_dps``, or, with a schedule, a function of airspeed and
+    altitude: ``schedule_rates_dps[i][j]`` at ``schedule_altitudes_m[i]`` and
+    ``schedule_speeds_mps[j]`` (both increasing), interpolated linearly in airspeed and in altitude
+    and held constant beyond the ends. A schedule lets the reference turn at a fixed fraction of
+    what the airframe can sustain at every speed and altitude (:mod:`sitl_bridge.identify`)."""
 
     alpha_theta: float = 1.0  # 1/s
     alpha_v: float = 0.035  # 1/s
     turn_rate_max_dps: float = 13.5
     v_min_mps: float = 121.0
     v_max_mps: float = 148.0
+    schedule_speeds_mps: tuple[float, ...] = ()
+    schedule_altitudes_m: tuple[float, ...] = ()
+    schedule_rates_dps: tuple[tuple[float, ...], ...] = ()
+
+    def __post_init__(self) -> None:
+        sp, al, rt = self.schedule_speeds_mps, self.schedule_altitudes_m, self.schedule_rates_dps
+        if not (sp or al or rt):
+            return
+        if len(rt) != len(al) or any(len(row) != len(sp) for row in rt) or not sp or not al:
+            raise ValueError("turn-rate schedule: one row of rates per altitude, one per speed")
+        if any(b <= a for a, b in pairwise(sp)) or any(b <= a for a, b in pairwise(al)):
+            raise ValueError("turn-rate schedule: speeds and altitudes must increase")
+        if any(not (r > 0.0) for row in rt for r in row):
+            raise ValueError("turn-rate schedule: rates must be positive")
+
+    def speed_row(self, altitude_m: float) -> tuple[float, ...]:
+        """The schedule's turn-rate limits (deg/s) at ``altitude_m``, one per schedule speed
+        (empty without a schedule)."""
+        al, rt = self.schedule_altitudes_m, self.schedule_rates_dps
+        if not al:
+            return ()
+        if altitude_m <= al[0]:
+            return rt[0]
+        for k in range(1, len(al)):
+            if altitude_m <= al[k]:
+                w = (altitude_m - al[k - 1]) / (al[k] - al[k - 1])
+                return tuple((1.0 - w) * a + w * b for a, b in zip(rt[k - 1], rt[k], strict=True))
+        return rt[-1]
+
+    def turn_rate_dps(self, speed_mps: float, altitude_m: float) -> float:
+        """The turn-rate limit at this airspeed and altitude (deg/s)."""
+        row = self.speed_row(altitude_m)
+        if not row:
+            return self.turn_rate_max_dps
+        return _interp(speed_mps, self.schedule_speeds_mps, row)
+
+
+def _interp(x: float, xs: tuple[float, ...], ys: tuple[float, ...]) -> float:
+    """Piecewise-linear interpolation, constant beyond the ends."""
+    if x <= xs[0]:
+        return ys[0]
+    for k in range(1, len(xs)):
+        if x <= xs[k]:
+            w = (x - xs[k - 1]) / (xs[k] - xs[k - 1])
+            return ys[k - 1] + w * (ys[k] - ys[k - 1])
+    return ys[-1]
 
 
 @dataclass(frozen=True)
@@ -135,6 +188,13 @@ class AutopilotGains:
     k_ari: float = -36.0  # rudder per aileron (pro-roll: sideslip helps the roll)
     ari_mix: float = 1.0  # pro-roll rudder from the aileron (1) or the roll-rate error (0)
     k_rcancel: float = 100.0  # rudder per rad/s: cancels the yaw damper about the coordinated rate
+    # yaw in a steady turn (bank error below blend_phi_deg): the roll-in's pro-roll rudder and
+    # coordinated-yaw cancel cost lift and thrust at the edge of the envelope, so the rudder
+    # blends to these (a washout damper and no aileron-rudder interconnect) as the bank settles
+    k_ari_ss: float = 0.0
+    w_rlp_ss: float = 1.0
+    k_rcancel_ss: float = 9.54
+    blend_phi_deg: float = 10.0
     # adaptive bank limit (thrust and lift limits)
     k_bank_h: float = 0.01  # rad/s of bank limit per m of altitude deficit at the alpha limit
     k_bank_v: float = 0.02  # rad/s of bank limit per m/s of speed deficit at full throttle
@@ -199,6 +259,9 @@ _STEP_GAINS = (
     "k_beta",
     "k_ari",
     "ari_mix",
+    "k_ari_ss",
+    "w_rlp_ss",
+    "k_rcancel_ss",
 )
 _STEP_REF = (
     "v_min_mps",
@@ -226,6 +289,8 @@ class F16Autopilot:
         "_out",
         "_r_lp",
         "_rk",
+        "_row",
+        "_row_alt",
         "active",
         "alt_c",
         "bank_override",
@@ -287,6 +352,7 @@ class F16Autopilot:
             rad(g.catch_up_dps),
             rad(g.roll_rate_max_dps),
             2.0 * rad(g.roll_accel_dps2),
+            1.0 / rad(g.blend_phi_deg),
         )
         pm = fdm.get_property_manager()  # type: ignore[attr-defined]
         self._in = tuple(pm.get_node(n, True) for n in self._READ)
@@ -301,6 +367,8 @@ class F16Autopilot:
         self.v_ref = 0.0
         self.n_override: float | None = None
         self.bank_override: float | None = None  # rad; fixed bank (measurements only)
+        self._row: tuple[float, ...] = ()  # scheduled turn-rate limits (rad/s) at alt_c
+        self._row_alt = math.nan
         self._i_h = 0.0
         self._i_n = 0.0
         self._i_phi = 0.0
@@ -386,12 +454,20 @@ class F16Autopilot:
             k_beta,
             k_ari,
             ari_mix,
+            k_ari_ss,
+            w_rlp_ss,
+            k_rcancel_ss,
         ) = self._gk
         v_min_mps, v_max_mps, alpha_v, alpha_theta = self._rk
         dt = self.dt
-        wmax, lim_h, bmax, alpha_lim, fb_max, pmax, two_acc = self._k
+        wmax, lim_h, bmax, alpha_lim, fb_max, pmax, two_acc, inv_blend = self._k
         i = self._in
         v = i[0].get_double_value() * FT
+        if self.ref.schedule_speeds_mps:
+            if self.alt_c != self._row_alt:
+                self._row_alt = self.alt_c
+                self._row = tuple(math.radians(r) for r in self.ref.speed_row(self.alt_c))
+            wmax = _interp(v, self.ref.schedule_speeds_mps, self._row)
         psi = i[1].get_double_value()
         phi = i[2].get_double_value()
         theta = i[3].get_double_value()
@@ -604,6 +680,11 @@ class F16Autopilot:
             + k_beta * beta
             + k_ari * (ari_mix * ail + (1.0 - ari_mix) * _ROLL_NORM * (p_c - p))
         )
+        w_tr = a_e * inv_blend  # 1 while rolling to a new bank, 0 once it is held
+        if w_tr < 1.0:
+            rud_ss = -k_rcancel_ss * (w_rlp_ss * self._r_lp + (1.0 - w_rlp_ss) * r_kin)
+            rud_ss += k_ari_ss * ail
+            rud = w_tr * rud + (1.0 - w_tr) * rud_ss
 
         out = self._out
         out[0].set_double_value(ail)

@@ -43,7 +43,9 @@ class Backend(Protocol):
         """Current state of every vehicle, in the order of ``reset``."""
 
     def fail(self, vehicle: int) -> None:
-        """Make ``vehicle`` inactive for the rest of the run."""
+        """Make ``vehicle`` inactive for the rest of the run. (A backend may also make a vehicle
+        inactive by itself, e.g. out of fuel on JSBSim: its telemetry says so, and the runner
+        records it as a fault.)"""
 
     @property
     def time_s(self) -> float:

@@ -7,11 +7,11 @@ converted to and from geodetic latitude/longitude with a flat-earth (local tange
 approximation using the WGS-84 radii of curvature at the origin.
 
 Configuration. The autopilot follows model (1) as a reference model (see
-:mod:`sitl_bridge.backends.autopilot`); by default its parameters are read from
-``aircraft/<airframe>.yaml`` (section ``reference_model``, written by ``sitl-bridge identify``),
-so the backend flies exactly the configuration that was identified.
-:func:`identified_vehicle_type` gives the identified model (1) parameters as a
-:class:`~planners.model.VehicleType` for planners flying this backend."""
+:mod:`sitl_bridge.backends.autopilot`); its parameters and the fuel load are read from
+``aircraft/<airframe>.yaml`` of each vehicle's type (section ``reference_model``, written by
+``sitl-bridge identify``), so every vehicle flies exactly the configuration that was identified.
+:func:`~sitl_bridge.airframes.identified_vehicle_type` gives the identified model (1) parameters
+as a :class:`~planners.model.VehicleType` for planners flying this backend."""
 
 from __future__ import annotations
 
@@ -19,19 +19,18 @@ import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
 
 import jsbsim
-import yaml
 
-from planners.model import VehicleType
 from planners.records import Setpoint, Telemetry
+from sitl_bridge.airframes import identified_vehicle_type, load_identified
 from sitl_bridge.backends.autopilot import FT, AutopilotGains, F16Autopilot, ReferenceModel
 from sitl_bridge.backends.base import VehicleInit
 
+__all__ = ["JSBSimBackend", "identified_vehicle_type", "load_fuel_lbs", "load_reference"]
+
 RATE_HZ = 120
-AIRCRAFT_DIR = Path(__file__).resolve().parents[2] / "aircraft"
+FUEL_EMPTY_LBS = 5.0  # below this the engine is about to starve: the vehicle is lost
 _WGS84_A = 6378137.0
 _WGS84_E2 = 6.69437999014e-3
 
@@ -60,52 +59,28 @@ class FlatEarth:
         return math.radians(lon_deg - self.lon0_deg) * n, math.radians(lat_deg - self.lat0_deg) * m
 
 
-def aircraft_yaml(airframe: str = "f16") -> Path:
-    """Path of the identification result of ``airframe`` (``aircraft/<airframe>.yaml``)."""
-    return AIRCRAFT_DIR / f"{airframe}.yaml"
-
-
-def _load_yaml(airframe: str) -> dict[str, Any] | None:
-    p = aircraft_yaml(airframe)
-    if not p.is_file():
-        return None
-    return yaml.safe_load(p.read_text())
-
-
-def load_reference(airframe: str = "f16") -> ReferenceModel:
-    """The autopilot's reference model as identified (``reference_model`` in
-    ``aircraft/<airframe>.yaml``); the built-in default when there is no such file."""
-    d = _load_yaml(airframe)
-    if not d or "reference_model" not in d:
-        return ReferenceModel()
-    r = d["reference_model"]
+def load_reference(config: str = "f16") -> ReferenceModel:
+    """The autopilot's reference model as identified for ``config`` (``reference_model`` in
+    ``aircraft/<config>.yaml``)."""
+    r = load_identified(config)["reference_model"]
     return ReferenceModel(
         alpha_theta=float(r["alpha_theta"]),
         alpha_v=float(r["alpha_v"]),
         turn_rate_max_dps=float(r["turn_rate_max_dps"]),
         v_min_mps=float(r["v_min_mps"]),
         v_max_mps=float(r["v_max_mps"]),
+        schedule_speeds_mps=tuple(float(x) for x in r.get("schedule_speeds_mps", ())),
+        schedule_altitudes_m=tuple(float(x) for x in r.get("schedule_altitudes_m", ())),
+        schedule_rates_dps=tuple(
+            tuple(float(x) for x in row) for row in r.get("schedule_rates_dps", ())
+        ),
     )
 
 
-def identified_vehicle_type(airframe: str = "f16", name: str = "f16") -> VehicleType:
-    """Model (1) as identified for ``airframe`` under our autopilot (``aircraft/<airframe>.yaml``:
-    fitted alpha_theta, alpha_v, turn-rate limit and the speed range), for planners flying the
-    JSBSim backend."""
-    d = _load_yaml(airframe)
-    if d is None:
-        raise FileNotFoundError(
-            f"{aircraft_yaml(airframe)} not found; run python -m sitl_bridge.identify"
-        )
-    return VehicleType(
-        name,
-        float(d["alpha_theta"]),
-        float(d["alpha_v"]),
-        float(d["v_min_mps"]),
-        float(d["v_max_mps"]),
-        float(d["turn_rate_max_dps"]),
-        airframe=airframe,
-    )
+def load_fuel_lbs(config: str = "f16") -> float | None:
+    """Fuel per internal tank the configuration was identified with (None: the file's)."""
+    fuel = load_identified(config).get("fuel_lbs_per_internal_tank")
+    return None if fuel is None else float(fuel)
 
 
 def new_f16(root_dir: str | None = None) -> jsbsim.FGFDMExec:
@@ -174,6 +149,7 @@ class _Vehicle:
                 "flight-path/psi-gt-rad",
                 "velocities/vt-fps",
                 "position/h-agl-ft",
+                "propulsion/total-fuel-lbs",
             )
         )
 
@@ -181,10 +157,11 @@ class _Vehicle:
 class JSBSimBackend:
     """The Backend protocol (:mod:`sitl_bridge.backends.base`) over JSBSim F-16s.
 
-    ``reference``: the autopilot's reference model (model (1) parameters it makes the airframe
-    follow); ``None`` reads it from ``aircraft/<airframe>.yaml`` (see :func:`load_reference`), the
-    same for every vehicle whatever its ``vtype``. Speed setpoints are clipped to the reference's
-    speed range. ``fuel_lbs``: per internal tank (file default 1500)."""
+    Each vehicle flies the identified configuration named by its type's ``airframe``
+    (``aircraft/<airframe>.yaml``): the autopilot's reference model (the model (1) parameters it
+    makes the airframe follow) and the fuel load it was identified with. ``reference`` and
+    ``fuel_lbs`` (per internal tank), when given, override those for every vehicle. Speed
+    setpoints are clipped to the vehicle's reference speed range."""
 
     name = "jsbsim"
 
@@ -196,28 +173,38 @@ class JSBSimBackend:
         reference: ReferenceModel | None = None,
         fuel_lbs: float | None = None,
         root_dir: str | None = None,
-        airframe: str = "f16",
     ) -> None:
         self.frame = FlatEarth(origin_lat_deg, origin_lon_deg)
         self.gains = gains or AutopilotGains()
-        self.airframe = airframe
-        self.reference = reference if reference is not None else load_reference(airframe)
+        self.reference = reference
         self.fuel_lbs = fuel_lbs
         self.root_dir = root_dir
         self._vehicles: list[_Vehicle] = []
         self._by_id: dict[int, _Vehicle] = {}
         self._frames = 0
 
+    def configuration(self, airframe: str) -> tuple[ReferenceModel, float | None]:
+        """The reference model and fuel load (per internal tank) a vehicle of ``airframe``
+        flies with."""
+        model = load_identified(airframe).get("airframe")
+        if model != "f16":
+            raise ValueError(
+                f"aircraft/{airframe}.yaml: our autopilot flies the f16, not {model!r}"
+            )
+        ref = self.reference if self.reference is not None else load_reference(airframe)
+        fuel = self.fuel_lbs if self.fuel_lbs is not None else load_fuel_lbs(airframe)
+        return ref, fuel
+
     # ------------------------------------------------------------------ protocol
     def reset(self, vehicles: Sequence[VehicleInit]) -> None:
         self._vehicles = []
+        configs = {a: self.configuration(a) for a in {vi.vtype.airframe for vi in vehicles}}
         for vi in vehicles:
+            ref, fuel = configs[vi.vtype.airframe]
             fdm = new_f16(self.root_dir)
             lat, lon = self.frame.to_latlon(vi.x_m, vi.y_m)
-            thr = init_f16(
-                fdm, lat, lon, vi.altitude_m, vi.heading_deg, vi.speed_mps, self.fuel_lbs
-            )
-            ap = F16Autopilot(fdm, self.gains, 1.0 / RATE_HZ, self.reference)
+            thr = init_f16(fdm, lat, lon, vi.altitude_m, vi.heading_deg, vi.speed_mps, fuel)
+            ap = F16Autopilot(fdm, self.gains, 1.0 / RATE_HZ, ref)
             ap.capture(0.0, thr)
             ap.set_setpoint(math.radians(vi.heading_deg), vi.speed_mps, vi.altitude_m)
             self._vehicles.append(_Vehicle(vi, fdm, ap))
@@ -229,7 +216,7 @@ class JSBSimBackend:
             veh = self._by_id.get(sp.vehicle)
             if veh is None or not veh.ap.active:
                 continue
-            ref = self.reference
+            ref = veh.ap.ref
             speed = min(max(sp.speed_mps, ref.v_min_mps), ref.v_max_mps)
             veh.ap.set_setpoint(math.radians(sp.heading_deg % 360.0), speed, sp.altitude_m)
 
@@ -246,6 +233,8 @@ class JSBSimBackend:
                 for _ in range(n):
                     step()
                     run()
+                if veh.nodes[6].get_double_value() < FUEL_EMPTY_LBS:
+                    self.fail(veh.init.vehicle)  # out of fuel: the vehicle is lost
             else:
                 agl = veh.nodes[5]
                 for _ in range(n):
@@ -259,7 +248,7 @@ class JSBSimBackend:
         t = self.time_s
         out = []
         for veh in self._vehicles:
-            lat, lon, h, psi, vt, _ = (nd.get_double_value() for nd in veh.nodes)
+            lat, lon, h, psi, vt, _, _ = (nd.get_double_value() for nd in veh.nodes)
             x, y = self.frame.to_xy(lat, lon)
             out.append(
                 Telemetry(
@@ -274,6 +263,11 @@ class JSBSimBackend:
                 )
             )
         return out
+
+    def fuel_left_lbs(self, vehicle: int) -> float:
+        """Fuel left in ``vehicle`` (lbs, all tanks). A vehicle whose fuel runs out goes inactive
+        by itself, like a fault."""
+        return self._by_id[vehicle].nodes[6].get_double_value()
 
     def fail(self, vehicle: int) -> None:
         veh = self._by_id.get(vehicle)
