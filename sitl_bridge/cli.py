@@ -121,7 +121,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from sitl_bridge.report import engagement_table, write_outputs
-    from sitl_bridge.runner import run, worker_pool
+    from sitl_bridge.runner import altitude_warnings, run, worker_pool
     from sitl_bridge.scenario import ScenarioError, load_scenario
 
     try:
@@ -135,6 +135,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     out_dir = args.out or f"runs/{scenario.name}"
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise UsageError(f"--out: {out_dir} exists and is not a directory")
+    for line in altitude_warnings(scenario, args.backend):
+        print(f"warning: {line}", file=sys.stderr)
     progress = _Progress(f"{scenario.name} ({args.backend})", scenario.planner.max_time_s)
     with worker_pool(args.workers) as (map_fn, n):
         result = run(scenario, args.backend, map_fn, n, progress=progress.update)
@@ -335,12 +337,14 @@ def build_parser() -> argparse.ArgumentParser:
         "identify",
         help="fit model (1) to a JSBSim airframe flown by our autopilot",
         description=(
-            "Fly step responses (heading steps of 10-180 deg both ways, speed steps across "
-            "121-148 m/s, at each altitude) and maximum-performance level turns with JSBSim, fit "
-            "model (1) (alpha_theta, alpha_v, turn-rate limit, speed range) and write "
-            "aircraft/AIRFRAME.yaml, which the jsbsim backend and its planners use. Options after "
-            "AIRFRAME go to the identification: --out FILE, --fuel-lbs LBS (per internal tank), "
-            "--altitudes M [M ...], --turn-fraction F."
+            "Fly maximum-performance level turns and step responses (heading steps of 10-180 "
+            "deg both ways, speed steps across the type's speed range, at each altitude) with "
+            "JSBSim under our autopilot, fit model (1) (alpha_theta, alpha_v, turn-rate limit, "
+            "speed range) and write an airframe configuration (default aircraft/AIRFRAME.yaml), "
+            "which the jsbsim backend and its planners use for vehicle types naming it as their "
+            "airframe. Options after AIRFRAME go to the identification: --out FILE, --type TYPE, "
+            "--altitudes M [M ...], --fuel-lbs LBS (per internal tank), --turn-fraction F, "
+            "--scheduled; 'sitl-bridge identify f16 --help' explains them."
         ),
     )
     ident.add_argument("airframe", help=f"airframe ({', '.join(AIRFRAMES)})")

@@ -43,13 +43,28 @@ import jsbsim
 import numpy as np
 import yaml
 
+from planners.model import BUILTIN_TYPES
 from sitl_bridge.backends.autopilot import FT, AutopilotGains, F16Autopilot, ReferenceModel
 from sitl_bridge.backends.jsbsim_backend import RATE_HZ, init_f16, new_f16
 
 SAMPLE_HZ = 10
 HEADING_STEPS_DEG = (10.0, 30.0, 90.0, 180.0)
-SPEED_STEPS_MPS = ((135.0, 148.0), (148.0, 121.0), (121.0, 135.0), (135.0, 121.0), (121.0, 148.0))
-TURN_SPEEDS_MPS = (121.0, 135.0, 148.0)
+
+
+def turn_speeds(v_min_mps: float, v_max_mps: float) -> tuple[float, float, float]:
+    """The speeds of the turn measurements and heading steps: the ends of the range and its
+    middle (rounded half up to a whole m/s)."""
+    return (v_min_mps, float(math.floor(0.5 * (v_min_mps + v_max_mps) + 0.5)), v_max_mps)
+
+
+def speed_steps(v_min_mps: float, v_max_mps: float) -> tuple[tuple[float, float], ...]:
+    """The speed steps: middle to top, top to bottom, bottom to middle, middle to bottom, bottom
+    to top."""
+    lo, mid, hi = turn_speeds(v_min_mps, v_max_mps)
+    return ((mid, hi), (hi, lo), (lo, mid), (mid, lo), (lo, hi))
+
+
+TURN_SPEEDS_MPS = turn_speeds(121.0, 148.0)  # the built-in types' range: 121, 135, 148
 TURN_FRACTION = 0.7  # reference turn-rate limit / best sustained turn (the lowest, or each one)
 # Loop tuning for the fixed-bank best-turn measurement (airframe capability): the setpoint
 # tuning's pro-roll rudder and coordinated-yaw cancel are for fast roll-in, not for holding a
@@ -361,7 +376,7 @@ def identify(
 
     ``reference``: the autopilot's reference model; ``None`` takes the default alpha_theta and
     alpha_v of :class:`ReferenceModel`, the speed range given and a turn-rate limit of
-    ``turn_fraction`` times the best sustained turn measured at :data:`TURN_SPEEDS_MPS` and
+    ``turn_fraction`` times the best sustained turn measured at :func:`turn_speeds` and
     ``turn_altitudes_m`` (default: ``altitudes_m``): one limit, from the lowest best turn (the
     airframe then answers like model (1) with one turn rate everywhere), or, ``scheduled``, a
     limit scheduled on airspeed and altitude from the best turn at each point."""
@@ -369,12 +384,15 @@ def identify(
         raise ValueError(f"only the f16 airframe has an autopilot here, not {airframe!r}")
     if not 0.0 < turn_fraction <= 1.0:
         raise ValueError(f"turn_fraction must be in (0, 1], not {turn_fraction}")
+    if not 0.0 < v_min_mps < v_max_mps:
+        raise ValueError(f"speed range must be 0 < v_min < v_max, not {v_min_mps}..{v_max_mps}")
+    speeds = turn_speeds(v_min_mps, v_max_mps)
     g = gains or AutopilotGains()
     turn_alts = tuple(sorted(turn_altitudes_m if turn_altitudes_m is not None else altitudes_m))
     best: dict[str, float] = {}
     best_bank: dict[str, float] = {}
     for h in turn_alts:
-        for v in TURN_SPEEDS_MPS:
+        for v in speeds:
             key = f"v{v:.0f}_h{h:.0f}"
             rate, bank = best_level_turn(v, h, g, fuel_lbs)
             if not math.isfinite(rate):
@@ -384,7 +402,7 @@ def identify(
     if reference is None:
         d = ReferenceModel()
         rows = tuple(
-            tuple(round(turn_fraction * best[f"v{v:.0f}_h{h:.0f}"], 2) for v in TURN_SPEEDS_MPS)
+            tuple(round(turn_fraction * best[f"v{v:.0f}_h{h:.0f}"], 2) for v in speeds)
             for h in turn_alts
         )
         if scheduled:
@@ -394,7 +412,7 @@ def identify(
                 turn_rate_max_dps=min(min(r) for r in rows),
                 v_min_mps=v_min_mps,
                 v_max_mps=v_max_mps,
-                schedule_speeds_mps=TURN_SPEEDS_MPS,
+                schedule_speeds_mps=speeds,
                 schedule_altitudes_m=turn_alts,
                 schedule_rates_dps=rows,
             )
@@ -412,8 +430,8 @@ def identify(
         for s in HEADING_STEPS_DEG:
             for sign in (1.0, -1.0):
                 step = sign * s if s < 180.0 else sign * 179.0
-                heading_tracks.append(fly_heading_step(step, 135.0, h, g, fuel_lbs, reference))
-        for v0, v1 in SPEED_STEPS_MPS:
+                heading_tracks.append(fly_heading_step(step, speeds[1], h, g, fuel_lbs, reference))
+        for v0, v1 in speed_steps(v_min_mps, v_max_mps):
             speed_tracks.append(fly_speed_step(v0, v1, h, g, fuel_lbs, reference))
     alpha_theta, rate_fit, rms_h = fit_heading(heading_tracks)
     alpha_v, rms_v = fit_speed(speed_tracks)
@@ -442,7 +460,7 @@ def identify(
     ours: dict[str, float] = {}
     ours_alt: dict[str, float] = {}
     for h in turn_alts:
-        for v in TURN_SPEEDS_MPS:
+        for v in speeds:
             key = f"v{v:.0f}_h{h:.0f}"
             st = sustained_turn(v, h, g, fuel_lbs, reference)
             ours[key] = round(st["rate_dps"], 2)
@@ -543,6 +561,11 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     ap.add_argument(
+        "--type",
+        default="type1",
+        help="vehicle type whose speed range to identify over (type1, type2: both 121-148 m/s)",
+    )
+    ap.add_argument(
         "--scheduled",
         action="store_true",
         help="schedule the turn-rate limit on airspeed and altitude (the best turn at each point)",
@@ -558,6 +581,8 @@ def check_args(args: argparse.Namespace) -> None:
         raise ValueError(
             f"--fuel-lbs must be in (0, 1500] per internal tank, not {args.fuel_lbs:g}"
         )
+    if args.type not in BUILTIN_TYPES:
+        raise ValueError(f"--type must be one of {', '.join(BUILTIN_TYPES)}, not {args.type!r}")
     for h in args.altitudes:
         if not 300.0 <= h <= 6000.0:
             raise ValueError(f"--altitudes must be within 300..6000 m, not {h:g}")
@@ -565,8 +590,11 @@ def check_args(args: argparse.Namespace) -> None:
 
 def run_identify(args: argparse.Namespace, command: str) -> None:
     """Identify with checked ``args``, write the YAML (``command`` in its header), print it."""
+    vt = BUILTIN_TYPES[args.type]
     res = identify(
         altitudes_m=args.altitudes,
+        v_min_mps=vt.v_min_mps,
+        v_max_mps=vt.v_max_mps,
         fuel_lbs=args.fuel_lbs,
         turn_fraction=args.turn_fraction,
         scheduled=args.scheduled,

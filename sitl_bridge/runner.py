@@ -27,7 +27,7 @@ from planners.strategy import (
     Strategy,
     VehicleSetup,
 )
-from sitl_bridge.airframes import identified_vehicle_type
+from sitl_bridge.airframes import identified_vehicle_type, load_identified
 from sitl_bridge.backends.base import Backend, VehicleInit
 from sitl_bridge.scenario import Scenario
 
@@ -105,6 +105,33 @@ def planning_types(scenario: Scenario, backend: str) -> dict[int, VehicleType]:
             vt = identified_vehicle_type(vt.airframe)
         types[v.id] = vt
     return types
+
+
+def altitude_warnings(scenario: Scenario, backend: str) -> list[str]:
+    """On JSBSim: one line per airframe configuration some of whose vehicles fly outside the
+    altitude band it was identified over (its envelope is extrapolated there)."""
+    if backend != "jsbsim":
+        return []
+    out: dict[str, list[tuple[int, float]]] = {}
+    for v in scenario.vehicles:
+        out.setdefault(scenario.vehicle_type(v).airframe, []).append((v.id, v.altitude_m))
+    lines = []
+    for airframe, vehicles in sorted(out.items()):
+        band = [float(a) for a in load_identified(airframe).get("altitudes_m", ())]
+        if not band:
+            continue
+        lo, hi = min(band), max(band)
+        outside = [(i, h) for i, h in vehicles if not lo - 50.0 <= h <= hi + 50.0]
+        if outside:
+            ids = ", ".join(str(i) for i, _ in outside)
+            alts = [h for _, h in outside]
+            lines.append(
+                f"vehicles {ids} fly at {min(alts):g}-{max(alts):g} m, outside the "
+                f"{lo:g}-{hi:g} m band aircraft/{airframe}.yaml was identified over (its turn "
+                f"envelope is extrapolated there); to identify it there: sitl-bridge identify "
+                f"f16 --altitudes ... --out aircraft/{airframe}.yaml"
+            )
+    return lines
 
 
 def _warm_solvers() -> None:

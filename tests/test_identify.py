@@ -109,6 +109,8 @@ def test_identify_rejects_unknown_airframes(capsys):
     [
         (["--turn-fraction", "1.5"], "--turn-fraction must be in (0, 1]"),
         (["--fuel-lbs", "-3"], "--fuel-lbs must be in (0, 1500]"),
+        (["--type", "type9"], "--type must be one of type1, type2"),
+        (["--altitudes", "100"], "--altitudes must be within 300..6000 m"),
     ],
 )
 def test_identify_rejects_bad_options(capsys, opts, message):

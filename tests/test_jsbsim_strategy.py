@@ -61,3 +61,44 @@ def test_planners_on_jsbsim_use_the_identified_envelope():
     )
     custom = planning_types(parse_scenario(text, "custom"), "jsbsim")
     assert custom[1].turn_rate_max_dps == 11.0
+
+
+def test_running_out_of_fuel_is_recorded_as_a_fault(monkeypatch):
+    """A vehicle whose fuel runs out is lost (JSBSim's own fuel burn, from a tiny load): the run
+    records it as a fault and reports the target it can no longer engage."""
+    import sitl_bridge.runner as runner
+    from sitl_bridge.backends.jsbsim_backend import JSBSimBackend
+
+    text = (
+        "name: dry\nvehicles:\n"
+        "  - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 0, speed_mps: 135}\n"
+        "  - {id: 2, type: type1, x_m: 500, y_m: 0, heading_deg: 0, speed_mps: 135}\n"
+        "targets:\n  - {id: 1, x_m: 0, y_m: 30000, required: 2}\n"
+    )
+    scenario = parse_scenario(text, "dry")
+    sims = []
+
+    def make(name, sc):
+        sims.append(JSBSimBackend(fuel_lbs=6.0))
+        return sims[-1]
+
+    monkeypatch.setattr(runner, "make_backend", make)
+    result = run(scenario, backend="jsbsim")
+    # the first vehicle to run dry leaves the target one vehicle short: the run ends there
+    assert len(result.faults) >= 1
+    for vehicle, t in result.faults:
+        assert 0.0 < t < 120.0
+        assert sims[0].fuel_left_lbs(vehicle) < 5.0
+    assert dict(result.unengaged).keys() == {1}
+    assert not any(a.engaged for a in result.attempts)
+    assert result.end_time_s < 120.0
+
+
+def test_altitudes_outside_the_identified_band_are_warned_about():
+    from sitl_bridge.runner import altitude_warnings
+
+    assert altitude_warnings(load_scenario(ROOT / "scenarios" / "example1.yaml"), "jsbsim") == []
+    ex3 = load_scenario(ROOT / "scenarios" / "example3.yaml")
+    (line,) = altitude_warnings(ex3, "jsbsim")
+    assert line.startswith("vehicles 6, 7, 8, 9, 10 fly at 1750-2350 m, outside the 1000-1600 m")
+    assert altitude_warnings(ex3, "kinematic") == []
