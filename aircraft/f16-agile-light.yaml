@@ -9,7 +9,7 @@ alpha_theta: 0.675
 alpha_v: 0.0349
 v_min_mps: 121.0
 v_max_mps: 148.0
-turn_rate_max_dps: 18.17
+turn_rate_max_dps: 18.18
 fit_turn_rate_dps: 15.25
 reference_model:
   alpha_theta: 1.0
@@ -33,9 +33,9 @@ reference_model:
     - 18.17
 turn_fraction: 0.92
 turn_limit_scheduled: true
-sustained_turn_rate_min_dps: 18.17
+sustained_turn_rate_min_dps: 18.18
 fit_rms_heading_deg: 4.907
-planning_rms_heading_deg: 7.397
+planning_rms_heading_deg: 7.409
 fit_rms_speed_mps: 0.056
 max_altitude_error_m: 27.49
 step_max_altitude_error_m: 25.4
@@ -58,8 +58,8 @@ sustained_turn_rate_dps:
   v135_h1000: 20.78
   v148_h1000: 18.98
   v121_h1600: 18.57
-  v135_h1600: 19.62
-  v148_h1600: 18.17
+  v135_h1600: 19.64
+  v148_h1600: 18.18
 sustained_turn_altitude_error_m:
   v121_h1000: 15.65
   v135_h1000: 17.85
@@ -72,8 +72,8 @@ sustained_fraction_of_best:
   v135_h1000: 0.942
   v148_h1000: 0.921
   v121_h1600: 0.923
-  v135_h1600: 0.93
-  v148_h1600: 0.92
+  v135_h1600: 0.931
+  v148_h1600: 0.921
 tracks:
 - kind: heading
   altitude_m: 1000.0
@@ -113,7 +113,7 @@ tracks:
 - kind: heading
   altitude_m: 1000.0
   step: -179.0
-  rms: 7.115
+  rms: 7.116
   max_altitude_error_m: 25.24
 - kind: heading
   altitude_m: 1600.0

@@ -59,7 +59,7 @@ sustained_turn_rate_dps:
   v148_h1000: 17.36
   v121_h1600: 15.52
   v135_h1600: 17.56
-  v148_h1600: 16.68
+  v148_h1600: 16.67
 sustained_turn_altitude_error_m:
   v121_h1000: 14.16
   v135_h1000: 17.05
@@ -113,7 +113,7 @@ tracks:
 - kind: heading
   altitude_m: 1000.0
   step: -179.0
-  rms: 7.246
+  rms: 7.245
   max_altitude_error_m: 24.74
 - kind: heading
   altitude_m: 1600.0

@@ -29,19 +29,49 @@ def configurations() -> tuple[str, ...]:
     return tuple(sorted(p.stem for p in AIRCRAFT_DIR.glob("*.yaml")))
 
 
+class AirframeError(ValueError):
+    """An airframe configuration that is missing or cannot be used (one line: what and why)."""
+
+
+_NUMBERS = ("alpha_theta", "alpha_v", "v_min_mps", "v_max_mps", "turn_rate_max_dps")
+_REFERENCE = ("alpha_theta", "alpha_v", "turn_rate_max_dps", "v_min_mps", "v_max_mps")
+
+
 def load_identified(config: str) -> dict[str, Any]:
-    """The identification result of ``config``; :class:`FileNotFoundError` naming the known
-    configurations when there is none."""
+    """The identification result of ``config``, checked: :class:`AirframeError` naming the file
+    and the key when there is none or it is not a usable identification result."""
     p = aircraft_yaml(config)
+    where = f"aircraft/{config}.yaml"
     if not p.is_file():
         known = ", ".join(configurations()) or "none"
-        raise FileNotFoundError(
-            f"no identified airframe configuration {config!r} (aircraft/{config}.yaml; known: "
-            f"{known}); make one with: sitl-bridge identify f16 --out aircraft/{config}.yaml"
+        raise AirframeError(
+            f"no identified airframe configuration {config!r} ({where}; known: {known}); make "
+            f"one with: sitl-bridge identify f16 [options] --out {where}"
         )
-    data = yaml.safe_load(p.read_text())
-    if not isinstance(data, dict) or "alpha_theta" not in data:
-        raise ValueError(f"{p}: not an identification result")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise AirframeError(f"{where}: cannot be read: {first}") from None
+    if not isinstance(data, dict):
+        raise AirframeError(f"{where}: not an identification result (expected a mapping)")
+    if data.get("airframe") != "f16":
+        raise AirframeError(
+            f"{where}: airframe: our autopilot flies the f16, not {data.get('airframe')!r}"
+        )
+
+    def positive(m: Any, keys: tuple[str, ...], prefix: str) -> None:
+        if not isinstance(m, dict):
+            raise AirframeError(f"{where}: {prefix.rstrip('.')}: missing or not a mapping")
+        for k in keys:
+            x = m.get(k)
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not x > 0:
+                raise AirframeError(f"{where}: {prefix}{k}: expected a positive number, got {x!r}")
+        if not m["v_max_mps"] > m["v_min_mps"]:
+            raise AirframeError(f"{where}: {prefix}v_max_mps: must be above v_min_mps")
+
+    positive(data, _NUMBERS, "")
+    positive(data.get("reference_model"), _REFERENCE, "reference_model.")
     return data
 
 

@@ -10,11 +10,16 @@ import argparse
 import json
 import math
 import os
+import shlex
 import sys
 from collections.abc import Sequence
 from dataclasses import asdict
+from typing import TYPE_CHECKING
 
 from planners.model import BUILTIN_TYPES, CommandPlan, RatePlan, State, compass_deg_to_theta
+
+if TYPE_CHECKING:
+    from sitl_bridge.scenario import Scenario
 
 
 class UsageError(Exception):
@@ -121,7 +126,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from sitl_bridge.report import engagement_table, write_outputs
-    from sitl_bridge.runner import altitude_warnings, run, worker_pool
+    from sitl_bridge.runner import run, worker_pool
     from sitl_bridge.scenario import ScenarioError, load_scenario
 
     try:
@@ -135,7 +140,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     out_dir = args.out or f"runs/{scenario.name}"
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise UsageError(f"--out: {out_dir} exists and is not a directory")
-    for line in altitude_warnings(scenario, args.backend):
+    for line in _check_airframes(scenario, args.backend):
         print(f"warning: {line}", file=sys.stderr)
     progress = _Progress(f"{scenario.name} ({args.backend})", scenario.planner.max_time_s)
     with worker_pool(args.workers) as (map_fn, n):
@@ -148,6 +153,19 @@ def cmd_run(args: argparse.Namespace) -> int:
         + ("" if args.no_plot else ", trajectory.png")
     )
     return 0
+
+
+def _check_airframes(scenario: Scenario, backend: str) -> list[str]:
+    """The airframe configurations the run needs are usable (else a one-line error); returns
+    the warnings about altitudes outside their identified band."""
+    from sitl_bridge.airframes import AirframeError
+    from sitl_bridge.runner import altitude_warnings, planning_types
+
+    try:
+        planning_types(scenario, backend)
+        return altitude_warnings(scenario, backend)
+    except AirframeError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
@@ -167,6 +185,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
             sc = load_scenario(path)
         except ScenarioError as exc:
             raise UsageError(str(exc)) from None
+        _check_airframes(sc, args.backend)
         if names.setdefault(sc.name, path) != path:
             raise UsageError(f"{path}: name: {sc.name!r} is also the name of "
                              f"{names[sc.name]} (runs are filed by name and seed)")  # fmt: skip
@@ -200,17 +219,20 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from sitl_bridge import identify
 
     rest = list(args.options)
-    if "--out" not in rest:
+    if not any(a == "--out" or a.startswith("--out=") for a in rest):
         rest = ["--out", f"aircraft/{args.airframe}.yaml", *rest]
     try:
-        opts = identify.build_parser().parse_args(rest)
+        opts = identify.build_parser(_Parser).parse_args(rest)
     except SystemExit as exc:  # --help (0) or a usage error (2), already printed
         return int(exc.code or 0)
     try:
         identify.check_args(opts)
     except ValueError as exc:
         raise UsageError(f"identify: {exc}") from None
-    identify.run_identify(opts, " ".join(["sitl-bridge identify", args.airframe, *rest]))
+    try:
+        identify.run_identify(opts, shlex.join(["sitl-bridge", "identify", args.airframe, *rest]))
+    except (RuntimeError, OSError) as exc:
+        raise UsageError(f"identify: {exc}") from None
     return 0
 
 

@@ -33,6 +33,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import shlex
 import sys
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
@@ -296,7 +298,7 @@ def _turn(
 
 
 BANK_SCAN_DEG = tuple(float(b) for b in range(70, 89))
-RATE_SCAN_DPS = tuple(14.0 + 0.5 * k for k in range(17))
+RATE_SCAN_DPS = tuple(14.0 + 0.5 * k for k in range(21))
 
 
 def _sustained_ok(r: dict[str, float], alpha_max_deg: float) -> bool:
@@ -318,7 +320,7 @@ def best_level_turn(
     edge of the envelope where thrust or alpha runs out. Two scans, flown for 45 s and 60 s:
     a fixed bank (70..88 deg by 1 deg, then by 0.25 deg around the best; :data:`MEASURE_GAINS`),
     and our autopilot asked to turn at a
-    constant reference limit (14..22 deg/s, with the geometric bank limit raised to 88 deg).
+    constant reference limit (14..24 deg/s, with the geometric bank limit raised to 88 deg).
     Returns (rate_dps, bank_deg of the best turn; nan for a turn from the second scan)."""
     best, best_bank = math.nan, math.nan
     fixed = replace(gains, **MEASURE_GAINS)
@@ -390,7 +392,7 @@ def identify(
     g = gains or AutopilotGains()
     turn_alts = tuple(sorted(turn_altitudes_m if turn_altitudes_m is not None else altitudes_m))
     best: dict[str, float] = {}
-    best_bank: dict[str, float] = {}
+    best_bank: dict[str, float | None] = {}
     for h in turn_alts:
         for v in speeds:
             key = f"v{v:.0f}_h{h:.0f}"
@@ -398,7 +400,7 @@ def identify(
             if not math.isfinite(rate):
                 raise RuntimeError(f"no sustained level turn found at {v} m/s, {h} m")
             best[key] = round(rate, 2)
-            best_bank[key] = round(bank, 2)
+            best_bank[key] = round(bank, 2) if math.isfinite(bank) else None
     if reference is None:
         d = ReferenceModel()
         rows = tuple(
@@ -528,16 +530,11 @@ def write_identified(result: dict[str, Any], path: str | Path, command: str = ""
     tmp.replace(p)
 
 
-def load_identified(path: str | Path) -> dict[str, Any]:
-    """The YAML written by :func:`write_identified`."""
-    return yaml.safe_load(Path(path).read_text())
-
-
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(
+    parser_class: type[argparse.ArgumentParser] = argparse.ArgumentParser,
+) -> argparse.ArgumentParser:
     """The options of ``sitl-bridge identify f16``."""
-    ap = argparse.ArgumentParser(
-        prog="sitl-bridge identify f16", description=__doc__.splitlines()[0]
-    )
+    ap = parser_class(prog="sitl-bridge identify f16", description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="aircraft/f16.yaml", help="YAML file to write")
     ap.add_argument(
         "--fuel-lbs", type=float, default=None, help="fuel per internal tank (file: 1500)"
@@ -586,6 +583,15 @@ def check_args(args: argparse.Namespace) -> None:
     for h in args.altitudes:
         if not 300.0 <= h <= 6000.0:
             raise ValueError(f"--altitudes must be within 300..6000 m, not {h:g}")
+    rounded = [round(h) for h in args.altitudes]
+    if len(set(rounded)) != len(rounded):
+        raise ValueError(f"--altitudes must differ by at least a metre, not {args.altitudes}")
+    out = Path(args.out)
+    if out.is_dir():
+        raise ValueError(f"--out: {out} is a directory")
+    parent = next((q for q in out.absolute().parents if q.exists()), None)
+    if parent is None or not parent.is_dir() or not os.access(parent, os.W_OK):
+        raise ValueError(f"--out: cannot write {out}")
 
 
 def run_identify(args: argparse.Namespace, command: str) -> None:
@@ -613,7 +619,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         check_args(args)
     except ValueError as exc:
         ap.error(str(exc))
-    run_identify(args, " ".join(["sitl-bridge identify f16", *opts]))
+    run_identify(args, shlex.join(["sitl-bridge", "identify", "f16", *opts]))
 
 
 if __name__ == "__main__":

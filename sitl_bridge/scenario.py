@@ -31,7 +31,12 @@ from yaml.nodes import MappingNode, Node, ScalarNode
 
 from planners.model import BUILTIN_TYPES, VehicleType
 from planners.strategy import StrategyConfig as PlannerConfig
-from sitl_bridge.airframes import configurations, identified_vehicle_type
+from sitl_bridge.airframes import (
+    AirframeError,
+    configurations,
+    identified_vehicle_type,
+    load_identified,
+)
 
 __all__ = [
     "FORMULATIONS",
@@ -503,7 +508,17 @@ class _Validator:
             if isinstance(entry, Mapping) and set(entry) == {"airframe"}:
                 # only an airframe: the model (1) identified for it, on every backend
                 airframe = self.airframe(entry, p)
-                types[name] = identified_vehicle_type(airframe, name)
+                vt = identified_vehicle_type(airframe, name)
+                if vt.turn_rate_max_dps / vt.alpha_theta >= MAX_LEAD_DEG or not (
+                    vt.alpha_theta <= MAX_ALPHA and vt.alpha_v <= MAX_ALPHA
+                ):
+                    self.fail(
+                        (*p, "airframe"),
+                        f"aircraft/{airframe}.yaml: its model (1) is one the planners cannot fly "
+                        f"(turn_rate_max_dps / alpha_theta must be below {MAX_LEAD_DEG:g} deg, "
+                        f"lags at most {MAX_ALPHA:g} 1/s)",
+                    )
+                types[name] = vt
                 continue
             m = self.mapping(entry, p, (*keys, "airframe"), keys)
             # Lags faster than 0.05 s are not modelled: the kinematic backend steps at 25 ms.
@@ -534,8 +549,12 @@ class _Validator:
             self.fail(
                 (*p, "airframe"),
                 f"no identified airframe {airframe!r} (aircraft/{airframe}.yaml); "
-                f"known: {', '.join(known)}",
+                f"known: {', '.join(known) or 'none'}",
             )
+        try:
+            load_identified(airframe)
+        except AirframeError as exc:
+            self.fail((*p, "airframe"), str(exc))
         return airframe
 
     def vehicles(self, value: Any, types: Mapping[str, VehicleType]) -> tuple[VehicleSpec, ...]:

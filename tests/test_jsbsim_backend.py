@@ -152,3 +152,21 @@ def test_a_vehicle_out_of_fuel_is_lost(vtype: VehicleType) -> None:
     assert not b.telemetry()[0].active
     assert b.fuel_left_lbs(1) < 5.0
     assert b.fdm(1)["fcs/throttle-cmd-norm"] == 0.0
+
+
+def test_each_vehicle_flies_its_own_configuration() -> None:
+    from sitl_bridge.airframes import identified_vehicle_type as ident
+
+    b = JSBSimBackend()
+    b.reset(
+        [
+            VehicleInit(1, ident("f16"), 0.0, 0.0, 0.0, 135.0, 1000.0),
+            VehicleInit(2, ident("f16-agile-light"), 2000.0, 0.0, 0.0, 135.0, 1000.0),
+        ]
+    )
+    assert b.autopilot(1).ref.turn_rate_max_dps == 11.8
+    assert not b.autopilot(1).ref.schedule_speeds_mps
+    assert b.autopilot(2).ref == load_reference("f16-agile-light")
+    assert b.autopilot(2).ref.schedule_speeds_mps
+    assert b.fuel_left_lbs(1) == pytest.approx(3000.0, abs=2.0)
+    assert b.fuel_left_lbs(2) == pytest.approx(1000.0, abs=2.0)

@@ -372,3 +372,54 @@ def test_unknown_airframes_are_rejected(entry: str) -> None:
         parse_scenario(text, SOURCE)
     assert err.value.key_path == "vehicle_types.t.airframe"
     assert "known: f16" in err.value.reason
+
+
+@pytest.fixture
+def aircraft_dir(tmp_path, monkeypatch):
+    """A private aircraft/ with the real f16.yaml, a file that is not YAML and one that lacks a
+    parameter."""
+    import sitl_bridge.airframes as airframes
+
+    real = (ROOT / "aircraft" / "f16.yaml").read_text()
+    (tmp_path / "f16.yaml").write_text(real)
+    (tmp_path / "broken.yaml").write_text("alpha_theta: [1, 2\n")
+    (tmp_path / "partial.yaml").write_text(real.replace("\nalpha_v: ", "\nalpha_vee: ", 1))
+    (tmp_path / "b52.yaml").write_text(real.replace("airframe: f16", "airframe: b52", 1))
+    monkeypatch.setattr(airframes, "AIRCRAFT_DIR", tmp_path)
+    return tmp_path
+
+
+@pytest.mark.parametrize(
+    ("airframe", "reason"),
+    [
+        ("broken", "aircraft/broken.yaml: cannot be read"),
+        ("partial", "aircraft/partial.yaml: alpha_v: expected a positive number"),
+        ("b52", "aircraft/b52.yaml: airframe: our autopilot flies the f16"),
+    ],
+)
+def test_unusable_airframe_files_are_scenario_errors(aircraft_dir, airframe, reason) -> None:
+    for entry in (
+        f"{{airframe: {airframe}}}",
+        "{alpha_theta: 1, alpha_v: 0.2, v_min_mps: 121, v_max_mps: 148, turn_rate_max_dps: 15, "
+        f"airframe: {airframe}}}",
+    ):
+        with pytest.raises(ScenarioError) as err:
+            parse_scenario(f"vehicle_types:\n  t: {entry}\n" + MINIMAL, SOURCE)
+        assert err.value.key_path == "vehicle_types.t.airframe"
+        assert reason in err.value.reason
+
+
+def test_jsbsim_run_without_the_default_airframe_file_is_one_error_line(
+    aircraft_dir, tmp_path, capsys
+) -> None:
+    from sitl_bridge.cli import main
+
+    (aircraft_dir / "f16.yaml").unlink()
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(MINIMAL)
+    out = tmp_path / "out"
+    assert main(["run", str(scenario), "--backend", "jsbsim", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: no identified airframe configuration 'f16'")
+    assert len(err.strip().splitlines()) == 1
+    assert not out.exists()

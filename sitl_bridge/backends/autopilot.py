@@ -46,7 +46,16 @@ the surfaces) and close our own loops:
 * bank limit: geometric, and an adaptive thrust/lift limit that gives the turn back when the
   engine is at full afterburner and speed decays, or alpha is at its limit below the altitude;
 * yaw: the file's yaw damper stays on (it cannot be overridden); it feeds back ``100 r``, which
-  in a steady turn would fight the turn, so the rudder command cancels its low-pass part.
+  in a steady turn would fight the turn. While rolling to a new bank the rudder cancels it about
+  the coordinated yaw rate and adds pro-roll rudder from the aileron (a fast roll-in); once the
+  bank is held (bank error below ``blend_phi_deg``) it blends to a washout damper without the
+  interconnect (``k_rcancel_ss`` of the damper's low-pass part), whose smaller sideslip leaves
+  more lift and thrust for the turn: at the edge of the envelope this sustains 6-7 % more
+  turn rate.
+
+Turn-rate limit. The reference's limit is one number, or scheduled on airspeed and the altitude
+the aircraft is at (:class:`ReferenceModel`): a schedule makes the aircraft turn at a fixed
+fraction of its best sustained turn everywhere (``f16-agile``).
 
 The F-16 file's aileron also moves the flaperons symmetrically (``fcs/flaperon-mix-rad`` sums
 the left and right flaperon, in which the aileron has the same sign), so it changes lift: about
@@ -340,6 +349,8 @@ class F16Autopilot:
         self.dt = dt
         self._decay_v = math.exp(-self.ref.alpha_v * dt)
         g, rad = self.gains, math.radians
+        if not g.blend_phi_deg > 0.0:
+            raise ValueError(f"blend_phi_deg must be positive, not {g.blend_phi_deg}")
         # constants of step(), read once (gains and reference are frozen): attribute look-ups
         # are a good part of the loop's cost
         self._gk = tuple(getattr(g, n) for n in _STEP_GAINS)
@@ -367,7 +378,7 @@ class F16Autopilot:
         self.v_ref = 0.0
         self.n_override: float | None = None
         self.bank_override: float | None = None  # rad; fixed bank (measurements only)
-        self._row: tuple[float, ...] = ()  # scheduled turn-rate limits (rad/s) at alt_c
+        self._row: tuple[float, ...] = ()  # scheduled turn-rate limits (rad/s) near _row_alt
         self._row_alt = math.nan
         self._i_h = 0.0
         self._i_n = 0.0
@@ -463,10 +474,11 @@ class F16Autopilot:
         wmax, lim_h, bmax, alpha_lim, fb_max, pmax, two_acc, inv_blend = self._k
         i = self._in
         v = i[0].get_double_value() * FT
-        if self.ref.schedule_speeds_mps:
-            if self.alt_c != self._row_alt:
-                self._row_alt = self.alt_c
-                self._row = tuple(math.radians(r) for r in self.ref.speed_row(self.alt_c))
+        if self.ref.schedule_speeds_mps:  # the limit where the aircraft is (row every 10 m)
+            h_now = i[4].get_double_value() * FT
+            if not abs(h_now - self._row_alt) < 10.0:
+                self._row_alt = h_now
+                self._row = tuple(math.radians(r) for r in self.ref.speed_row(h_now))
             wmax = _interp(v, self.ref.schedule_speeds_mps, self._row)
         psi = i[1].get_double_value()
         phi = i[2].get_double_value()

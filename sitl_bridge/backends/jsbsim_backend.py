@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import jsbsim
 
 from planners.records import Setpoint, Telemetry
-from sitl_bridge.airframes import identified_vehicle_type, load_identified
+from sitl_bridge.airframes import AirframeError, identified_vehicle_type, load_identified
 from sitl_bridge.backends.autopilot import FT, AutopilotGains, F16Autopilot, ReferenceModel
 from sitl_bridge.backends.base import VehicleInit
 
@@ -63,6 +63,13 @@ def load_reference(config: str = "f16") -> ReferenceModel:
     """The autopilot's reference model as identified for ``config`` (``reference_model`` in
     ``aircraft/<config>.yaml``)."""
     r = load_identified(config)["reference_model"]
+    try:
+        return _reference(r)
+    except (TypeError, ValueError) as exc:
+        raise AirframeError(f"aircraft/{config}.yaml: reference_model: {exc}") from None
+
+
+def _reference(r: dict) -> ReferenceModel:
     return ReferenceModel(
         alpha_theta=float(r["alpha_theta"]),
         alpha_v=float(r["alpha_v"]),
@@ -186,11 +193,7 @@ class JSBSimBackend:
     def configuration(self, airframe: str) -> tuple[ReferenceModel, float | None]:
         """The reference model and fuel load (per internal tank) a vehicle of ``airframe``
         flies with."""
-        model = load_identified(airframe).get("airframe")
-        if model != "f16":
-            raise ValueError(
-                f"aircraft/{airframe}.yaml: our autopilot flies the f16, not {model!r}"
-            )
+        load_identified(airframe)  # checked: AirframeError when it is not usable
         ref = self.reference if self.reference is not None else load_reference(airframe)
         fuel = self.fuel_lbs if self.fuel_lbs is not None else load_fuel_lbs(airframe)
         return ref, fuel
