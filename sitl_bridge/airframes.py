@@ -9,6 +9,7 @@ No JSBSim import here: the scenario loader and the planners' side read these fil
 
 from __future__ import annotations
 
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -75,10 +76,42 @@ def load_identified(config: str) -> dict[str, Any]:
     return data
 
 
-def identified_vehicle_type(config: str = "f16", name: str | None = None) -> VehicleType:
+def sustained_turn_dps(data: dict[str, Any], band_m: tuple[float, float] | None = None) -> float:
+    """The lowest sustained turn rate (deg/s) of an identification result over its speed range
+    and the altitude band ``band_m`` (lowest, highest altitude; ``None``: all the altitudes it
+    was identified at). Linear in altitude between the identified altitudes, held beyond them,
+    as the autopilot's schedule is."""
+    table = data.get("sustained_turn_rate_dps")
+    if band_m is None or not isinstance(table, dict) or not table:
+        return float(data["turn_rate_max_dps"])
+    rows: dict[float, list[float]] = {}
+    for key, rate in table.items():
+        alt = key.split("_h")[1]
+        rows.setdefault(float(alt), []).append(float(rate))
+    alts = sorted(rows)
+    worst = {a: min(rows[a]) for a in alts}
+
+    def at(h: float) -> float:
+        if h <= alts[0]:
+            return worst[alts[0]]
+        for a0, a1 in pairwise(alts):
+            if h <= a1:
+                w = (h - a0) / (a1 - a0)
+                return (1.0 - w) * worst[a0] + w * worst[a1]
+        return worst[alts[-1]]
+
+    lo, hi = band_m
+    inside = [worst[a] for a in alts if lo < a < hi]
+    return round(min([at(lo), at(hi), *inside]), 2)
+
+
+def identified_vehicle_type(
+    config: str = "f16", name: str | None = None, band_m: tuple[float, float] | None = None
+) -> VehicleType:
     """Model (1) as identified for ``config`` under our autopilot (fitted alpha_theta and alpha_v,
-    the sustained turn-rate limit and the speed range), for planners flying that configuration.
-    The type's ``airframe`` is ``config``."""
+    the speed range and the lowest sustained turn rate, over the altitude band ``band_m`` of the
+    vehicles that fly it, or over all identified altitudes), for planners flying that
+    configuration. The type's ``airframe`` is ``config``."""
     d = load_identified(config)
     return VehicleType(
         name or f"{config}-identified",
@@ -86,6 +119,6 @@ def identified_vehicle_type(config: str = "f16", name: str | None = None) -> Veh
         float(d["alpha_v"]),
         float(d["v_min_mps"]),
         float(d["v_max_mps"]),
-        float(d["turn_rate_max_dps"]),
+        sustained_turn_dps(d, band_m),
         airframe=config,
     )

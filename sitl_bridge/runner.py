@@ -95,14 +95,21 @@ def make_backend(name: str, scenario: Scenario) -> Backend:
 
 def planning_types(scenario: Scenario, backend: str) -> dict[int, VehicleType]:
     """The vehicle type each vehicle's planner uses. On the kinematic backend: the scenario's.
-    On JSBSim: the envelope identified for the vehicle's airframe (``aircraft/<airframe>.yaml``),
-    unless the scenario file redefines that type (then the file's values are what it asks
-    for)."""
+    On JSBSim: the envelope identified for the vehicle's airframe (``aircraft/<airframe>.yaml``)
+    over the altitude band the vehicles of its type fly at, unless the scenario file gives that
+    type's values (then they are what it asks for)."""
     types: dict[int, VehicleType] = {}
+    bands: dict[str, tuple[float, float]] = {}
+    for v in scenario.vehicles:
+        lo, hi = bands.get(v.type, (v.altitude_m, v.altitude_m))
+        bands[v.type] = (min(lo, v.altitude_m), max(hi, v.altitude_m))
     for v in scenario.vehicles:
         vt = scenario.vehicle_type(v)
-        if backend == "jsbsim" and BUILTIN_TYPES.get(vt.name) == vt:
-            vt = identified_vehicle_type(vt.airframe)
+        if backend == "jsbsim":
+            if BUILTIN_TYPES.get(vt.name) == vt:
+                vt = identified_vehicle_type(vt.airframe, band_m=bands[v.type])
+            elif v.type in scenario.identified_types:
+                vt = identified_vehicle_type(vt.airframe, vt.name, band_m=bands[v.type])
         types[v.id] = vt
     return types
 

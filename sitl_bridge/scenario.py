@@ -175,6 +175,7 @@ class Scenario:
     planner: PlannerConfig
     faults: tuple[FaultSpec, ...]
     source: str
+    identified_types: frozenset[str] = frozenset()  # types given by their airframe alone
 
     def vehicle_type(self, spec: VehicleSpec) -> VehicleType:
         """The :class:`VehicleType` that ``spec`` flies."""
@@ -328,6 +329,7 @@ class _Validator:
 
     def __init__(self, source: str) -> None:
         self.source = source
+        self.identified: set[str] = set()
 
     def fail(self, path: _Path, reason: str) -> NoReturn:
         raise ScenarioError(self.source, _format_path(path), reason)
@@ -480,6 +482,7 @@ class _Validator:
             planner=planner,
             faults=faults,
             source=self.source,
+            identified_types=frozenset(self.identified),
         )
 
     def origin(self, value: Any) -> Origin:
@@ -519,7 +522,9 @@ class _Validator:
                         f"lags at most {MAX_ALPHA:g} 1/s)",
                     )
                 types[name] = vt
+                self.identified.add(name)
                 continue
+            self.identified.discard(name)
             m = self.mapping(entry, p, (*keys, "airframe"), keys)
             # Lags faster than 0.05 s are not modelled: the kinematic backend steps at 25 ms.
             alpha_theta = self.number(m, "alpha_theta", p, gt=0.0, le=MAX_ALPHA)

@@ -102,3 +102,29 @@ def test_altitudes_outside_the_identified_band_are_warned_about():
     (line,) = altitude_warnings(ex3, "jsbsim")
     assert line.startswith("vehicles 6, 7, 8, 9, 10 fly at 1750-2350 m, outside the 1000-1600 m")
     assert altitude_warnings(ex3, "kinematic") == []
+
+
+def test_planners_use_the_envelope_over_the_altitudes_flown():
+    """A scheduled configuration turns harder low down: planners of vehicles that all fly at
+    1000 m get its lowest sustained turn at 1000 m, not the band's."""
+    from sitl_bridge.airframes import load_identified
+
+    ident = load_identified("f16-agile")
+    at_1000 = min(r for k, r in ident["sustained_turn_rate_dps"].items() if k.endswith("_h1000"))
+    text = (
+        "name: low\nvehicle_types:\n  agile: {airframe: f16-agile}\nvehicles:\n"
+        "  - {id: 1, type: agile, x_m: 0, y_m: 0, heading_deg: 0, speed_mps: 135,"
+        " altitude_m: 1000}\n"
+        "  - {id: 2, type: type1, x_m: 0, y_m: 0, heading_deg: 0, speed_mps: 135,"
+        " altitude_m: 1000}\n"
+        "  - {id: 3, type: type1, x_m: 0, y_m: 0, heading_deg: 0, speed_mps: 135,"
+        " altitude_m: 1600}\n"
+        "targets:\n  - {id: 1, x_m: 1, y_m: 1}\n"
+    )
+    sc = parse_scenario(text, "low")
+    assert sc.vehicle_type(sc.vehicles[0]).turn_rate_max_dps == ident["turn_rate_max_dps"]
+    jsb = planning_types(sc, "jsbsim")
+    assert jsb[1].turn_rate_max_dps == at_1000 > ident["turn_rate_max_dps"]
+    assert jsb[1].name == "agile" and jsb[1].airframe == "f16-agile"
+    assert jsb[2].turn_rate_max_dps == jsb[3].turn_rate_max_dps == 11.8  # one limit everywhere
+    assert planning_types(sc, "kinematic")[1] == sc.vehicle_type(sc.vehicles[0])
