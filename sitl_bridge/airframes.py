@@ -9,10 +9,10 @@ No JSBSim import here: the scenario loader and the planners' side read these fil
 
 from __future__ import annotations
 
-from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from planners.model import VehicleType
@@ -89,20 +89,11 @@ def sustained_turn_dps(data: dict[str, Any], band_m: tuple[float, float] | None 
         alt = key.split("_h")[1]
         rows.setdefault(float(alt), []).append(float(rate))
     alts = sorted(rows)
-    worst = {a: min(rows[a]) for a in alts}
-
-    def at(h: float) -> float:
-        if h <= alts[0]:
-            return worst[alts[0]]
-        for a0, a1 in pairwise(alts):
-            if h <= a1:
-                w = (h - a0) / (a1 - a0)
-                return (1.0 - w) * worst[a0] + w * worst[a1]
-        return worst[alts[-1]]
-
+    worst = [min(rows[a]) for a in alts]
     lo, hi = band_m
-    inside = [worst[a] for a in alts if lo < a < hi]
-    return round(min([at(lo), at(hi), *inside]), 2)
+    ends = np.interp([lo, hi], alts, worst)  # linear between, held beyond the ends
+    inside = [w for a, w in zip(alts, worst, strict=True) if lo < a < hi]
+    return round(min([*ends.tolist(), *inside]), 2)
 
 
 def identified_vehicle_type(
