@@ -15,8 +15,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planners.model import TYPE1
 from planners.records import Setpoint
-from sitl_bridge.backends.base import VehicleInit
-from sitl_bridge.backends.jsbsim_backend import RATE_HZ, JSBSimBackend
+from sitl_bridge.world.base import VehicleInit
+from sitl_bridge.world.jsbsim_backend import RATE_HZ, JSBSimBackend
 
 
 def _backend(n: int) -> JSBSimBackend:

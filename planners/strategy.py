@@ -81,6 +81,17 @@ class Arrival:
 
 @dataclass(frozen=True)
 class VehicleLost:
+    """The telemetry says the vehicle is not the planners' (lost, silent, or taken over by a
+    ground station)."""
+
+    time_s: float
+    vehicle: int
+
+
+@dataclass(frozen=True)
+class VehicleBack:
+    """A vehicle reported inactive is the planners' again: it is free for allocation."""
+
     time_s: float
     vehicle: int
 
@@ -240,8 +251,8 @@ class Strategy:
         just arrived) before :meth:`act`."""
         states = {tm.vehicle: tm for tm in telemetry}
         events: list[object] = []
+        self._arrivals(states, time_s, events)  # a vehicle lost at its arrival has arrived
         self._faults(states, time_s, events)
-        self._arrivals(states, time_s, events)
         self._resolve(time_s)
         return events
 
@@ -276,6 +287,13 @@ class Strategy:
     def _faults(self, states: dict[int, Telemetry], t: float, events: list) -> None:
         for v in self._vehicles.values():
             tm = states.get(v.setup.vehicle)
+            if not v.active and tm is not None and tm.active:
+                v.active = True
+                v.release()
+                v.prev = None
+                events.append(VehicleBack(t, v.setup.vehicle))
+                self._need_allocation = True
+                continue
             if v.active and tm is not None and not tm.active:
                 v.active = False
                 events.append(VehicleLost(t, v.setup.vehicle))
@@ -465,7 +483,7 @@ class Strategy:
             point = (tgt.x_m, tgt.y_m)
             due = [
                 self._vehicles[vid] for vid in att.members
-                if vid not in att.arrivals and self._vehicles[vid].active
+                if vid not in att.arrivals and self._vehicles[vid].active and vid in states
                 and t - self._vehicles[vid].last_replan_s >= cfg.replan_period_s - 1e-9
             ]  # fmt: skip
             for v in due:

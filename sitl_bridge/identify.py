@@ -3,7 +3,7 @@
 :func:`identify` first measures, per speed and altitude, the airframe's best sustained level
 turn (:func:`best_level_turn`: the highest turn rate among level turns that still hold airspeed
 with at most full afterburner and altitude, alpha within its limit). The autopilot is
-model-following (:mod:`sitl_bridge.backends.autopilot`); its reference model is model (1) with a
+model-following (:mod:`sitl_bridge.world.autopilot`); its reference model is model (1) with a
 turn-rate limit of ``turn_fraction`` times the lowest best turn in the band, or, scheduled on
 airspeed and altitude, that fraction of the best turn at each point (unless a reference is
 given). With that reference it flies heading steps (10, 30, 90,
@@ -23,7 +23,7 @@ lag (0.92 scheduled: 92 % everywhere, fit 4.6 deg).
 README.md has the whole table.
 
 :func:`write_identified` writes the result as YAML (``aircraft/<airframe>.yaml``). The backend
-(:class:`~sitl_bridge.backends.jsbsim_backend.JSBSimBackend`) reads the reference model back
+(:class:`~sitl_bridge.world.jsbsim_backend.JSBSimBackend`) reads the reference model back
 from the YAML, so it flies exactly the identified configuration.
 
 Run: ``sitl-bridge identify f16 [--out FILE] [--fuel-lbs 500] [--turn-fraction F] [--scheduled]``.
@@ -46,8 +46,8 @@ import numpy as np
 import yaml
 
 from planners.model import BUILTIN_TYPES
-from sitl_bridge.backends.autopilot import FT, AutopilotGains, F16Autopilot, ReferenceModel
-from sitl_bridge.backends.jsbsim_backend import RATE_HZ, init_f16, new_f16
+from sitl_bridge.world.autopilot import FT, AutopilotGains, F16Autopilot, ReferenceModel
+from sitl_bridge.world.jsbsim_backend import RATE_HZ, init_f16, new_f16
 
 SAMPLE_HZ = 10
 HEADING_STEPS_DEG = (10.0, 30.0, 90.0, 180.0)

@@ -24,6 +24,7 @@ def summary(result: RunResult) -> dict[str, Any]:
     return {
         "scenario": result.scenario,
         "backend": result.backend,
+        "link": result.link,
         "seed": result.seed,
         "all_engaged": result.all_engaged,
         "total_time_s": result.total_time_s,
@@ -43,12 +44,27 @@ def summary(result: RunResult) -> dict[str, Any]:
             for a in result.attempts
         ],
         "faults": [{"vehicle": v, "time_s": t} for v, t in result.faults],
+        "judged_by": "referee (ground truth at every simulation frame)",
+        "disagreements": [
+            {
+                "target": d.target,
+                "assigned_at_s": d.assigned_at_s,
+                "planner_engaged": d.planner_engaged,
+                "referee_engaged": d.referee_engaged,
+            }
+            for d in result.disagreements
+        ],
+        "planner_view": {
+            "engaged_targets": sorted({a.target for a in result.planner_attempts if a.engaged}),
+            "attempts": len(result.planner_attempts),
+        },
         "unengaged_targets": [j for j, _ in result.unengaged],
         "unengaged_reasons": {str(j): r for j, r in result.unengaged},
         "decisions": len(result.decisions),
         "replans": result.replans,
         "end_time_s": result.end_time_s,
         "wall_s": result.wall_s,
+        "link_stats": result.link_stats,
     }
 
 

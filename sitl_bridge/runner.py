@@ -1,9 +1,12 @@
-"""One scenario, in lockstep: backend and strategy advance together in simulated time.
+"""One scenario: the planner side and the world, joined by a link, in lockstep or real time.
 
-Faults are the world's, so they live here: each vehicle's ``fault_probability`` is drawn every
-time it arrives above a target (the strategy reports arrivals), and the scenario's ``faults:``
-entries fire at their times. All randomness comes from one generator seeded by the scenario
-seed, so the same scenario, seed and backend give the same events."""
+The world (:mod:`sitl_bridge.world.world`) flies the aircraft, judges arrivals from ground truth
+(its referee) and owns the faults; the planner side is the paper's strategy, which knows only
+what the link tells it. In lockstep (the default) simulated time advances only after the step's
+telemetry and commands have crossed the link: runs are deterministic and as fast as the CPU
+allows. With ``realtime`` (a factor) simulated time follows the wall clock, for people watching
+in a ground station. All randomness comes from one generator seeded by the scenario seed, so
+the same scenario, seed, backend and link give the same events."""
 
 from __future__ import annotations
 
@@ -13,25 +16,22 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
-
-import numpy as np
+from typing import Any
 
 from planners import cptd
 from planners.allocation import MapFn, TargetNow
-from planners.model import BUILTIN_TYPES, VehicleType
-from planners.strategy import (
-    Arrival,
-    AttemptRecord,
-    Decision,
-    Replan,
-    Strategy,
-    VehicleSetup,
-)
-from sitl_bridge.airframes import identified_vehicle_type, load_identified
-from sitl_bridge.backends.base import Backend, VehicleInit
+from planners.strategy import AttemptRecord, Decision, Replan, Strategy, VehicleSetup
+from sitl_bridge.airframes import altitude_warnings, planning_types
+from sitl_bridge.link import Link, make_link
 from sitl_bridge.scenario import Scenario
+from sitl_bridge.world.base import Backend, VehicleInit
+from sitl_bridge.world.referee import Judgement
+from sitl_bridge.world.world import BACKENDS, World, make_backend
 
-BACKENDS = ("kinematic", "jsbsim")
+__all__ = [
+    "BACKENDS", "RunResult", "altitude_warnings", "make_backend", "planning_types", "run",
+    "worker_pool",
+]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -48,11 +48,28 @@ class TrajectoryRow:
 
 
 @dataclass(frozen=True)
+class Disagreement:
+    """An attempt the planner's view and the referee's judged differently (or one of them does
+    not have)."""
+
+    target: int
+    assigned_at_s: float
+    planner_engaged: bool | None
+    referee_engaged: bool | None
+
+
+@dataclass(frozen=True)
 class RunResult:
+    """A run as the world judged it (``attempts``: the referee's), with the planner's own view
+    beside it (``planner_attempts``) and where the two disagree."""
+
     scenario: str
     backend: str
     seed: int
-    attempts: tuple[AttemptRecord, ...]
+    link: str
+    attempts: tuple[Judgement, ...]
+    planner_attempts: tuple[AttemptRecord, ...]
+    disagreements: tuple[Disagreement, ...]
     faults: tuple[tuple[int, float], ...]
     decisions: tuple[Decision, ...]
     replans: int
@@ -62,6 +79,7 @@ class RunResult:
     trajectory: tuple[TrajectoryRow, ...]
     targets: tuple[TargetNow, ...]
     starts: tuple[VehicleInit, ...]
+    link_stats: dict[str, Any]
 
     @property
     def all_engaged(self) -> bool:
@@ -77,68 +95,6 @@ class RunResult:
     @property
     def max_decision_compute_s(self) -> float:
         return max((d.compute_s for d in self.decisions), default=0.0)
-
-
-def make_backend(name: str, scenario: Scenario) -> Backend:
-    if name == "kinematic":
-        from sitl_bridge.backends.kinematic import KinematicBackend
-
-        return KinematicBackend()
-    if name == "jsbsim":
-        from sitl_bridge.backends.jsbsim_backend import JSBSimBackend
-
-        return JSBSimBackend(
-            origin_lat_deg=scenario.origin.lat_deg, origin_lon_deg=scenario.origin.lon_deg
-        )
-    raise ValueError(f"unknown backend {name!r}; choose from {BACKENDS}")
-
-
-def planning_types(scenario: Scenario, backend: str) -> dict[int, VehicleType]:
-    """The vehicle type each vehicle's planner uses. On the kinematic backend: the scenario's.
-    On JSBSim: the envelope identified for the vehicle's airframe (``aircraft/<airframe>.yaml``)
-    over the altitude band the vehicles of its type fly at, unless the scenario file gives that
-    type's values (then they are what it asks for)."""
-    types: dict[int, VehicleType] = {}
-    bands: dict[str, tuple[float, float]] = {}
-    for v in scenario.vehicles:
-        lo, hi = bands.get(v.type, (v.altitude_m, v.altitude_m))
-        bands[v.type] = (min(lo, v.altitude_m), max(hi, v.altitude_m))
-    for v in scenario.vehicles:
-        vt = scenario.vehicle_type(v)
-        if backend == "jsbsim":
-            if BUILTIN_TYPES.get(vt.name) == vt:
-                vt = identified_vehicle_type(vt.airframe, band_m=bands[v.type])
-            elif v.type in scenario.identified_types:
-                vt = identified_vehicle_type(vt.airframe, vt.name, band_m=bands[v.type])
-        types[v.id] = vt
-    return types
-
-
-def altitude_warnings(scenario: Scenario, backend: str) -> list[str]:
-    """On JSBSim: one line per airframe configuration some of whose vehicles fly outside the
-    altitude band it was identified over (its envelope is extrapolated there)."""
-    if backend != "jsbsim":
-        return []
-    out: dict[str, list[tuple[int, float]]] = {}
-    for v in scenario.vehicles:
-        out.setdefault(scenario.vehicle_type(v).airframe, []).append((v.id, v.altitude_m))
-    lines = []
-    for airframe, vehicles in sorted(out.items()):
-        band = [float(a) for a in load_identified(airframe).get("altitudes_m", ())]
-        if not band:
-            continue
-        lo, hi = min(band), max(band)
-        outside = [(i, h) for i, h in vehicles if not lo - 50.0 <= h <= hi + 50.0]
-        if outside:
-            ids = ", ".join(str(i) for i, _ in outside)
-            alts = [h for _, h in outside]
-            lines.append(
-                f"vehicles {ids} fly at {min(alts):g}-{max(alts):g} m, outside the "
-                f"{lo:g}-{hi:g} m band aircraft/{airframe}.yaml was identified over (its turn "
-                f"envelope is extrapolated there); to identify it there: sitl-bridge identify "
-                f"f16 --altitudes ... --out aircraft/{airframe}.yaml"
-            )
-    return lines
 
 
 def _warm_solvers() -> None:
@@ -163,104 +119,124 @@ def _noop(x: int) -> int:
     return x
 
 
+def default_link(backend: str) -> str:
+    """``mavlink`` on JSBSim (the project's purpose: real aircraft, real link), ``direct`` on the
+    kinematic backend."""
+    return "mavlink" if backend == "jsbsim" else "direct"
+
+
 def run(
     scenario: Scenario,
-    backend: str = "kinematic",
+    backend: str | Backend = "kinematic",
     map_fn: MapFn = map,
     parallel_tasks: int = 1,
     record_every_s: float = 0.5,
     progress: Callable[[float], None] | None = None,
+    link: str | None = None,
+    link_options: dict[str, Any] | None = None,
+    realtime: float | None = None,
 ) -> RunResult:
     """Fly one scenario to its end (all targets engaged, the rest unengageable, or
-    ``planner.max_time_s``)."""
+    ``planner.max_time_s``). ``backend``: a name, or a backend object (tests); ``link``: None
+    for the backend's default (:func:`default_link`); ``link_options`` go to the MAVLink link
+    (``gcs``, ``tlog``, ...); ``realtime``: follow the wall clock at this factor instead of
+    lockstep."""
     wall0 = time.perf_counter()
     _warm_solvers()
     cfg = scenario.planner
-    rng = np.random.default_rng(scenario.seed)
-    types = planning_types(scenario, backend)
-    starts = tuple(
-        VehicleInit(v.id, scenario.vehicle_type(v), v.x_m, v.y_m, v.heading_deg, v.speed_mps,
-                    v.altitude_m)
-        for v in scenario.vehicles
-    )  # fmt: skip
+    world = World(scenario, backend)
+    link_name = link or default_link(world.name)
+    types = planning_types(scenario, world.name)
     targets = tuple(TargetNow(t.id, t.x_m, t.y_m, t.required) for t in scenario.targets)
-    sim = make_backend(backend, scenario)
-    sim.reset(starts)
     strategy = Strategy(
         replace(cfg, parallel_tasks=parallel_tasks),
         [VehicleSetup(v.id, types[v.id], v.altitude_m) for v in scenario.vehicles],
         targets,
         map_fn,
     )  # fmt: skip
-    fault_p = {v.id: v.fault_probability for v in scenario.vehicles}
-    scheduled = sorted((f.time_s, f.vehicle) for f in scenario.faults)
-    faults: list[tuple[int, float]] = []
-    failed: set[int] = set()
-
-    def fail(vid: int, at_s: float) -> None:
-        if vid not in failed:
-            sim.fail(vid)
-            failed.add(vid)
-            faults.append((vid, at_s))
-
+    opts = dict(link_options or {})
+    if link_name == "mavlink" and realtime is not None:
+        opts.setdefault("lockstep", False)
+    lk: Link = make_link(link_name, world, **opts)
     rows: list[TrajectoryRow] = []
     replans = 0
     next_record = 0.0
     dt = cfg.control_period_s
+    referee = world.referee
+    closed = 0
     t = 0.0
-    while True:
-        while scheduled and scheduled[0][0] <= t + 1e-9:  # a fault at 0 precedes any decision
-            t_fault, vid = scheduled.pop(0)
-            fail(vid, t_fault)
-        telemetry = sim.telemetry()
-        for tm in telemetry:  # lost on the backend's side (e.g. out of fuel on JSBSim)
-            if not tm.active and tm.vehicle not in failed:
-                failed.add(tm.vehicle)
-                faults.append((tm.vehicle, t))
-        events = strategy.observe(telemetry, t)
-        failed_before = len(failed)
-        for ev in events:
-            if isinstance(ev, Arrival) and rng.random() < fault_p[ev.vehicle]:
-                fail(ev.vehicle, ev.time_s)
-        if len(failed) > failed_before:  # the strategy hears of it before its next decision
-            telemetry = sim.telemetry()
-            events += strategy.observe(telemetry, t)
-        out = strategy.act(telemetry, t, events)
-        replans += sum(isinstance(ev, Replan) for ev in out.events)
-        if t >= next_record - 1e-9 or out.done:
-            for tm in telemetry:
-                mode, target = strategy.vehicle_mode(tm.vehicle)
-                rows.append(
-                    TrajectoryRow(
-                        t,
-                        tm.vehicle,
-                        tm.x_m,
-                        tm.y_m,
-                        tm.altitude_m,
-                        tm.heading_deg,
-                        tm.speed_mps,
-                        mode,
-                        target,
-                    )
-                )
-            next_record += record_every_s
-        if out.done or t >= cfg.max_time_s:
-            break
-        sim.apply(out.setpoints)
-        sim.advance(dt)
-        t = sim.time_s
-        if progress is not None:
-            progress(t)
+    try:
+        while True:
+            world.begin_step()
+            lk.to_planner()
+            telemetry = lk.telemetry(t)
+            out = strategy.step(telemetry, t)
+            for rec in strategy.records[closed:]:  # the planner's tasking, for the referee
+                referee.given_up(rec.target, t, rec.reason or "engaged in its view")
+            closed = len(strategy.records)
+            for ev in out.events:
+                if isinstance(ev, Decision):
+                    for target, vehicles, arrival_s in ev.assignments:
+                        referee.assign(target, vehicles, ev.time_s, arrival_s)
+                elif isinstance(ev, Replan):
+                    replans += 1
+            if t >= next_record - 1e-9 or out.done:
+                for tr in world.truth():
+                    mode, target = strategy.vehicle_mode(tr.vehicle)
+                    rows.append(
+                        TrajectoryRow(
+                            t, tr.vehicle, tr.x_m, tr.y_m, tr.altitude_m, tr.course_deg,
+                            tr.airspeed_mps, mode if tr.active else "inactive", target,
+                        )
+                    )  # fmt: skip
+                next_record += record_every_s
+            if out.done or t >= cfg.max_time_s:
+                break
+            lk.send(out.setpoints, t)
+            lk.to_world()
+            world.advance(dt)
+            t = world.time_s
+            if realtime is not None:
+                lag = wall0 + t / realtime - time.perf_counter()
+                if lag > 0:
+                    time.sleep(lag)
+            if progress is not None:
+                progress(t)
+    except BaseException:
+        lk.close(ok=False)  # nothing half-written (a .tlog is removed)
+        raise
+    lk.close()
     strategy.finish(t)
+    for rec in strategy.records[closed:]:
+        referee.given_up(rec.target, t, rec.reason)
+    referee.finish(t)
     unengaged = dict(strategy.unengageable)
-    engaged = strategy.engaged_targets
     for tgt in targets:
-        if tgt.target not in engaged and tgt.target not in unengaged:
+        if tgt.target not in referee.engaged and tgt.target not in unengaged:
             unengaged[tgt.target] = f"not engaged by max_time_s = {cfg.max_time_s} s"
+    for j in list(unengaged):
+        if j in referee.engaged:
+            del unengaged[j]
+    judged = tuple(sorted(referee.judgements, key=lambda a: (a.assigned_at_s, a.target)))
+    planned = tuple(sorted(strategy.records, key=lambda a: (a.assigned_at_s, a.target)))
     return RunResult(
-        scenario.name, backend, scenario.seed,
-        tuple(sorted(strategy.records, key=lambda a: (a.assigned_at_s, a.target))),
-        tuple(faults),
+        scenario.name, world.name, scenario.seed, link_name, judged, planned,
+        disagreements(judged, planned), tuple((f.vehicle, f.time_s) for f in world.faults),
         tuple(strategy.decisions), replans, tuple(sorted(unengaged.items())), t,
-        time.perf_counter() - wall0, tuple(rows), targets, starts,
+        time.perf_counter() - wall0, tuple(rows), targets, world.starts, lk.stats(),
     )  # fmt: skip
+
+
+def disagreements(
+    judged: tuple[Judgement, ...], planned: tuple[AttemptRecord, ...]
+) -> tuple[Disagreement, ...]:
+    """Attempts (keyed by target and assignment time) that the referee and the planner's view
+    judged differently, or that only one of them has."""
+    ref = {(a.target, a.assigned_at_s): a.engaged for a in judged}
+    plan = {(a.target, a.assigned_at_s): a.engaged for a in planned}
+    out = []
+    for key in sorted(set(ref) | set(plan)):
+        r, p = ref.get(key), plan.get(key)
+        if r != p:
+            out.append(Disagreement(key[0], key[1], p, r))
+    return tuple(out)

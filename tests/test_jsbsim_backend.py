@@ -10,9 +10,9 @@ import pytest
 
 from planners.model import State, VehicleType, compass_deg_to_theta, simulate, theta_to_compass_deg
 from planners.records import Setpoint
-from sitl_bridge.backends.autopilot import ReferenceModel
-from sitl_bridge.backends.base import VehicleInit
-from sitl_bridge.backends.jsbsim_backend import (
+from sitl_bridge.world.autopilot import ReferenceModel
+from sitl_bridge.world.base import VehicleInit
+from sitl_bridge.world.jsbsim_backend import (
     JSBSimBackend,
     identified_vehicle_type,
     load_reference,

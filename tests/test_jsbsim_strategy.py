@@ -63,11 +63,10 @@ def test_planners_on_jsbsim_use_the_identified_envelope():
     assert custom[1].turn_rate_max_dps == 11.0
 
 
-def test_running_out_of_fuel_is_recorded_as_a_fault(monkeypatch):
+def test_running_out_of_fuel_is_recorded_as_a_fault():
     """A vehicle whose fuel runs out is lost (JSBSim's own fuel burn, from a tiny load): the run
     records it as a fault and reports the target it can no longer engage."""
-    import sitl_bridge.runner as runner
-    from sitl_bridge.backends.jsbsim_backend import JSBSimBackend
+    from sitl_bridge.world.jsbsim_backend import JSBSimBackend
 
     text = (
         "name: dry\nvehicles:\n"
@@ -76,14 +75,8 @@ def test_running_out_of_fuel_is_recorded_as_a_fault(monkeypatch):
         "targets:\n  - {id: 1, x_m: 0, y_m: 30000, required: 2}\n"
     )
     scenario = parse_scenario(text, "dry")
-    sims = []
-
-    def make(name, sc):
-        sims.append(JSBSimBackend(fuel_lbs=6.0))
-        return sims[-1]
-
-    monkeypatch.setattr(runner, "make_backend", make)
-    result = run(scenario, backend="jsbsim")
+    sims = [JSBSimBackend(fuel_lbs=6.0)]
+    result = run(scenario, backend=sims[0], link="direct")
     # the first vehicle to run dry leaves the target one vehicle short: the run ends there
     assert len(result.faults) >= 1
     for vehicle, t in result.faults:

@@ -3,7 +3,8 @@
 Setpoints are held (zero-order hold) between ``apply`` calls, as a real autopilot holds the last
 command. The heading lag with its rate limit and the speed lag are integrated by RK4 sub-steps of
 at most ``MAX_SUBSTEP_S`` on numpy arrays; altitude follows its setpoint at once (the model is
-planar). A failed vehicle keeps flying straight at its last speed, answering nothing."""
+planar). A failed vehicle keeps flying straight at its last speed, answering nothing. Its
+frames are the RK4 sub-steps (``advance`` takes at least one)."""
 
 from __future__ import annotations
 
@@ -14,9 +15,10 @@ import numpy as np
 
 from planners.model import compass_deg_to_theta, theta_to_compass_deg
 from planners.records import Setpoint, Telemetry
-from sitl_bridge.backends.base import VehicleInit
+from sitl_bridge.world.base import VehicleInit, VehicleTruth
 
 MAX_SUBSTEP_S = 0.025
+GRAVITY_MPS2 = 9.80665
 
 
 class KinematicBackend:
@@ -61,28 +63,43 @@ class KinematicBackend:
         dv = np.where(self._active, self._alpha_v * (vb - x[:, 3]), 0.0)
         return np.column_stack([x[:, 3] * np.cos(x[:, 2]), x[:, 3] * np.sin(x[:, 2]), rate, dv])
 
-    def advance(self, dt_s: float) -> None:
+    def advance(self, dt_s: float) -> np.ndarray:
         n = max(1, math.ceil(dt_s / MAX_SUBSTEP_S - 1e-9))
-        h = dt_s / n
+        h = max(dt_s, 1e-9) / n
         x = self._x
-        for _ in range(n):
+        track = np.empty((n, len(self._ids), 2))
+        for k in range(n):
             k1 = self._rhs(x)
             k2 = self._rhs(x + 0.5 * h * k1)
             k3 = self._rhs(x + 0.5 * h * k2)
             k4 = self._rhs(x + h * k3)
             x = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+            track[k] = x[:, :2]
         self._x = x
-        self._t += dt_s
+        self._t += n * h
+        return track
+
+    def truth(self) -> list[VehicleTruth]:
+        rates = self._rhs(self._x)[:, 2]
+        out = []
+        for i, vid in enumerate(self._ids):
+            theta, v = float(self._x[i, 2]), float(self._x[i, 3])
+            w = -float(rates[i])  # compass heading rate (clockwise positive)
+            roll = math.atan(v * w / GRAVITY_MPS2)  # a coordinated turn
+            out.append(
+                VehicleTruth(
+                    vid, self._t, float(self._x[i, 0]), float(self._x[i, 1]),
+                    float(self._alt[i]), theta_to_compass_deg(theta), v,
+                    v * math.sin(theta), v * math.cos(theta), 0.0,
+                    roll, 0.0, math.radians(theta_to_compass_deg(theta)),
+                    0.0, w * math.sin(roll), w * math.cos(roll),
+                    0.5, 1.0, bool(self._active[i]),
+                )
+            )  # fmt: skip
+        return out
 
     def telemetry(self) -> list[Telemetry]:
-        return [
-            Telemetry(
-                vid, self._t, float(self._x[i, 0]), float(self._x[i, 1]), float(self._alt[i]),
-                theta_to_compass_deg(float(self._x[i, 2])), float(self._x[i, 3]),
-                bool(self._active[i]),
-            )
-            for i, vid in enumerate(self._ids)
-        ]  # fmt: skip
+        return [t.telemetry() for t in self.truth()]
 
     def fail(self, vehicle: int) -> None:
         self._active[self._index[vehicle]] = False
@@ -90,3 +107,7 @@ class KinematicBackend:
     @property
     def time_s(self) -> float:
         return self._t
+
+    @property
+    def frame_s(self) -> float:
+        return MAX_SUBSTEP_S

@@ -1,13 +1,13 @@
 """JSBSim backend: every vehicle is its own headless ``jsbsim.FGFDMExec`` flying the wheel's F-16
 (used in place from ``jsbsim.get_default_root_dir()``) under our autopilot
-(:mod:`sitl_bridge.backends.autopilot`), stepped at 120 Hz.
+(:mod:`sitl_bridge.world.autopilot`), stepped at 120 Hz.
 
 Local frame: x east, y north (metres) around an origin given in the constructor; positions are
 converted to and from geodetic latitude/longitude with a flat-earth (local tangent plane)
 approximation using the WGS-84 radii of curvature at the origin.
 
 Configuration. The autopilot follows model (1) as a reference model (see
-:mod:`sitl_bridge.backends.autopilot`); its parameters and the fuel load are read from
+:mod:`sitl_bridge.world.autopilot`); its parameters and the fuel load are read from
 ``aircraft/<airframe>.yaml`` of each vehicle's type (section ``reference_model``, written by
 ``sitl-bridge identify``), so every vehicle flies exactly the configuration that was identified.
 :func:`~sitl_bridge.airframes.identified_vehicle_type` gives the identified model (1) parameters
@@ -18,45 +18,20 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import jsbsim
+import numpy as np
 
 from planners.records import Setpoint, Telemetry
 from sitl_bridge.airframes import AirframeError, identified_vehicle_type, load_identified
-from sitl_bridge.backends.autopilot import FT, AutopilotGains, F16Autopilot, ReferenceModel
-from sitl_bridge.backends.base import VehicleInit
+from sitl_bridge.frames import FlatEarth
+from sitl_bridge.world.autopilot import FT, AutopilotGains, F16Autopilot, ReferenceModel
+from sitl_bridge.world.base import VehicleInit, VehicleTruth
 
 __all__ = ["JSBSimBackend", "identified_vehicle_type", "load_fuel_lbs", "load_reference"]
 
 RATE_HZ = 120
 FUEL_EMPTY_LBS = 5.0  # below this the engine is about to starve: the vehicle is lost
-_WGS84_A = 6378137.0
-_WGS84_E2 = 6.69437999014e-3
-
-
-@dataclass(frozen=True)
-class FlatEarth:
-    """Flat-earth conversion between local x east / y north (m) and geodetic lat/lon (deg)."""
-
-    lat0_deg: float
-    lon0_deg: float
-
-    @property
-    def _radii(self) -> tuple[float, float]:
-        s = math.sin(math.radians(self.lat0_deg))
-        w = 1.0 - _WGS84_E2 * s * s
-        meridian = _WGS84_A * (1.0 - _WGS84_E2) / (w * math.sqrt(w))
-        normal = _WGS84_A / math.sqrt(w)
-        return meridian, normal * math.cos(math.radians(self.lat0_deg))
-
-    def to_latlon(self, x_m: float, y_m: float) -> tuple[float, float]:
-        m, n = self._radii
-        return self.lat0_deg + math.degrees(y_m / m), self.lon0_deg + math.degrees(x_m / n)
-
-    def to_xy(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
-        m, n = self._radii
-        return math.radians(lon_deg - self.lon0_deg) * n, math.radians(lat_deg - self.lat0_deg) * m
 
 
 def load_reference(config: str = "f16") -> ReferenceModel:
@@ -139,7 +114,7 @@ def init_f16(
 
 
 class _Vehicle:
-    __slots__ = ("ap", "crashed", "fdm", "init", "nodes")
+    __slots__ = ("ap", "crashed", "fdm", "fuel0_lbs", "init", "nodes")
 
     def __init__(self, init: VehicleInit, fdm: jsbsim.FGFDMExec, ap: F16Autopilot):
         self.init = init
@@ -157,12 +132,23 @@ class _Vehicle:
                 "velocities/vt-fps",
                 "position/h-agl-ft",
                 "propulsion/total-fuel-lbs",
+                "velocities/v-north-fps",
+                "velocities/v-east-fps",
+                "velocities/v-down-fps",
+                "attitude/phi-rad",
+                "attitude/theta-rad",
+                "attitude/psi-rad",
+                "velocities/p-rad_sec",
+                "velocities/q-rad_sec",
+                "velocities/r-rad_sec",
+                "fcs/throttle-cmd-norm",
             )
         )
+        self.fuel0_lbs = max(self.nodes[6].get_double_value(), 1e-9)
 
 
 class JSBSimBackend:
-    """The Backend protocol (:mod:`sitl_bridge.backends.base`) over JSBSim F-16s.
+    """The Backend protocol (:mod:`sitl_bridge.world.base`) over JSBSim F-16s.
 
     Each vehicle flies the identified configuration named by its type's ``airframe``
     (``aircraft/<airframe>.yaml``): the autopilot's reference model (the model (1) parameters it
@@ -223,49 +209,53 @@ class JSBSimBackend:
             speed = min(max(sp.speed_mps, ref.v_min_mps), ref.v_max_mps)
             veh.ap.set_setpoint(math.radians(sp.heading_deg % 360.0), speed, sp.altitude_m)
 
-    def advance(self, dt_s: float) -> None:
-        n = round(dt_s * RATE_HZ)
-        if n <= 0:
-            return
-        for veh in self._vehicles:
+    def advance(self, dt_s: float) -> np.ndarray:
+        n = max(1, round(dt_s * RATE_HZ))  # whole frames, never none
+        latlon = np.empty((n, len(self._vehicles), 2))
+        for i, veh in enumerate(self._vehicles):
+            lat, lon = veh.nodes[0].get_double_value, veh.nodes[1].get_double_value
+            out = latlon[:, i]
             if veh.crashed:
+                out[:] = (lat(), lon())
                 continue
             run = veh.fdm.run
             if veh.ap.active:
                 step = veh.ap.step
-                for _ in range(n):
+                for k in range(n):
                     step()
                     run()
+                    out[k] = (lat(), lon())
                 if veh.nodes[6].get_double_value() < FUEL_EMPTY_LBS:
                     self.fail(veh.init.vehicle)  # out of fuel: the vehicle is lost
             else:
                 agl = veh.nodes[5]
-                for _ in range(n):
-                    run()
-                    if agl.get_double_value() < 30.0:
-                        veh.crashed = True  # on the ground: stop integrating it
-                        break
+                for k in range(n):
+                    if not veh.crashed:
+                        run()
+                        veh.crashed = agl.get_double_value() < 30.0  # on the ground: stop
+                    out[k] = (lat(), lon())
         self._frames += n
+        return self.frame.to_xy_arrays(latlon[..., 0], latlon[..., 1])
 
-    def telemetry(self) -> list[Telemetry]:
+    def truth(self) -> list[VehicleTruth]:
         t = self.time_s
         out = []
         for veh in self._vehicles:
-            lat, lon, h, psi, vt, _, _ = (nd.get_double_value() for nd in veh.nodes)
+            lat, lon, h, psi_gt, vt, _, fuel, vn, ve, vd, phi, theta, psi, p, q, r, thr = (
+                nd.get_double_value() for nd in veh.nodes
+            )
             x, y = self.frame.to_xy(lat, lon)
             out.append(
-                Telemetry(
-                    vehicle=veh.init.vehicle,
-                    time_s=t,
-                    x_m=x,
-                    y_m=y,
-                    altitude_m=h,
-                    heading_deg=math.degrees(psi) % 360.0,
-                    speed_mps=vt * FT,
-                    active=veh.ap.active,
+                VehicleTruth(
+                    veh.init.vehicle, t, x, y, h, math.degrees(psi_gt) % 360.0, vt * FT,
+                    vn * FT, ve * FT, vd * FT, phi, theta, psi, p, q, r,
+                    min(max(thr, 0.0), 1.0), min(fuel / veh.fuel0_lbs, 1.0), veh.ap.active,
                 )
-            )
+            )  # fmt: skip
         return out
+
+    def telemetry(self) -> list[Telemetry]:
+        return [t.telemetry() for t in self.truth()]
 
     def fuel_left_lbs(self, vehicle: int) -> float:
         """Fuel left in ``vehicle`` (lbs, all tanks). A vehicle whose fuel runs out goes inactive
@@ -285,6 +275,10 @@ class JSBSimBackend:
     @property
     def time_s(self) -> float:
         return self._frames / RATE_HZ
+
+    @property
+    def frame_s(self) -> float:
+        return 1.0 / RATE_HZ
 
     # ------------------------------------------------------------------ extras
     def fdm(self, vehicle: int) -> jsbsim.FGFDMExec:

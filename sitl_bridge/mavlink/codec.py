@@ -1,0 +1,237 @@
+"""MAVLink 2 framing shared by both sides: the ArduPilot dialect, UDP endpoints with the counters
+lockstep needs, endpoint URLs, datagram parsing that never raises, and the .tlog writer.
+
+Every MAVLink message travels in UDP datagrams on loopback (several messages of one sender may
+share a datagram, as ArduPilot's own UDP links do); a datagram is parsed on its own, so a
+truncated or corrupt one cannot disturb the next. Both MAVLink 1 and 2 frames are accepted."""
+
+from __future__ import annotations
+
+import math
+import os
+import select
+import socket
+import struct
+import tempfile
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+__all__ = ["mavlink"]
+
+# ArduPlane's mode numbers (custom_mode)
+MODE_RTL = 11
+MODE_LOITER = 12
+MODE_GUIDED = 15
+MODE_NAMES = {MODE_RTL: "RTL", MODE_LOITER: "LOITER", MODE_GUIDED: "GUIDED"}
+
+PLANNER_SYSID = 255
+PLANNER_COMPID = mavlink.MAV_COMP_ID_MISSIONPLANNER  # 190
+
+# .tlog stamps: simulated time from this fixed epoch (2026-01-01T00:00:00Z), so a replay runs
+# at the flight's own pace and two runs of one scenario give the same file.
+TLOG_EPOCH_S = 1_767_225_600
+
+MAX_DATAGRAM = 65_535
+
+
+def new_mav(sysid: int, compid: int) -> mavlink.MAVLink:
+    """A MAVLink 2 encoder for one system (its own sequence numbers)."""
+    mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+    mav.robust_parsing = True
+    return mav
+
+
+def parse_datagram(data: bytes) -> tuple[list[mavlink.MAVLink_message], int]:
+    """The well-formed messages in one datagram, and how many bad frames or bytes it had.
+    Never raises: random, truncated and bit-flipped input yields no message."""
+    parser = mavlink.MAVLink(None, 0, 0)
+    parser.robust_parsing = True
+    try:
+        msgs = parser.parse_buffer(data) or []
+    except Exception:  # a corrupt frame pymavlink does not catch itself
+        return [], 1
+    good = [m for m in msgs if m.get_type() != "BAD_DATA"]
+    bad = len(msgs) - len(good) + (1 if parser.buf_len() else 0)
+    return good, bad
+
+
+def finite(*values: float) -> bool:
+    return all(isinstance(v, (int, float)) and math.isfinite(v) for v in values)
+
+
+# --------------------------------------------------------------------------- endpoints
+
+Address = tuple[str, int]
+
+
+@dataclass(frozen=True)
+class EndpointURL:
+    """``udpout:HOST:PORT`` (send to HOST:PORT from a port of our own; replies come back to it)
+    or ``udpin:HOST:PORT`` (listen on HOST:PORT; whoever sends to it is answered)."""
+
+    mode: str
+    host: str
+    port: int
+
+    @classmethod
+    def parse(cls, text: str) -> EndpointURL:
+        mode, _, rest = text.partition(":")
+        host, _, port = rest.rpartition(":")
+        if mode not in ("udpout", "udpin") or not host or not port.isdigit():
+            raise ValueError(f"{text!r}: expected udpout:HOST:PORT or udpin:HOST:PORT")
+        p = int(port)
+        if not (0 < p < 65536 or (mode == "udpin" and p == 0)):
+            raise ValueError(f"{text!r}: port must be 1-65535")
+        try:
+            socket.getaddrinfo(host, p, socket.AF_INET, socket.SOCK_DGRAM)
+        except OSError:
+            raise ValueError(f"{text!r}: unknown host {host!r}") from None
+        return cls(mode, host, p)
+
+    def __str__(self) -> str:
+        return f"{self.mode}:{self.host}:{self.port}"
+
+
+class Endpoint:
+    """One UDP socket with the traffic counters lockstep needs (datagrams by address)."""
+
+    def __init__(self, bind: Address, fixed_peer: Address | None = None, max_peers: int = 8):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 << 20)
+        try:
+            self.sock.bind(bind)
+        except OSError:
+            self.sock.close()
+            raise
+        self.sock.setblocking(False)
+        self.address: Address = self.sock.getsockname()
+        self.fixed_peer = fixed_peer
+        self.peers: dict[Address, float] = {}  # who sent to us (udpin): last heard, wall time
+        self.max_peers = max_peers
+        self.tx: dict[Address, int] = {}
+        self.rx: dict[Address, int] = {}
+        self.tx_bytes = 0
+        self.rx_bytes = 0
+        self.send_errors = 0
+
+    def destinations(self) -> list[Address]:
+        if self.fixed_peer is not None:
+            return [self.fixed_peer]
+        return list(self.peers)
+
+    def send(self, data: bytes, to: Address) -> None:
+        try:
+            self.sock.sendto(data, to)
+        except OSError:  # a full buffer or an unreachable peer: UDP may lose it
+            self.send_errors += 1
+            return
+        self.tx[to] = self.tx.get(to, 0) + 1
+        self.tx_bytes += len(data)
+
+    def receive(self) -> list[tuple[bytes, Address]]:
+        out = []
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                return out
+            except OSError:  # e.g. ICMP port unreachable reported on a later call
+                continue
+            self.rx[addr] = self.rx.get(addr, 0) + 1
+            self.rx_bytes += len(data)
+            if self.fixed_peer is None:
+                self.peers.pop(addr, None)
+                self.peers[addr] = time.monotonic()
+                while len(self.peers) > self.max_peers:
+                    self.peers.pop(next(iter(self.peers)))
+            out.append((data, addr))
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def open_endpoint(url: EndpointURL, bind_host: str = "127.0.0.1") -> Endpoint:
+    if url.mode == "udpin":
+        return Endpoint((url.host, url.port))
+    return Endpoint((bind_host, 0), fixed_peer=(socket.gethostbyname(url.host), url.port))
+
+
+def wait_readable(endpoints: Iterable[Endpoint], timeout_s: float) -> None:
+    socks = [e.sock for e in endpoints]
+    if socks:
+        select.select(socks, [], [], max(timeout_s, 0.0))
+
+
+def drain_until(
+    poll: Callable[[], None], done: Callable[[], bool], endpoints: list[Endpoint], timeout_s: float
+) -> bool:
+    """Lockstep: ``poll`` the endpoints until ``done()`` (every datagram sent has been read), or
+    ``timeout_s`` of wall time (a datagram lost in the kernel). Returns ``done()``."""
+    poll()
+    deadline = time.monotonic() + timeout_s
+    while not done():
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return False
+        wait_readable(endpoints, min(left, 0.05))
+        poll()
+    return True
+
+
+# --------------------------------------------------------------------------- .tlog
+
+
+class TlogWriter:
+    """Every datagram as MAVLink's .tlog: each frame after an 8-byte big-endian timestamp in
+    microseconds since the Unix epoch (here :data:`TLOG_EPOCH_S` plus simulated time). Written
+    to a hidden temporary file beside the target and renamed into place by :meth:`close`, so the
+    file is complete or absent; :meth:`abort` removes the temporary file."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", dir=self.path.parent or ".")
+        self._tmp = Path(tmp)
+        self._f = os.fdopen(fd, "wb", buffering=1 << 20)
+        self._pack = struct.Struct(">Q").pack
+        self.frames = 0
+
+    def write(self, sim_time_s: float, data: bytes) -> None:
+        """``data``: one datagram (it may hold several frames: each gets its own stamp)."""
+        stamp = self._pack(round((TLOG_EPOCH_S + sim_time_s) * 1e6))
+        for frame in split_frames(data):
+            self._f.write(stamp)
+            self._f.write(frame)
+            self.frames += 1
+
+    def close(self) -> None:
+        if self._f.closed:
+            return
+        self._f.close()
+        os.replace(self._tmp, self.path)
+
+    def abort(self) -> None:
+        if not self._f.closed:
+            self._f.close()
+        self._tmp.unlink(missing_ok=True)
+
+
+def split_frames(data: bytes) -> list[bytes]:
+    """The MAVLink frames of a well-formed datagram, by their length fields (v1 0xFE, v2 0xFD
+    with the signature flag)."""
+    out, i, n = [], 0, len(data)
+    while i + 2 <= n:
+        magic, length = data[i], data[i + 1]
+        if magic == 0xFD:
+            size = 10 + length + 2 + (13 if i + 2 < n and data[i + 2] & 0x01 else 0)
+        elif magic == 0xFE:
+            size = 6 + length + 2
+        else:
+            break
+        out.append(data[i : i + size])
+        i += size
+    return out

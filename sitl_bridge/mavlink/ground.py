@@ -1,0 +1,287 @@
+"""The planner side of the MAVLink link, as a ground station or companion computer is.
+
+- Discovers vehicles by HEARTBEAT (compid 1, any sysid the scenario has) on every endpoint it
+  has, and remembers where each one is heard.
+- Keeps the latest telemetry of each vehicle stamped with its own clock at receipt:
+  GLOBAL_POSITION_INT (position, and the course ``atan2(v_east, v_north)`` of its velocity: not
+  yaw, not VFR_HUD's whole degrees), VFR_HUD's airspeed, ATTITUDE's body rates (heading rate).
+  The planners' view at a time is that telemetry carried forward over its age (dead reckoning
+  at the reported velocity and heading rate).
+- Declares a vehicle inactive when nothing at all has come from it for ``heartbeat_timeout_s``
+  (its clock), and unavailable while its heartbeat says it is not in GUIDED (a ground station
+  took it): the planners get ``active=False`` for it and take it back when it returns.
+- Sends setpoints as ArduPlane's guided commands in COMMAND_INT (heading 43002 with p3 the
+  lateral-acceleration limit ``v * turn_rate_max``, speed 43000, altitude 43001) when they change
+  and at least every ``refresh_s``; checks each COMMAND_ACK and re-sends the latest value of a
+  command not acknowledged within ``retry_s`` (idempotent: a newer value always replaces an
+  older one before it is sent again).
+- Sends its own HEARTBEAT (a GCS, sysid 255, compid 190) every second, which is how vehicles
+  that listen (``udpin``) learn where to send."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from planners.model import VehicleType
+from planners.records import Setpoint, Telemetry
+from sitl_bridge.frames import FlatEarth
+from sitl_bridge.mavlink import fast
+from sitl_bridge.mavlink.codec import (
+    MODE_GUIDED,
+    PLANNER_COMPID,
+    PLANNER_SYSID,
+    Address,
+    Endpoint,
+    EndpointURL,
+    mavlink,
+    new_mav,
+    open_endpoint,
+    split_frames,
+)
+
+CMD_HEADING = 43002
+CMD_SPEED = 43000
+CMD_ALTITUDE = 43001
+HEADING_DEADBAND_DEG = 0.01
+SPEED_DEADBAND_MPS = 0.01
+ALTITUDE_DEADBAND_M = 0.1
+MAX_EXTRAPOLATION_S = 1.0
+
+_HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
+_GPI = mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+_VFR = mavlink.MAVLINK_MSG_ID_VFR_HUD
+_ATT = mavlink.MAVLINK_MSG_ID_ATTITUDE
+_ACK = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
+_WANTED = {_HEARTBEAT, _GPI, _VFR, _ATT, _ACK}
+_HB, _P, _V, _A, _K = (fast.field_index(m) for m in (_HEARTBEAT, _GPI, _VFR, _ATT, _ACK))
+
+
+@dataclass
+class _Command:
+    value: float
+    sent_s: float  # when this value was last sent
+    acked: bool = False
+
+
+@dataclass
+class _View:
+    vehicle: int
+    endpoint: Endpoint
+    address: Address
+    heard_s: float
+    mode: int = -1
+    gpi: tuple[float, float, float, float, float, float] | None = None  # t, x, y, alt, vn, ve
+    airspeed_mps: float | None = None
+    heading_rate_dps: float = 0.0
+    commands: dict[int, _Command] = field(default_factory=dict)
+
+
+@dataclass
+class GroundStats:
+    heartbeats: int = 0
+    positions: int = 0
+    commands_sent: int = 0
+    retries: int = 0
+    acks: int = 0
+    acks_accepted: int = 0
+    acks_rejected: int = 0
+    bad_datagrams: int = 0
+    declared_inactive: int = 0
+
+
+class GroundStation:
+    """``endpoints``: where to reach vehicles (``udpout:HOST:PORT`` sends there, ``udpin`` listens
+    there). ``vehicles``: the vehicle id and planning type of every vehicle of the scenario;
+    others are not commanded."""
+
+    def __init__(
+        self,
+        frame: FlatEarth,
+        origin_alt_m: float,
+        vehicles: Mapping[int, VehicleType],
+        endpoints: Sequence[str | Address] = (),
+        heartbeat_timeout_s: float = 3.0,
+        retry_s: float = 0.5,
+        refresh_s: float = 1.0,
+        bind_host: str = "127.0.0.1",
+    ) -> None:
+        self.frame = frame
+        self.origin_alt_m = origin_alt_m
+        self.types = dict(vehicles)
+        self.timeout_s = heartbeat_timeout_s
+        self.retry_s = retry_s
+        self.refresh_s = refresh_s
+        self.mav = new_mav(PLANNER_SYSID, PLANNER_COMPID)
+        self.endpoints: list[Endpoint] = []
+        self._shared: Endpoint | None = None
+        try:
+            for ep in endpoints:
+                if isinstance(ep, tuple):  # a vehicle's address: our one sending socket
+                    if self._shared is None:
+                        self._shared = Endpoint((bind_host, 0))
+                        self.endpoints.append(self._shared)
+                    self._shared.peers[ep] = 0.0
+                    self._shared.max_peers = max(self._shared.max_peers, len(endpoints))
+                else:
+                    self.endpoints.append(open_endpoint(EndpointURL.parse(ep), bind_host))
+        except OSError:
+            self.close()
+            raise
+        self.views: dict[int, _View] = {}
+        self.stats = GroundStats()
+        self._next_heartbeat = -math.inf
+        self._was_active: dict[int, bool] = {}
+
+    # ------------------------------------------------------------------ in
+    def poll(self, now_s: float) -> None:
+        for ep in self.endpoints:
+            for data, addr in ep.receive():
+                for frame in split_frames(data):
+                    got = fast.decode(frame)
+                    if got is None:
+                        if frame[:1] == b"\xfd" and len(frame) >= 10:
+                            msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16)
+                            self.stats.bad_datagrams += msgid in _WANTED
+                        continue
+                    msgid, sysid, compid, f = got
+                    if msgid in _WANTED and sysid in self.types and compid == 1:
+                        self._message(msgid, sysid, f, ep, addr, now_s)
+
+    def _message(self, msgid: int, vid: int, f: tuple, ep: Endpoint, addr: Address, now: float):
+        v = self.views.get(vid)
+        if v is None:
+            if msgid != _HEARTBEAT:
+                return  # discovered by heartbeat
+            v = self.views[vid] = _View(vid, ep, addr, now)
+        v.heard_s = now
+        v.endpoint, v.address = ep, addr
+        if msgid == _HEARTBEAT:
+            self.stats.heartbeats += 1
+            v.mode = f[_HB["custom_mode"]]
+        elif msgid == _GPI:
+            self.stats.positions += 1
+            x, y = self.frame.to_xy(f[_P["lat"]] * 1e-7, f[_P["lon"]] * 1e-7)
+            v.gpi = (now, x, y, f[_P["relative_alt"]] * 1e-3, f[_P["vx"]] * 0.01,
+                     f[_P["vy"]] * 0.01)  # fmt: skip
+        elif msgid == _VFR:
+            v.airspeed_mps = float(f[_V["airspeed"]])
+        elif msgid == _ATT:
+            roll, pitch = f[_A["roll"]], f[_A["pitch"]]
+            q, r = f[_A["pitchspeed"]], f[_A["yawspeed"]]
+            rate = (q * math.sin(roll) + r * math.cos(roll)) / max(math.cos(pitch), 1e-3)
+            v.heading_rate_dps = math.degrees(rate)
+        elif msgid == _ACK:
+            if f[_K["target_system"]] not in (0, PLANNER_SYSID):
+                return
+            self.stats.acks += 1
+            cmd = v.commands.get(f[_K["command"]])
+            if f[_K["result"]] == mavlink.MAV_RESULT_ACCEPTED:
+                self.stats.acks_accepted += 1
+            else:  # not retried; a new value is sent when it changes
+                self.stats.acks_rejected += 1
+            if cmd is not None:
+                cmd.acked = True
+
+    # ------------------------------------------------------------------ the planners' view
+    def alive(self, vehicle: int, now_s: float) -> bool:
+        v = self.views.get(vehicle)
+        return v is not None and now_s - v.heard_s <= self.timeout_s + 1e-9
+
+    def telemetry(self, now_s: float) -> list[Telemetry]:
+        out = []
+        for vid, v in self.views.items():
+            if v.gpi is None:
+                continue
+            t, x, y, alt, vn, ve = v.gpi
+            age = min(max(now_s - t, 0.0), MAX_EXTRAPOLATION_S)
+            course = math.degrees(math.atan2(ve, vn))
+            course = (course + v.heading_rate_dps * age) % 360.0
+            speed = v.airspeed_mps if v.airspeed_mps is not None else math.hypot(vn, ve)
+            active = self.alive(vid, now_s) and v.mode == MODE_GUIDED
+            if self._was_active.get(vid, True) and not active:
+                self.stats.declared_inactive += 1
+            self._was_active[vid] = active
+            out.append(
+                Telemetry(vid, now_s, x + ve * age, y + vn * age, alt, course, speed, active)
+            )
+        return out
+
+    # ------------------------------------------------------------------ out
+    def heartbeat(self, now_s: float) -> None:
+        """Our GCS heartbeat, once a second (to every endpoint and every vehicle heard)."""
+        if now_s < self._next_heartbeat:
+            return
+        self._next_heartbeat = now_s + 1.0
+        data = self.mav.heartbeat_encode(
+            mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE
+        ).pack(self.mav)
+        sent: set[tuple[int, Address]] = set()
+        for ep in self.endpoints:
+            for to in ep.destinations():
+                ep.send(data, to)
+                sent.add((id(ep), to))
+        for v in self.views.values():
+            if (id(v.endpoint), v.address) not in sent:
+                v.endpoint.send(data, v.address)
+                sent.add((id(v.endpoint), v.address))
+
+    def command(self, setpoints: Sequence[Setpoint], now_s: float) -> None:
+        """Send what changed (or is due for a refresh or a retry) for each setpoint."""
+        for sp in setpoints:
+            v = self.views.get(sp.vehicle)
+            if v is None or not self.alive(sp.vehicle, now_s) or v.mode != MODE_GUIDED:
+                continue
+            vt = self.types[sp.vehicle]
+            heading = sp.heading_deg % 360.0
+            if heading >= 359.995:
+                heading = 0.0
+            speed = min(max(sp.speed_mps, vt.v_min_mps), vt.v_max_mps)
+            msgs = []
+            for cmd, value, band in (
+                (CMD_HEADING, heading, HEADING_DEADBAND_DEG),
+                (CMD_SPEED, speed, SPEED_DEADBAND_MPS),
+                (CMD_ALTITUDE, sp.altitude_m, ALTITUDE_DEADBAND_M),
+            ):
+                if self._due(v, cmd, value, band, now_s):
+                    msgs.append(self._encode(sp.vehicle, cmd, value, speed, vt))
+            if msgs:
+                v.endpoint.send(b"".join(m.pack(self.mav) for m in msgs), v.address)
+                self.stats.commands_sent += len(msgs)
+
+    def _due(self, v: _View, cmd: int, value: float, band: float, now: float) -> bool:
+        last = v.commands.get(cmd)
+        if last is None:
+            v.commands[cmd] = _Command(value, now)
+            return True
+        delta = abs(value - last.value)
+        if cmd == CMD_HEADING:
+            delta = abs((value - last.value + 180.0) % 360.0 - 180.0)
+        if delta > band:
+            v.commands[cmd] = _Command(value, now)
+            return True
+        if not last.acked and now - last.sent_s >= self.retry_s - 1e-9:
+            self.stats.retries += 1
+        elif now - last.sent_s < self.refresh_s - 1e-9:
+            return False
+        last.sent_s = now
+        last.acked = False
+        return True
+
+    def _encode(self, vid: int, cmd: int, value: float, speed: float, vt: VehicleType) -> Any:
+        frame = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
+        p1 = p2 = p3 = 0.0
+        z = 0.0
+        if cmd == CMD_HEADING:  # course over ground, with the lateral-acceleration limit
+            p1, p2, p3 = 0.0, value, speed * vt.turn_rate_max_rps
+        elif cmd == CMD_SPEED:
+            p1, p2 = 0.0, value
+        else:
+            z = value
+        return self.mav.command_int_encode(vid, 1, frame, cmd, 0, 0, p1, p2, p3, 0.0, 0, 0, z)
+
+    def close(self) -> None:
+        for ep in self.endpoints:
+            ep.close()

@@ -1,0 +1,120 @@
+"""The ``mavlink`` link of a run: the vehicle side and the planner side in one process, talking
+real MAVLink 2 over loopback UDP (the same classes ``serve`` and ``plan`` run apart).
+
+Lockstep (the default): :meth:`MavlinkLink.to_planner` and :meth:`MavlinkLink.to_world` return
+only once every datagram the other side sent has been read (counted per socket pair), so
+simulated time advances only after the step's telemetry and commands have crossed, and a run is
+deterministic. Without lockstep (``run --realtime``) each side reads what has arrived."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from typing import Any
+
+from planners.records import Setpoint, Telemetry
+from sitl_bridge.airframes import planning_types
+from sitl_bridge.frames import FlatEarth
+from sitl_bridge.mavlink.codec import TlogWriter, drain_until
+from sitl_bridge.mavlink.ground import GroundStation
+from sitl_bridge.mavlink.vehicle import VehicleServer
+from sitl_bridge.world.world import World
+
+LOCKSTEP_TIMEOUT_S = 5.0  # wall time to wait for a datagram in lockstep before giving up
+
+
+class LinkError(RuntimeError):
+    """Lockstep could not complete (datagrams lost on loopback, or a socket failed)."""
+
+
+class MavlinkLink:
+    name = "mavlink"
+
+    def __init__(
+        self,
+        world: World,
+        gcs: Sequence[str] = (),
+        tlog: str | os.PathLike[str] | None = None,
+        lockstep: bool = True,
+        heartbeat_timeout_s: float = 3.0,
+        base_port: int = 0,
+    ) -> None:
+        self.world = world
+        self.lockstep = lockstep
+        self._tlog = TlogWriter(tlog) if tlog is not None else None
+        try:
+            self.vehicles = VehicleServer(world, gcs, self._tlog, base_port)
+            sc = world.scenario
+            self.ground = GroundStation(
+                FlatEarth(sc.origin.lat_deg, sc.origin.lon_deg),
+                sc.origin.alt_m,
+                planning_types(sc, world.name),
+                [self.vehicles.address(v) for v in self.vehicles.systems],
+                heartbeat_timeout_s=heartbeat_timeout_s,
+            )
+        except BaseException:
+            if self._tlog is not None:
+                self._tlog.abort()
+            if hasattr(self, "vehicles"):
+                self.vehicles.close()
+            raise
+        self._closed = False
+        # connect: the ground's heartbeat makes it a peer of every vehicle
+        self.ground.heartbeat(world.time_s)
+        self.to_world()
+
+    # ------------------------------------------------------------------ lockstep sync
+    def _sync(self, senders: list, receivers: list, poll) -> None:
+        def done() -> bool:
+            for s in senders:
+                for r in receivers:
+                    if s.tx.get(r.address, 0) > r.rx.get(s.address, 0):
+                        return False
+            return True
+
+        if self.lockstep:
+            if not drain_until(poll, done, receivers, LOCKSTEP_TIMEOUT_S):
+                raise LinkError(f"lockstep: datagrams did not arrive within {LOCKSTEP_TIMEOUT_S} s")
+        else:
+            poll()
+
+    # ------------------------------------------------------------------ the Link interface
+    def to_planner(self) -> None:
+        self.vehicles.publish()
+        t = self.world.time_s
+        self._sync(
+            list(self.vehicles.endpoints.values()),
+            self.ground.endpoints,
+            lambda: self.ground.poll(t),
+        )
+
+    def telemetry(self, time_s: float) -> list[Telemetry]:
+        return self.ground.telemetry(time_s)
+
+    def send(self, setpoints: Sequence[Setpoint], time_s: float) -> None:
+        self.ground.heartbeat(time_s)
+        self.ground.command(setpoints, time_s)
+
+    def to_world(self) -> None:
+        self._sync(
+            self.ground.endpoints, list(self.vehicles.endpoints.values()), self.vehicles.poll
+        )
+
+    def stats(self) -> dict[str, Any]:
+        out = {f"ground_{k}": v for k, v in vars(self.ground.stats).items()}
+        out.update({f"vehicles_{k}": v for k, v in self.vehicles.stats().items()})
+        if self._tlog is not None:
+            out["tlog_frames"] = self._tlog.frames
+        return out
+
+    def close(self, ok: bool = True) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self.vehicles.close()
+        self.ground.close()
+        if self._tlog is not None:
+            if ok:
+                self._tlog.close()
+            else:
+                self._tlog.abort()

@@ -1,0 +1,540 @@
+"""The vehicle side of the MAVLink link: every aircraft of the world is its own MAVLink system,
+as ArduPlane SITL instances are.
+
+Mapping (the project's MAVLink contract, docs/mavlink.md):
+
+- sysid = vehicle id, compid 1 (autopilot), MAVLink 2 (MAVLink 1 frames are accepted).
+- HEARTBEAT 1 Hz: FIXED_WING, ARDUPILOTMEGA, base_mode custom-mode-enabled + armed + guided,
+  custom_mode the ArduPlane mode (GUIDED 15 at the start), system_status ACTIVE. A lost vehicle
+  sends nothing and ignores everything.
+- GLOBAL_POSITION_INT, ATTITUDE, VFR_HUD 10 Hz; SYS_STATUS, GPS_RAW_INT 2 Hz (simulated time);
+  HOME_POSITION (the scenario origin) to every new peer and on request.
+- PARAM_REQUEST_LIST / PARAM_REQUEST_READ: a few read-only parameters (speeds, turn limit, loiter
+  radius); PARAM_SET answers the unchanged value. MISSION_REQUEST_LIST: MISSION_COUNT 0.
+- COMMAND_INT and COMMAND_LONG, answered by COMMAND_ACK: GUIDED_CHANGE_HEADING 43002 (p1 0
+  course or 1 heading, p2 degrees 0-359.99, p3 lateral-acceleration limit >= 0), _SPEED 43000
+  (p1 0 airspeed or 1 ground speed, p2 within the airframe's speed range), _ALTITUDE 43001 (z or
+  p7 the altitude above the origin, in the aircraft's band), DO_CHANGE_SPEED 178 (p1 0/1, p2
+  m/s, -1 no change): ACCEPTED; DENIED with nothing changed for out-of-range or non-finite
+  values; the 4300x commands FAILED outside GUIDED. DO_SET_MODE 176 and SET_MODE: GUIDED,
+  LOITER (circle where it is), RTL (fly back over the origin and circle). REQUEST_MESSAGE 512,
+  SET_MESSAGE_INTERVAL 511, REQUEST_AUTOPILOT_CAPABILITIES 520, COMPONENT_ARM_DISARM 400 (arm
+  accepted, disarm in flight denied), NAV_LOITER_UNLIM 17, NAV_RETURN_TO_LAUNCH 20; any other
+  command UNSUPPORTED. Commands for another sysid are ignored.
+
+Each vehicle listens on its own UDP endpoint and answers whoever sends to it (up to 8 peers);
+``gcs`` endpoints are shared by all vehicles (one socket each, as a mavlink-router would), so a
+ground station keyed on one address sees every sysid and its commands are routed by target
+sysid."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from planners import guidance
+from planners.records import Setpoint
+from sitl_bridge.frames import FlatEarth
+from sitl_bridge.mavlink import fast
+from sitl_bridge.mavlink.codec import (
+    MODE_GUIDED,
+    MODE_LOITER,
+    MODE_NAMES,
+    MODE_RTL,
+    Address,
+    Endpoint,
+    EndpointURL,
+    TlogWriter,
+    finite,
+    mavlink,
+    new_mav,
+    open_endpoint,
+    parse_datagram,
+)
+from sitl_bridge.world.base import VehicleTruth
+from sitl_bridge.world.world import World
+
+ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
+DENIED = mavlink.MAV_RESULT_DENIED
+UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
+FAILED = mavlink.MAV_RESULT_FAILED
+
+CMD_HEADING = 43002
+CMD_SPEED = 43000
+CMD_ALTITUDE = 43001
+CMD_DO_CHANGE_SPEED = mavlink.MAV_CMD_DO_CHANGE_SPEED  # 178
+
+BASE_MODE = (
+    mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    | mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+)
+ALTITUDE_MARGIN_M = 2000.0  # altitude commands within the start altitude +- this (and > 100 m)
+
+# message id -> default interval (s) of what each vehicle streams
+STREAMS = {
+    mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.1,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: 0.1,
+    mavlink.MAVLINK_MSG_ID_VFR_HUD: 0.1,
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS: 0.5,
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 0.5,
+}
+ON_REQUEST = {mavlink.MAVLINK_MSG_ID_HOME_POSITION, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION}
+
+
+@dataclass
+class VehicleStats:
+    commands: int = 0
+    accepted: int = 0
+    denied: int = 0
+    unsupported: int = 0
+    failed: int = 0
+    ignored: int = 0  # addressed to another system
+    bad_datagrams: int = 0
+
+
+@dataclass
+class VehicleSystem:
+    """One aircraft's MAVLink behaviour: messages in, messages out (no sockets)."""
+
+    vehicle: int
+    world: World
+    frame: FlatEarth
+    origin_alt_m: float
+    v_min_mps: float
+    v_max_mps: float
+    turn_rate_max_dps: float
+    loiter_radius_m: float
+    heading_deg: float
+    speed_mps: float
+    altitude_m: float
+    mode: int = MODE_GUIDED
+    intervals: dict[int, float] = field(default_factory=lambda: dict(STREAMS))
+    next_due: dict[int, float] = field(default_factory=dict)
+    stats: VehicleStats = field(default_factory=VehicleStats)
+
+    def __post_init__(self) -> None:
+        self.mav = new_mav(self.vehicle, 1)
+        self.altitude_band_m = (
+            max(100.0, self.altitude_m - ALTITUDE_MARGIN_M),
+            self.altitude_m + ALTITUDE_MARGIN_M,
+        )
+
+    # ------------------------------------------------------------------ state
+    def state(self) -> tuple[Any, ...]:
+        """Everything a command can change (what the fuzz test checks stays put)."""
+        return (self.mode, self.heading_deg, self.speed_mps, self.altitude_m,
+                tuple(sorted(self.intervals.items())))  # fmt: skip
+
+    def _setpoint(self) -> None:
+        self.world.apply(
+            [Setpoint(self.vehicle, self.heading_deg, self.speed_mps, self.altitude_m)]
+        )
+
+    # ------------------------------------------------------------------ telemetry
+    def due(self, t: float, truth: VehicleTruth) -> list[bytes]:
+        out = []
+        for msgid, interval in self.intervals.items():
+            if interval <= 0:
+                continue
+            nxt = self.next_due.get(msgid, 0.0)
+            if t + 1e-9 >= nxt:
+                self.next_due[msgid] = max(nxt + interval, t + 0.5 * interval)
+                out.append(self.message(msgid, truth))
+        return out
+
+    def message(self, msgid: int, tr: VehicleTruth) -> bytes:
+        """One packed frame of ``msgid`` from this vehicle's state."""
+        mav = self.mav
+        ms = round(tr.time_s * 1000.0) & 0xFFFFFFFF
+        lat, lon = self.frame.to_latlon(tr.x_m, tr.y_m)
+        lat_e7, lon_e7 = round(lat * 1e7), round(lon * 1e7)
+        alt_amsl_mm = round((self.origin_alt_m + tr.altitude_m) * 1000.0)
+        if msgid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+            return fast.pack(
+                mav, msgid, mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                BASE_MODE, self.mode, mavlink.MAV_STATE_ACTIVE, 3,
+            )  # fmt: skip
+        if msgid == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+            yaw_cdeg = round(math.degrees(tr.yaw_rad) % 360.0 * 100.0) % 36000
+            return fast.pack(
+                mav, msgid, ms, lat_e7, lon_e7, alt_amsl_mm, round(tr.altitude_m * 1000.0),
+                _cm(tr.v_north_mps), _cm(tr.v_east_mps), _cm(tr.v_down_mps), yaw_cdeg,
+            )  # fmt: skip
+        if msgid == mavlink.MAVLINK_MSG_ID_ATTITUDE:
+            return fast.pack(
+                mav, msgid, ms, tr.roll_rad, tr.pitch_rad, _wrap(tr.yaw_rad), tr.roll_rate_rps,
+                tr.pitch_rate_rps, tr.yaw_rate_rps,
+            )  # fmt: skip
+        if msgid == mavlink.MAVLINK_MSG_ID_VFR_HUD:
+            ground = math.hypot(tr.v_north_mps, tr.v_east_mps)
+            return fast.pack(
+                mav, msgid, tr.airspeed_mps, ground, int(math.degrees(tr.yaw_rad) % 360.0),
+                round(100 * tr.throttle), tr.altitude_m + self.origin_alt_m, -tr.v_down_mps,
+            )  # fmt: skip
+        if msgid == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
+            sensors = 0x0020_002F  # gyro, accel, mag, abs pressure, GPS, AHRS
+            return fast.pack(
+                mav, msgid, sensors, sensors, sensors, 100, 12_600, -1,
+                round(100 * tr.fuel_fraction), 0, 0, 0, 0, 0, 0, 0, 0, 0,
+            )  # fmt: skip
+        if msgid == mavlink.MAVLINK_MSG_ID_GPS_RAW_INT:
+            ground = math.hypot(tr.v_north_mps, tr.v_east_mps)
+            cog = round(tr.course_deg % 360.0 * 100.0) % 36000
+            return fast.pack(
+                mav, msgid, round(tr.time_s * 1e6), mavlink.GPS_FIX_TYPE_3D_FIX, lat_e7, lon_e7,
+                alt_amsl_mm, 80, 120, round(ground * 100), cog, 14, 0, 0, 0, 0, 0, 0,
+            )  # fmt: skip
+        if msgid == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
+            lat0, lon0 = self.frame.lat0_deg, self.frame.lon0_deg
+            return mav.home_position_encode(
+                round(lat0 * 1e7), round(lon0 * 1e7),
+                round(self.origin_alt_m * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
+                0.0, 0.0, 0.0, round(tr.time_s * 1e6),
+            ).pack(mav)  # fmt: skip
+        if msgid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            caps = (
+                mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+            )
+            return mav.autopilot_version_encode(
+                caps, 0x00_01_00_00, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.vehicle
+            ).pack(mav)
+        raise ValueError(f"no message {msgid}")
+
+    # ------------------------------------------------------------------ parameters
+    def params(self) -> list[tuple[str, float]]:
+        return [
+            ("SYSID_THISMAV", float(self.vehicle)),
+            ("AIRSPEED_MIN", self.v_min_mps),
+            ("AIRSPEED_MAX", self.v_max_mps),
+            ("AIRSPEED_CRUISE", 0.5 * (self.v_min_mps + self.v_max_mps)),
+            ("WP_LOITER_RAD", self.loiter_radius_m),
+            ("SB_TURN_MAX_DPS", self.turn_rate_max_dps),
+        ]
+
+    def _param_value(self, index: int) -> Any:
+        ps = self.params()
+        name, value = ps[index]
+        return self.mav.param_value_encode(
+            name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32, len(ps), index
+        )
+
+    # ------------------------------------------------------------------ messages in
+    def handle(self, msg: Any, truth: VehicleTruth) -> list[Any]:
+        """One message addressed to this vehicle (or broadcast); returns the replies."""
+        kind = msg.get_type()
+        if kind == "COMMAND_LONG":
+            p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
+                 msg.param7)  # fmt: skip
+            return self._command(msg.command, p, None, msg, truth)
+        if kind == "COMMAND_INT":
+            p = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y),
+                 msg.z)  # fmt: skip
+            return self._command(msg.command, p, msg.frame, msg, truth)
+        if kind == "SET_MODE":
+            result = self._set_mode(msg.custom_mode, truth)
+            return [self._ack(mavlink.MAV_CMD_DO_SET_MODE, result, msg)]
+        if kind == "PARAM_REQUEST_LIST":
+            return [self._param_value(i) for i in range(len(self.params()))]
+        if kind == "PARAM_REQUEST_READ":
+            names = [n for n, _ in self.params()]
+            pid = _name(msg.param_id)
+            if 0 <= msg.param_index < len(names):
+                return [self._param_value(msg.param_index)]
+            if msg.param_index == -1 and pid in names:
+                return [self._param_value(names.index(pid))]
+            return []
+        if kind == "PARAM_SET":  # read-only: the unchanged value is the answer
+            names = [n for n, _ in self.params()]
+            pid = _name(msg.param_id)
+            return [self._param_value(names.index(pid))] if pid in names else []
+        if kind == "MISSION_REQUEST_LIST":
+            return [
+                self.mav.mission_count_encode(
+                    msg.get_srcSystem(), msg.get_srcComponent(), 0, msg.mission_type
+                )
+            ]
+        return []
+
+    def _ack(self, command: int, result: int, msg: Any) -> Any:
+        st = self.stats
+        st.accepted += result == ACCEPTED
+        st.denied += result == DENIED
+        st.unsupported += result == UNSUPPORTED
+        st.failed += result == FAILED
+        return self.mav.command_ack_encode(
+            command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+        )
+
+    def _command(self, cmd: int, p: Sequence[float], frame: int | None, msg: Any,
+                 tr: VehicleTruth) -> list[Any]:  # fmt: skip
+        self.stats.commands += 1
+        extra: list[Any] = []
+        if cmd == CMD_HEADING:
+            result = self._heading(p)
+        elif cmd == CMD_SPEED:
+            result = self._speed(p[0], p[1], allow_keep=False)
+        elif cmd == CMD_DO_CHANGE_SPEED:
+            result = self._speed(p[0], p[1], allow_keep=True, any_mode=True)
+        elif cmd == CMD_ALTITUDE:
+            result = self._altitude(p[6], frame)
+        elif cmd == mavlink.MAV_CMD_DO_SET_MODE:
+            result = self._set_mode(p[1], tr) if finite(p[0], p[1]) else DENIED
+        elif cmd == mavlink.MAV_CMD_NAV_LOITER_UNLIM:
+            result = self._set_mode(MODE_LOITER, tr)
+        elif cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            result = self._set_mode(MODE_RTL, tr)
+        elif cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
+            msgid = int(p[0]) if finite(p[0]) and p[0] >= 0 and p[0] == int(p[0]) else -1
+            if msgid in STREAMS or msgid in ON_REQUEST:
+                result = ACCEPTED
+                extra.append(self.message(msgid, tr))
+            else:
+                result = DENIED
+        elif cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            result = ACCEPTED
+            extra.append(self.message(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, tr))
+        elif cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            result = self._interval(p[0], p[1])
+        elif cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            result = ACCEPTED if p[0] == 1.0 else DENIED  # flying: no disarm
+        else:
+            result = UNSUPPORTED
+        return [self._ack(cmd, result, msg), *extra]
+
+    def _heading(self, p: Sequence[float]) -> int:
+        kind, heading, accel = p[0], p[1], p[2]
+        if not finite(kind, heading, accel) or kind not in (0.0, 1.0):
+            return DENIED
+        if not 0.0 <= heading < 360.0 or accel < 0.0:
+            return DENIED
+        if self.mode != MODE_GUIDED:
+            return FAILED
+        self.heading_deg = heading
+        self._setpoint()
+        return ACCEPTED
+
+    def _speed(self, kind: float, speed: float, allow_keep: bool, any_mode: bool = False) -> int:
+        if not finite(kind, speed) or kind not in (0.0, 1.0):
+            return DENIED
+        if allow_keep and speed == -1.0:
+            return ACCEPTED
+        if not self.v_min_mps - 1e-6 <= speed <= self.v_max_mps + 1e-6:
+            return DENIED
+        if self.mode != MODE_GUIDED and not any_mode:
+            return FAILED
+        self.speed_mps = min(max(speed, self.v_min_mps), self.v_max_mps)
+        self._setpoint()
+        return ACCEPTED
+
+    def _altitude(self, z: float, frame: int | None) -> int:
+        if not finite(z):
+            return DENIED
+        if frame in (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT):
+            z -= self.origin_alt_m
+        elif frame not in (None, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                           mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):  # fmt: skip
+            return DENIED
+        lo, hi = self.altitude_band_m
+        if not lo <= z <= hi:
+            return DENIED
+        if self.mode != MODE_GUIDED:
+            return FAILED
+        self.altitude_m = z
+        self.world.set_altitude(self.vehicle, z)
+        self._setpoint()
+        return ACCEPTED
+
+    def _interval(self, msgid_f: float, interval_us: float) -> int:
+        if not finite(msgid_f, interval_us) or msgid_f != int(msgid_f):
+            return DENIED
+        msgid = int(msgid_f)
+        if msgid not in STREAMS:
+            return DENIED
+        if interval_us == 0:
+            self.intervals[msgid] = STREAMS[msgid]
+        elif interval_us == -1:
+            self.intervals[msgid] = 0.0
+        elif 10_000 <= interval_us <= 10_000_000:
+            self.intervals[msgid] = interval_us * 1e-6
+        else:
+            return DENIED
+        self.next_due.pop(msgid, None)
+        return ACCEPTED
+
+    def _set_mode(self, custom_mode: float, tr: VehicleTruth) -> int:
+        if not finite(custom_mode) or custom_mode not in MODE_NAMES:
+            return DENIED
+        mode = int(custom_mode)
+        if mode == self.mode:
+            return ACCEPTED
+        self.mode = mode
+        if mode == MODE_GUIDED:  # hold the present course and speed until commanded
+            self.world.fly_circle(self.vehicle, None)
+            self.heading_deg = tr.course_deg % 360.0
+            self.speed_mps = min(max(tr.airspeed_mps, self.v_min_mps), self.v_max_mps)
+            self._setpoint()
+        elif mode == MODE_LOITER:  # clockwise round where it is, as ArduPlane
+            self.world.fly_circle(
+                self.vehicle, guidance.Circle(tr.x_m, tr.y_m, self.loiter_radius_m, -1)
+            )
+        else:  # RTL: back over the origin (home), and circle there
+            self.world.fly_circle(self.vehicle, guidance.Circle(0.0, 0.0, self.loiter_radius_m, -1))
+        return ACCEPTED
+
+
+def _cm(v_mps: float) -> int:
+    return max(-32768, min(32767, round(v_mps * 100.0)))
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _name(param_id: Any) -> str:
+    if isinstance(param_id, bytes):
+        param_id = param_id.decode("ascii", "replace")
+    return str(param_id).rstrip("\x00")
+
+
+class VehicleServer:
+    """All vehicles of a world on UDP: ``publish`` what is due, ``poll`` what has arrived.
+
+    ``base_port`` 0: every endpoint on a port the system picks (tests, lockstep runs); else
+    vehicle k (in scenario order) listens on ``base_port + 10 k``, as ArduPilot SITL instances
+    are spaced."""
+
+    def __init__(
+        self,
+        world: World,
+        gcs: Sequence[str] = (),
+        tlog: TlogWriter | None = None,
+        base_port: int = 0,
+        bind_host: str = "127.0.0.1",
+    ) -> None:
+        self.world = world
+        sc = world.scenario
+        self.frame = FlatEarth(sc.origin.lat_deg, sc.origin.lon_deg)
+        self.tlog = tlog
+        self.systems: dict[int, VehicleSystem] = {}
+        self.endpoints: dict[int, Endpoint] = {}
+        self.gcs: list[Endpoint] = []
+        try:
+            for k, start in enumerate(world.starts):
+                vid = start.vehicle
+                vt = start.vtype
+                lo, hi = vt.v_min_mps, vt.v_max_mps
+                ref = getattr(world.backend, "configuration", None)
+                turn = vt.turn_rate_max_dps
+                if ref is not None:  # JSBSim: the speeds its autopilot's reference accepts
+                    r, _ = ref(vt.airframe)
+                    lo, hi, turn = r.v_min_mps, r.v_max_mps, r.turn_rate_max_dps
+                self.systems[vid] = VehicleSystem(
+                    vid, world, self.frame, sc.origin.alt_m, lo, hi, turn,
+                    sc.planner.loiter_radius_m, start.heading_deg % 360.0, start.speed_mps,
+                    start.altitude_m,
+                )  # fmt: skip
+                port = 0 if base_port == 0 else base_port + 10 * k
+                self.endpoints[vid] = Endpoint((bind_host, port))
+            for url in gcs:
+                self.gcs.append(open_endpoint(EndpointURL.parse(url), bind_host))
+        except OSError:
+            self.close()
+            raise
+        self._announced: set[tuple[int, Address]] = set()
+        self.bad_datagrams = 0
+
+    # ------------------------------------------------------------------ views
+    def all_endpoints(self) -> list[Endpoint]:
+        return [*self.endpoints.values(), *self.gcs]
+
+    def address(self, vehicle: int) -> Address:
+        return self.endpoints[vehicle].address
+
+    def stats(self) -> dict[str, int]:
+        out: dict[str, int] = {"bad_datagrams": self.bad_datagrams}
+        for s in self.systems.values():
+            for k, v in vars(s.stats).items():
+                out[k] = out.get(k, 0) + v
+        out["datagrams_sent"] = sum(sum(e.tx.values()) for e in self.all_endpoints())
+        out["datagrams_received"] = sum(sum(e.rx.values()) for e in self.all_endpoints())
+        return out
+
+    # ------------------------------------------------------------------ out
+    def _send(self, vid: int, msgs: list[Any], endpoints: Sequence[tuple[Endpoint, Address]]):
+        """``msgs``: packed frames or pymavlink messages, sent as one datagram."""
+        if not msgs or not endpoints:
+            return
+        mav = self.systems[vid].mav
+        data = b"".join(m if isinstance(m, bytes) else m.pack(mav) for m in msgs)
+        for ep, to in endpoints:
+            ep.send(data, to)
+        if self.tlog is not None:
+            self.tlog.write(self.world.time_s, data)
+
+    def publish(self) -> None:
+        """Send every vehicle's telemetry that is due at the world's time."""
+        t = self.world.time_s
+        for tr in self.world.truth():
+            vid = tr.vehicle
+            if self.world.lost(vid):
+                continue
+            sysm = self.systems[vid]
+            ep = self.endpoints[vid]
+            dests = [(ep, a) for a in ep.destinations()]
+            dests += [(g, a) for g in self.gcs for a in g.destinations()]
+            for e, a in dests:  # a new peer hears where home is
+                if (vid, a) not in self._announced:
+                    self._announced.add((vid, a))
+                    home = sysm.message(mavlink.MAVLINK_MSG_ID_HOME_POSITION, tr)
+                    self._send(vid, [home], [(e, a)])
+            self._send(vid, sysm.due(t, tr), dests)
+
+    # ------------------------------------------------------------------ in
+    def poll(self) -> None:
+        """Read and act on everything that has arrived (never blocks)."""
+        truth = {tr.vehicle: tr for tr in self.world.truth()}
+        for vid, ep in self.endpoints.items():
+            for data, addr in ep.receive():
+                self._datagram(data, addr, ep, truth, only=vid)
+        for ep in self.gcs:
+            for data, addr in ep.receive():
+                self._datagram(data, addr, ep, truth, only=None)
+
+    def _datagram(self, data: bytes, addr: Address, ep: Endpoint, truth: dict, only: int | None):
+        if self.tlog is not None:
+            self.tlog.write(self.world.time_s, data)
+        msgs, bad = parse_datagram(data)
+        if bad:
+            self.bad_datagrams += 1
+        for msg in msgs:
+            target = getattr(msg, "target_system", None)
+            if target is None:  # HEARTBEAT and other broadcasts: the peer is registered
+                continue
+            if only is not None:
+                targets = [only] if target in (0, only) else []
+            else:
+                targets = list(self.systems) if target == 0 else [target]
+            comp = getattr(msg, "target_component", 0)
+            for vid in targets:
+                sysm = self.systems.get(vid)
+                if sysm is None or self.world.lost(vid):
+                    continue
+                if comp not in (0, 1):
+                    sysm.stats.ignored += 1
+                    continue
+                replies = sysm.handle(msg, truth[vid])
+                self._send(vid, replies, [(ep, addr)])
+            if only is not None and not targets:
+                self.systems[only].stats.ignored += 1
+
+    def close(self) -> None:
+        for ep in self.all_endpoints():
+            ep.close()

@@ -1,0 +1,182 @@
+"""The simulator side of a run: a backend flying the aircraft, the referee judging from ground
+truth, and the world's faults.
+
+Faults are the world's: the scenario's ``faults:`` fire at their times (one at 0 s precedes any
+decision), each vehicle's ``fault_probability`` is drawn at every arrival the referee records
+for it (in time order, from the one generator seeded by the scenario seed), and a backend may
+lose a vehicle by itself (fuel). A lost vehicle stops answering; the planner side hears of it
+only through its link.
+
+Vehicles a ground station took out of the planners' hands (LOITER, RTL) are flown by the world
+itself: :meth:`World.fly_circle` gives a vehicle a circle, which it follows by feedback until it
+is handed back; planner setpoints for it are ignored meanwhile."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from planners import guidance
+from planners.model import State, compass_deg_to_theta, theta_to_compass_deg
+from planners.records import Setpoint
+from sitl_bridge.scenario import Scenario
+from sitl_bridge.world.base import Backend, VehicleInit, VehicleTruth
+from sitl_bridge.world.referee import Pass, Referee, RefereeRules
+
+BACKENDS = ("kinematic", "jsbsim")
+
+
+@dataclass(frozen=True)
+class Fault:
+    vehicle: int
+    time_s: float
+    cause: str  # scheduled | arrival | backend
+
+
+def make_backend(name: str, scenario: Scenario) -> Backend:
+    if name == "kinematic":
+        from sitl_bridge.world.kinematic import KinematicBackend
+
+        return KinematicBackend()
+    if name == "jsbsim":
+        from sitl_bridge.world.jsbsim_backend import JSBSimBackend
+
+        return JSBSimBackend(
+            origin_lat_deg=scenario.origin.lat_deg, origin_lon_deg=scenario.origin.lon_deg
+        )
+    raise ValueError(f"unknown backend {name!r}; choose from {BACKENDS}")
+
+
+def starts(scenario: Scenario) -> tuple[VehicleInit, ...]:
+    return tuple(
+        VehicleInit(v.id, scenario.vehicle_type(v), v.x_m, v.y_m, v.heading_deg, v.speed_mps,
+                    v.altitude_m)
+        for v in scenario.vehicles
+    )  # fmt: skip
+
+
+class World:
+    """Backend + referee + faults. ``backend`` may be a name or a ready backend (tests)."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        backend: str | Backend = "kinematic",
+        on_fault: Callable[[Fault], None] | None = None,
+    ) -> None:
+        self.scenario = scenario
+        self.backend = make_backend(backend, scenario) if isinstance(backend, str) else backend
+        self.name = self.backend.name
+        self.starts = starts(scenario)
+        self.backend.reset(self.starts)
+        cfg = scenario.planner
+        self.referee = Referee(
+            [v.id for v in scenario.vehicles],
+            [(t.id, t.x_m, t.y_m, t.required) for t in scenario.targets],
+            RefereeRules(cfg.capture_radius_m, cfg.simultaneity_tolerance_s, cfg.early_pass_s),
+        )
+        self._truth = self.backend.truth()
+        self.referee.start(np.array([[t.x_m, t.y_m] for t in self._truth]))
+        self._rng = np.random.default_rng(scenario.seed)
+        self._fault_p = {v.id: v.fault_probability for v in scenario.vehicles}
+        self._scheduled = sorted((f.time_s, f.vehicle) for f in scenario.faults)
+        self._vtype = {v.vehicle: v.vtype for v in self.starts}
+        self._altitude = {v.vehicle: v.altitude_m for v in self.starts}
+        self._circles: dict[int, guidance.Circle] = {}
+        self.faults: list[Fault] = []
+        self._lost: set[int] = set()
+        self._on_fault = on_fault
+
+    # ------------------------------------------------------------------ state
+    @property
+    def time_s(self) -> float:
+        return self.backend.time_s
+
+    def truth(self) -> list[VehicleTruth]:
+        """Ground truth now (refreshed by :meth:`advance` and :meth:`fail`)."""
+        return self._truth
+
+    def lost(self, vehicle: int) -> bool:
+        return vehicle in self._lost
+
+    # ------------------------------------------------------------------ faults
+    def fail(self, vehicle: int, time_s: float, cause: str) -> None:
+        if vehicle in self._lost:
+            return
+        self._lost.add(vehicle)
+        if cause != "backend":
+            self.backend.fail(vehicle)
+        fault = Fault(vehicle, time_s, cause)
+        self.faults.append(fault)
+        self.referee.lost(vehicle, time_s)
+        self._truth = self.backend.truth()
+        if self._on_fault is not None:
+            self._on_fault(fault)
+
+    def begin_step(self) -> None:
+        """Fire the scheduled faults that are due now."""
+        t = self.time_s
+        while self._scheduled and self._scheduled[0][0] <= t + 1e-9:
+            t_fault, vid = self._scheduled.pop(0)
+            self.fail(vid, t_fault, "scheduled")
+
+    # ------------------------------------------------------------------ flying
+    def apply(self, setpoints: Sequence[Setpoint]) -> None:
+        """Setpoints from the planner side (ignored for lost vehicles and for vehicles the world
+        flies itself)."""
+        self.backend.apply(
+            [
+                sp
+                for sp in setpoints
+                if sp.vehicle not in self._circles and sp.vehicle not in self._lost
+            ]
+        )
+
+    def fly_circle(self, vehicle: int, circle: guidance.Circle | None) -> None:
+        """Fly ``vehicle`` round ``circle`` by feedback (None: hand it back to the planners,
+        holding its present course and speed until they command it)."""
+        if circle is None:
+            self._circles.pop(vehicle, None)
+            return
+        self._circles[vehicle] = circle
+
+    def circling(self, vehicle: int) -> bool:
+        return vehicle in self._circles
+
+    def _fly_circles(self) -> None:
+        sps = []
+        for tr in self._truth:
+            circle = self._circles.get(tr.vehicle)
+            if circle is None or not tr.active:
+                continue
+            vt = self._vtype[tr.vehicle]
+            st = State(tr.x_m, tr.y_m, compass_deg_to_theta(tr.course_deg), tr.airspeed_mps)
+            theta_bar, v_bar = guidance.follow_circle(circle, st, vt)
+            sps.append(
+                Setpoint(tr.vehicle, theta_to_compass_deg(theta_bar), v_bar,
+                         self._altitude[tr.vehicle])
+            )  # fmt: skip
+        self.backend.apply(sps)
+
+    def set_altitude(self, vehicle: int, altitude_m: float) -> None:
+        """The altitude a circling vehicle holds (a ground station's altitude command)."""
+        self._altitude[vehicle] = altitude_m
+
+    def advance(self, dt_s: float) -> list[Pass]:
+        """Advance the world; returns the arrivals the referee recorded in it."""
+        if self._circles:
+            self._fly_circles()
+        track = self.backend.advance(dt_s)
+        t = self.time_s
+        active = [tr.active for tr in self._truth]
+        arrivals = self.referee.frames(track, t, active)
+        self._truth = self.backend.truth()
+        for tr in self._truth:  # lost on the backend's side (e.g. out of fuel on JSBSim)
+            if not tr.active and tr.vehicle not in self._lost:
+                self.fail(tr.vehicle, t, "backend")
+        for p in arrivals:
+            if p.vehicle not in self._lost and self._rng.random() < self._fault_p[p.vehicle]:
+                self.fail(p.vehicle, p.time_s, "arrival")
+        return arrivals
