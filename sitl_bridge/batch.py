@@ -20,7 +20,7 @@ from sitl_bridge.runner import run
 from sitl_bridge.scenario import Scenario
 
 BATCH_COLUMNS = (
-    "scenario", "seed", "backend", "all_engaged", "total_time_s", "max_decision_compute_s",
+    "scenario", "seed", "backend", "link", "all_engaged", "total_time_s", "max_decision_compute_s",
     "attempts", "engaged", "failed_attempts", "worst_spread_s", "worst_miss_m", "faults",
     "unengaged_targets", "end_time_s", "wall_s",
 )  # fmt: skip
@@ -31,6 +31,7 @@ class BatchRow:
     scenario: str
     seed: int
     backend: str
+    link: str
     all_engaged: bool
     total_time_s: float | None
     max_decision_compute_s: float
@@ -45,13 +46,14 @@ class BatchRow:
     wall_s: float
 
 
-def run_one(job: tuple[Scenario, str]) -> tuple[BatchRow, dict]:
-    """One run (top-level so that worker processes and Ray can call it)."""
-    scenario, backend = job
-    result = run(scenario, backend)
+def run_one(job: tuple[Scenario, str] | tuple[Scenario, str, str | None]) -> tuple[BatchRow, dict]:
+    """One run (top-level so that worker processes and Ray can call it): ``(scenario, backend)``
+    or ``(scenario, backend, link)`` (None: the backend's default link)."""
+    scenario, backend, link = (*job, None)[:3]
+    result = run(scenario, backend, link=link)
     engaged = [a for a in result.attempts if a.engaged]
     row = BatchRow(
-        scenario.name, scenario.seed, backend, result.all_engaged, result.total_time_s,
+        scenario.name, scenario.seed, backend, result.link, result.all_engaged, result.total_time_s,
         result.max_decision_compute_s, len(result.attempts), len(engaged),
         len(result.attempts) - len(engaged),
         max((a.spread_s for a in engaged), default=None),
@@ -77,7 +79,7 @@ def parse_seeds(text: str) -> range:
     return range(a, b)
 
 
-def _local(jobs: Sequence[tuple[Scenario, str]], workers: int) -> Iterator[tuple[BatchRow, dict]]:
+def _local(jobs: Sequence[tuple], workers: int) -> Iterator[tuple[BatchRow, dict]]:
     if workers <= 1:
         yield from map(run_one, jobs)
         return
@@ -87,7 +89,7 @@ def _local(jobs: Sequence[tuple[Scenario, str]], workers: int) -> Iterator[tuple
             yield f.result()
 
 
-def _ray(jobs: Sequence[tuple[Scenario, str]], address: str | None):
+def _ray(jobs: Sequence[tuple], address: str | None):
     try:
         import ray
     except ImportError:
@@ -103,7 +105,7 @@ def _ray(jobs: Sequence[tuple[Scenario, str]], address: str | None):
 
 
 def run_batch(
-    jobs: Sequence[tuple[Scenario, str]],
+    jobs: Sequence[tuple],
     out_dir: str | Path,
     workers: int | None = None,
     ray_address: str | None = None,
@@ -119,7 +121,7 @@ def run_batch(
         rows[(row.scenario, row.seed, row.backend)] = (row, summ)
         if on_done is not None:
             on_done(row)
-    ordered = [rows[(s.name, s.seed, b)] for s, b in jobs]
+    ordered = [rows[(j[0].name, j[0].seed, j[1])] for j in jobs]
     out = Path(out_dir)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     for row, summ in ordered:

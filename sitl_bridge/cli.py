@@ -142,16 +142,152 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UsageError(f"--out: {out_dir} exists and is not a directory")
     for line in _check_airframes(scenario, args.backend):
         print(f"warning: {line}", file=sys.stderr)
+    link, options = _link_options(args)
     progress = _Progress(f"{scenario.name} ({args.backend})", scenario.planner.max_time_s)
-    with worker_pool(args.workers) as (map_fn, n):
-        result = run(scenario, args.backend, map_fn, n, progress=progress.update)
-    progress.close()
+    try:
+        with worker_pool(args.workers) as (map_fn, n):
+            result = run(
+                scenario, args.backend, map_fn, n, progress=progress.update, link=link,
+                link_options=options, realtime=args.realtime,
+            )  # fmt: skip
+    except OSError as exc:  # a socket that cannot be bound, a --tlog that cannot be written
+        raise UsageError(f"{exc.filename or 'link'}: {exc.strerror or exc}") from None
+    finally:
+        progress.close()
     write_outputs(result, out_dir, plot=not args.no_plot)
     print(engagement_table(result))
     print(
         f"outputs: {out_dir}/summary.json, trajectory.csv"
         + ("" if args.no_plot else ", trajectory.png")
+        + (f", {args.tlog}" if args.tlog else "")
     )
+    return 0
+
+
+def _link_options(args: argparse.Namespace) -> tuple[str, dict]:
+    """``--link``, ``--gcs``, ``--tlog``, ``--realtime`` of ``run``, checked."""
+    from sitl_bridge.mavlink.codec import EndpointURL
+    from sitl_bridge.runner import default_link
+
+    link = args.link or default_link(args.backend)
+    if args.realtime is not None and not (math.isfinite(args.realtime) and args.realtime > 0):
+        raise UsageError(f"--realtime: the factor must be a number > 0, got {args.realtime}")
+    gcs = list(args.gcs or [])
+    if not gcs and args.realtime is not None and link == "mavlink":
+        gcs = [DEFAULT_GCS]  # where QGroundControl listens
+    for url in gcs:
+        try:
+            EndpointURL.parse(url)
+        except ValueError as exc:
+            raise UsageError(f"--gcs: {exc}") from None
+    if link == "direct":
+        if args.gcs or args.tlog:
+            raise UsageError("--gcs and --tlog need --link mavlink")
+        return link, {}
+    options: dict = {"gcs": gcs}
+    if args.tlog:
+        parent = os.path.dirname(os.path.abspath(args.tlog))
+        if not os.path.isdir(parent) or os.path.isdir(args.tlog):
+            raise UsageError(f"--tlog: cannot write {args.tlog}")
+        options["tlog"] = args.tlog
+    return link, options
+
+
+DEFAULT_GCS = "udpout:127.0.0.1:14550"
+
+
+def _load(path: str, seed: int | None = None) -> Scenario:
+    from sitl_bridge.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(path)
+        return scenario if seed is None else scenario.with_seed(seed)
+    except ScenarioError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _stop_on_signals() -> dict[str, int]:
+    """SIGTERM ends ``serve`` and ``plan`` as Ctrl-C does (exit status 143 instead of 130);
+    the returned dict records which signal came."""
+    import signal
+
+    got: dict[str, int] = {}
+
+    def handler(signum, frame):
+        got["signal"] = signum
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+    return got
+
+
+def _stopped(got: dict[str, int]) -> int:
+    import signal
+
+    term = got.get("signal") == signal.SIGTERM
+    print("stopped: " + ("SIGTERM" if term else "interrupted"), file=sys.stderr)
+    return 143 if term else 130
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    from sitl_bridge import serve
+    from sitl_bridge.mavlink.codec import EndpointURL
+
+    scenario = _load(args.scenario)
+    if not (math.isfinite(args.realtime) and args.realtime > 0):
+        raise UsageError(f"--realtime: the factor must be a number > 0, got {args.realtime}")
+    if not 0 <= args.base_port <= 65535 - 10 * len(scenario.vehicles):
+        raise UsageError(f"--base-port: {args.base_port} leaves no room for every vehicle")
+    if args.max_time_s is not None and not args.max_time_s > 0:
+        raise UsageError("--max-time-s: must be > 0")
+    gcs = list(args.gcs) if args.gcs is not None else [DEFAULT_GCS]
+    for url in gcs:
+        try:
+            EndpointURL.parse(url)
+        except ValueError as exc:
+            raise UsageError(f"--gcs: {exc}") from None
+    _check_airframes(scenario, args.backend)
+    got = _stop_on_signals()
+    try:
+        result = serve.serve(
+            scenario, args.backend, args.realtime, gcs, args.base_port, args.bind, args.tlog,
+            announce=lambda line: print(line, flush=True), max_time_s=args.max_time_s,
+        )  # fmt: skip
+    except OSError as exc:
+        raise UsageError(f"serve: {exc.strerror or exc}") from None
+    except KeyboardInterrupt:  # during set-up
+        return _stopped(got)
+    print(serve.describe(result), flush=True)
+    return _stopped(got) if result.interrupted else 0
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from sitl_bridge import plan
+    from sitl_bridge.mavlink.codec import EndpointURL
+
+    scenario = _load(args.scenario)
+    if not (math.isfinite(args.realtime) and args.realtime > 0):
+        raise UsageError(f"--realtime: the factor must be a number > 0, got {args.realtime}")
+    for url in args.connect:
+        try:
+            EndpointURL.parse(url)
+        except ValueError as exc:
+            raise UsageError(f"--connect: {exc}") from None
+    _check_airframes(scenario, args.backend)
+    got = _stop_on_signals()
+    try:
+        result = plan.plan(
+            scenario, args.connect, args.backend, args.realtime,
+            discover_timeout_s=args.discover_timeout_s,
+            announce=lambda line: print(line, flush=True),
+        )  # fmt: skip
+    except plan.DiscoveryError as exc:
+        raise UsageError(str(exc)) from None
+    except OSError as exc:
+        raise UsageError(f"--connect: {exc.strerror or exc}") from None
+    except KeyboardInterrupt:
+        return _stopped(got)
+    print(plan.describe(result))
     return 0
 
 
@@ -190,7 +326,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
             raise UsageError(f"{path}: name: {sc.name!r} is also the name of "
                              f"{names[sc.name]} (runs are filed by name and seed)")  # fmt: skip
         for seed in seeds if seeds is not None else (sc.seed,):
-            jobs.append((sc.with_seed(seed), args.backend))
+            jobs.append((sc.with_seed(seed), args.backend, args.link))
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise UsageError(f"--out: {args.out} exists and is not a directory")
     progress = _Progress(f"batch ({args.backend})", len(jobs), unit="run")
@@ -206,6 +342,14 @@ def cmd_batch(args: argparse.Namespace) -> int:
     print(describe(rows))
     print(f"outputs: {args.out}/batch.csv, {args.out}/runs/")
     return 0
+
+
+def _add_link_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--link", choices=("direct", "mavlink"),
+        help="how setpoints and telemetry travel: mavlink (MAVLink 2 over loopback UDP, the "
+        "default on jsbsim) or direct (in-process, the default on kinematic)",
+    )  # fmt: skip
 
 
 AIRFRAMES = ("f16",)
@@ -331,6 +475,23 @@ def build_parser() -> argparse.ArgumentParser:
         help="worker processes for the per-vehicle solves (default: one per core; 1: none)",
     )  # fmt: skip
     run.add_argument("--no-plot", action="store_true", help="skip trajectory.png")
+    _add_link_options(run)
+    run.add_argument(
+        "--gcs", action="append", metavar="URL",
+        help="mirror every vehicle to a ground station (repeatable): udpout:HOST:PORT sends "
+        "there (QGroundControl listens on udpout:127.0.0.1:14550, the default with --realtime), "
+        "udpin:HOST:PORT listens; its commands are routed by target sysid (needs --link mavlink)",
+    )  # fmt: skip
+    run.add_argument(
+        "--realtime", nargs="?", type=float, const=1.0, metavar="FACTOR",
+        help="follow the wall clock (times FACTOR, default 1) instead of lockstep, for people "
+        "watching in a ground station",
+    )  # fmt: skip
+    run.add_argument(
+        "--tlog", metavar="FILE",
+        help="write every MAVLink message of the run to FILE (.tlog, stamped with simulated time "
+        "from 2026-01-01T00:00:00Z; MAVExplorer, QGroundControl and pymavlink read it)",
+    )  # fmt: skip
     run.set_defaults(func=cmd_run)
 
     batch = sub.add_parser(
@@ -353,7 +514,78 @@ def build_parser() -> argparse.ArgumentParser:
         help="run on Ray (a local cluster, or the one at ADDRESS); needs the 'ray' extra",
     )  # fmt: skip
     batch.add_argument("--out", default="runs/batch", help="output directory")
+    _add_link_options(batch)
     batch.set_defaults(func=cmd_batch)
+
+    srv = sub.add_parser(
+        "serve",
+        help="only the vehicle side: the scenario's aircraft as MAVLink systems on UDP",
+        description=(
+            "Fly the scenario's aircraft in real time (times --realtime) as MAVLink systems, like "
+            "an ArduPilot SITL swarm: vehicle k (in file order) listens on udp BIND:BASE_PORT+10k "
+            "with sysid = its id, compid 1, and streams telemetry to whoever sends to it and to "
+            "every --gcs endpoint. Obeys ArduPlane's guided commands (43000-43002, 178), modes "
+            "GUIDED/LOITER/RTL, parameter and mission requests. Prints each vehicle's endpoint; "
+            "Ctrl-C ends it (exit 130) and prints which targets the vehicles engaged, judged "
+            "from ground truth."
+        ),
+    )
+    srv.add_argument("scenario", help="scenario file (YAML)")
+    srv.add_argument("--backend", choices=("kinematic", "jsbsim"), default="jsbsim")
+    srv.add_argument(
+        "--realtime", type=float, default=1.0, metavar="FACTOR",
+        help="simulated seconds per wall second (default 1)",
+    )  # fmt: skip
+    srv.add_argument(
+        "--gcs", action="append", metavar="URL",
+        help="ground-station endpoint, repeatable (default udpout:127.0.0.1:14550)",
+    )  # fmt: skip
+    srv.add_argument(
+        "--base-port",
+        type=int,
+        default=14560,
+        help="first vehicle's UDP port (+10 a vehicle; 0: ports the system picks)",
+    )
+    srv.add_argument("--bind", default="127.0.0.1", help="address the endpoints bind to")
+    srv.add_argument("--tlog", metavar="FILE", help="write every MAVLink message to FILE")
+    srv.add_argument("--max-time-s", type=float, help="stop after this much simulated time")
+    srv.set_defaults(func=cmd_serve)
+
+    pln = sub.add_parser(
+        "plan",
+        help="only the planner side, against vehicles someone else serves",
+        description=(
+            "Run the paper's strategy in wall-clock time (times --realtime, which must match the "
+            "vehicles') against vehicles served elsewhere: 'sitl-bridge serve', or ArduPlane SITL "
+            "instances whose sysids are the scenario's vehicle ids. Waits until every vehicle's "
+            "heartbeat is heard, then allocates and commands them over MAVLink until every target "
+            "is engaged (in its view) or planner.max_time_s. Prints its table of engagements."
+        ),
+    )
+    pln.add_argument("scenario", help="scenario file (YAML)")
+    pln.add_argument(
+        "--connect", action="append", required=True, metavar="URL",
+        help="where the vehicles are, repeatable: udpout:HOST:PORT (a vehicle's endpoint, or a "
+        "router's) or udpin:HOST:PORT (listen where vehicles send)",
+    )  # fmt: skip
+    pln.add_argument(
+        "--backend", choices=("kinematic", "jsbsim"), default="jsbsim",
+        help="what flies the vehicles: the planners use that backend's envelope of each type",
+    )  # fmt: skip
+    pln.add_argument(
+        "--realtime",
+        type=float,
+        default=1.0,
+        metavar="FACTOR",
+        help="simulated seconds per wall second of the vehicles (default 1)",
+    )
+    pln.add_argument(
+        "--discover-timeout-s",
+        type=float,
+        default=30.0,
+        help="wall seconds to wait for every vehicle's heartbeat",
+    )
+    pln.set_defaults(func=cmd_plan)
 
     ident = sub.add_parser(
         "identify",

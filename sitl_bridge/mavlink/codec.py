@@ -212,6 +212,9 @@ class TlogWriter:
         if self._f.closed:
             return
         self._f.close()
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(self._tmp, 0o666 & ~umask)  # as an ordinary file (mkstemp makes it 0600)
         os.replace(self._tmp, self.path)
 
     def abort(self) -> None:

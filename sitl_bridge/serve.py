@@ -1,0 +1,106 @@
+"""``sitl-bridge serve``: only the vehicle side, like an ArduPilot SITL swarm.
+
+The world flies the scenario's aircraft in real time (times ``realtime``); every vehicle is a
+MAVLink system on its own UDP endpoint (``base_port + 10 k`` on ``bind_host``) and on every
+``gcs`` endpoint, and obeys whoever commands it (an external planner, ``sitl-bridge plan``, or a
+ground station). Nobody tells this side the plan, so its referee judges from the passes alone: a
+target is engaged when ``required`` distinct vehicles pass within the capture radius within the
+simultaneity tolerance of each other. It runs until stopped (Ctrl-C) or ``max_time_s``."""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from sitl_bridge.mavlink.codec import TlogWriter, wait_readable
+from sitl_bridge.mavlink.vehicle import VehicleServer
+from sitl_bridge.scenario import Scenario
+from sitl_bridge.world.referee import Pass
+from sitl_bridge.world.world import World
+
+
+@dataclass(frozen=True)
+class ServeResult:
+    end_time_s: float
+    engaged: tuple[tuple[int, tuple[Pass, ...]], ...]
+    passes: tuple[Pass, ...]
+    faults: tuple[tuple[int, float], ...]
+    stats: dict[str, int]
+    interrupted: bool
+
+
+def serve(
+    scenario: Scenario,
+    backend: str = "jsbsim",
+    realtime: float = 1.0,
+    gcs: Sequence[str] = (),
+    base_port: int = 14560,
+    bind_host: str = "127.0.0.1",
+    tlog: str | os.PathLike[str] | None = None,
+    announce: Callable[[str], None] = print,
+    stop: threading.Event | None = None,
+    max_time_s: float | None = None,
+) -> ServeResult:
+    """Serve until ``stop`` is set, ``max_time_s`` of simulated time, or KeyboardInterrupt
+    (Ctrl-C: the result says ``interrupted``; the sockets are closed and the .tlog complete)."""
+    world = World(scenario, backend)
+    writer = TlogWriter(tlog) if tlog is not None else None
+    try:
+        server = VehicleServer(world, gcs, writer, base_port, bind_host)
+    except BaseException:
+        if writer is not None:
+            writer.abort()
+        raise
+    for vid, ep in server.endpoints.items():
+        host, port = ep.address
+        announce(f"vehicle {vid}: sysid {vid} compid 1 at udp {host}:{port} "
+                 f"(connect with udpout:{host}:{port})")  # fmt: skip
+    for ep, url in zip(server.gcs, gcs, strict=True):
+        announce(f"ground stations: {url} (from udp {ep.address[0]}:{ep.address[1]})")
+    announce(f"serving {len(server.endpoints)} vehicles ({world.name}, {realtime:g}x real time); "
+             "Ctrl-C ends")  # fmt: skip
+    dt = scenario.planner.control_period_s
+    wall0 = time.monotonic()
+    endpoints = server.all_endpoints()
+    interrupted = False
+    try:
+        while not (stop is not None and stop.is_set()):
+            if max_time_s is not None and world.time_s >= max_time_s - 1e-9:
+                break
+            world.begin_step()
+            server.publish()
+            due = wall0 + (world.time_s + dt) / realtime
+            while (left := due - time.monotonic()) > 0:
+                wait_readable(endpoints, min(left, 0.05))
+                server.poll()
+            server.poll()
+            world.advance(dt)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        server.close()
+        if writer is not None:
+            writer.close()
+    ref = world.referee
+    return ServeResult(
+        world.time_s, tuple(ref.untasked()), tuple(ref.passes),
+        tuple((f.vehicle, f.time_s) for f in world.faults), server.stats(), interrupted,
+    )  # fmt: skip
+
+
+def describe(result: ServeResult) -> str:
+    lines = [f"served {result.end_time_s:.1f} s of simulated time; {len(result.passes)} passes "
+             f"over targets"]  # fmt: skip
+    for target, passes in result.engaged:
+        times = [p.time_s for p in passes]
+        lines.append(
+            f"target {target}: engaged by vehicles {', '.join(str(p.vehicle) for p in passes)} "
+            f"at {max(times):.2f} s (spread {max(times) - min(times):.3f} s, max miss "
+            f"{max(p.miss_m for p in passes):.1f} m)"
+        )
+    if result.faults:
+        lines.append("faults: " + ", ".join(f"{v}@{t:.1f}s" for v, t in result.faults))
+    return "\n".join(lines)
