@@ -1,0 +1,295 @@
+"""The vehicle side of MAVLink, commanded over real UDP sockets on loopback by a pymavlink
+encoder (in-process, kinematic world: quick), and the wire format of the fast path against
+pymavlink itself."""
+
+from __future__ import annotations
+
+import math
+import socket
+import time
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from sitl_bridge.link import DirectLink, check_link
+from sitl_bridge.mavlink import fast
+from sitl_bridge.mavlink.codec import TLOG_EPOCH_S, parse_datagram, split_frames
+from sitl_bridge.mavlink.link import MavlinkLink
+from sitl_bridge.mavlink.vehicle import VehicleServer
+from sitl_bridge.scenario import parse_scenario
+from sitl_bridge.world.base import VehicleInit, check_backend
+from sitl_bridge.world.world import World
+
+PAIR = """name: pair
+vehicles:
+  - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 90, speed_mps: 135}
+  - {id: 2, type: type1, x_m: 0, y_m: 2000, heading_deg: 90, speed_mps: 135}
+targets:
+  - {id: 1, x_m: 6000, y_m: 1500, required: 2}
+"""
+
+
+class Client:
+    """A ground station on its own socket: pymavlink encodes and parses, UDP carries."""
+
+    def __init__(self, server: VehicleServer, vehicle: int, sysid: int = 255):
+        self.server = server
+        self.to = server.address(vehicle)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(2.0)
+        self.mav = mavlink.MAVLink(None, sysid, 190)
+
+    def send(self, msg) -> None:
+        self.sock.sendto(msg.pack(self.mav), self.to)
+
+    def exchange(self, msg) -> list:
+        """Send, let the vehicle side act, and return what came back."""
+        self.send(msg)
+        deadline = time.monotonic() + 2.0
+        while (
+            self.server.stats()["datagrams_received"] == self._seen and time.monotonic() < deadline
+        ):
+            self.server.poll()
+        return self.read()
+
+    def read(self) -> list:
+        out = []
+        self.sock.settimeout(0.2)
+        try:
+            while True:
+                data = self.sock.recv(65535)
+                out += parse_datagram(data)[0]
+        except TimeoutError:
+            pass
+        return out
+
+    @property
+    def _seen(self) -> int:
+        return self._rx
+
+    def command(self, cmd: int, *p: float, as_int: bool = True, target: int = 1, frame: int = 3):
+        p = (*p, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)[:7]
+        if as_int:
+            msg = self.mav.command_int_encode(target, 1, frame, cmd, 0, 0, p[0], p[1], p[2],
+                                              p[3], int(p[4]), int(p[5]), p[6])  # fmt: skip
+        else:
+            msg = self.mav.command_long_encode(target, 1, cmd, 0, *p)
+        self._rx = self.server.stats()["datagrams_received"]
+        replies = self.exchange(msg)
+        acks = [m for m in replies if m.get_type() == "COMMAND_ACK" and m.command == cmd]
+        return acks[0].result if acks else None, replies
+
+
+@pytest.fixture
+def served():
+    world = World(parse_scenario(PAIR, "pair"), "kinematic")
+    server = VehicleServer(world)
+    yield world, server
+    server.close()
+
+
+def test_guided_commands_are_acknowledged_and_range_checked(served):
+    world, server = served
+    c = Client(server, 1)
+    sysm = server.systems[1]
+    assert c.command(43002, 0, 200.0, 20.0)[0] == mavlink.MAV_RESULT_ACCEPTED
+    assert sysm.heading_deg == 200.0
+    before = sysm.state()
+    for bad in ((0, 400.0, 20.0), (0, math.nan, 20.0), (0, 360.0, 0.0), (0, -10.0, 0.0),
+                (2, 100.0, 0.0), (0, 100.0, -1.0), (0, math.inf, 0.0)):  # fmt: skip
+        assert c.command(43002, *bad)[0] == mavlink.MAV_RESULT_DENIED, bad
+        assert sysm.state() == before
+    assert c.command(43000, 0, 130.0, as_int=False)[0] == mavlink.MAV_RESULT_ACCEPTED
+    assert sysm.speed_mps == 130.0
+    assert c.command(43000, 0, 300.0)[0] == mavlink.MAV_RESULT_DENIED
+    assert c.command(43000, 0, math.nan)[0] == mavlink.MAV_RESULT_DENIED
+    assert c.command(178, 0, 125.0, -1)[0] == mavlink.MAV_RESULT_ACCEPTED
+    assert sysm.speed_mps == 125.0
+    assert c.command(178, 0, -1.0)[0] == mavlink.MAV_RESULT_ACCEPTED  # -1: no change
+    assert sysm.speed_mps == 125.0
+    assert c.command(43001, 0, 0, 0, 0, 0, 0, 1200.0)[0] == mavlink.MAV_RESULT_ACCEPTED
+    assert sysm.altitude_m == 1200.0
+    assert c.command(43001, 0, 0, 0, 0, 0, 0, 1e9)[0] == mavlink.MAV_RESULT_DENIED
+    assert c.command(31337)[0] == mavlink.MAV_RESULT_UNSUPPORTED
+    assert sysm.state()[1:4] == (200.0, 125.0, 1200.0)
+    # the commanded setpoint reaches the aircraft
+    world.advance(5.0)
+    assert abs(world.truth()[0].course_deg - 90.0) > 40.0
+
+
+def test_commands_for_another_system_are_ignored(served):
+    _, server = served
+    c = Client(server, 1)
+    before = server.systems[1].state()
+    result, _ = c.command(43002, 0, 10.0, 0.0, target=2)  # sent to vehicle 1's endpoint
+    assert result is None and server.systems[1].state() == before
+    assert server.systems[2].heading_deg == 90.0
+    assert server.systems[1].stats.ignored == 1
+
+
+def test_modes_parameters_missions_and_requests(served):
+    world, server = served
+    c = Client(server, 2)
+    sysm = server.systems[2]
+    assert c.command(176, 1, 12, target=2)[0] == mavlink.MAV_RESULT_ACCEPTED  # LOITER
+    assert sysm.mode == 12 and world.circling(2)
+    assert c.command(43002, 0, 10.0, 0.0, target=2)[0] == mavlink.MAV_RESULT_FAILED
+    assert c.command(176, 1, 99, target=2)[0] == mavlink.MAV_RESULT_DENIED
+    c._rx = server.stats()["datagrams_received"]
+    replies = c.exchange(c.mav.set_mode_encode(2, 1, 15))  # SET_MODE back to GUIDED
+    assert any(m.get_type() == "COMMAND_ACK" and m.result == 0 for m in replies)
+    assert sysm.mode == 15 and not world.circling(2)
+    c._rx = server.stats()["datagrams_received"]
+    params = c.exchange(c.mav.param_request_list_encode(2, 1))
+    names = {m.param_id: m.param_value for m in params if m.get_type() == "PARAM_VALUE"}
+    assert names["AIRSPEED_MIN"] == 121.0 and names["AIRSPEED_MAX"] == 148.0
+    assert names["SYSID_THISMAV"] == 2.0 and len(names) == params[0].param_count
+    c._rx = server.stats()["datagrams_received"]
+    (count,) = [m for m in c.exchange(c.mav.mission_request_list_encode(2, 1))
+                if m.get_type() == "MISSION_COUNT"]  # fmt: skip
+    assert count.count == 0 and count.target_system == 255
+    result, replies = c.command(512, 242, target=2)  # REQUEST_MESSAGE HOME_POSITION
+    assert result == 0 and any(m.get_type() == "HOME_POSITION" for m in replies)
+    result, replies = c.command(520, 1, target=2)
+    assert result == 0 and any(m.get_type() == "AUTOPILOT_VERSION" for m in replies)
+    assert c.command(511, 33, 200_000, target=2)[0] == 0  # GLOBAL_POSITION_INT at 5 Hz
+    assert sysm.intervals[33] == pytest.approx(0.2)
+    assert c.command(511, 33, 1, target=2)[0] == mavlink.MAV_RESULT_DENIED
+    assert c.command(400, 0, target=2)[0] == mavlink.MAV_RESULT_DENIED  # no disarm in flight
+
+
+def test_telemetry_rates_follow_simulated_time(served):
+    world, server = served
+    c = Client(server, 1)
+    c._rx = server.stats()["datagrams_received"]
+    c.exchange(c.mav.heartbeat_encode(6, 8, 0, 0, 4))  # become a peer
+    counts: dict[str, int] = {}
+    for _ in range(200):  # 10 s of simulated time
+        server.publish()
+        world.advance(0.05)
+    for m in c.read():
+        counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
+    assert counts["GLOBAL_POSITION_INT"] == counts["ATTITUDE"] == counts["VFR_HUD"] == 100
+    assert counts["SYS_STATUS"] == counts["GPS_RAW_INT"] == 20
+    assert counts["HEARTBEAT"] == 10 and counts["HOME_POSITION"] == 1
+
+
+def test_ten_thousand_hostile_datagrams_change_nothing(served):
+    _, server = served
+    rng = np.random.default_rng(7)
+    c = Client(server, 1)
+    good = [
+        c.mav.command_int_encode(1, 1, 3, 43002, 0, 0, 0, 123.0, 0, 0, 0, 0, 0).pack(c.mav),
+        c.mav.command_long_encode(1, 1, 176, 0, 1, 12, 0, 0, 0, 0, 0).pack(c.mav),
+        c.mav.set_mode_encode(1, 1, 11).pack(c.mav),
+        c.mav.param_request_list_encode(1, 1).pack(c.mav),
+    ]
+    before = {v: s.state() for v, s in server.systems.items()}
+    sent = 0
+    for k in range(10_000):
+        kind = k % 3
+        if kind == 0:  # random bytes, some starting like a frame
+            data = rng.bytes(int(rng.integers(1, 300)))
+            if k % 2:
+                data = b"\xfd" + data
+        else:
+            base = bytearray(good[k % len(good)])
+            if kind == 1:  # truncated
+                base = base[: int(rng.integers(1, len(base)))]
+            else:  # bit-flipped (1-3 distinct bits)
+                for bit in rng.choice(8 * len(base), size=int(rng.integers(1, 4)), replace=False):
+                    base[bit // 8] ^= 1 << (bit % 8)
+            data = bytes(base)
+        c.sock.sendto(data, c.to)
+        sent += 1
+        if k % 200 == 0:
+            server.poll()
+    deadline = time.monotonic() + 5
+    while (
+        server.endpoints[1].rx.get(c.sock.getsockname(), 0) < sent and time.monotonic() < deadline
+    ):
+        server.poll()
+    assert server.endpoints[1].rx[c.sock.getsockname()] == sent
+    assert {v: s.state() for v, s in server.systems.items()} == before
+    assert server.bad_datagrams > 9_000
+    # and it still answers
+    assert c.command(43002, 0, 45.0, 0.0)[0] == mavlink.MAV_RESULT_ACCEPTED
+
+
+def test_fast_path_matches_pymavlink_both_ways():
+    mav = mavlink.MAVLink(None, 7, 1)
+    cases = {
+        0: (1, 3, 137, 15, 4, 3),
+        33: (1234, -339500000, 1511800000, 1000000, 999000, -123, 456, 7, 35999),
+        30: (1234, 0.1, -0.2, 3.0, 0.01, -0.02, 0.03),
+        74: (135.5, 134.0, 270, 55, 1000.0, -0.5),
+        1: (0x2F, 0x2F, 0x2F, 100, 12600, -1, 99, 0, 0, 0, 0, 0, 0, 0, 0, 0),
+        24: (5_000_000, 3, -339500000, 1511800000, 1000, 80, 120, 13500, 9000, 14, 0, 0, 0, 0,
+             0, 0),
+        77: (43002, 2, 0, 0, 255, 190),
+    }  # fmt: skip
+    for msgid, values in cases.items():
+        frame = fast.pack(mav, msgid, *values)
+        (msg,), bad = parse_datagram(frame)
+        assert bad == 0 and msg.get_msgId() == msgid and msg.get_srcSystem() == 7
+        cls = mavlink.mavlink_map[msgid]
+        for name, v in zip(cls.fieldnames, values, strict=True):
+            assert getattr(msg, name) == pytest.approx(v, rel=1e-6), (msgid, name)
+        ref = cls(*values).pack(mav)  # pymavlink's own frame decodes the same
+        mid, sysid, compid, fields = fast.decode(ref)
+        assert (mid, sysid, compid) == (msgid, 7, 1)
+        idx = fast.field_index(msgid)
+        for name, v in zip(cls.fieldnames, values, strict=True):
+            assert fields[idx[name]] == pytest.approx(v, rel=1e-6)
+        corrupt = bytearray(ref)
+        corrupt[-3] ^= 0x10
+        assert fast.decode(bytes(corrupt)) is None
+    with pytest.raises(ValueError):
+        fast.pack(mav, 33, 1, 2)  # wrong number of fields
+
+
+def test_tlog_frames_and_stamps(tmp_path):
+    from pymavlink import mavutil
+
+    from sitl_bridge.mavlink.codec import TlogWriter
+
+    mav = mavlink.MAVLink(None, 3, 1)
+    a = mav.heartbeat_encode(1, 3, 137, 15, 4).pack(mav)
+    b = fast.pack(mav, 74, 130.0, 130.0, 90, 50, 1000.0, 0.0)
+    assert split_frames(a + b) == [a, b]
+    w = TlogWriter(tmp_path / "x.tlog")
+    w.write(1.5, a + b)
+    w.write(2.25, a)
+    assert not (tmp_path / "x.tlog").exists()  # complete or absent
+    w.close()
+    log = mavutil.mavlink_connection(str(tmp_path / "x.tlog"))
+    got = []
+    while (m := log.recv_match()) is not None:
+        got.append((m.get_type(), m._timestamp - TLOG_EPOCH_S))
+    assert got == [("HEARTBEAT", 1.5), ("VFR_HUD", 1.5), ("HEARTBEAT", 2.25)]
+
+
+def test_every_backend_passes_the_conformance_check():
+    from planners.model import TYPE1
+    from sitl_bridge.world.jsbsim_backend import JSBSimBackend
+    from sitl_bridge.world.kinematic import KinematicBackend
+
+    vehicles = [
+        VehicleInit(1, TYPE1, 0, 0, 90, 135, 1000),
+        VehicleInit(2, TYPE1, 900, 0, 0, 130, 1150),
+    ]
+    for backend in (KinematicBackend(), JSBSimBackend()):
+        check_backend(backend, vehicles)
+
+
+@pytest.mark.parametrize("backend", ["kinematic", "jsbsim"])
+def test_every_link_passes_the_conformance_check(backend):
+    for make in (DirectLink, MavlinkLink):
+        world = World(parse_scenario(PAIR, "pair"), backend)
+        link = make(world)
+        try:
+            check_link(link, world)
+        finally:
+            link.close()
