@@ -12,6 +12,8 @@ import yaml
 
 from sitl_bridge.cli import main
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ("f16", "f16-agile", "f16-agile-light")
 

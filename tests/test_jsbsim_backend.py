@@ -18,6 +18,8 @@ from sitl_bridge.world.jsbsim_backend import (
     load_reference,
 )
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def vtype() -> VehicleType:

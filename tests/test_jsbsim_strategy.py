@@ -9,6 +9,8 @@ import pytest
 from sitl_bridge.runner import planning_types, run
 from sitl_bridge.scenario import load_scenario, parse_scenario
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -25,7 +27,7 @@ def test_example1_on_jsbsim_engages_every_engageable_target(airframe):
     scenario = _example1(airframe)
     if airframe != "f16":  # the planners fly the configuration's identified model (1)
         assert planning_types(scenario, "jsbsim")[1].airframe == airframe
-    result = run(scenario, backend="jsbsim")
+    result = run(scenario, backend="jsbsim", link="direct")  # over MAVLink: test_mavlink_run
     n_active = len(scenario.vehicles) - len(result.faults)
     engaged = {a.target for a in result.attempts if a.engaged}
     for t in scenario.targets:
@@ -33,9 +35,10 @@ def test_example1_on_jsbsim_engages_every_engageable_target(airframe):
             assert t.id in engaged, (t, result.unengaged, result.attempts)
     spreads = [a.spread_s for a in result.attempts if a.engaged]
     misses = [d for a in result.attempts if a.engaged for _, d in a.miss_m]
-    # engaged means within the scenario's simultaneity tolerance and capture radius
-    assert max(spreads) <= scenario.planner.simultaneity_tolerance_s
-    assert max(misses) <= scenario.planner.capture_radius_m
+    # measured bounds, well inside the engagement definition (tolerance 1 s, capture 50 m):
+    # measured 0.010 s / 29.7 m (f16), 0.004 s / 5.6 m (agile), 0.008 s / 9.6 m (agile-light)
+    assert max(spreads) <= 0.05
+    assert max(misses) <= 40.0
     print(
         f"jsbsim example1 ({airframe}): total {result.total_time_s:.2f} s, worst spread "
         f"{max(spreads):.4f} s, worst miss {max(misses):.2f} m"

@@ -1,0 +1,137 @@
+"""Whole runs over the MAVLink link in lockstep: JSBSim example1, determinism, the direct link
+beside it, a fault learned from silence, and the run's .tlog read back."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from planners.strategy import Decision
+from sitl_bridge.report import summary
+from sitl_bridge.runner import run
+from sitl_bridge.scenario import load_scenario, parse_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+FOUR = """name: four
+vehicles:
+  - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 90, speed_mps: 135}
+  - {id: 2, type: type2, x_m: 0, y_m: 3000, heading_deg: 45, speed_mps: 130}
+  - {id: 3, type: type1, x_m: 2000, y_m: -2000, heading_deg: 0, speed_mps: 140}
+  - {id: 4, type: type2, x_m: -3000, y_m: 1000, heading_deg: 120, speed_mps: 125}
+targets:
+  - {id: 1, x_m: 9000, y_m: 4000, required: 2}
+  - {id: 2, x_m: 4000, y_m: -9000, required: 2}
+"""
+
+
+def _timeless(s: dict) -> dict:
+    s = dict(s)
+    for key in ("max_decision_compute_s", "wall_s"):
+        s.pop(key)
+    return s
+
+
+@pytest.mark.slow
+def test_example1_on_jsbsim_over_mavlink_in_lockstep():
+    scenario = load_scenario(ROOT / "scenarios" / "example1.yaml")
+    first = run(scenario, "jsbsim")  # mavlink is the default link on JSBSim
+    assert first.link == "mavlink"
+    n_active = len(scenario.vehicles) - len(first.faults)
+    engaged = {a.target for a in first.attempts if a.engaged}
+    for t in scenario.targets:
+        if t.required <= n_active:
+            assert t.id in engaged, (t, first.unengaged)
+    spreads = [a.spread_s for a in first.attempts if a.engaged]
+    misses = [d for a in first.attempts if a.engaged for _, d in a.miss_m]
+    print(f"jsbsim example1 over mavlink: worst spread {max(spreads):.4f} s, worst miss "
+          f"{max(misses):.1f} m, {first.link_stats}")  # fmt: skip
+    assert max(spreads) <= 0.05
+    assert max(misses) <= 40.0
+    assert first.link_stats["ground_acks_accepted"] > 1000
+    assert first.link_stats["vehicles_denied"] == 0
+    second = run(scenario, "jsbsim")
+    assert _timeless(summary(first)) == _timeless(summary(second))
+
+
+def test_direct_and_mavlink_links_agree_on_a_fault_free_scenario():
+    scenario = parse_scenario(FOUR, "four")
+    direct = run(scenario, "kinematic", link="direct")
+    mav = run(scenario, "kinematic", link="mavlink")
+    assert direct.all_engaged and mav.all_engaged and not direct.faults
+    d_alloc = [(d.time_s, [(j, v) for j, v, _ in d.assignments]) for d in direct.decisions]
+    m_alloc = [(d.time_s, [(j, v) for j, v, _ in d.assignments]) for d in mav.decisions]
+    assert [a for _, a in d_alloc] == [a for _, a in m_alloc]
+    assert [t for t, _ in d_alloc] == pytest.approx([t for t, _ in m_alloc], abs=0.06)
+    assert len(direct.attempts) == len(mav.attempts)
+    worst = 0.0
+    for a, b in zip(direct.attempts, mav.attempts, strict=True):
+        assert (a.target, a.vehicles) == (b.target, b.vehicles)
+        for (va, ta), (vb, tb) in zip(a.arrivals_s, b.arrivals_s, strict=True):
+            assert va == vb
+            worst = max(worst, abs(ta - tb))
+    print(f"direct vs mavlink: largest arrival-time difference {worst:.4f} s")
+    assert worst <= 0.05
+
+
+def test_a_fault_reaches_the_planner_only_as_silence():
+    scenario = parse_scenario(FOUR, "four")
+    base = run(scenario, "kinematic", link="mavlink")
+    victim = base.attempts[0].vehicles[0]
+    text = FOUR + f"faults:\n  - {{vehicle: {victim}, time_s: 20.0}}\n"
+    result = run(parse_scenario(text, "four-fault"), "kinematic", link="mavlink")
+    assert result.faults == ((victim, 20.0),)
+    later = [d for d in result.decisions if d.time_s > 20.0]
+    assert later, "the loss makes the planner allocate again"
+    declared = later[0].time_s - 20.0
+    # the planner hears of the loss only when the heartbeat timeout (3 s) has run out
+    assert 2.9 <= declared <= 3.0 + 0.06, declared
+    assert all(victim not in vs for _, vs, _ in later[0].assignments)
+    lost_target = base.attempts[0].target
+    failed = [a for a in result.attempts if a.target == lost_target and not a.engaged]
+    assert failed and f"vehicle {victim} lost" in failed[0].reason
+    again = [a for a in result.attempts if a.target == lost_target and a.engaged]
+    assert again and victim not in again[0].vehicles and again[0].assigned_at_s > 20.0
+    assert result.link_stats["ground_declared_inactive"] == 1
+
+
+def test_the_tlog_of_a_run_reads_back(tmp_path):
+    from pymavlink import mavutil
+
+    from sitl_bridge.mavlink.codec import TLOG_EPOCH_S
+
+    scenario = parse_scenario(FOUR.replace("required: 2}\n  - {id: 2", "required: 2}\n#"), "t")
+    path = tmp_path / "run.tlog"
+    result = run(scenario, "kinematic", link="mavlink", link_options={"tlog": path})
+    log = mavutil.mavlink_connection(str(path))
+    beats: set[int] = set()
+    gpi: dict[int, list[float]] = {}
+    commands = acks = 0
+    while (m := log.recv_match()) is not None:
+        kind, t = m.get_type(), m._timestamp - TLOG_EPOCH_S
+        if kind == "HEARTBEAT" and m.get_srcComponent() == 1:
+            beats.add(m.get_srcSystem())
+        elif kind == "GLOBAL_POSITION_INT":
+            gpi.setdefault(m.get_srcSystem(), []).append(t)
+        elif kind == "COMMAND_INT" and m.get_srcSystem() == 255:
+            commands += 1
+        elif kind == "COMMAND_ACK":
+            acks += 1
+    assert beats == {1, 2, 3, 4}
+    for times in gpi.values():
+        assert times[-1] == pytest.approx(result.end_time_s, abs=0.2)
+        rate = (len(times) - 1) / (times[-1] - times[0])
+        assert rate == pytest.approx(10.0, rel=0.01)  # 10 Hz of simulated time
+    assert commands > 100 and acks == commands
+
+
+def test_every_decision_is_an_event_of_the_run():
+    """Guard: the decisions the runner reports are the strategy's (the tasking the referee
+    judges against)."""
+    result = run(parse_scenario(FOUR, "four"), "kinematic", link="mavlink")
+    assert all(isinstance(d, Decision) for d in result.decisions)
+    assigned = {(a.target, a.assigned_at_s) for a in result.attempts}
+    declared = {(j, d.time_s) for d in result.decisions for j, _, _ in d.assignments}
+    assert assigned == declared
+    assert not result.disagreements
