@@ -45,6 +45,9 @@ def plan(
     discover_timeout_s: float = 30.0,
     announce: Callable[[str], None] = print,
 ) -> PlanResult:
+    from sitl_bridge.runner import _warm_solvers
+
+    _warm_solvers()  # build the CasADi problems before the clock runs
     types = planning_types(scenario, backend)
     ground = GroundStation(
         FlatEarth(scenario.origin.lat_deg, scenario.origin.lon_deg), scenario.origin.alt_m,

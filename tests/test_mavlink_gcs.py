@@ -1,0 +1,179 @@
+"""`sitl-bridge serve` as its own process, seen and steered by a real pymavlink ground station
+(this test process) over UDP, and `serve` + `plan` as two processes flying a scenario together."""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.slow
+
+THREE = """name: three
+origin: {lat_deg: -33.95, lon_deg: 151.18, alt_m: 0}
+vehicles:
+  - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 90, speed_mps: 135}
+  - {id: 2, type: type1, x_m: 0, y_m: 3000, heading_deg: 0, speed_mps: 135}
+  - {id: 3, type: type2, x_m: 3000, y_m: 0, heading_deg: 270, speed_mps: 130}
+targets:
+  - {id: 1, x_m: 40000, y_m: 40000, required: 3}
+"""
+
+PAIR = """name: pair
+vehicles:
+  - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 90, speed_mps: 135}
+  - {id: 2, type: type1, x_m: 0, y_m: 2000, heading_deg: 90, speed_mps: 135}
+targets:
+  - {id: 1, x_m: 6000, y_m: 1500, required: 2}
+"""
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_serve(path: Path, *extra: str) -> tuple[subprocess.Popen, dict[int, str]]:
+    cmd = [sys.executable, "-m", "sitl_bridge.cli", "serve", str(path), "--base-port", "0", *extra]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    endpoints: dict[int, str] = {}
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        m = re.match(r"vehicle (\d+): .*connect with (udpout:[\d.]+:\d+)", line)
+        if m:
+            endpoints[int(m.group(1))] = m.group(2)
+        if line.startswith("serving"):
+            return proc, endpoints
+    raise AssertionError(f"serve did not start: {proc.stderr.read() if proc.stderr else ''}")
+
+
+def stop(proc: subprocess.Popen) -> tuple[int, str]:
+    proc.send_signal(signal.SIGINT)
+    t0 = time.monotonic()
+    out, _ = proc.communicate(timeout=10)
+    return proc.returncode, out, time.monotonic() - t0
+
+
+def course_deg(m) -> float:
+    return math.degrees(math.atan2(m.vy, m.vx)) % 360.0
+
+
+def wait(conn, kind: str, pred, timeout_s: float):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        m = conn.recv_match(type=kind, blocking=True, timeout=0.5)
+        if m is not None and pred(m):
+            return m
+    raise AssertionError(f"no {kind} as expected within {timeout_s} s")
+
+
+def command(conn, sysid: int, cmd: int, p1=0.0, p2=0.0, p3=0.0) -> int:
+    conn.mav.command_int_send(sysid, 1, 3, cmd, 0, 0, p1, p2, p3, 0, 0, 0, 0)
+    ack = wait(conn, "COMMAND_ACK",
+               lambda a: a.get_srcSystem() == sysid and a.command == cmd, 5.0)  # fmt: skip
+    return ack.result
+
+
+def test_a_ground_station_sees_and_steers_the_fleet(tmp_path):
+    from pymavlink import mavutil
+
+    from sitl_bridge.frames import FlatEarth
+
+    path = tmp_path / "three.yaml"
+    path.write_text(THREE)
+    port = free_port()
+    proc, _ = start_serve(path, "--realtime", "10", "--gcs", f"udpout:127.0.0.1:{port}")
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255,
+                                      dialect="ardupilotmega")  # fmt: skip
+    try:
+        beats = {}
+        deadline = time.monotonic() + 20
+        while len(beats) < 3 and time.monotonic() < deadline:
+            m = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+            if m is not None:
+                beats[m.get_srcSystem()] = m
+        assert set(beats) == {1, 2, 3}
+        for sysid, hb in beats.items():
+            assert hb.get_srcComponent() == 1
+            assert hb.type == mavutil.mavlink.MAV_TYPE_FIXED_WING
+            assert hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+            assert hb.custom_mode == 15, sysid
+
+        frame = FlatEarth(-33.95, 151.18)
+        starts = {1: (0.0, 0.0), 2: (0.0, 3000.0), 3: (3000.0, 0.0)}
+        for sysid in (1, 2, 3):
+            p = wait(conn, "GLOBAL_POSITION_INT", lambda m, s=sysid: m.get_srcSystem() == s, 5)
+            x, y = frame.to_xy(p.lat * 1e-7, p.lon * 1e-7)
+            t = p.time_boot_ms / 1000.0
+            speed = math.hypot(p.vx, p.vy) / 100.0
+            assert speed == pytest.approx(135.0 if sysid < 3 else 130.0, abs=3.0)
+            sx, sy = starts[sysid]
+            assert math.hypot(x - sx, y - sy) == pytest.approx(speed * t, abs=0.05 * speed * t + 30)
+            assert p.relative_alt == pytest.approx(1000_000 + 150_000 * (sysid - 1), abs=30_000)
+
+        # vehicle 1: heading 90 -> 180 by COMMAND_INT 43002
+        assert command(conn, 1, 43002, 0, 180.0, 20.0) == 0
+        wait(conn, "GLOBAL_POSITION_INT",
+             lambda m: m.get_srcSystem() == 1 and abs(course_deg(m) - 180.0) < 2.0, 10)  # fmt: skip
+        assert command(conn, 1, 43002, 0, 400.0) == mavutil.mavlink.MAV_RESULT_DENIED
+        assert command(conn, 1, 43002, 0, float("nan")) == mavutil.mavlink.MAV_RESULT_DENIED
+        assert command(conn, 1, 31337) == mavutil.mavlink.MAV_RESULT_UNSUPPORTED
+        t_end = time.monotonic() + 1.0  # 10 s of simulated time: still on 180
+        while time.monotonic() < t_end:
+            m = wait(conn, "GLOBAL_POSITION_INT", lambda m: m.get_srcSystem() == 1, 2)
+            assert abs(course_deg(m) - 180.0) < 3.0
+
+        # vehicle 2 to LOITER: it circles where it was
+        conn.mav.command_long_send(2, 1, 176, 0, 1, 12, 0, 0, 0, 0, 0)
+        wait(conn, "HEARTBEAT", lambda m: m.get_srcSystem() == 2 and m.custom_mode == 12, 5)
+        first = wait(conn, "GLOBAL_POSITION_INT", lambda m: m.get_srcSystem() == 2, 2)
+        centre = frame.to_xy(first.lat * 1e-7, first.lon * 1e-7)
+        turned, last = 0.0, course_deg(first)
+        far = 0.0
+        t_end = time.monotonic() + 6.0  # 60 s of simulated time
+        while time.monotonic() < t_end:
+            m = wait(conn, "GLOBAL_POSITION_INT", lambda m: m.get_srcSystem() == 2, 2)
+            c = course_deg(m)
+            turned += (c - last + 180.0) % 360.0 - 180.0
+            last = c
+            x, y = frame.to_xy(m.lat * 1e-7, m.lon * 1e-7)
+            far = max(far, math.hypot(x - centre[0], y - centre[1]))
+        assert abs(turned) > 270.0  # going round
+        assert far < 3500.0  # round where it was (radius 1500 m)
+    finally:
+        conn.close()
+        code, out, took = stop(proc)
+    assert code == 130 and took < 2.0, (code, took, out)
+    assert "served" in out
+
+
+def test_serve_and_plan_as_two_processes_engage_the_targets(tmp_path):
+    path = tmp_path / "pair.yaml"
+    path.write_text(PAIR)
+    proc, endpoints = start_serve(path, "--realtime", "5", "--gcs",
+                                  f"udpout:127.0.0.1:{free_port()}")  # fmt: skip
+    try:
+        args = [a for v in sorted(endpoints) for a in ("--connect", endpoints[v])]
+        planner = subprocess.run(
+            [sys.executable, "-m", "sitl_bridge.cli", "plan", str(path), *args, "--realtime",
+             "5"], capture_output=True, text=True, timeout=120, env={**os.environ},
+        )  # fmt: skip
+    finally:
+        code, out, _ = stop(proc)
+    print(planner.stdout, out)
+    assert planner.returncode == 0, planner.stderr
+    assert "engaged: 1" in planner.stdout  # the planner's view
+    m = re.search(r"target 1: engaged by vehicles 1, 2 at [\d.]+ s \(spread ([\d.]+) s, max miss "
+                  r"([\d.]+) m\)", out)  # fmt: skip
+    assert m, out  # and the ground truth on the vehicles' side
+    assert float(m.group(1)) <= 0.5 and float(m.group(2)) <= 50.0
+    assert code == 130
