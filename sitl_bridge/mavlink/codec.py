@@ -225,7 +225,13 @@ class TlogWriter:
 
 def split_frames(data: bytes) -> list[bytes]:
     """The MAVLink frames of a well-formed datagram, by their length fields (v1 0xFE, v2 0xFD
-    with the signature flag)."""
+    with the signature flag); what does not fit that framing ends the list (see
+    :func:`frames_of`)."""
+    return frames_of(data)[0]
+
+
+def frames_of(data: bytes) -> tuple[list[bytes], bool]:
+    """:func:`split_frames`, and whether the frames were the whole datagram."""
     out, i, n = [], 0, len(data)
     while i + 2 <= n:
         magic, length = data[i], data[i + 1]
@@ -235,6 +241,8 @@ def split_frames(data: bytes) -> list[bytes]:
             size = 6 + length + 2
         else:
             break
+        if i + size > n:
+            break
         out.append(data[i : i + size])
         i += size
-    return out
+    return out, i == n

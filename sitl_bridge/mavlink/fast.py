@@ -31,6 +31,7 @@ except ImportError:  # pragma: no cover
 
 @dataclass(frozen=True)
 class _Def:
+    name: str
     msgid: int
     crc_extra: bytes
     body: struct.Struct
@@ -48,7 +49,7 @@ def _definition(msgid: int) -> _Def | None:
         if cls is None or any(cls.array_lengths):
             return None
         d = _Def(
-            msgid, bytes([cls.crc_extra]), struct.Struct(cls.unpacker.format),
+            cls.msgname, msgid, bytes([cls.crc_extra]), struct.Struct(cls.unpacker.format),
             tuple(cls.orders), {n: i for i, n in enumerate(cls.ordered_fieldnames)},
         )  # fmt: skip
         _DEFS[msgid] = d
@@ -108,3 +109,43 @@ def decode(frame: bytes) -> tuple[int, int, int, tuple[Any, ...]] | None:
     if plen < d.body.size:
         payload = payload + bytes(d.body.size - plen)
     return msgid, frame[5], frame[6], d.body.unpack(payload)
+
+
+class Message:
+    """A decoded fast-path message with pymavlink's accessors (``get_type``, ``get_srcSystem``,
+    ``get_srcComponent``, ``get_msgId`` and the fields as attributes; char arrays as str)."""
+
+    __slots__ = ("_d", "_f", "_src")
+
+    def __init__(self, d: _Def, src: tuple[int, int], fields: tuple[Any, ...]) -> None:
+        self._d, self._src, self._f = d, src, fields
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            v = self._f[self._d.index[name]]
+        except KeyError:
+            raise AttributeError(name) from None
+        if isinstance(v, bytes):
+            return v.split(b"\x00", 1)[0].decode("ascii", "replace")
+        return v
+
+    def get_type(self) -> str:
+        return self._d.name
+
+    def get_msgId(self) -> int:  # noqa: N802 (pymavlink's names)
+        return self._d.msgid
+
+    def get_srcSystem(self) -> int:  # noqa: N802
+        return self._src[0]
+
+    def get_srcComponent(self) -> int:  # noqa: N802
+        return self._src[1]
+
+
+def message(frame: bytes) -> Message | None:
+    """:func:`decode` as a :class:`Message` (None: not on the fast path, or corrupt)."""
+    got = decode(frame)
+    if got is None:
+        return None
+    msgid, sysid, compid, fields = got
+    return Message(_DEFS[msgid], (sysid, compid), fields)

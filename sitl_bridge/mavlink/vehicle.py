@@ -48,6 +48,7 @@ from sitl_bridge.mavlink.codec import (
     EndpointURL,
     TlogWriter,
     finite,
+    frames_of,
     mavlink,
     new_mav,
     open_endpoint,
@@ -137,22 +138,28 @@ class VehicleSystem:
     # ------------------------------------------------------------------ telemetry
     def due(self, t: float, truth: VehicleTruth) -> list[bytes]:
         out = []
+        common = None
         for msgid, interval in self.intervals.items():
             if interval <= 0:
                 continue
             nxt = self.next_due.get(msgid, 0.0)
             if t + 1e-9 >= nxt:
                 self.next_due[msgid] = max(nxt + interval, t + 0.5 * interval)
-                out.append(self.message(msgid, truth))
+                common = common or self._common(truth)
+                out.append(self.message(msgid, truth, common))
         return out
 
-    def message(self, msgid: int, tr: VehicleTruth) -> bytes:
+    def _common(self, tr: VehicleTruth) -> tuple[int, int, int, int]:
+        lat, lon = self.frame.to_latlon(tr.x_m, tr.y_m)
+        return (
+            round(tr.time_s * 1000.0) & 0xFFFFFFFF, round(lat * 1e7), round(lon * 1e7),
+            round((self.origin_alt_m + tr.altitude_m) * 1000.0),
+        )  # fmt: skip
+
+    def message(self, msgid: int, tr: VehicleTruth, common: tuple | None = None) -> bytes:
         """One packed frame of ``msgid`` from this vehicle's state."""
         mav = self.mav
-        ms = round(tr.time_s * 1000.0) & 0xFFFFFFFF
-        lat, lon = self.frame.to_latlon(tr.x_m, tr.y_m)
-        lat_e7, lon_e7 = round(lat * 1e7), round(lon * 1e7)
-        alt_amsl_mm = round((self.origin_alt_m + tr.altitude_m) * 1000.0)
+        ms, lat_e7, lon_e7, alt_amsl_mm = common or self._common(tr)
         if msgid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
             return fast.pack(
                 mav, msgid, mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
@@ -269,9 +276,10 @@ class VehicleSystem:
         st.denied += result == DENIED
         st.unsupported += result == UNSUPPORTED
         st.failed += result == FAILED
-        return self.mav.command_ack_encode(
-            command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
-        )
+        return fast.pack(
+            self.mav, mavlink.MAVLINK_MSG_ID_COMMAND_ACK, command, result, 0, 0,
+            msg.get_srcSystem(), msg.get_srcComponent(),
+        )  # fmt: skip
 
     def _command(self, cmd: int, p: Sequence[float], frame: int | None, msg: Any,
                  tr: VehicleTruth) -> list[Any]:  # fmt: skip
@@ -404,6 +412,27 @@ def _name(param_id: Any) -> str:
     return str(param_id).rstrip("\x00")
 
 
+def _messages(data: bytes) -> tuple[list[Any], int]:
+    """The messages of a datagram: the fast path for whole, unsigned frames of scalar messages,
+    pymavlink for the rest (and for anything that is not cleanly framed)."""
+    frames, whole = frames_of(data)
+    if not whole:
+        return parse_datagram(data)
+    out: list[Any] = []
+    rest = []
+    for frame in frames:
+        m = fast.message(frame)
+        if m is None:
+            rest.append(frame)
+        else:
+            out.append(m)
+    bad = 0
+    if rest:
+        more, bad = parse_datagram(b"".join(rest))
+        out += more
+    return out, bad
+
+
 class VehicleServer:
     """All vehicles of a world on UDP: ``publish`` what is due, ``poll`` what has arrived.
 
@@ -426,15 +455,17 @@ class VehicleServer:
         self.systems: dict[int, VehicleSystem] = {}
         self.endpoints: dict[int, Endpoint] = {}
         self.gcs: list[Endpoint] = []
+        configuration = getattr(world.backend, "configuration", None)
+        refs: dict[str, Any] = {}
         try:
             for k, start in enumerate(world.starts):
                 vid = start.vehicle
                 vt = start.vtype
-                lo, hi = vt.v_min_mps, vt.v_max_mps
-                ref = getattr(world.backend, "configuration", None)
-                turn = vt.turn_rate_max_dps
-                if ref is not None:  # JSBSim: the speeds its autopilot's reference accepts
-                    r, _ = ref(vt.airframe)
+                lo, hi, turn = vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_dps
+                if configuration is not None:  # JSBSim: what its autopilot's reference flies
+                    if vt.airframe not in refs:
+                        refs[vt.airframe] = configuration(vt.airframe)[0]
+                    r = refs[vt.airframe]
                     lo, hi, turn = r.v_min_mps, r.v_max_mps, r.turn_rate_max_dps
                 self.systems[vid] = VehicleSystem(
                     vid, world, self.frame, sc.origin.alt_m, lo, hi, turn,
@@ -511,7 +542,7 @@ class VehicleServer:
     def _datagram(self, data: bytes, addr: Address, ep: Endpoint, truth: dict, only: int | None):
         if self.tlog is not None:
             self.tlog.write(self.world.time_s, data)
-        msgs, bad = parse_datagram(data)
+        msgs, bad = _messages(data)
         if bad:
             self.bad_datagrams += 1
         for msg in msgs:

@@ -112,6 +112,14 @@ class Referee:
             raise RuntimeError("Referee.start() was not called")
         n = track.shape[0]
         h = (t_end_s - self._last_t) / n
+        r = self.rules.capture_radius_m
+        if not self._in_pass.any():  # nobody near a target: nothing to look at frame by frame
+            reach = r + float(np.max(np.abs(track[-1] - self._last))) * 1.5 + 1.0
+            d0 = np.linalg.norm(self._last[:, None, :] - self._txy[None, :, :], axis=-1)
+            if d0.size == 0 or float(d0.min()) > reach:
+                self._last = track[-1].copy()
+                self._last_t = t_end_s
+                return []
         pts = np.concatenate([self._last[None], track], axis=0)  # (n+1, V, 2)
         p0 = pts[:-1, :, None, :] - self._txy[None, None, :, :]  # (n, V, T, 2)
         d = (pts[1:] - pts[:-1])[:, :, None, :]  # (n, V, 1, 2)
@@ -121,7 +129,6 @@ class Referee:
         s = np.clip(s, 0.0, 1.0)
         closest = np.linalg.norm(p0 + s[..., None] * d, axis=-1)  # (n, V, T)
         end_d = np.linalg.norm(pts[1:, :, None, :] - self._txy[None, None], axis=-1)
-        r = self.rules.capture_radius_m
         found: list[Pass] = []
         live = np.asarray(active, dtype=bool)
         if n and (closest.min(initial=np.inf) <= r or self._in_pass.any()):

@@ -1,0 +1,118 @@
+"""What the MAVLink link costs.
+
+1. The same scenario and backend in lockstep over ``direct`` and ``mavlink``, runs alternated in
+   one process so that both see the same machine load: median wall time of each and the ratio
+   (goal: MAVLink adds at most 15 % on JSBSim example1).
+2. Command-to-ACK round trip in real-time mode: a ``sitl-bridge serve`` process at 1x and a UDP
+   client sending COMMAND_INT 43002 to one vehicle, waiting for each COMMAND_ACK.
+
+Run: ``python benchmarks/bench_link.py [--scenario scenarios/example1.yaml] [--backend jsbsim]
+[--repeats 3] [--commands 200]``."""
+
+from __future__ import annotations
+
+import argparse
+import re
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+from sitl_bridge.mavlink.codec import parse_datagram  # noqa: E402
+from sitl_bridge.runner import run  # noqa: E402
+from sitl_bridge.scenario import load_scenario  # noqa: E402
+
+
+def lockstep(path: str, backend: str, repeats: int) -> None:
+    scenario = load_scenario(path)
+    run(scenario, "kinematic", link="direct")  # warm the solvers and imports
+    walls: dict[str, list[float]] = {"direct": [], "mavlink": []}
+    last = {}
+    for _ in range(repeats):
+        for link in ("direct", "mavlink"):
+            t0 = time.perf_counter()
+            result = run(scenario, backend, link=link)
+            walls[link].append(time.perf_counter() - t0)
+            last[link] = result
+    d, m = statistics.median(walls["direct"]), statistics.median(walls["mavlink"])
+    ratios = [b / a for a, b in zip(walls["direct"], walls["mavlink"], strict=True)]
+    print(f"{scenario.name} on {backend}, lockstep, {repeats} runs each (alternated):")
+    print(f"  direct : median {d:7.2f} s   runs {', '.join(f'{w:.2f}' for w in walls['direct'])}")
+    print(f"  mavlink: median {m:7.2f} s   runs {', '.join(f'{w:.2f}' for w in walls['mavlink'])}")
+    print(f"  ratio of medians {m / d:.3f}; per pair {', '.join(f'{r:.3f}' for r in ratios)} "
+          f"(goal <= 1.15)")  # fmt: skip
+    s = last["mavlink"].link_stats
+    print(f"  mavlink traffic: {s['vehicles_datagrams_sent']} datagrams from the vehicles, "
+          f"{s['vehicles_datagrams_received']} to them, {s['ground_commands_sent']} commands, "
+          f"{s['ground_acks_accepted']} accepted")  # fmt: skip
+    for link, r in last.items():
+        print(
+            f"  {link}: total {r.total_time_s} s, simulated {r.end_time_s:.1f} s "
+            f"({r.end_time_s / statistics.median(walls[link]):.1f} sim s per wall s)"
+        )
+
+
+def round_trip(commands: int) -> None:
+    scen = ROOT / "scenarios" / "example1.yaml"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sitl_bridge.cli", "serve", str(scen), "--base-port", "0",
+         "--realtime", "1", "--gcs", "udpout:127.0.0.1:9"],
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    target = None
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        m = re.match(r"vehicle 1: .*udpout:([\d.]+):(\d+)", line)
+        if m:
+            target = (m.group(1), int(m.group(2)))
+        if line.startswith("serving"):
+            break
+    assert target is not None
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(2.0)
+    mav = mavlink.MAVLink(None, 255, 190)
+    rtts = []
+    try:
+        for k in range(commands):
+            heading = float(90 + (k % 2))
+            frame = mav.command_int_encode(1, 1, 3, 43002, 0, 0, 0, heading, 0, 0, 0, 0, 0)
+            t0 = time.perf_counter()
+            sock.sendto(frame.pack(mav), target)
+            while True:
+                msgs, _ = parse_datagram(sock.recv(65535))
+                if any(x.get_type() == "COMMAND_ACK" and x.command == 43002 for x in msgs):
+                    break
+            rtts.append(time.perf_counter() - t0)
+            time.sleep(0.01)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=10)
+    rtts.sort()
+    p95 = rtts[int(0.95 * (len(rtts) - 1))]
+    print(f"command-to-ACK round trip, serve at 1x (example1, JSBSim), {len(rtts)} commands: "
+          f"median {1e3 * statistics.median(rtts):.2f} ms, p95 {1e3 * p95:.2f} ms, max "
+          f"{1e3 * rtts[-1]:.2f} ms")  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "example1.yaml"))
+    ap.add_argument("--backend", default="jsbsim", choices=("kinematic", "jsbsim"))
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--commands", type=int, default=200)
+    args = ap.parse_args()
+    lockstep(args.scenario, args.backend, args.repeats)
+    round_trip(args.commands)
+
+
+if __name__ == "__main__":
+    main()
