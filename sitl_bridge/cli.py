@@ -127,12 +127,13 @@ def cmd_solve(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     from sitl_bridge.report import engagement_table, write_outputs
     from sitl_bridge.runner import run, worker_pool
-    from sitl_bridge.scenario import ScenarioError, load_scenario
+    from sitl_bridge.scenario import ScenarioError, check_backend, load_scenario
 
     try:
         scenario = load_scenario(args.scenario)
         if args.seed is not None:
             scenario = scenario.with_seed(args.seed)
+        check_backend(scenario, args.backend)
     except ScenarioError as exc:
         raise UsageError(str(exc)) from None
     if args.workers is not None and args.workers < 1:
@@ -170,7 +171,7 @@ def _check_airframes(scenario: Scenario, backend: str) -> list[str]:
 
 def cmd_batch(args: argparse.Namespace) -> int:
     from sitl_bridge.batch import describe, parse_seeds, run_batch
-    from sitl_bridge.scenario import ScenarioError, load_scenario
+    from sitl_bridge.scenario import ScenarioError, check_backend, load_scenario
 
     try:
         seeds = parse_seeds(args.seeds) if args.seeds else None
@@ -183,6 +184,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     for path in args.scenarios:
         try:
             sc = load_scenario(path)
+            check_backend(sc, args.backend)
         except ScenarioError as exc:
             raise UsageError(str(exc)) from None
         _check_airframes(sc, args.backend)

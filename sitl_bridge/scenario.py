@@ -37,6 +37,7 @@ from sitl_bridge.airframes import (
     identified_vehicle_type,
     load_identified,
 )
+from sitl_bridge.safety import MAX_SCENARIO_BYTES, read_text_bounded
 
 __all__ = [
     "FORMULATIONS",
@@ -49,6 +50,7 @@ __all__ = [
     "ScenarioError",
     "TargetSpec",
     "VehicleSpec",
+    "check_backend",
     "load_scenario",
     "parse_scenario",
 ]
@@ -67,6 +69,21 @@ MAX_ALPHA = 20.0  # 1/s
 MAX_LEAD_DEG = 90.0
 MAX_N_P = 20  # the paper formulation's problem grows as n_p * p
 MAX_P = 50
+MAX_NAME_CHARS = 100  # names output files (runs/<name>_seed<N>_<backend>.json within 255 bytes)
+MAX_SEED = 2**32 - 1
+MAX_DISTANCE_M = 500_000.0  # from the origin: the flat-earth frame's scale
+MIN_ALTITUDE_M = 10.0
+MAX_ALTITUDE_M = 20_000.0  # above what fixed-wing aircraft fly (an F-16's ceiling is 15 km)
+MAX_ORIGIN_ALT_M = 9_000.0
+MIN_SPEED_MPS = 1.0
+MAX_SPEED_MPS = 1_000.0
+MAX_TURN_RATE_DPS = 180.0
+FRAME_S = 1.0 / 120.0  # one simulation frame (JSBSim steps at 120 Hz)
+MAX_TIME_S = 86_400.0  # one day of simulated time
+MAX_RADIUS_M = 100_000.0
+_FIXED_WING = " (what a fixed-wing aircraft flies)"
+_WITHIN = f" (within {MAX_DISTANCE_M / 1000:g} km of the origin)"
+_TARGET_IDS = f" (target ids share the 1..{MAX_SYSTEM_ID} range of MAVLink ids, as vehicle ids do)"
 _SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
 
 
@@ -185,8 +202,8 @@ class Scenario:
         """The same scenario with another seed (e.g. ``--seed N`` or a batch's seed range)."""
         if isinstance(seed, bool) or not isinstance(seed, int):
             raise ScenarioError(self.source, "seed", f"expected an integer, got {_describe(seed)}")
-        if seed < 0:
-            raise ScenarioError(self.source, "seed", f"must be >= 0, got {seed}")
+        if not 0 <= seed <= MAX_SEED:
+            raise ScenarioError(self.source, "seed", f"must be 0..{MAX_SEED}, got {_short(seed)}")
         return dataclasses.replace(self, seed=seed)
 
 
@@ -213,9 +230,30 @@ def _where(mark: yaml.Mark | None) -> str:
     return "" if mark is None else f"line {mark.line + 1}, column {mark.column + 1}"
 
 
+def _without_base_60() -> dict[Any, list[tuple[str, re.Pattern[str]]]]:
+    """SafeLoader's implicit resolvers without YAML 1.1's base-60 numbers (``1:30`` is 90
+    there): such a value stays a string, which the validation rejects as not a number."""
+    out: dict[Any, list[tuple[str, re.Pattern[str]]]] = {}
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items():
+        kept = []
+        for tag, regexp in resolvers:
+            if tag in (_YAML_PREFIX + "int", _YAML_PREFIX + "float"):
+                lines = regexp.pattern.split("\n")
+                pattern = "\n".join(ln for ln in lines if "(?::[0-5]?[0-9])+" not in ln)
+                if lines[-1] != pattern.split("\n")[-1]:  # the last alternative closed the group
+                    pattern += ")$"
+                regexp = re.compile(pattern, regexp.flags)
+            kept.append((tag, regexp))
+        out[first] = kept
+    return out
+
+
 class _StrictLoader(yaml.SafeLoader):
-    """SafeLoader that rejects explicit tags and duplicate keys, and remembers where each
-    mapping node sits in the document so that errors can name its key path."""
+    """SafeLoader that rejects explicit tags and duplicate keys, reads no base-60 numbers, and
+    remembers where each mapping node sits in the document so that errors can name its key
+    path."""
+
+    yaml_implicit_resolvers = _without_base_60()
 
     def __init__(self, stream: str, source: str) -> None:
         super().__init__(stream)
@@ -277,9 +315,23 @@ class _StrictLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
+_CONTROL = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\x7f-\x84\x86-\x9f\ufffe\uffff]")
+
+
 def _load_yaml(text: str, source: str) -> Any:
-    loader = _StrictLoader(text, source)
+    bad = _CONTROL.search(text)
+    if bad is not None:  # the YAML reader would raise before any error handling
+        line = text.count("\n", 0, bad.start()) + 1
+        column = bad.start() - (text.rfind("\n", 0, bad.start()) + 1) + 1
+        raise ScenarioError(
+            source,
+            ROOT,
+            f"control character U+{ord(bad.group()):04X} at line {line}, column {column} "
+            "(scenario files are plain text)",
+        )
+    loader = None
     try:
+        loader = _StrictLoader(text, source)
         return loader.get_single_data()
     except ScenarioError:
         raise
@@ -293,16 +345,28 @@ def _load_yaml(text: str, source: str) -> Any:
             reason += ")"
         raise ScenarioError(source, ROOT, reason) from None
     except yaml.YAMLError as exc:
-        raise ScenarioError(source, ROOT, f"invalid YAML: {exc}") from None
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ScenarioError(source, ROOT, f"invalid YAML: {first}") from None
     except RecursionError:
         raise ScenarioError(source, ROOT, "invalid YAML: nested too deeply") from None
     except (ValueError, OverflowError) as exc:  # e.g. an impossible date like 2024-02-30
         raise ScenarioError(source, ROOT, f"invalid YAML value: {exc}") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 # --------------------------------------------------------------------------- validation
+
+
+def _short(value: Any, limit: int = 40) -> str:
+    """``repr(value)``, shortened in the middle when long (an error line stays one short line;
+    a 400-digit number is not echoed whole)."""
+    text = repr(value)
+    if len(text) <= limit:
+        return text
+    digits = f", {len(text)} digits" if isinstance(value, int) else f", {len(text)} characters"
+    return f"{text[: limit // 2]}...{text[-8:]} ({type(value).__name__}{digits})"
 
 
 def _describe(value: Any) -> str:
@@ -311,14 +375,14 @@ def _describe(value: Any) -> str:
     if isinstance(value, bool):
         return f"boolean {str(value).lower()}"
     if isinstance(value, str):
-        return f"string {value!r}"
+        return f"string {_short(value)}"
     if isinstance(value, int | float):
-        return f"{type(value).__name__} {value!r}"
+        return f"{type(value).__name__} {_short(value)}"
     if isinstance(value, Mapping):
         return "a mapping"
     if isinstance(value, list | tuple):
         return "a list"
-    return f"{type(value).__name__} {value!r}"
+    return f"{type(value).__name__} {_short(value)}"
 
 
 _MISSING = object()
@@ -377,6 +441,7 @@ class _Validator:
         gt: float | None = None,
         ge: float | None = None,
         le: float | None = None,
+        why: str = "",
     ) -> float:
         p = (*path, key)
         value = m.get(key, default)
@@ -396,15 +461,15 @@ class _Validator:
         try:
             x = float(value)
         except OverflowError:
-            self.fail(p, f"number too large: {value}")
+            self.fail(p, f"number too large: {_short(value)}")
         if not math.isfinite(x):
-            self.fail(p, f"must be a finite number, got {value!r}")
+            self.fail(p, f"must be a finite number, got {_short(value)}")
         if gt is not None and not x > gt:
-            self.fail(p, f"must be > {gt:g}, got {value!r}")
+            self.fail(p, f"must be > {gt:g}{why}, got {_short(value)}")
         if ge is not None and not x >= ge:
-            self.fail(p, f"must be >= {ge:g}, got {value!r}")
+            self.fail(p, f"must be >= {ge:g}{why}, got {_short(value)}")
         if le is not None and not x <= le:
-            self.fail(p, f"must be <= {le:g}, got {value!r}")
+            self.fail(p, f"must be <= {le:g}{why}, got {_short(value)}")
         return x
 
     def integer(
@@ -416,6 +481,7 @@ class _Validator:
         *,
         ge: int | None = None,
         le: int | None = None,
+        why: str = "",
     ) -> int:
         p = (*path, key)
         value = m.get(key, default)
@@ -424,9 +490,9 @@ class _Validator:
         if isinstance(value, bool) or not isinstance(value, int):
             self.fail(p, f"expected an integer, got {_describe(value)}")
         if ge is not None and value < ge:
-            self.fail(p, f"must be >= {ge}, got {value}")
+            self.fail(p, f"must be >= {ge}{why}, got {_short(value)}")
         if le is not None and value > le:
-            self.fail(p, f"must be <= {le}, got {value}")
+            self.fail(p, f"must be <= {le}{why}, got {_short(value)}")
         return value
 
     def string(self, m: Mapping[str, Any], key: str, path: _Path, default: Any = _MISSING) -> str:
@@ -464,8 +530,11 @@ class _Validator:
         name = self.string(root, "name", ())
         if not _SAFE_NAME.fullmatch(name):
             self.fail(("name",), f"use letters, digits, '.', '_' or '-' (it names output files), "
-                      f"got {name!r}")  # fmt: skip
-        seed = self.integer(root, "seed", (), 0, ge=0)
+                      f"got {_short(name)}")  # fmt: skip
+        if len(name) > MAX_NAME_CHARS:
+            self.fail(("name",), f"at most {MAX_NAME_CHARS} characters (it names output files), "
+                      f"got {len(name)}")  # fmt: skip
+        seed = self.integer(root, "seed", (), 0, ge=0, le=MAX_SEED)
         origin = self.origin(root.get("origin"))
         types = self.vehicle_types(root.get("vehicle_types"))
         vehicles = self.vehicles(root.get("vehicles"), types)
@@ -493,7 +562,7 @@ class _Validator:
         return Origin(
             lat_deg=self.number(m, "lat_deg", path, ge=-90.0, le=90.0),
             lon_deg=self.number(m, "lon_deg", path, ge=-180.0, le=180.0),
-            alt_m=self.number(m, "alt_m", path, 0.0),
+            alt_m=self.number(m, "alt_m", path, 0.0, ge=-500.0, le=MAX_ORIGIN_ALT_M),
         )
 
     def vehicle_types(self, value: Any) -> FrozenMapping:
@@ -529,11 +598,16 @@ class _Validator:
             # Lags faster than 0.05 s are not modelled: the kinematic backend steps at 25 ms.
             alpha_theta = self.number(m, "alpha_theta", p, gt=0.0, le=MAX_ALPHA)
             alpha_v = self.number(m, "alpha_v", p, gt=0.0, le=MAX_ALPHA)
-            v_min = self.number(m, "v_min_mps", p, gt=0.0)
-            v_max = self.number(m, "v_max_mps", p, gt=0.0)
+            v_min = self.number(m, "v_min_mps", p, gt=0.0, le=MAX_SPEED_MPS, why=_FIXED_WING)
+            if v_min < MIN_SPEED_MPS:
+                self.fail((*p, "v_min_mps"), f"must be >= {MIN_SPEED_MPS:g}{_FIXED_WING}, "
+                          f"got {_short(v_min)}")  # fmt: skip
+            v_max = self.number(m, "v_max_mps", p, gt=0.0, le=MAX_SPEED_MPS, why=_FIXED_WING)
             if not v_max > v_min:
                 self.fail((*p, "v_max_mps"), f"must be > v_min_mps ({v_min:g}), got {v_max:g}")
-            turn_rate = self.number(m, "turn_rate_max_dps", p, gt=0.0)
+            turn_rate = self.number(
+                m, "turn_rate_max_dps", p, gt=0.0, le=MAX_TURN_RATE_DPS, why=_FIXED_WING
+            )
             # theta_bar leads theta by rate / alpha_theta: past 90 deg a heading command would
             # wrap round the compass and turn the vehicle the wrong way.
             if turn_rate / alpha_theta >= MAX_LEAD_DEG:
@@ -561,6 +635,16 @@ class _Validator:
         except AirframeError as exc:
             self.fail((*p, "airframe"), str(exc))
         return airframe
+
+    def position(self, m: Mapping[str, Any], p: _Path) -> tuple[float, float]:
+        """``x_m`` and ``y_m``, within :data:`MAX_DISTANCE_M` of the origin."""
+        x_m = self.number(m, "x_m", p, ge=-MAX_DISTANCE_M, le=MAX_DISTANCE_M, why=_WITHIN)
+        y_m = self.number(m, "y_m", p, ge=-MAX_DISTANCE_M, le=MAX_DISTANCE_M, why=_WITHIN)
+        if math.hypot(x_m, y_m) > MAX_DISTANCE_M:
+            self.fail((*p, "x_m"), f"({x_m:g}, {y_m:g}) is {math.hypot(x_m, y_m) / 1000:.0f} km "
+                      f"from the origin; positions are within {MAX_DISTANCE_M / 1000:g} km of it "
+                      "(the local frame's scale)")  # fmt: skip
+        return x_m, y_m
 
     def vehicles(self, value: Any, types: Mapping[str, VehicleType]) -> tuple[VehicleSpec, ...]:
         path: _Path = ("vehicles",)
@@ -598,8 +682,7 @@ class _Validator:
                     f"unknown vehicle type {type_name!r} (known: {', '.join(types)})",
                 )
             vtype = types[type_name]
-            x_m = self.number(m, "x_m", p)
-            y_m = self.number(m, "y_m", p)
+            x_m, y_m = self.position(m, p)
             heading = self.number(m, "heading_deg", p) % 360.0
             if heading >= 360.0:  # a tiny negative heading rounds up to 360
                 heading = 0.0
@@ -613,6 +696,9 @@ class _Validator:
             altitude = self.number(
                 m, "altitude_m", p, DEFAULT_ALTITUDE_M + ALTITUDE_STEP_M * i, gt=0.0
             )
+            if not MIN_ALTITUDE_M <= altitude <= MAX_ALTITUDE_M:
+                self.fail((*p, "altitude_m"), f"must be {MIN_ALTITUDE_M:g}..{MAX_ALTITUDE_M:g} m"
+                          f"{_FIXED_WING}, got {_short(altitude)}")  # fmt: skip
             fault_p = self.number(m, "fault_probability", p, 0.0, ge=0.0, le=1.0)
             specs.append(VehicleSpec(vid, type_name, x_m, y_m, heading, speed, altitude, fault_p))
         return tuple(specs)
@@ -627,14 +713,13 @@ class _Validator:
         for i, item in enumerate(items):
             p = (*path, i)
             m = self.mapping(item, p, ("id", "x_m", "y_m", "required"), ("id", "x_m", "y_m"))
-            tid = self.integer(m, "id", p, ge=1, le=MAX_SYSTEM_ID)
+            tid = self.integer(m, "id", p, ge=1, le=MAX_SYSTEM_ID, why=_TARGET_IDS)
             if tid in first_index:
                 self.fail(
                     (*p, "id"), f"duplicate target id {tid} (also targets[{first_index[tid]}])"
                 )
             first_index[tid] = i
-            x_m = self.number(m, "x_m", p)
-            y_m = self.number(m, "y_m", p)
+            x_m, y_m = self.position(m, p)
             # A target needing more vehicles than the scenario has is valid input: the run
             # lists it among the unengaged targets, with the reason.
             required = self.integer(m, "required", p, 1, ge=1)
@@ -664,6 +749,16 @@ class _Validator:
         n_p = self.integer(m, "n_p", path, d.n_p, ge=1, le=MAX_N_P)
         p = self.integer(m, "p", path, d.p, ge=1, le=MAX_P)
         floats = {k: self.number(m, k, path, getattr(d, k), gt=0.0) for k in positive}
+        for key in ("control_period_s", "replan_period_s"):
+            if floats[key] < FRAME_S * (1 - 1e-6):
+                self.fail((*path, key), f"must be at least one simulation frame (1/120 s = "
+                          f"{FRAME_S:.6g} s), got {_short(floats[key])}")  # fmt: skip
+        limits = {"max_time_s": (MAX_TIME_S, " (one day)"), "loiter_radius_m": (MAX_RADIUS_M, ""),
+                  "capture_radius_m": (MAX_RADIUS_M, ""),
+                  "simultaneity_tolerance_s": (MAX_TIME_S, " (one day)")}  # fmt: skip
+        for key, (limit, note) in limits.items():
+            if floats[key] > limit:
+                self.fail((*path, key), f"must be <= {limit:g}{note}, got {_short(floats[key])}")
         if floats["control_period_s"] > floats["replan_period_s"]:
             self.fail(
                 (*path, "control_period_s"),
@@ -693,9 +788,58 @@ class _Validator:
                     f"vehicle {vid} already has a fault (faults[{first_index[vid]}])",
                 )
             first_index[vid] = i
-            time_s = self.number(m, "time_s", p, ge=0.0)
+            time_s = self.number(m, "time_s", p, ge=0.0, le=MAX_TIME_S)
             specs.append(FaultSpec(vid, time_s))
         return tuple(specs)
+
+
+# --------------------------------------------------------------------------- backends
+
+JSBSIM_BAND_MARGIN_M = 1000.0  # beyond the identified altitude band, each way
+JSBSIM_MIN_ALTITUDE_M = 300.0  # the autopilot holds altitude within ~30 m; keep clear of terrain
+
+
+def jsbsim_altitude_limits(airframe: str) -> tuple[float, float] | None:
+    """The altitudes (m) a vehicle of ``airframe`` may start at on JSBSim: the band its
+    configuration was identified over (``altitudes_m`` of ``aircraft/<airframe>.yaml``) widened
+    by :data:`JSBSIM_BAND_MARGIN_M` each way, never below :data:`JSBSIM_MIN_ALTITUDE_M`. None when
+    the file gives no band."""
+    band = [float(a) for a in load_identified(airframe).get("altitudes_m", ()) or ()]
+    if not band:
+        return None
+    low = max(min(band) - JSBSIM_BAND_MARGIN_M, JSBSIM_MIN_ALTITUDE_M)
+    return low, max(band) + JSBSIM_BAND_MARGIN_M
+
+
+def check_backend(scenario: Scenario, backend: str) -> None:
+    """What a valid scenario must also satisfy on ``backend`` (:class:`ScenarioError`
+    otherwise). On JSBSim: the control period is a whole number of 120 Hz frames, and every
+    vehicle starts within its airframe's altitude limits (:func:`jsbsim_altitude_limits`)."""
+    if backend != "jsbsim":
+        return
+    period = scenario.planner.control_period_s
+    frames = period / FRAME_S
+    if abs(frames - round(frames)) > 1e-6 * max(1.0, frames):
+        raise ScenarioError(
+            scenario.source,
+            "planner.control_period_s",
+            f"on jsbsim must be a whole number of 1/120 s frames (e.g. {max(1, round(frames))}"
+            f" frames = {max(1, round(frames)) * FRAME_S:.6g} s), got {_short(period)}",
+        )
+    for i, v in enumerate(scenario.vehicles):
+        airframe = scenario.vehicle_type(v).airframe
+        try:
+            limits = jsbsim_altitude_limits(airframe)
+        except AirframeError:
+            continue  # reported by the airframe checks
+        if limits is not None and not limits[0] <= v.altitude_m <= limits[1]:
+            raise ScenarioError(
+                scenario.source,
+                f"vehicles[{i}].altitude_m",
+                f"on jsbsim must be {limits[0]:g}..{limits[1]:g} m (aircraft/{airframe}.yaml's "
+                f"identified band with a {JSBSIM_BAND_MARGIN_M:g} m margin), "
+                f"got {_short(v.altitude_m)}",
+            )
 
 
 # --------------------------------------------------------------------------- public API
@@ -710,8 +854,7 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
     """Read, parse and validate the scenario file at ``path``."""
     source = os.fspath(path)
     try:
-        with open(source, encoding="utf-8") as f:
-            text = f.read()
+        text = read_text_bounded(source, MAX_SCENARIO_BYTES)
     except UnicodeDecodeError as exc:
         raise ScenarioError(source, ROOT, f"cannot read file: not UTF-8 text ({exc})") from None
     except OSError as exc:

@@ -224,9 +224,9 @@ class JSBSimBackend:
             veh.ap.set_setpoint(math.radians(sp.heading_deg % 360.0), speed, sp.altitude_m)
 
     def advance(self, dt_s: float) -> None:
-        n = round(dt_s * RATE_HZ)
-        if n <= 0:
+        if not dt_s > 0:
             return
+        n = max(1, round(dt_s * RATE_HZ))  # any positive dt_s advances simulated time
         for veh in self._vehicles:
             if veh.crashed:
                 continue
