@@ -10,56 +10,96 @@ import io
 import json
 import os
 import statistics
+import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from sitl_bridge.report import summary
 from sitl_bridge.runner import run
+from sitl_bridge.safety import ignore_sigint, json_safe, terminate_pool
 from sitl_bridge.scenario import Scenario
 
 BATCH_COLUMNS = (
     "scenario", "seed", "backend", "all_engaged", "total_time_s", "max_decision_compute_s",
     "attempts", "engaged", "failed_attempts", "worst_spread_s", "worst_miss_m", "faults",
-    "unengaged_targets", "end_time_s", "wall_s",
+    "unengaged_targets", "end_time_s", "wall_s", "error",
 )  # fmt: skip
+MAX_RUNS = 100_000  # runs in one batch (scenarios x seeds)
+MAX_SEED = 2**32 - 1
 
 
 @dataclass(frozen=True)
 class BatchRow:
+    """One run of a batch; a run that failed has its ``error`` (one line) and no results."""
+
     scenario: str
     seed: int
     backend: str
     all_engaged: bool
     total_time_s: float | None
-    max_decision_compute_s: float
-    attempts: int
-    engaged: int
-    failed_attempts: int
+    max_decision_compute_s: float | None
+    attempts: int | None
+    engaged: int | None
+    failed_attempts: int | None
     worst_spread_s: float | None
     worst_miss_m: float | None
-    faults: int
+    faults: int | None
     unengaged_targets: str
-    end_time_s: float
-    wall_s: float
+    end_time_s: float | None
+    wall_s: float | None
+    error: str = ""
+
+    @property
+    def key(self) -> tuple[str, int, str]:
+        return (self.scenario, self.seed, self.backend)
 
 
-def run_one(job: tuple[Scenario, str]) -> tuple[BatchRow, dict]:
-    """One run (top-level so that worker processes and Ray can call it)."""
-    scenario, backend = job
-    result = run(scenario, backend)
-    engaged = [a for a in result.attempts if a.engaged]
-    row = BatchRow(
-        scenario.name, scenario.seed, backend, result.all_engaged, result.total_time_s,
-        result.max_decision_compute_s, len(result.attempts), len(engaged),
-        len(result.attempts) - len(engaged),
-        max((a.spread_s for a in engaged), default=None),
-        max((d for a in engaged for _, d in a.miss_m), default=None),
-        len(result.faults), " ".join(str(j) for j, _ in result.unengaged),
-        result.end_time_s, result.wall_s,
+class RayError(RuntimeError):
+    """Ray is not installed or its cluster cannot be reached (the ``--ray`` option's fault)."""
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    if len(text) > 300:
+        text = text[:300] + "..."
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def failed_row(scenario: Scenario, backend: str, exc: BaseException, wall_s: float | None = None):
+    """The row of a run that raised ``exc``."""
+    return BatchRow(
+        scenario.name, scenario.seed, backend, False, None, None, None, None, None, None, None,
+        None, "", None, wall_s, _one_line(exc),
     )  # fmt: skip
-    return row, summary(result)
+
+
+def run_file(scenario: str, seed: int, backend: str) -> str:
+    """A run's summary JSON under the batch directory."""
+    return f"runs/{scenario}_seed{seed}_{backend}.json"
+
+
+def run_one(job: tuple[Scenario, str]) -> tuple[BatchRow, dict | None]:
+    """One run (top-level so that worker processes and Ray can call it). A run that raises
+    (a solver's ``RuntimeError``, anything) is a row with its ``error``, not the batch's end."""
+    scenario, backend = job
+    wall0 = time.perf_counter()
+    try:
+        result = run(scenario, backend)
+        engaged = [a for a in result.attempts if a.engaged]
+        row = BatchRow(
+            scenario.name, scenario.seed, backend, result.all_engaged, result.total_time_s,
+            result.max_decision_compute_s, len(result.attempts), len(engaged),
+            len(result.attempts) - len(engaged),
+            max((a.spread_s for a in engaged), default=None),
+            max((d for a in engaged for _, d in a.miss_m), default=None),
+            len(result.faults), " ".join(str(j) for j, _ in result.unengaged),
+            result.end_time_s, result.wall_s,
+        )  # fmt: skip
+        return row, json_safe(summary(result))
+    except Exception as exc:
+        return failed_row(scenario, backend, exc, time.perf_counter() - wall0), None
 
 
 def parse_seeds(text: str) -> range:
@@ -71,9 +111,14 @@ def parse_seeds(text: str) -> range:
             a = int(text)
             b = a + 1
     except ValueError:
-        raise ValueError(f"--seeds: expected A:B or N with integers, got {text!r}") from None
+        shown = text if len(text) <= 40 else text[:30] + "..."
+        raise ValueError(f"--seeds: expected A:B or N with integers, got {shown!r}") from None
     if a < 0 or b <= a:
         raise ValueError(f"--seeds: need 0 <= A < B, got {text!r}")
+    if b - 1 > MAX_SEED:
+        raise ValueError(f"--seeds: seeds are 0..{MAX_SEED}, got {text!r}")
+    if b - a > MAX_RUNS:
+        raise ValueError(f"--seeds: at most {MAX_RUNS} seeds in a batch, got {b - a}")
     return range(a, b)
 
 
@@ -81,25 +126,68 @@ def _local(jobs: Sequence[tuple[Scenario, str]], workers: int) -> Iterator[tuple
     if workers <= 1:
         yield from map(run_one, jobs)
         return
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(run_one, j) for j in jobs]
+    # Workers ignore SIGINT: Ctrl-C is the parent's, which ends them (no traceback from each,
+    # and no waiting for a solver call that does not hear the interrupt).
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), initializer=ignore_sigint)
+    try:
+        futures = {pool.submit(run_one, j): j for j in jobs}
         for f in as_completed(futures):
-            yield f.result()
+            try:
+                out = f.result()
+            except Exception as exc:  # the worker died, or its result could not travel back
+                scenario, backend = futures[f]
+                out = failed_row(scenario, backend, exc), None
+            yield out
+    except BaseException:  # KeyboardInterrupt, or the consumer stopped
+        terminate_pool(pool)
+        raise
+    pool.shutdown(wait=True)
 
 
-def _ray(jobs: Sequence[tuple[Scenario, str]], address: str | None):
+def _ray_init(address: str | None):
     try:
         import ray
     except ImportError:
-        raise RuntimeError(
+        raise RayError(
             "Ray is not installed: pip install 'sitl-bridge[ray]' (or pip install ray)"
         ) from None
-    ray.init(address=address or None, ignore_reinit_error=True, log_to_driver=False)
+    try:
+        ray.init(address=address or None, ignore_reinit_error=True, log_to_driver=False)
+    except Exception as exc:
+        raise RayError(f"cannot start or reach the Ray cluster: {_one_line(exc)}") from None
+    return ray
+
+
+def _ray(ray, jobs: Sequence[tuple[Scenario, str]]):
     remote = ray.remote(run_one)
-    pending = [remote.remote(j) for j in jobs]
+    pending = {remote.remote(j): j for j in jobs}
     while pending:
-        done, pending = ray.wait(pending, num_returns=1)
-        yield ray.get(done[0])
+        done, _ = ray.wait(list(pending), num_returns=1)
+        job = pending.pop(done[0])
+        try:
+            yield ray.get(done[0])
+        except Exception as exc:  # the task's worker died
+            yield failed_row(job[0], job[1], exc), None
+
+
+def read_rows(path: str | Path) -> list[dict[str, str]]:
+    """The rows of an existing ``batch.csv`` (empty when there is none); :class:`ValueError`
+    when it is not one of ours."""
+    p = Path(path)
+    if not p.exists():
+        return []
+    try:
+        with p.open(newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            if tuple(reader.fieldnames or ()) != BATCH_COLUMNS:
+                raise ValueError(f"{p}: not a batch.csv of this version (other columns)")
+            return [r for r in reader if None not in r and all(v is not None for v in r.values())]
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise ValueError(f"{p}: cannot be read: {_one_line(exc)}") from None
+
+
+def _csv_row(row: BatchRow) -> dict[str, object]:
+    return {k: ("" if v is None else v) for k, v in asdict(row).items()}
 
 
 def run_batch(
@@ -109,41 +197,106 @@ def run_batch(
     ray_address: str | None = None,
     use_ray: bool = False,
     on_done: Callable[[BatchRow], None] | None = None,
+    resume: bool = False,
 ) -> list[BatchRow]:
-    """Run every job; write ``batch.csv`` (one row a run, in job order) and one summary JSON a
-    run under ``runs/``. Files are written when all runs are done."""
+    """Run every job, writing as runs finish: one summary JSON a run under ``runs/`` and its row
+    appended to ``batch.csv`` (flushed), so that an interrupted or crashed batch keeps every run
+    that ended. A run that fails is a row with its ``error`` and the batch goes on. When all are
+    done, ``batch.csv`` is rewritten in job order. ``resume``: the jobs that already have a row
+    without error in ``batch.csv`` are not run again (their rows are kept, and so are the rows
+    of other jobs); returns the rows of every job, in job order."""
     n = (os.cpu_count() or 1) if workers is None else workers
-    results = _ray(jobs, ray_address) if use_ray else _local(jobs, n)
-    rows: dict[tuple[str, int, str], tuple[BatchRow, dict]] = {}
-    for row, summ in results:
-        rows[(row.scenario, row.seed, row.backend)] = (row, summ)
-        if on_done is not None:
-            on_done(row)
-    ordered = [rows[(s.name, s.seed, b)] for s, b in jobs]
     out = Path(out_dir)
+    csv_path = out / "batch.csv"
+    old = read_rows(csv_path) if resume else []
+    kept = {_key(r): r for r in old if not r["error"] and _parses(r)}
+    todo = [(s, b) for s, b in jobs if (s.name, s.seed, b) not in kept]
+    ray = _ray_init(ray_address) if use_ray and todo else None
     (out / "runs").mkdir(parents=True, exist_ok=True)
-    for row, summ in ordered:
-        name = f"{row.scenario}_seed{row.seed}_{row.backend}.json"
-        (out / "runs" / name).write_text(json.dumps(summ, indent=2))
+    fresh = not resume or not csv_path.exists()
+    rows: dict[tuple[str, int, str], BatchRow] = {}
+    with csv_path.open("w" if fresh else "a", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=BATCH_COLUMNS, lineterminator="\n")
+        if fresh:
+            w.writeheader()
+            f.flush()
+        results = _ray(ray, todo) if ray is not None else _local(todo, n) if todo else iter(())
+        for row, summ in results:
+            if summ is not None:
+                try:
+                    _write_atomic(out / run_file(*row.key), json.dumps(summ, indent=2))
+                except OSError as exc:
+                    row = replace(row, error=f"cannot write {run_file(*row.key)}: {_one_line(exc)}")
+            rows[row.key] = row
+            w.writerow(_csv_row(row))
+            f.flush()
+            if on_done is not None:
+                on_done(row)
+    keys = {(s.name, s.seed, b) for s, b in jobs}
+    final = [r for r in old if _key(r) not in keys]  # other batches' rows first, as they were
+    result = []
+    for s, b in jobs:  # then this batch's in job order, run now or kept from before
+        key = (s.name, s.seed, b)
+        if key in rows:
+            result.append(rows[key])
+            final.append(_csv_row(rows[key]))
+        elif key in kept:
+            result.append(_from_csv(kept[key]))
+            final.append(kept[key])
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=BATCH_COLUMNS, lineterminator="\n")
     w.writeheader()
-    for row, _ in ordered:
-        w.writerow({k: ("" if v is None else v) for k, v in asdict(row).items()})
-    tmp = out / ".batch.csv.tmp"
-    tmp.write_text(buf.getvalue())
-    os.replace(tmp, out / "batch.csv")
-    return [r for r, _ in ordered]
+    w.writerows(final)
+    _write_atomic(csv_path, buf.getvalue())
+    return result
+
+
+def _key(r: dict[str, str]) -> tuple[str, int, str]:
+    seed = r["seed"]
+    return (r["scenario"], int(seed) if seed.isdigit() else -1, r["backend"])
+
+
+def _parses(r: dict[str, str]) -> bool:
+    try:
+        _from_csv(r)
+    except ValueError:
+        return False
+    return True
+
+
+def _from_csv(r: dict[str, str]) -> BatchRow:
+    def num(k: str, kind: type = float):
+        return None if r[k] == "" else kind(r[k])
+
+    return BatchRow(
+        r["scenario"], int(r["seed"]), r["backend"], r["all_engaged"] == "True",
+        num("total_time_s"), num("max_decision_compute_s"), num("attempts", int),
+        num("engaged", int), num("failed_attempts", int), num("worst_spread_s"),
+        num("worst_miss_m"), num("faults", int), r["unengaged_targets"], num("end_time_s"),
+        num("wall_s"), r["error"],
+    )  # fmt: skip
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def describe(rows: Sequence[BatchRow]) -> str:
     """The printed summary of a batch."""
+    failed = [r for r in rows if r.error]
     n = len(rows)
+    rows = [r for r in rows if not r.error]
     all_eng = sum(r.all_engaged for r in rows)
     totals = [r.total_time_s for r in rows if r.total_time_s is not None]
     spreads = [r.worst_spread_s for r in rows if r.worst_spread_s is not None]
     misses = [r.worst_miss_m for r in rows if r.worst_miss_m is not None]
-    decisions = [r.max_decision_compute_s for r in rows]
+    decisions = [r.max_decision_compute_s for r in rows if r.max_decision_compute_s is not None]
 
     def med(xs: list[float]) -> str:
         return f"{statistics.median(xs):.3f}" if xs else "-"
@@ -153,11 +306,15 @@ def describe(rows: Sequence[BatchRow]) -> str:
 
     lines = [
         f"runs: {n}   all targets engaged: {all_eng}/{n}   "
-        f"failed attempts: {sum(r.failed_attempts for r in rows)}   "
-        f"faults: {sum(r.faults for r in rows)}",
+        f"failed attempts: {sum(r.failed_attempts or 0 for r in rows)}   "
+        f"faults: {sum(r.faults or 0 for r in rows)}"
+        + (f"   failed runs: {len(failed)}" if failed else ""),
         f"total time s: median {med(totals)}  max {mx(totals)}",
         f"worst spread s: median {med(spreads)}  max {mx(spreads)}   "
         f"worst miss m: median {med(misses)}  max {mx(misses)}",
         f"max decision compute s: median {med(decisions)}  max {mx(decisions)}",
     ]
+    lines += [f"run {r.scenario} seed {r.seed} ({r.backend}) failed: {r.error}" for r in failed[:5]]
+    if len(failed) > 5:
+        lines.append(f"... and {len(failed) - 5} more failed runs (the error column of batch.csv)")
     return "\n".join(lines)

@@ -125,8 +125,9 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from sitl_bridge.report import engagement_table, write_outputs
+    from sitl_bridge.report import RUN_FILES, engagement_table, write_outputs
     from sitl_bridge.runner import run, worker_pool
+    from sitl_bridge.safety import INTERRUPTED_STATUS, OutputError, check_output_dir, max_workers
     from sitl_bridge.scenario import ScenarioError, check_backend, load_scenario
 
     try:
@@ -136,18 +137,31 @@ def cmd_run(args: argparse.Namespace) -> int:
         check_backend(scenario, args.backend)
     except ScenarioError as exc:
         raise UsageError(str(exc)) from None
-    if args.workers is not None and args.workers < 1:
-        raise UsageError("--workers: must be >= 1")
-    out_dir = args.out or f"runs/{scenario.name}"
+    if args.workers is not None and not 1 <= args.workers <= max_workers():
+        raise UsageError(f"--workers: must be 1..{max_workers()} (4 per core), got {args.workers}")
+    out_dir = f"runs/{scenario.name}" if args.out is None else args.out
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise UsageError(f"--out: {out_dir} exists and is not a directory")
-    for line in _check_airframes(scenario, args.backend):
+    warnings = _check_airframes(scenario, args.backend)
+    try:  # before flying: a run must not end in an unwritable directory
+        check_output_dir(out_dir, RUN_FILES if not args.no_plot else RUN_FILES[:2])
+    except OutputError as exc:
+        raise UsageError(f"--out: {exc}") from None
+    for line in warnings:
         print(f"warning: {line}", file=sys.stderr)
     progress = _Progress(f"{scenario.name} ({args.backend})", scenario.planner.max_time_s)
-    with worker_pool(args.workers) as (map_fn, n):
-        result = run(scenario, args.backend, map_fn, n, progress=progress.update)
+    try:
+        with worker_pool(args.workers) as (map_fn, n):
+            result = run(scenario, args.backend, map_fn, n, progress=progress.update)
+    except KeyboardInterrupt:
+        progress.close()
+        print(f"interrupted at {progress.shown} s simulated; nothing written", file=sys.stderr)
+        return INTERRUPTED_STATUS
     progress.close()
-    write_outputs(result, out_dir, plot=not args.no_plot)
+    try:
+        write_outputs(result, out_dir, plot=not args.no_plot)
+    except OutputError as exc:
+        raise UsageError(f"--out: {exc}") from None
     print(engagement_table(result))
     print(
         f"outputs: {out_dir}/summary.json, trajectory.csv"
@@ -170,18 +184,28 @@ def _check_airframes(scenario: Scenario, backend: str) -> list[str]:
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
-    from sitl_bridge.batch import describe, parse_seeds, run_batch
+    from sitl_bridge.batch import MAX_RUNS, RayError, describe, parse_seeds, run_batch, run_file
+    from sitl_bridge.safety import INTERRUPTED_STATUS, OutputError, check_output_dir, max_workers
     from sitl_bridge.scenario import ScenarioError, check_backend, load_scenario
 
     try:
-        seeds = parse_seeds(args.seeds) if args.seeds else None
+        seeds = parse_seeds(args.seeds) if args.seeds is not None else None
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    if args.workers is not None and args.workers < 1:
-        raise UsageError("--workers: must be >= 1")
+    if args.workers is not None and not 1 <= args.workers <= max_workers():
+        raise UsageError(f"--workers: must be 1..{max_workers()} (4 per core), got {args.workers}")
+    if len(args.scenarios) * (len(seeds) if seeds is not None else 1) > MAX_RUNS:
+        raise UsageError(f"--seeds: at most {MAX_RUNS} runs in a batch (scenarios x seeds), got "
+                         f"{len(args.scenarios)} x {len(seeds or ())}")  # fmt: skip
     jobs = []
     names: dict[str, str] = {}
+    files: dict[str, str] = {}
     for path in args.scenarios:
+        real = os.path.realpath(path)
+        if real in files:
+            raise UsageError(f"{path}: given twice (also as {files[real]}); each file runs "
+                             "once per seed")  # fmt: skip
+        files[real] = path
         try:
             sc = load_scenario(path)
             check_backend(sc, args.backend)
@@ -195,18 +219,39 @@ def cmd_batch(args: argparse.Namespace) -> int:
             jobs.append((sc.with_seed(seed), args.backend))
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise UsageError(f"--out: {args.out} exists and is not a directory")
+    outputs = {"batch.csv", *(run_file(s.name, s.seed, b) for s, b in jobs)}
+    try:  # before flying: the batch must not end in an unwritable directory
+        check_output_dir(args.out, sorted(outputs, key=len, reverse=True))
+    except OutputError as exc:
+        raise UsageError(f"--out: {exc}") from None
     progress = _Progress(f"batch ({args.backend})", len(jobs), unit="run")
     try:
         rows = run_batch(
             jobs, args.out, args.workers, args.ray, use_ray=args.ray is not None,
-            on_done=lambda _row: progress.update(progress.shown + 1),
+            on_done=lambda _row: progress.update(progress.shown + 1), resume=args.resume,
         )  # fmt: skip
-    except RuntimeError as exc:
+    except RayError as exc:
         raise UsageError(f"--ray: {exc}") from None
+    except ValueError as exc:  # --resume: a batch.csv that is not ours
+        raise UsageError(f"--resume: {exc}") from None
+    except OSError as exc:
+        raise UsageError(
+            f"--out: cannot write {exc.filename or args.out}: {exc.strerror}"
+        ) from None
+    except KeyboardInterrupt:
+        progress.close()
+        print(f"interrupted: {progress.shown} of {len(jobs)} runs done; their rows are in "
+              f"{args.out}/batch.csv (--resume runs the rest)", file=sys.stderr)  # fmt: skip
+        return INTERRUPTED_STATUS
     finally:
         progress.close()
     print(describe(rows))
     print(f"outputs: {args.out}/batch.csv, {args.out}/runs/")
+    failed = [r for r in rows if r.error]
+    if failed:
+        print(f"error: {len(failed)} of {len(rows)} runs failed (the error column of "
+              f"{args.out}/batch.csv says why)", file=sys.stderr)  # fmt: skip
+        return 1
     return 0
 
 
@@ -355,6 +400,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="run on Ray (a local cluster, or the one at ADDRESS); needs the 'ray' extra",
     )  # fmt: skip
     batch.add_argument("--out", default="runs/batch", help="output directory")
+    batch.add_argument(
+        "--resume", action="store_true",
+        help="keep the runs DIR/batch.csv already has (without error) and run only the others",
+    )  # fmt: skip
     batch.set_defaults(func=cmd_batch)
 
     ident = sub.add_parser(

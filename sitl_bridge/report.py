@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from sitl_bridge.runner import RunResult
+from sitl_bridge.safety import OutputError, json_safe, write_files_together
 
 TRAJECTORY_COLUMNS = (
     "time_s", "vehicle", "x_m", "y_m", "altitude_m", "heading_deg", "speed_mps", "state", "target",
@@ -73,6 +74,11 @@ def trajectory_csv(result: RunResult) -> str:
 
 def plot_trajectory(result: RunResult, path: Path) -> None:
     """The paper's kind of figure: targets (+), start poses (o and a heading tick), paths."""
+    _write_atomic(path, trajectory_png(result))
+
+
+def trajectory_png(result: RunResult) -> bytes:
+    """The figure of :func:`plot_trajectory`, as PNG bytes."""
     import math
 
     import matplotlib
@@ -137,16 +143,37 @@ def plot_trajectory(result: RunResult, path: Path) -> None:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", bbox_inches="tight")
     plt.close(fig)
-    _write_atomic(path, buf.getvalue())
+    return buf.getvalue()
+
+
+RUN_FILES = ("summary.json", "trajectory.csv", "trajectory.png")
+
+
+def summary_json(result: RunResult) -> str:
+    """``summary.json``'s text: valid JSON (a non-finite number would be ``NaN``, which JSON
+    has not; it is written as null)."""
+    return json.dumps(json_safe(summary(result)), indent=2, allow_nan=False)
 
 
 def write_outputs(result: RunResult, out_dir: str | Path, plot: bool = True) -> Path:
+    """Write the run's files into ``out_dir`` together (all or none, see
+    :func:`~sitl_bridge.safety.write_files_together`); without ``plot``, a ``trajectory.png``
+    left there by another run is removed, so that the directory holds one run's files.
+    :class:`~sitl_bridge.safety.OutputError` when they cannot be written."""
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    _write_atomic(out / "summary.json", json.dumps(summary(result), indent=2).encode())
-    _write_atomic(out / "trajectory.csv", trajectory_csv(result).encode())
+    files = {
+        "summary.json": summary_json(result).encode(),
+        "trajectory.csv": trajectory_csv(result).encode(),
+    }
     if plot:
-        plot_trajectory(result, out / "trajectory.png")
+        files["trajectory.png"] = trajectory_png(result)
+    write_files_together(out, files)
+    stale = out / "trajectory.png"
+    if not plot and (stale.is_file() or stale.is_symlink()):
+        try:
+            stale.unlink()
+        except OSError as exc:
+            raise OutputError(0, f"cannot remove the old {stale}: {exc.strerror}") from None
     return out
 
 

@@ -29,6 +29,7 @@ from planners.strategy import (
 )
 from sitl_bridge.airframes import identified_vehicle_type, load_identified
 from sitl_bridge.backends.base import Backend, VehicleInit
+from sitl_bridge.safety import ignore_sigint
 from sitl_bridge.scenario import Scenario
 
 BACKENDS = ("kinematic", "jsbsim")
@@ -154,9 +155,14 @@ def worker_pool(workers: int | None):
     if n <= 1:
         yield map, 1
         return
-    with ProcessPoolExecutor(max_workers=n, initializer=_warm_solvers) as pool:
+    with ProcessPoolExecutor(max_workers=n, initializer=_worker_start) as pool:
         list(pool.map(_noop, range(4 * n)))  # start the workers before the clock runs
         yield pool.map, n
+
+
+def _worker_start() -> None:
+    ignore_sigint()  # Ctrl-C is the parent's: no traceback from every worker
+    _warm_solvers()
 
 
 def _noop(x: int) -> int:

@@ -21,6 +21,12 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+
+def max_workers() -> int:
+    """The most worker processes a command starts: 4 per core (more only costs memory)."""
+    return 4 * (os.cpu_count() or 1)
+
+
 MAX_SCENARIO_BYTES = 1024 * 1024  # 1 MiB: hundreds of vehicles and targets fit in a few kB
 INTERRUPTED_STATUS = 130  # 128 + SIGINT, what shells report for Ctrl-C
 
@@ -84,23 +90,31 @@ def check_output_dir(out_dir: str | os.PathLike[str], files: Iterable[str] = ())
     files = list(files)
     made: list[Path] = []
     try:
-        _make_dirs(out, made)
-        probe_dirs = {out}
-        for name in files:
-            target = out / name
-            probe_dirs.add(target.parent)
-            if target.is_dir():
-                raise OutputError(0, f"{target} is a directory (it would be overwritten)")
-            if target.parent != out:
-                _make_dirs(target.parent, made)
-        for d in sorted(probe_dirs):
-            names = [Path(n).name for n in files if (out / n).parent == d] or ["probe"]
-            longest = max(names, key=len)
-            _probe(d / f".{longest}.tmp")
+        _check_output_dir(out, files, made)
+    except OutputError:
+        raise
+    except OSError as exc:  # e.g. a name too long, a loop of links
+        raise OutputError(0, f"cannot use {exc.filename or out}: {_reason(exc)}") from None
     finally:
         for d in reversed(made):
             with contextlib.suppress(OSError):
                 d.rmdir()
+
+
+def _check_output_dir(out: Path, files: list[str], made: list[Path]) -> None:
+    _make_dirs(out, made)
+    probe_dirs = {out}
+    for name in files:
+        target = out / name
+        probe_dirs.add(target.parent)
+        if target.is_dir():
+            raise OutputError(0, f"{target} is a directory (it would be overwritten)")
+        if target.parent != out:
+            _make_dirs(target.parent, made)
+    for d in sorted(probe_dirs):
+        names = [Path(n).name for n in files if (out / n).parent == d] or ["probe"]
+        longest = max(names, key=len)
+        _probe(d / f".{longest}.tmp")
 
 
 def _make_dirs(path: Path, made: list[Path]) -> None:
