@@ -74,6 +74,12 @@ def cmd_solve(args: argparse.Namespace) -> int:
     vt = BUILTIN_TYPES[args.type]
     x, y, heading_deg, speed = _floats(args.pose, 4, "--pose")
     tx, ty = _floats(args.target, 2, "--target")
+    from sitl_bridge.scenario import MAX_DISTANCE_M
+
+    for what, (px, py) in (("--pose", (x, y)), ("--target", (tx, ty))):
+        if math.hypot(px, py) > MAX_DISTANCE_M:
+            raise UsageError(f"{what}: ({px:g}, {py:g}) is beyond {MAX_DISTANCE_M / 1000:g} km of "
+                             "the origin (the local frame's scale)")  # fmt: skip
     if not vt.v_min_mps <= speed <= vt.v_max_mps:
         raise UsageError(
             f"--pose: speed {speed} m/s outside {vt.name}'s {vt.v_min_mps}..{vt.v_max_mps} m/s"
@@ -120,7 +126,9 @@ def cmd_solve(args: argparse.Namespace) -> int:
         "message": sol.message,
         "plan": _plan_json(sol.plan),
     }
-    print(json.dumps(result))
+    from sitl_bridge.safety import json_safe
+
+    print(json.dumps(json_safe(result), allow_nan=False))  # valid JSON: no NaN, no Infinity
     return 0
 
 
@@ -259,6 +267,9 @@ AIRFRAMES = ("f16",)
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
+    if args.airframe is None:
+        raise UsageError(f"identify: which airframe? (one of: {', '.join(AIRFRAMES)}), "
+                         "e.g. sitl-bridge identify f16")  # fmt: skip
     if args.airframe not in AIRFRAMES:
         raise UsageError(
             f"identify: unknown airframe {args.airframe!r}; our autopilot flies {AIRFRAMES}"
@@ -420,7 +431,7 @@ def build_parser() -> argparse.ArgumentParser:
             "--scheduled; 'sitl-bridge identify f16 --help' explains them."
         ),
     )
-    ident.add_argument("airframe", help=f"airframe ({', '.join(AIRFRAMES)})")
+    ident.add_argument("airframe", nargs="?", help=f"airframe ({', '.join(AIRFRAMES)})")
     ident.add_argument("options", nargs=argparse.REMAINDER, help="identification options")
     ident.set_defaults(func=cmd_identify)
 

@@ -167,8 +167,18 @@ def write_files_together(out_dir: str | os.PathLike[str], files: Mapping[str, by
             tmp = final.with_name(f".{final.name}.tmp")
             tmps.append((tmp, final))
             tmp.write_bytes(data)
-        for tmp, final in tmps:
-            os.replace(tmp, final)
+        for _, final in tmps:
+            if final.is_dir():
+                raise IsADirectoryError(21, "Is a directory", str(final))
+        done = []
+        try:
+            for tmp, final in tmps:
+                os.replace(tmp, final)
+                done.append(final)
+        except OSError:
+            for final in done:  # none of this set, rather than a mix of two runs
+                final.unlink(missing_ok=True)
+            raise
     except OSError as exc:
         for tmp, _ in tmps:
             tmp.unlink(missing_ok=True)
