@@ -18,7 +18,7 @@ from pathlib import Path
 
 from sitl_bridge.report import summary
 from sitl_bridge.runner import run
-from sitl_bridge.safety import ignore_sigint, json_safe, terminate_pool
+from sitl_bridge.safety import ignore_sigint, json_safe, sigints, terminate_pool
 from sitl_bridge.scenario import Scenario
 
 BATCH_COLUMNS = (
@@ -85,6 +85,7 @@ def run_one(job: tuple[Scenario, str]) -> tuple[BatchRow, dict | None]:
     (a solver's ``RuntimeError``, anything) is a row with its ``error``, not the batch's end."""
     scenario, backend = job
     wall0 = time.perf_counter()
+    interrupts = sigints()
     try:
         result = run(scenario, backend)
         engaged = [a for a in result.attempts if a.engaged]
@@ -99,6 +100,8 @@ def run_one(job: tuple[Scenario, str]) -> tuple[BatchRow, dict | None]:
         )  # fmt: skip
         return row, json_safe(summary(result))
     except Exception as exc:
+        if sigints() > interrupts:  # Ctrl-C, which a solver call reported as its own error
+            raise KeyboardInterrupt from None
         return failed_row(scenario, backend, exc, time.perf_counter() - wall0), None
 
 

@@ -135,7 +135,14 @@ def cmd_solve(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     from sitl_bridge.report import RUN_FILES, engagement_table, write_outputs
     from sitl_bridge.runner import run, worker_pool
-    from sitl_bridge.safety import INTERRUPTED_STATUS, OutputError, check_output_dir, max_workers
+    from sitl_bridge.safety import (
+        INTERRUPTED_STATUS,
+        OutputError,
+        check_output_dir,
+        max_workers,
+        sigints,
+        watch_sigint,
+    )
     from sitl_bridge.scenario import ScenarioError, check_backend, load_scenario
 
     try:
@@ -158,9 +165,22 @@ def cmd_run(args: argparse.Namespace) -> int:
     for line in warnings:
         print(f"warning: {line}", file=sys.stderr)
     progress = _Progress(f"{scenario.name} ({args.backend})", scenario.planner.max_time_s)
+    watch_sigint()
+    interrupts = sigints()
+
+    def step(t: float) -> None:
+        if sigints() > interrupts:  # an interrupt a solver call swallowed
+            raise KeyboardInterrupt
+        progress.update(t)
+
     try:
-        with worker_pool(args.workers) as (map_fn, n):
-            result = run(scenario, args.backend, map_fn, n, progress=progress.update)
+        try:
+            with worker_pool(args.workers) as (map_fn, n):
+                result = run(scenario, args.backend, map_fn, n, progress=step)
+        except RuntimeError:
+            if sigints() == interrupts:
+                raise
+            raise KeyboardInterrupt from None  # Ctrl-C, reported by a solver as its error
     except KeyboardInterrupt:
         progress.close()
         print(f"interrupted at {progress.shown} s simulated; nothing written", file=sys.stderr)
@@ -193,7 +213,13 @@ def _check_airframes(scenario: Scenario, backend: str) -> list[str]:
 
 def cmd_batch(args: argparse.Namespace) -> int:
     from sitl_bridge.batch import MAX_RUNS, RayError, describe, parse_seeds, run_batch, run_file
-    from sitl_bridge.safety import INTERRUPTED_STATUS, OutputError, check_output_dir, max_workers
+    from sitl_bridge.safety import (
+        INTERRUPTED_STATUS,
+        OutputError,
+        check_output_dir,
+        max_workers,
+        watch_sigint,
+    )
     from sitl_bridge.scenario import ScenarioError, check_backend, load_scenario
 
     try:
@@ -233,6 +259,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     except OutputError as exc:
         raise UsageError(f"--out: {exc}") from None
     progress = _Progress(f"batch ({args.backend})", len(jobs), unit="run")
+    watch_sigint()
     try:
         rows = run_batch(
             jobs, args.out, args.workers, args.ray, use_ray=args.ray is not None,

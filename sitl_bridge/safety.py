@@ -17,6 +17,7 @@ import math
 import os
 import signal
 import stat
+import threading
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -190,6 +191,31 @@ def ignore_sigint() -> None:
     """Pool worker initializer: Ctrl-C goes to the whole foreground process group; the parent
     handles it (ends the workers), the workers ignore it (no traceback from each)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+_sigints = 0
+
+
+def _count_sigint(signum: int, frame: Any) -> None:
+    global _sigints
+    _sigints += 1
+    raise KeyboardInterrupt
+
+
+def watch_sigint() -> None:
+    """From now on SIGINT raises :class:`KeyboardInterrupt` as Python's default handler does, and
+    is counted: an interrupt that a C extension turned into another exception (CasADi reports
+    one as a ``RuntimeError``) is still seen by :func:`sigints`. Only in the main thread, and
+    only over Python's default handler (a caller's own handler stays)."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _count_sigint)
+
+
+def sigints() -> int:
+    """How many SIGINTs :func:`watch_sigint`'s handler has seen in this process."""
+    return _sigints
 
 
 def terminate_pool(pool: Any) -> None:

@@ -272,3 +272,28 @@ def test_solve_prints_strict_json(capsys):
 
     out = json.loads(capsys.readouterr().out, parse_constant=no_constants)
     assert out["status"] == "optimal"
+
+
+def test_an_interrupt_a_solver_reports_as_its_error_still_ends_the_batch(tmp_path, tiny):
+    """CasADi turns a Ctrl-C during a solve into a RuntimeError; the batch must not record it
+    as a failing run and go on. (The fake run stands for a solve that swallows the signal.)"""
+    from sitl_bridge import safety
+    from sitl_bridge.scenario import load_scenario
+
+    def swallowing_run(scenario, backend):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1)
+        except KeyboardInterrupt:
+            raise RuntimeError("Error in Function::call for 'solver': KeyboardInterrupt") from None
+        raise AssertionError("no SIGINT")
+
+    old = signal.getsignal(signal.SIGINT)
+    try:
+        safety.watch_sigint()
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(batch_mod, "run", swallowing_run)
+            with pytest.raises(KeyboardInterrupt):
+                batch_mod.run_one((load_scenario(tiny), "kinematic"))
+    finally:
+        signal.signal(signal.SIGINT, old)
