@@ -81,6 +81,17 @@ MAX_TURN_RATE_DPS = 180.0
 FRAME_S = 1.0 / 120.0  # one simulation frame (JSBSim steps at 120 Hz)
 MAX_TIME_S = 86_400.0  # one day of simulated time
 MAX_RADIUS_M = 100_000.0
+_DEFAULT_ALTITUDE = (
+    f" (the default: {DEFAULT_ALTITUDE_M:g} m plus {ALTITUDE_STEP_M:g} m per vehicle listed "
+    "before it; give altitude_m)"
+)
+
+
+def _default_altitude(index: int) -> float:
+    """The altitude of the vehicle listed at ``index`` when the file gives none."""
+    return DEFAULT_ALTITUDE_M + ALTITUDE_STEP_M * index
+
+
 _FIXED_WING = " (what a fixed-wing aircraft flies)"
 _WITHIN = f" (within {MAX_DISTANCE_M / 1000:g} km of the origin)"
 _TARGET_IDS = f" (target ids share the 1..{MAX_SYSTEM_ID} range of MAVLink ids, as vehicle ids do)"
@@ -693,12 +704,11 @@ class _Validator:
                     f"{speed:g} m/s is outside the speed range of type {type_name!r} "
                     f"([{vtype.v_min_mps:g}, {vtype.v_max_mps:g}] m/s)",
                 )
-            altitude = self.number(
-                m, "altitude_m", p, DEFAULT_ALTITUDE_M + ALTITUDE_STEP_M * i, gt=0.0
-            )
+            altitude = self.number(m, "altitude_m", p, _default_altitude(i), gt=0.0)
             if not MIN_ALTITUDE_M <= altitude <= MAX_ALTITUDE_M:
                 self.fail((*p, "altitude_m"), f"must be {MIN_ALTITUDE_M:g}..{MAX_ALTITUDE_M:g} m"
-                          f"{_FIXED_WING}, got {_short(altitude)}")  # fmt: skip
+                          f"{_FIXED_WING}, got {_short(altitude)}"
+                          + ("" if "altitude_m" in m else _DEFAULT_ALTITUDE))  # fmt: skip
             fault_p = self.number(m, "fault_probability", p, 0.0, ge=0.0, le=1.0)
             specs.append(VehicleSpec(vid, type_name, x_m, y_m, heading, speed, altitude, fault_p))
         return tuple(specs)
@@ -795,20 +805,21 @@ class _Validator:
 
 # --------------------------------------------------------------------------- backends
 
-JSBSIM_BAND_MARGIN_M = 1000.0  # beyond the identified altitude band, each way
+JSBSIM_MARGIN_BELOW_M = 500.0  # below the identified altitude band
+JSBSIM_MARGIN_ABOVE_M = 1500.0  # above it (the default altitudes of 15 vehicles fit)
 JSBSIM_MIN_ALTITUDE_M = 300.0  # the autopilot holds altitude within ~30 m; keep clear of terrain
 
 
 def jsbsim_altitude_limits(airframe: str) -> tuple[float, float] | None:
     """The altitudes (m) a vehicle of ``airframe`` may start at on JSBSim: the band its
     configuration was identified over (``altitudes_m`` of ``aircraft/<airframe>.yaml``) widened
-    by :data:`JSBSIM_BAND_MARGIN_M` each way, never below :data:`JSBSIM_MIN_ALTITUDE_M`. None when
-    the file gives no band."""
+    by :data:`JSBSIM_MARGIN_BELOW_M` below and :data:`JSBSIM_MARGIN_ABOVE_M` above, never below
+    :data:`JSBSIM_MIN_ALTITUDE_M`. None when the file gives no band."""
     band = [float(a) for a in load_identified(airframe).get("altitudes_m", ()) or ()]
     if not band:
         return None
-    low = max(min(band) - JSBSIM_BAND_MARGIN_M, JSBSIM_MIN_ALTITUDE_M)
-    return low, max(band) + JSBSIM_BAND_MARGIN_M
+    low = max(min(band) - JSBSIM_MARGIN_BELOW_M, JSBSIM_MIN_ALTITUDE_M)
+    return low, max(band) + JSBSIM_MARGIN_ABOVE_M
 
 
 def check_backend(scenario: Scenario, backend: str) -> None:
@@ -837,8 +848,9 @@ def check_backend(scenario: Scenario, backend: str) -> None:
                 scenario.source,
                 f"vehicles[{i}].altitude_m",
                 f"on jsbsim must be {limits[0]:g}..{limits[1]:g} m (aircraft/{airframe}.yaml's "
-                f"identified band with a {JSBSIM_BAND_MARGIN_M:g} m margin), "
-                f"got {_short(v.altitude_m)}",
+                f"identified band, {JSBSIM_MARGIN_BELOW_M:g} m below to "
+                f"{JSBSIM_MARGIN_ABOVE_M:g} m above it), got {_short(v.altitude_m)}"
+                + (_DEFAULT_ALTITUDE if v.altitude_m == _default_altitude(i) else ""),
             )
 
 
