@@ -28,7 +28,9 @@ def max_workers() -> int:
     return 4 * (os.cpu_count() or 1)
 
 
-MAX_SCENARIO_BYTES = 1024 * 1024  # 1 MiB: hundreds of vehicles and targets fit in a few kB
+# 256 KiB: 250 vehicles and 250 targets take about 50 kB; YAML parsing in Python takes seconds
+# a MiB (about 10 s a MiB of flow-style mappings on the 2-core development machine).
+MAX_SCENARIO_BYTES = 256 * 1024
 INTERRUPTED_STATUS = 130  # 128 + SIGINT, what shells report for Ctrl-C
 
 
@@ -65,7 +67,9 @@ def read_text_bounded(path: str | os.PathLike[str], max_bytes: int = MAX_SCENARI
 
 
 def _size(n: int) -> str:
-    return f"{n / (1024 * 1024):.3g} MiB" if n >= 1024 * 1024 else f"{n} bytes"
+    if n >= 1024 * 1024:
+        return f"{n / (1024 * 1024):.3g} MiB"
+    return f"{n / 1024:.3g} KiB" if n >= 1024 else f"{n} bytes"
 
 
 class OutputError(OSError):

@@ -102,8 +102,8 @@ def test_scenario_file_size_is_bounded(tmp_path):
     path = tmp_path / "big.yaml"
     with path.open("w") as f:
         f.write(TINY)
-        f.write("# " + "x" * (1024 * 1024) + "\n")
-    with pytest.raises(ScenarioError, match="larger than 1 MiB"):
+        f.write("# " + "x" * (256 * 1024) + "\n")
+    with pytest.raises(ScenarioError, match="larger than 256 KiB"):
         load_scenario(path)
 
 
