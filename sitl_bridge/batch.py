@@ -12,7 +12,7 @@ import os
 import statistics
 import time
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -132,15 +132,25 @@ def _local(jobs: Sequence[tuple[Scenario, str]], workers: int) -> Iterator[tuple
     # Workers ignore SIGINT: Ctrl-C is the parent's, which ends them (no traceback from each,
     # and no waiting for a solver call that does not hear the interrupt).
     pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), initializer=ignore_sigint)
+    todo = iter(jobs)
+    pending: dict[Future, tuple[Scenario, str]] = {}
     try:
-        futures = {pool.submit(run_one, j): j for j in jobs}
-        for f in as_completed(futures):
-            try:
-                out = f.result()
-            except Exception as exc:  # the worker died, or its result could not travel back
-                scenario, backend = futures[f]
-                out = failed_row(scenario, backend, exc), None
-            yield out
+        while True:
+            while len(pending) < 4 * workers:  # a window, not every job's pickle at once
+                job = next(todo, None)
+                if job is None:
+                    break
+                pending[pool.submit(run_one, job)] = job
+            if not pending:
+                break
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for f in done:
+                scenario, backend = pending.pop(f)
+                try:
+                    out = f.result()
+                except Exception as exc:  # the worker died, or its result could not travel back
+                    out = failed_row(scenario, backend, exc), None
+                yield out
     except BaseException:  # KeyboardInterrupt, or the consumer stopped
         terminate_pool(pool)
         raise
