@@ -74,7 +74,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     vt = BUILTIN_TYPES[args.type]
     x, y, heading_deg, speed = _floats(args.pose, 4, "--pose")
     tx, ty = _floats(args.target, 2, "--target")
-    from sitl_bridge.scenario import MAX_DISTANCE_M
+    from sitl_bridge.scenario import MAX_DISTANCE_M, MAX_RADIUS_M, MAX_TIME_S
 
     for what, (px, py) in (("--pose", (x, y)), ("--target", (tx, ty))):
         if math.hypot(px, py) > MAX_DISTANCE_M:
@@ -101,12 +101,14 @@ def cmd_solve(args: argparse.Namespace) -> int:
     elif args.problem == 2:
         if args.time_s is None:
             raise UsageError("--time-s: required for --problem 2")
-        if not (math.isfinite(args.time_s) and args.time_s > 0):
-            raise UsageError(f"--time-s: must be a finite number > 0, got {args.time_s}")
+        if not (math.isfinite(args.time_s) and 0 < args.time_s <= MAX_TIME_S):
+            raise UsageError(f"--time-s: must be > 0 and at most {MAX_TIME_S:g} s (one day), "
+                             f"got {args.time_s:g}")  # fmt: skip
         sol = cptd.solve_problem2(state, (tx, ty), vt, args.time_s, args.formulation, **common)
     else:
-        if not (math.isfinite(args.radius_m) and args.radius_m > 0):
-            raise UsageError(f"--radius-m: must be a finite number > 0, got {args.radius_m}")
+        if not (math.isfinite(args.radius_m) and 0 < args.radius_m <= MAX_RADIUS_M):
+            raise UsageError(f"--radius-m: must be > 0 and at most {MAX_RADIUS_M:g} m, "
+                             f"got {args.radius_m:g}")  # fmt: skip
         circ = {"ccw": 1, "cw": -1, "auto": 0}[args.circulation]
         sol = cptd.solve_problem3(
             state, (tx, ty), args.radius_m, vt, circ, args.formulation, **common

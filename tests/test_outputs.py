@@ -252,6 +252,34 @@ def test_ctrl_c_ends_with_one_line_and_status_130(tmp_path, command):
         (["solve", "--pose", "0,0,90,135", "--target", "1e308,1e308"], "error: --target: "),
         (["solve", "--pose", "2.1e9,0,90,135", "--target", "0,0"], "error: --pose: "),
         (["identify"], "error: identify: which airframe?"),
+        (
+            [
+                "solve",
+                "--pose",
+                "0,0,90,135",
+                "--target",
+                "9000,0",
+                "--problem",
+                "2",
+                "--time-s",
+                "1e308",
+            ],
+            "error: --time-s: ",
+        ),
+        (
+            [
+                "solve",
+                "--pose",
+                "0,0,90,135",
+                "--target",
+                "9000,0",
+                "--problem",
+                "3",
+                "--radius-m",
+                "1e308",
+            ],
+            "error: --radius-m: ",
+        ),
     ],
 )
 def test_command_line_nonsense_is_one_error_line(tmp_path, tiny, argv, start):
