@@ -192,6 +192,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         write_outputs(result, out_dir, plot=not args.no_plot)
     except OutputError as exc:
         raise UsageError(f"--out: {exc}") from None
+    except KeyboardInterrupt:
+        print("interrupted while writing the outputs; none written", file=sys.stderr)
+        return INTERRUPTED_STATUS
     print(engagement_table(result))
     print(
         f"outputs: {out_dir}/summary.json, trajectory.csv"

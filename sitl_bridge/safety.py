@@ -180,13 +180,15 @@ def write_files_together(out_dir: str | os.PathLike[str], files: Mapping[str, by
             for tmp, final in tmps:
                 os.replace(tmp, final)
                 done.append(final)
-        except OSError:
+        except BaseException:
             for final in done:  # none of this set, rather than a mix of two runs
                 final.unlink(missing_ok=True)
             raise
-    except OSError as exc:
+    except BaseException as exc:  # an OSError, or Ctrl-C while writing
         for tmp, _ in tmps:
             tmp.unlink(missing_ok=True)
+        if not isinstance(exc, OSError):
+            raise
         where = exc.filename or out
         raise OutputError(0, f"cannot write {where}: {_reason(exc)}") from None
 
