@@ -56,6 +56,10 @@ class BatchRow:
         return (self.scenario, self.seed, self.backend)
 
 
+class ResumeError(ValueError):
+    """``--resume`` with a ``batch.csv`` that is not one of ours."""
+
+
 class RayError(RuntimeError):
     """Ray is not installed or its cluster cannot be reached (the ``--ray`` option's fault)."""
 
@@ -184,7 +188,7 @@ def _ray(ray, jobs: Sequence[tuple[Scenario, str]]):
 
 
 def read_rows(path: str | Path) -> list[dict[str, str]]:
-    """The rows of an existing ``batch.csv`` (empty when there is none); :class:`ValueError`
+    """The rows of an existing ``batch.csv`` (empty when there is none); :class:`ResumeError`
     when it is not one of ours."""
     p = Path(path)
     if not p.exists():
@@ -193,10 +197,10 @@ def read_rows(path: str | Path) -> list[dict[str, str]]:
         with p.open(newline="", encoding="utf-8") as f:
             reader = csv.DictReader(f)
             if tuple(reader.fieldnames or ()) != BATCH_COLUMNS:
-                raise ValueError(f"{p}: not a batch.csv of this version (other columns)")
+                raise ResumeError(f"{p}: not a batch.csv of this version (other columns)")
             return [r for r in reader if None not in r and all(v is not None for v in r.values())]
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise ValueError(f"{p}: cannot be read: {_one_line(exc)}") from None
+        raise ResumeError(f"{p}: cannot be read: {_one_line(exc)}") from None
 
 
 def _csv_row(row: BatchRow) -> dict[str, object]:

@@ -217,7 +217,15 @@ def _check_airframes(scenario: Scenario, backend: str) -> list[str]:
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
-    from sitl_bridge.batch import MAX_RUNS, RayError, describe, parse_seeds, run_batch, run_file
+    from sitl_bridge.batch import (
+        MAX_RUNS,
+        RayError,
+        ResumeError,
+        describe,
+        parse_seeds,
+        run_batch,
+        run_file,
+    )
     from sitl_bridge.safety import (
         INTERRUPTED_STATUS,
         OutputError,
@@ -272,11 +280,11 @@ def cmd_batch(args: argparse.Namespace) -> int:
         )  # fmt: skip
     except RayError as exc:
         raise UsageError(f"--ray: {exc}") from None
-    except ValueError as exc:  # --resume: a batch.csv that is not ours
+    except ResumeError as exc:
         raise UsageError(f"--resume: {exc}") from None
     except OSError as exc:
         raise UsageError(
-            f"--out: cannot write {exc.filename or args.out}: {exc.strerror}"
+            f"--out: cannot write {exc.filename or args.out}: {exc.strerror or exc}"
         ) from None
     except KeyboardInterrupt:
         progress.close()
