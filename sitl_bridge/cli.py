@@ -74,6 +74,12 @@ def cmd_solve(args: argparse.Namespace) -> int:
     vt = BUILTIN_TYPES[args.type]
     x, y, heading_deg, speed = _floats(args.pose, 4, "--pose")
     tx, ty = _floats(args.target, 2, "--target")
+    from sitl_bridge.scenario import MAX_DISTANCE_M, MAX_RADIUS_M, MAX_TIME_S
+
+    for what, (px, py) in (("--pose", (x, y)), ("--target", (tx, ty))):
+        if math.hypot(px, py) > MAX_DISTANCE_M:
+            raise UsageError(f"{what}: ({px:g}, {py:g}) is beyond {MAX_DISTANCE_M / 1000:g} km of "
+                             "the origin (the local frame's scale)")  # fmt: skip
     if not vt.v_min_mps <= speed <= vt.v_max_mps:
         raise UsageError(
             f"--pose: speed {speed} m/s outside {vt.name}'s {vt.v_min_mps}..{vt.v_max_mps} m/s"
@@ -95,12 +101,14 @@ def cmd_solve(args: argparse.Namespace) -> int:
     elif args.problem == 2:
         if args.time_s is None:
             raise UsageError("--time-s: required for --problem 2")
-        if not (math.isfinite(args.time_s) and args.time_s > 0):
-            raise UsageError(f"--time-s: must be a finite number > 0, got {args.time_s}")
+        if not (math.isfinite(args.time_s) and 0 < args.time_s <= MAX_TIME_S):
+            raise UsageError(f"--time-s: must be > 0 and at most {MAX_TIME_S:g} s (one day), "
+                             f"got {args.time_s:g}")  # fmt: skip
         sol = cptd.solve_problem2(state, (tx, ty), vt, args.time_s, args.formulation, **common)
     else:
-        if not (math.isfinite(args.radius_m) and args.radius_m > 0):
-            raise UsageError(f"--radius-m: must be a finite number > 0, got {args.radius_m}")
+        if not (math.isfinite(args.radius_m) and 0 < args.radius_m <= MAX_RADIUS_M):
+            raise UsageError(f"--radius-m: must be > 0 and at most {MAX_RADIUS_M:g} m, "
+                             f"got {args.radius_m:g}")  # fmt: skip
         circ = {"ccw": 1, "cw": -1, "auto": 0}[args.circulation]
         sol = cptd.solve_problem3(
             state, (tx, ty), args.radius_m, vt, circ, args.formulation, **common
@@ -120,41 +128,80 @@ def cmd_solve(args: argparse.Namespace) -> int:
         "message": sol.message,
         "plan": _plan_json(sol.plan),
     }
-    print(json.dumps(result))
+    from sitl_bridge.safety import json_safe
+
+    print(json.dumps(json_safe(result), allow_nan=False))  # valid JSON: no NaN, no Infinity
     return 0
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from sitl_bridge.report import engagement_table, write_outputs
+    from sitl_bridge.report import RUN_FILES, engagement_table, write_outputs
     from sitl_bridge.runner import run, worker_pool
-    from sitl_bridge.scenario import ScenarioError, load_scenario
+    from sitl_bridge.safety import (
+        INTERRUPTED_STATUS,
+        OutputError,
+        check_output_dir,
+        max_workers,
+        sigints,
+        watch_sigint,
+    )
+    from sitl_bridge.scenario import ScenarioError, check_backend, load_scenario
 
     try:
         scenario = load_scenario(args.scenario)
         if args.seed is not None:
             scenario = scenario.with_seed(args.seed)
+        check_backend(scenario, args.backend)
     except ScenarioError as exc:
         raise UsageError(str(exc)) from None
-    if args.workers is not None and args.workers < 1:
-        raise UsageError("--workers: must be >= 1")
-    out_dir = args.out or f"runs/{scenario.name}"
+    if args.workers is not None and not 1 <= args.workers <= max_workers():
+        raise UsageError(f"--workers: must be 1..{max_workers()} (4 per core), got {args.workers}")
+    out_dir = f"runs/{scenario.name}" if args.out is None else args.out
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise UsageError(f"--out: {out_dir} exists and is not a directory")
-    for line in _check_airframes(scenario, args.backend):
+    warnings = _check_airframes(scenario, args.backend)
+    try:  # before flying: a run must not end in an unwritable directory
+        check_output_dir(out_dir, RUN_FILES if not args.no_plot else RUN_FILES[:2])
+    except OutputError as exc:
+        raise UsageError(f"--out: {exc}") from None
+    for line in warnings:
         print(f"warning: {line}", file=sys.stderr)
     link, options = _link_options(args)
     progress = _Progress(f"{scenario.name} ({args.backend})", scenario.planner.max_time_s)
+    watch_sigint()
+    interrupts = sigints()
+
+    def step(t: float) -> None:
+        if sigints() > interrupts:  # an interrupt a solver call swallowed
+            raise KeyboardInterrupt
+        progress.update(t)
+
     try:
-        with worker_pool(args.workers) as (map_fn, n):
-            result = run(
-                scenario, args.backend, map_fn, n, progress=progress.update, link=link,
-                link_options=options, realtime=args.realtime,
-            )  # fmt: skip
+        try:
+            with worker_pool(args.workers) as (map_fn, n):
+                result = run(
+                    scenario, args.backend, map_fn, n, progress=step, link=link,
+                    link_options=options, realtime=args.realtime,
+                )  # fmt: skip
+        except RuntimeError:
+            if sigints() == interrupts:
+                raise
+            raise KeyboardInterrupt from None  # Ctrl-C, reported by a solver as its error
     except OSError as exc:  # a socket that cannot be bound, a --tlog that cannot be written
-        raise UsageError(f"{exc.filename or 'link'}: {exc.strerror or exc}") from None
-    finally:
         progress.close()
-    write_outputs(result, out_dir, plot=not args.no_plot)
+        raise UsageError(f"{exc.filename or 'link'}: {exc.strerror or exc}") from None
+    except KeyboardInterrupt:
+        progress.close()
+        print(f"interrupted at {progress.shown} s simulated; nothing written", file=sys.stderr)
+        return INTERRUPTED_STATUS
+    progress.close()
+    try:
+        write_outputs(result, out_dir, plot=not args.no_plot)
+    except OutputError as exc:
+        raise UsageError(f"--out: {exc}") from None
+    except KeyboardInterrupt:
+        print("interrupted while writing the outputs; none written", file=sys.stderr)
+        return INTERRUPTED_STATUS
     print(engagement_table(result))
     print(
         f"outputs: {out_dir}/summary.json, trajectory.csv"
@@ -305,20 +352,45 @@ def _check_airframes(scenario: Scenario, backend: str) -> list[str]:
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
-    from sitl_bridge.batch import describe, parse_seeds, run_batch
-    from sitl_bridge.scenario import ScenarioError, load_scenario
+    from sitl_bridge.batch import (
+        MAX_RUNS,
+        RayError,
+        ResumeError,
+        describe,
+        parse_seeds,
+        run_batch,
+        run_file,
+    )
+    from sitl_bridge.safety import (
+        INTERRUPTED_STATUS,
+        OutputError,
+        check_output_dir,
+        max_workers,
+        watch_sigint,
+    )
+    from sitl_bridge.scenario import ScenarioError, check_backend, load_scenario
 
     try:
-        seeds = parse_seeds(args.seeds) if args.seeds else None
+        seeds = parse_seeds(args.seeds) if args.seeds is not None else None
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    if args.workers is not None and args.workers < 1:
-        raise UsageError("--workers: must be >= 1")
+    if args.workers is not None and not 1 <= args.workers <= max_workers():
+        raise UsageError(f"--workers: must be 1..{max_workers()} (4 per core), got {args.workers}")
+    if len(args.scenarios) * (len(seeds) if seeds is not None else 1) > MAX_RUNS:
+        raise UsageError(f"--seeds: at most {MAX_RUNS} runs in a batch (scenarios x seeds), got "
+                         f"{len(args.scenarios)} x {len(seeds or ())}")  # fmt: skip
     jobs = []
     names: dict[str, str] = {}
+    files: dict[str, str] = {}
     for path in args.scenarios:
+        real = os.path.realpath(path)
+        if real in files:
+            raise UsageError(f"{path}: given twice (also as {files[real]}); each file runs "
+                             "once per seed")  # fmt: skip
+        files[real] = path
         try:
             sc = load_scenario(path)
+            check_backend(sc, args.backend)
         except ScenarioError as exc:
             raise UsageError(str(exc)) from None
         _check_airframes(sc, args.backend)
@@ -329,18 +401,40 @@ def cmd_batch(args: argparse.Namespace) -> int:
             jobs.append((sc.with_seed(seed), args.backend, args.link))
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise UsageError(f"--out: {args.out} exists and is not a directory")
+    outputs = {"batch.csv", *(run_file(s.name, s.seed, b) for s, b, *_ in jobs)}
+    try:  # before flying: the batch must not end in an unwritable directory
+        check_output_dir(args.out, sorted(outputs, key=len, reverse=True))
+    except OutputError as exc:
+        raise UsageError(f"--out: {exc}") from None
     progress = _Progress(f"batch ({args.backend})", len(jobs), unit="run")
+    watch_sigint()
     try:
         rows = run_batch(
             jobs, args.out, args.workers, args.ray, use_ray=args.ray is not None,
-            on_done=lambda _row: progress.update(progress.shown + 1),
+            on_done=lambda _row: progress.update(progress.shown + 1), resume=args.resume,
         )  # fmt: skip
-    except RuntimeError as exc:
+    except RayError as exc:
         raise UsageError(f"--ray: {exc}") from None
+    except ResumeError as exc:
+        raise UsageError(f"--resume: {exc}") from None
+    except OSError as exc:
+        raise UsageError(
+            f"--out: cannot write {exc.filename or args.out}: {exc.strerror or exc}"
+        ) from None
+    except KeyboardInterrupt:
+        progress.close()
+        print(f"interrupted: {progress.shown} of {len(jobs)} runs done; their rows are in "
+              f"{args.out}/batch.csv (--resume runs the rest)", file=sys.stderr)  # fmt: skip
+        return INTERRUPTED_STATUS
     finally:
         progress.close()
     print(describe(rows))
     print(f"outputs: {args.out}/batch.csv, {args.out}/runs/")
+    failed = [r for r in rows if r.error]
+    if failed:
+        print(f"error: {len(failed)} of {len(rows)} runs failed (the error column of "
+              f"{args.out}/batch.csv says why)", file=sys.stderr)  # fmt: skip
+        return 1
     return 0
 
 
@@ -356,6 +450,9 @@ AIRFRAMES = ("f16",)
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
+    if args.airframe is None:
+        raise UsageError(f"identify: which airframe? (one of: {', '.join(AIRFRAMES)}), "
+                         "e.g. sitl-bridge identify f16")  # fmt: skip
     if args.airframe not in AIRFRAMES:
         raise UsageError(
             f"identify: unknown airframe {args.airframe!r}; our autopilot flies {AIRFRAMES}"
@@ -515,6 +612,10 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     batch.add_argument("--out", default="runs/batch", help="output directory")
     _add_link_options(batch)
+    batch.add_argument(
+        "--resume", action="store_true",
+        help="keep the runs DIR/batch.csv already has (without error) and run only the others",
+    )  # fmt: skip
     batch.set_defaults(func=cmd_batch)
 
     srv = sub.add_parser(
@@ -601,7 +702,7 @@ def build_parser() -> argparse.ArgumentParser:
             "--scheduled; 'sitl-bridge identify f16 --help' explains them."
         ),
     )
-    ident.add_argument("airframe", help=f"airframe ({', '.join(AIRFRAMES)})")
+    ident.add_argument("airframe", nargs="?", help=f"airframe ({', '.join(AIRFRAMES)})")
     ident.add_argument("options", nargs=argparse.REMAINDER, help="identification options")
     ident.set_defaults(func=cmd_identify)
 

@@ -23,6 +23,7 @@ from planners.allocation import MapFn, TargetNow
 from planners.strategy import AttemptRecord, Decision, Replan, Strategy, VehicleSetup
 from sitl_bridge.airframes import altitude_warnings, planning_types
 from sitl_bridge.link import Link, make_link
+from sitl_bridge.safety import ignore_sigint
 from sitl_bridge.scenario import Scenario
 from sitl_bridge.world.base import Backend, VehicleInit
 from sitl_bridge.world.referee import Judgement
@@ -110,9 +111,14 @@ def worker_pool(workers: int | None):
     if n <= 1:
         yield map, 1
         return
-    with ProcessPoolExecutor(max_workers=n, initializer=_warm_solvers) as pool:
+    with ProcessPoolExecutor(max_workers=n, initializer=_worker_start) as pool:
         list(pool.map(_noop, range(4 * n)))  # start the workers before the clock runs
         yield pool.map, n
+
+
+def _worker_start() -> None:
+    ignore_sigint()  # Ctrl-C is the parent's: no traceback from every worker
+    _warm_solvers()
 
 
 def _noop(x: int) -> int:

@@ -81,8 +81,9 @@ class Backend(Protocol):
         """Hold these setpoints from now on (inactive vehicles ignore them)."""
 
     def advance(self, dt_s: float) -> np.ndarray:
-        """Advance simulated time by ``dt_s`` (at least one frame; a period that is not a whole
-        number of frames is rounded to the nearest, never to zero). Returns the ground-truth
+        """Advance simulated time by ``dt_s`` (any positive ``dt_s`` by at least one frame; a
+        period that is not a whole number of frames is rounded to the nearest, never to zero;
+        0 or less: nothing). Returns the ground-truth
         horizontal positions at the end of every frame, shape (frames, vehicles, 2): x, y in
         the order of ``reset``."""
 

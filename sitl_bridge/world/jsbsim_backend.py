@@ -210,7 +210,9 @@ class JSBSimBackend:
             veh.ap.set_setpoint(math.radians(sp.heading_deg % 360.0), speed, sp.altitude_m)
 
     def advance(self, dt_s: float) -> np.ndarray:
-        n = max(1, round(dt_s * RATE_HZ))  # whole frames, never none
+        if not dt_s > 0:
+            return np.empty((0, len(self._vehicles), 2))
+        n = max(1, round(dt_s * RATE_HZ))  # any positive dt_s advances: whole frames, never none
         latlon = np.empty((n, len(self._vehicles), 2))
         for i, veh in enumerate(self._vehicles):
             lat, lon = veh.nodes[0].get_double_value, veh.nodes[1].get_double_value

@@ -64,8 +64,10 @@ class KinematicBackend:
         return np.column_stack([x[:, 3] * np.cos(x[:, 2]), x[:, 3] * np.sin(x[:, 2]), rate, dv])
 
     def advance(self, dt_s: float) -> np.ndarray:
+        if not dt_s > 0:
+            return np.empty((0, len(self._ids), 2))
         n = max(1, math.ceil(dt_s / MAX_SUBSTEP_S - 1e-9))
-        h = max(dt_s, 1e-9) / n
+        h = dt_s / n
         x = self._x
         track = np.empty((n, len(self._ids), 2))
         for k in range(n):

@@ -111,6 +111,8 @@ class Referee:
         if self._last is None:
             raise RuntimeError("Referee.start() was not called")
         n = track.shape[0]
+        if n == 0:
+            return []
         h = (t_end_s - self._last_t) / n
         r = self.rules.capture_radius_m
         if not self._in_pass.any():  # nobody near a target: nothing to look at frame by frame
