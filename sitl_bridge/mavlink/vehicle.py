@@ -184,8 +184,9 @@ class VehicleSystem:
             )  # fmt: skip
         if msgid == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
             sensors = 0x0020_002F  # gyro, accel, mag, abs pressure, GPS, AHRS
+            fence = mavlink.MAV_SYS_STATUS_GEOFENCE  # present and healthy, not enabled
             return fast.pack(
-                mav, msgid, sensors, sensors, sensors, 100, 12_600, -1,
+                mav, msgid, sensors | fence, sensors, sensors | fence, 100, 12_600, -1,
                 round(100 * tr.fuel_fraction), 0, 0, 0, 0, 0, 0, 0, 0, 0,
             )  # fmt: skip
         if msgid == mavlink.MAVLINK_MSG_ID_GPS_RAW_INT:
