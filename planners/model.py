@@ -114,6 +114,13 @@ def _sinc(z, ops):
     return ops.where(small, 1.0 - z * z / 6.0, ops.sin(z_safe) / z_safe)
 
 
+def lag_response(value, command, alpha, t, ops=NUMPY_OPS):
+    """Model (1)'s first-order lags, exactly: a state (heading or speed) that starts at ``value``
+    under a constant ``command`` with the lag constant ``alpha`` (1/s), after ``t`` seconds
+    (numpy or CasADi via ``ops``). The one written-out solution of the lags in the planners."""
+    return command + (value - command) * ops.exp(-alpha * t)
+
+
 def propagate_piece(x, y, theta, v, omega, v_bar, tau, alpha_v, ops=NUMPY_OPS):
     """Exact solution of model (1) over a piece of duration ``tau`` in which the heading rate is
     ``omega`` (so theta_bar = theta + omega / alpha_theta) and the speed command is ``v_bar``.
@@ -137,7 +144,7 @@ def propagate_piece(x, y, theta, v, omega, v_bar, tau, alpha_v, ops=NUMPY_OPS):
     gi = (-omega * p - alpha_v * q) / den
     x1 = x + v_bar * ar + b * (gr * ct - gi * st)
     y1 = y + v_bar * ai + b * (gr * st + gi * ct)
-    return x1, y1, theta + z, v_bar + b * decay
+    return x1, y1, theta + z, lag_response(v, v_bar, alpha_v, tau, ops)
 
 
 def piece_energy(v, omega, v_bar, tau, alpha_v, v_min, v_max, omega_max, ops=NUMPY_OPS):

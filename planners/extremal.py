@@ -1,0 +1,230 @@
+"""The full-rate-turn-then-straight extremals of model (1), shared by Problems 1 and 3.
+
+Far from its goal, the minimum-time control of model (1) under (2)-(3) turns at the full rate,
+then flies straight, with the speed command at v_max (the slow turn first, at v_min, when that
+pays). With those fixed, the problem is two equations in the turn time and the straight time,
+solved here by a vectorised Newton iteration for arrays of vehicle-goal pairs at once. The goal
+is a line condition at the end of the turn:
+
+* a point (Problem 1): the straight passes through (tx, ty) (``radius`` 0, ``circ`` +1);
+* a circle (Problem 3): the straight is tangent to the circle of ``radius`` around (tx, ty),
+  circulating ``circ`` (+1 counter-clockwise, -1 clockwise); the path ends at the tangent point.
+
+With the final heading free, the final arc straight and the final speed free, the costates are
+those of Problem 1 in both cases (position costate -(1/v_T) along the final direction, speed
+costate 0 at the end), so one Pontryagin check of the speed command (:func:`pontryagin_ok`)
+serves both problems.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planners.model import TWO_PI, RatePlan, VehicleType, propagate_piece
+
+
+def turn_then_straight(
+    x0, y0, th0, v0, tx, ty, alpha_v, w, v_bar, turn, tau1, radius=0.0, circ=1.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Vectorised: turn at full rate on side ``turn`` for tau1, then straight, speed command
+    ``v_bar`` throughout, to the goal (a point, or a circle's tangent point). Newton on the turn
+    time (the line condition), then on the straight time. Returns (tau1, tau2, converged,
+    final speed); tau1 is the initial guess on input."""
+    tau1 = np.array(tau1, dtype=float)
+    tmax = TWO_PI / w
+    for _ in range(12):
+        x1, y1, th1, _ = propagate_piece(x0, y0, th0, v0, turn * w, v_bar, tau1, alpha_v)
+        dx, dy = tx - x1, ty - y1
+        c, s = np.cos(th1), np.sin(th1)
+        f = circ * (c * dy - s * dx) - radius
+        along = c * dx + s * dy
+        fp = -circ * turn * w * np.where(np.abs(along) > 1.0, along, 1.0)
+        step = np.clip(-f / fp, -0.5 / w, 0.5 / w)
+        tau1 = np.clip(tau1 + step, 0.0, tmax)
+        if np.all(np.abs(step) < 1e-12):
+            break
+    x1, y1, th1, v1 = propagate_piece(x0, y0, th0, v0, turn * w, v_bar, tau1, alpha_v)
+    dx, dy = tx - x1, ty - y1
+    c, s = np.cos(th1), np.sin(th1)
+    lateral = circ * (c * dy - s * dx) - radius
+    along = c * dx + s * dy
+    dist = np.maximum(along, 0.0)
+    tau2 = dist / v_bar
+    for _ in range(8):
+        e = np.exp(-alpha_v * tau2)
+        d = v_bar * tau2 + (v1 - v_bar) * (1.0 - e) / alpha_v - dist
+        step = d / (v_bar + (v1 - v_bar) * e)
+        tau2 = np.maximum(tau2 - step, 0.0)
+        if np.all(np.abs(step) < 1e-10):
+            break
+    converged = (np.abs(lateral) < 1e-4) & (along > 0.0)
+    v_end = v_bar + (v1 - v_bar) * np.exp(-alpha_v * tau2)
+    return tau1, tau2, converged, v_end
+
+
+def cs_turn_time(x0, y0, th0, tx, ty, radius, w, turn, goal_radius=0.0, circ=1.0) -> np.ndarray:
+    """Vectorised turn time of the geometric CS path (constant turn radius ``radius``) to the
+    goal; NaN where none exists (a point inside the turning circle)."""
+    cx = x0 - turn * radius * np.sin(th0)
+    cy = y0 + turn * radius * np.cos(th0)
+    dx, dy = tx - cx, ty - cy
+    # the goal lies at left-distance circ*R of the straight, the turn centre at turn*radius
+    k = circ * goal_radius - turn * radius
+    d2 = dx * dx + dy * dy - k * k
+    length = np.sqrt(np.where(d2 > 0.0, d2, np.nan))
+    phi = np.arctan2(dy, dx) - np.arctan2(k, length)
+    return np.mod(turn * (phi - th0), TWO_PI) / w
+
+
+def pontryagin_ok(tau0, tau1, tau2, alpha_v, w, switch_margin_s) -> np.ndarray:
+    """Pontryagin's conditions for the speed command of a slow-turn / fast-turn / straight
+    extremal. With the final heading free and the last arc straight, the position costate is
+    -(1/v_T) times the final direction and, in time-to-go u over the full-rate turn, the speed
+    costate is e^{-alpha u} mu (L0/mu - I(u)) with I(u) = int_0^u e^{alpha s} cos(w s) ds and
+    L0/mu = (e^{-alpha tau2} - 1)/alpha. v_bar = v_max needs it <= 0 over the fast turn
+    (u in [0, tau1]) and v_bar = v_min needs it >= 0 over the slow turn (u in [tau1, tau1+tau0])."""
+    ratio = (np.exp(-alpha_v * tau2) - 1.0) / alpha_v
+    frac = np.linspace(0.0, 1.0, 40)
+    u_fast = tau1[..., None] * frac
+    u_slow = tau1[..., None] + tau0[..., None] * frac
+
+    def integral(u):
+        return (np.exp(alpha_v * u) * (alpha_v * np.cos(w * u) + w * np.sin(w * u)) - alpha_v) / (
+            alpha_v * alpha_v + w * w
+        )
+
+    # The prefix length comes from a grid search, so the switch is only known to within a grid
+    # step: the sign conditions are required away from the switch by one step either side.
+    d_fast = integral(u_fast) - ratio[..., None]
+    d_slow = integral(u_slow) - ratio[..., None]
+    tol = 1e-9 + 1e-6 * np.abs(ratio)[..., None]
+    margin = np.asarray(switch_margin_s)[..., None]
+    fast_ok = np.all((d_fast >= -tol) | (u_fast >= tau1[..., None] - margin), axis=-1)
+    slow_ok = np.all((d_slow <= tol) | (u_slow <= tau1[..., None] + margin), axis=-1)
+    return fast_ok & slow_ok
+
+
+@dataclass(frozen=True)
+class ClosedForm:
+    """A minimum-time extremal for arrays of pairs: a full-rate turn on side ``turn`` with the
+    speed command at v_min for ``tau0_s`` and at v_max for ``tau1_s``, then a straight at v_max
+    for ``tau2_s``. ``valid`` marks pairs where it exists, satisfies Pontryagin's conditions and
+    lies in the region where the family is the whole story; the others need the NLP.
+    ``circulation`` is the circle's direction (Problem 3; +1 for a point)."""
+
+    time_s: np.ndarray
+    tau0_s: np.ndarray
+    tau1_s: np.ndarray
+    tau2_s: np.ndarray
+    turn: np.ndarray
+    valid: np.ndarray
+    circulation: np.ndarray | None = None
+
+    def plan(self, index: int | tuple, vt: VehicleType, t0_s: float = 0.0) -> RatePlan:
+        om = float(self.turn[index]) * vt.turn_rate_max_rps
+        return RatePlan(
+            t0_s,
+            (om, om, 0.0),
+            (vt.v_min_mps, vt.v_max_mps, vt.v_max_mps),
+            (float(self.tau0_s[index]), float(self.tau1_s[index]), float(self.tau2_s[index])),
+        )
+
+
+def prefixed_time(x0, y0, th0, v0, tx, ty, av, vmin, vmax, w, turn, tau0, radius=0.0, circ=1.0):
+    """Total time of the slow-prefix extremal for given prefix durations (broadcast)."""
+    x1, y1, th1, v1 = propagate_piece(x0, y0, th0, v0, turn * w, vmin, tau0, av)
+    guess = cs_turn_time(x1, y1, th1, tx, ty, vmax / w, w, turn, radius, circ)
+    inside = np.isnan(guess)
+    guess = np.where(inside, 0.0, guess)
+    tau1, tau2, conv, _ = turn_then_straight(
+        x1, y1, th1, v1, tx, ty, av, w, vmax, turn, guess, radius, circ
+    )
+    total = np.where(conv & ~inside, tau0 + tau1 + tau2, np.inf)
+    return total, tau1, tau2
+
+
+def extremal_min_time(
+    x0, y0, th0, v0, tx, ty, vt: VehicleType, radius=0.0, circ=1.0, n_grid: int = 16
+) -> ClosedForm:
+    """The best extremal over both turn sides for arrays of pairs (broadcast together). Per
+    side: the plain extremal (no slow prefix); where it fails Pontryagin's check, the best slow
+    prefix on a grid, refined by a parabola. ``valid`` here is existence and Pontryagin only;
+    the callers add the region where the family is the whole story."""
+    x0, y0, th0, v0, tx, ty, radius, circ = np.broadcast_arrays(
+        *(np.asarray(a, dtype=float) for a in (x0, y0, th0, v0, tx, ty, radius, circ))
+    )
+    shape = x0.shape
+    flat = [a.ravel() for a in (x0, y0, th0, v0, tx, ty)]
+    goal = (radius.ravel(), circ.ravel())
+    av, vmin, vmax, w = vt.alpha_v, vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps
+    n = flat[0].size
+    best = {k: np.full(n, np.inf if k == "t" else 0.0) for k in ("t", "t0", "t1", "t2", "s")}
+    valid = np.zeros(n, dtype=bool)
+    for turn in (1.0, -1.0):
+        zero = np.zeros(n)
+        t_fin, tau1, tau2 = prefixed_time(*flat, av, vmin, vmax, w, turn, zero, *goal)
+        tau0 = zero
+        ok = np.isfinite(t_fin) & pontryagin_ok(zero, tau1, tau2, av, w, 0.0)
+        redo = np.flatnonzero(~ok)
+        if redo.size:
+            sub = [a[redo] for a in flat]
+            g_t, g_t0, g_t1, g_t2, g_ok = _best_prefix(
+                sub, vt, turn, n_grid, goal[0][redo], goal[1][redo]
+            )
+            t_fin, tau0, tau1, tau2 = (a.copy() for a in (t_fin, tau0, tau1, tau2))
+            t_fin[redo], tau0[redo], tau1[redo], tau2[redo] = g_t, g_t0, g_t1, g_t2
+            ok = ok.copy()
+            ok[redo] = g_ok
+        better = np.isfinite(t_fin) & (t_fin < best["t"])
+        for key, val in (("t", t_fin), ("t0", tau0), ("t1", tau1), ("t2", tau2)):
+            best[key] = np.where(better, val, best[key])
+        best["s"] = np.where(better, turn, best["s"])
+        valid = np.where(better, ok, valid)
+    out = {k: v.reshape(shape) for k, v in best.items()}
+    return ClosedForm(
+        out["t"], out["t0"], out["t1"], out["t2"], out["s"], valid.reshape(shape), circ
+    )
+
+
+def turning_centres_clear(x0, y0, th0, tx, ty, vt: VehicleType, clearance_m) -> np.ndarray:
+    """True where (tx, ty) is at least ``clearance_m`` from the centres of both full-rate turns
+    at v_max (the region where the turn-then-straight family is the whole story)."""
+    r = vt.v_max_mps / vt.turn_rate_max_rps
+    ok = np.ones(np.broadcast(x0, tx).shape, dtype=bool)
+    for turn in (1.0, -1.0):
+        cx = x0 - turn * r * np.sin(th0)
+        cy = y0 + turn * r * np.cos(th0)
+        ok &= np.hypot(tx - cx, ty - cy) >= clearance_m
+    return ok
+
+
+def _best_prefix(flat, vt: VehicleType, turn: float, n_grid: int, radius, circ):
+    """Grid search (and parabolic refinement) of the slow-prefix length for 1-D pair arrays."""
+    x0, y0, th0, v0, tx, ty = flat
+    av, vmin, vmax, w = vt.alpha_v, vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps
+    ex = (..., None)
+    # the prefix never needs to be longer than the whole turn at the tightest radius
+    t_slow = cs_turn_time(x0, y0, th0, tx, ty, vmin / w, w, turn, radius, circ)
+    t_slow = np.where(np.isnan(t_slow), TWO_PI / w, t_slow)
+    grid = t_slow[ex] * np.linspace(0.0, 1.0, n_grid)
+    args = (x0[ex], y0[ex], th0[ex], v0[ex], tx[ex], ty[ex], av, vmin, vmax, w, turn)
+    total, _, _ = prefixed_time(*args, grid, radius[ex], circ[ex])
+    k = np.argmin(total, axis=-1)
+    h = t_slow / (n_grid - 1)
+    km, kp = np.clip(k - 1, 0, n_grid - 1), np.clip(k + 1, 0, n_grid - 1)
+    fm = np.take_along_axis(total, km[ex], -1)[..., 0]
+    f0 = np.take_along_axis(total, k[ex], -1)[..., 0]
+    fp = np.take_along_axis(total, kp[ex], -1)[..., 0]
+    interior = (k > 0) & (k < n_grid - 1) & np.isfinite(fm) & np.isfinite(fp)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        curv = fm - 2.0 * f0 + fp
+        shift = np.where(interior & (curv > 0), 0.5 * (fm - fp) / curv, 0.0)
+    tau0 = np.clip((k + np.clip(shift, -1.0, 1.0)) * h, 0.0, None)
+    plain = (x0, y0, th0, v0, tx, ty, av, vmin, vmax, w, turn)
+    t_ref, _, _ = prefixed_time(*plain, tau0, radius, circ)
+    tau0 = np.where(t_ref <= f0, tau0, k * h)  # keep the grid point unless refinement helped
+    t_fin, tau1, tau2 = prefixed_time(*plain, tau0, radius, circ)
+    ok = np.isfinite(t_fin) & pontryagin_ok(tau0, tau1, tau2, av, w, h)
+    return t_fin, tau0, tau1, tau2, ok

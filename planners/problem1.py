@@ -1,0 +1,135 @@
+"""Time-Optimal Control Problem 1: one vehicle to a target point, free terminal time, minimum
+time (constraint (7)).
+
+The default formulation first tries the closed-form extremal (:mod:`planners.extremal`: full-rate
+turn, its first part at v_min if that pays, then straight at v_max, with the speed lag), kept
+only when it satisfies Pontryagin's conditions for the speed command and the target lies outside
+both turning circles; otherwise (targets near or inside the turning circle) the NLP
+(:mod:`planners.nlp`) is solved from Dubins-type warm starts. The paper's formulation is
+:mod:`planners.paper`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from planners.extremal import ClosedForm, extremal_min_time, prefixed_time, turning_centres_clear
+from planners.model import TWO_PI, State, VehicleType
+from planners.nlp import Solution, _check_formulation, _pieces_to_z, _solve_default_nlp
+from planners.paper import _solve_paper
+
+
+def closed_form_min_time(x0, y0, th0, v0, tx, ty, vt: VehicleType, n_grid: int = 16) -> ClosedForm:
+    """Problem 1 for many vehicle-target pairs at once (arrays broadcast together). ``valid``
+    marks the pairs the closed form settles: Pontryagin's conditions hold and the target lies
+    outside both turning circles (inside, or at the edge of one, turning the short way needs two
+    turns, the CC family, or a tighter, slower turn, which the NLP explores instead)."""
+    cf = extremal_min_time(x0, y0, th0, v0, tx, ty, vt, n_grid=n_grid)
+    r = vt.v_max_mps / vt.turn_rate_max_rps
+    clear = turning_centres_clear(
+        *(np.asarray(a, float) for a in (x0, y0, th0, tx, ty)), vt, 1.05 * r
+    )
+    return ClosedForm(
+        cf.time_s, cf.tau0_s, cf.tau1_s, cf.tau2_s, cf.turn, cf.valid & clear, cf.circulation
+    )
+
+
+def _problem1_starts(state: State, target: tuple[float, float], vt: VehicleType) -> list:
+    """Starts for the NLP: the closed-form extremal of each side where it exists (feasible by
+    construction); for a target within two turning diameters, also turn-away-then-back
+    starts (the CC family of Dubins paths)."""
+    w, vmin, vmax = vt.turn_rate_max_rps, vt.v_min_mps, vt.v_max_mps
+    dist = math.hypot(target[0] - state.x_m, target[1] - state.y_m)
+    starts = []
+    for turn in (1.0, -1.0):
+        cf = _one_side(state, target, vt, turn)
+        if cf is not None:
+            starts.append(_pieces_to_z(cf, vt))
+        if cf is None or dist < 4.0 * vmax / w:
+            t_arc = math.pi / w
+            starts.append(
+                _pieces_to_z(
+                    [
+                        (-turn * w, vmin, 0.3 * t_arc),
+                        (turn * w, vmin, t_arc),
+                        (0.0, vmax, dist / vmax + 1.0),
+                    ],
+                    vt,
+                )
+            )
+    return starts
+
+
+def _one_side(state: State, target: tuple[float, float], vt: VehicleType, turn: float):
+    w, vmin, vmax = vt.turn_rate_max_rps, vt.v_min_mps, vt.v_max_mps
+    args = (
+        state.x_m,
+        state.y_m,
+        state.theta_rad,
+        state.speed_mps,
+        target[0],
+        target[1],
+        vt.alpha_v,
+        vmin,
+        vmax,
+        w,
+        turn,
+    )
+    grid = np.linspace(0.0, TWO_PI / w, 24)
+    total, tau1, tau2 = prefixed_time(*args, grid)
+    k = int(np.argmin(total))
+    if not np.isfinite(total[k]):
+        return None
+    return [(turn * w, vmin, grid[k]), (turn * w, vmax, tau1[k]), (0.0, vmax, tau2[k])]
+
+
+def solve_problem1(
+    state: State,
+    target: tuple[float, float],
+    vt: VehicleType,
+    formulation: str = "default",
+    *,
+    n_p: int = 5,
+    p: int = 10,
+    t0_s: float = 0.0,
+    use_closed_form: bool = True,
+    initial_dt_s: float = 0.3,
+) -> Solution:
+    """Minimum time for one vehicle to reach ``target`` (x_m, y_m)."""
+    _check_formulation(formulation)
+    start = time.perf_counter()
+    if formulation == "paper":
+        plan, msg = _solve_paper(1, state, target, vt, n_p, p, 0.0, 0, t0_s, initial_dt_s)
+        wall = time.perf_counter() - start
+        if plan is None:
+            return Solution(1, "failed", formulation, None, None, wall_s=wall, message=msg)
+        return Solution(
+            1, "optimal", formulation, plan.duration_s, plan, method="nlp", wall_s=wall, message=msg
+        )
+    if use_closed_form:
+        cf = closed_form_min_time(
+            state.x_m, state.y_m, state.theta_rad, state.speed_mps, target[0], target[1], vt
+        )
+        if bool(cf.valid):
+            plan = cf.plan((), vt, t0_s)
+            return Solution(
+                1,
+                "optimal",
+                formulation,
+                float(cf.time_s),
+                plan,
+                method="closed-form",
+                wall_s=time.perf_counter() - start,
+            )
+    plan, _f, msg = _solve_default_nlp(
+        1, state, target, vt, _problem1_starts(state, target, vt), t0_s=t0_s
+    )
+    wall = time.perf_counter() - start
+    if plan is None:
+        return Solution(1, "failed", formulation, None, None, wall_s=wall, message=msg)
+    return Solution(
+        1, "optimal", formulation, plan.duration_s, plan, method="nlp", wall_s=wall, message=msg
+    )

@@ -1,0 +1,636 @@
+"""Time-Optimal Control Problem 2: one vehicle to a target point at a given terminal time T (the
+group's, by the paper's theorem the slowest member's minimum time), minimum energy
+(:func:`planners.model.piece_energy`).
+
+Extremal structure (what the default NLP's answers look like, and Pontryagin's conditions
+say): the heading error to the final straight decays as a pendulum-like extremal, at the full
+rate while it is large, then ever more gently; the speed command bangs to a cruise speed that is
+then held (a singular arc), slower than v_max by just what T asks for. So the group's time is
+reached by flying slower, turning less hard, or, when v_min is still too fast, by lengthening
+the path (an S-turn or a loop).
+
+Fast path: those families are written in the default NLP's variables (4 pieces: a full-rate
+turn, two tapering turns, a straight; or the detours) and solved by a vectorised Newton
+iteration on the NLP's own KKT system (all vehicles of a decision, and several starts, in one
+batch: the CasADi functions are evaluated with ``map``), with an active-set update for the
+bounds (full turn rate, speed command at v_min or v_max). A Newton answer is kept only when it
+satisfies the NLP's optimality conditions: stationarity, the multipliers of the active bounds of
+the right sign, a positive semi-definite reduced Hessian, and the exact end state at the target
+at T; otherwise the NLP (IPOPT) is solved from the starts, as before. A replan starts from the
+previous plan (warm): one or two Newton steps when the state has only drifted.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from planners.extremal import cs_turn_time, turn_then_straight
+from planners.model import RatePlan, State, VehicleType, propagate_piece
+from planners.nlp import (
+    N_PIECES,
+    Solution,
+    _check_end,
+    _check_formulation,
+    _default_expressions,
+    _params,
+    _pieces_to_z,
+    _shift_plan,
+    _solve_default_nlp,
+    _z_to_plan,
+    plan_energy,
+)
+from planners.paper import _solve_paper
+from planners.problem1 import solve_problem1
+
+N_Z = 3 * N_PIECES
+NEWTON_ITERS = 40
+STAT_TOL = 1e-7  # stationarity of the Lagrangian (objective in units of 100 s)
+FEAS_TOL = 1e-7  # terminal residuals in km (0.1 mm) and duration in units of 100 s
+SIGN_TOL = 1e-7  # multipliers of active bounds may be this far on the wrong side
+RHO0 = 0.3  # proximal term on the first step, shrinking each step (Levenberg)
+RHO_DECAY = 0.5
+MIN_S = 1e-4  # a piece shorter than 0.01 s: the Newton answer is not trusted
+# the default NLP's typical tapered turn: rate fractions and durations after the full-rate part
+TAPER = ((0.55, 1.5), (0.19, 3.1))
+
+
+@dataclass(frozen=True)
+class Problem2Task:
+    """One fixed-time problem for the batch solver."""
+
+    state: State
+    target: tuple[float, float]
+    vtype: VehicleType
+    time_s: float
+    t0_s: float = 0.0
+    warm: RatePlan | None = None
+    min_time: Solution | None = None
+
+
+@functools.cache
+def _kkt_function() -> ca.Function:
+    """(z, P, lambda) -> objective gradient, constraints, their Jacobian and the Hessian of the
+    Lagrangian of the default Problem-2 NLP (the IPOPT solver's own expressions)."""
+    z, P, f, g, _ = _default_expressions(2)
+    c = ca.vertcat(*g)
+    lam = ca.SX.sym("lam", c.shape[0])
+    hess = ca.hessian(f + ca.dot(lam, c), z)[0]
+    return ca.Function("p2_kkt", [z, P, lam], [ca.gradient(f, z), c, ca.jacobian(c, z), hess, f])
+
+
+@functools.cache
+def _kkt_mapped(n: int) -> ca.Function:
+    return _kkt_function().map(n)
+
+
+def _evaluate(Z: np.ndarray, Pm: np.ndarray, lam: np.ndarray):
+    """All KKT parts for K problems at once: arrays with K first."""
+    k = Z.shape[0]
+    fn = _kkt_function() if k == 1 else _kkt_mapped(k)
+    gf, c, jac, hess, f = fn(Z.T, Pm.T, lam.T)
+    gf = np.asarray(gf).T
+    c = np.asarray(c).T
+    jac = np.asarray(jac).reshape(3, N_Z, k, order="F").transpose(2, 0, 1)
+    hess = np.asarray(hess).reshape(N_Z, N_Z, k, order="F").transpose(2, 0, 1)
+    return gf, c, jac, hess, np.asarray(f).ravel()
+
+
+def _linear_rows(rate_act: np.ndarray, q_act: np.ndarray, Z: np.ndarray):
+    """Active bounds as linear equality rows A z = b (inactive rows masked): rate rows
+    d_j - rate_act_j s_j = 0, speed rows q_j = q_act_j."""
+    k, n = Z.shape[0], N_PIECES
+    A = np.zeros((k, 2 * n, N_Z))
+    b = np.zeros((k, 2 * n))
+    for j in range(n):
+        A[:, j, j] = 1.0
+        A[:, j, 2 * n + j] = -rate_act[:, j]
+        A[:, n + j, n + j] = 1.0
+        b[:, n + j] = np.clip(q_act[:, j], 0.0, 1.0)
+    mask = np.concatenate([rate_act != 0, q_act >= 0], axis=1)
+    return A * mask[..., None], b * mask, mask
+
+
+def newton_kkt(Z0: np.ndarray, Pm: np.ndarray, rate_act: np.ndarray, q_act: np.ndarray):
+    """Vectorised Newton iteration on the KKT system of the default Problem-2 NLP for K
+    problems (rows), with an active set of bounds (``rate_act`` -1/0/+1 per piece: the heading
+    change at -s, free, +s; ``q_act`` -1 free, 0 or 1 the speed command at v_min or v_max),
+    updated as bounds are hit or their multipliers come out with the wrong sign. Returns
+    (z, objective, ok) with ok where every first- and second-order condition holds."""
+    k, n = Z0.shape[0], N_PIECES
+    Z = Z0.copy()
+    rate_act, q_act = rate_act.astype(float).copy(), q_act.astype(float).copy()
+    lam = np.zeros((k, 3))
+    done = np.zeros(k, dtype=bool)
+    dead = np.zeros(k, dtype=bool)
+    releases = np.zeros(k, dtype=int)
+    m = N_Z + 3 + 2 * n
+    eye = np.eye(m)
+    nu = np.zeros((k, 2 * n))
+    f = np.full(k, np.inf)
+    hess = np.zeros((k, N_Z, N_Z))
+    jac = np.zeros((k, 3, N_Z))
+    first = True
+    for it in range(NEWTON_ITERS):
+        live = np.flatnonzero(~done & ~dead)
+        if live.size == 0:
+            break
+        gf, c, jac_l, hess_l, f_l = _evaluate(Z[live], Pm[live], lam[live])
+        A, b, mask = _linear_rows(rate_act[live], q_act[live], Z[live])
+        if first:  # least-squares multipliers at the start, so the first Hessian is sensible
+            first = False
+            G = np.concatenate([jac_l, A], axis=1)  # (k, 3 + 2n, N_Z)
+            mult = np.stack(
+                [np.linalg.lstsq(Gk.T, -g, rcond=None)[0] for Gk, g in zip(G, gf, strict=True)]
+            )
+            lam[live], nu[live] = mult[:, :3], mult[:, 3:] * mask
+            gf, c, jac_l, hess_l, f_l = _evaluate(Z[live], Pm[live], lam[live])
+        jac[live], hess[live], f[live] = jac_l, hess_l, f_l
+        K = np.zeros((live.size, m, m))
+        K[:, :N_Z, :N_Z] = hess_l + max(RHO0 * RHO_DECAY**it, 1e-9) * np.eye(N_Z)
+        K[:, N_Z : N_Z + 3, :N_Z] = jac_l
+        K[:, :N_Z, N_Z : N_Z + 3] = jac_l.transpose(0, 2, 1)
+        K[:, N_Z + 3 :, :N_Z] = A
+        K[:, :N_Z, N_Z + 3 :] = A.transpose(0, 2, 1)
+        off = ~mask
+        K[:, N_Z + 3 :, :] *= mask[..., None]
+        K[:, :, N_Z + 3 :] *= mask[:, None, :]
+        K[:, N_Z + 3 :, N_Z + 3 :] += off[:, :, None] * eye[N_Z + 3 :, N_Z + 3 :]
+        Zl = Z[live]
+        rhs = -np.concatenate([gf, c, (np.einsum("kij,kj->ki", A, Zl) - b) * mask], axis=1)
+        # stationarity and feasibility at the current point, with the current multipliers
+        stat = gf + np.einsum("kij,ki->kj", jac_l, lam[live])
+        stat += np.einsum("kij,ki->kj", A, nu[live] * mask)
+        conv = (np.abs(stat).max(axis=1) < STAT_TOL) & (np.abs(c).max(axis=1) < FEAS_TOL)
+        conv &= np.abs(rhs[:, N_Z + 3 :]).max(axis=1) < FEAS_TOL
+        try:
+            sol = np.linalg.solve(K, rhs[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            sol = np.stack(
+                [np.linalg.lstsq(Kk, r, rcond=None)[0] for Kk, r in zip(K, rhs, strict=True)]
+            )
+        dz = sol[:, :N_Z]
+        new_lam, new_nu = sol[:, N_Z : N_Z + 3], sol[:, N_Z + 3 :] * mask
+        for a, i in enumerate(live):
+            if conv[a]:
+                wrong = _wrong_signs(nu[i], rate_act[i], q_act[i])
+                if wrong is None:
+                    done[i] = True
+                    continue
+                if releases[i] >= 4:
+                    dead[i] = True
+                    continue
+                releases[i] += 1
+                if wrong < n:
+                    rate_act[i, wrong] = 0.0
+                else:
+                    q_act[i, wrong - n] = -1.0
+                continue
+            if not np.all(np.isfinite(dz[a])):
+                dead[i] = True
+                continue
+            alpha, block = _step_length(Zl[a], dz[a], rate_act[i], q_act[i])
+            alpha = min(alpha, 0.5 / max(np.abs(dz[a]).max(), 1e-300))  # damp long steps
+            if alpha < 1e-12 and block is None:
+                dead[i] = True
+                continue
+            z = Zl[a] + alpha * dz[a]
+            lam[i] += alpha * (new_lam[a] - lam[i])
+            nu[i] += alpha * (new_nu[a] - nu[i])
+            if block is not None:  # the bound that stopped the step becomes active
+                kind, j, val = block
+                if kind == "q":
+                    q_act[i, j] = val
+                elif kind == "rate":
+                    rate_act[i, j] = val
+                else:
+                    dead[i] = True
+            d, q = z[:n], z[n : 2 * n]
+            for j in range(n):
+                if rate_act[i, j] != 0:
+                    d[j] = rate_act[i, j] * z[2 * n + j]
+                if q_act[i, j] >= 0:
+                    q[j] = q_act[i, j]
+            Z[i] = z
+    ok = done & _second_order_ok(hess, jac, rate_act, q_act)
+    return Z, f, ok
+
+
+def _step_length(z, dz, rate_act, q_act):
+    """Largest step in [0, 1] keeping the inactive bounds, and the bound that blocks it:
+    ('q', piece, 0 or 1), ('rate', piece, -1 or +1) or ('s', piece, 0)."""
+    n = N_PIECES
+    d, q, s = z[:n], z[n : 2 * n], z[2 * n :]
+    dd, dq, ds = dz[:n], dz[n : 2 * n], dz[2 * n :]
+    alpha, block = 1.0, None
+    for j in range(n):
+        if q_act[j] < 0:
+            for bound, sign in ((0.0, -1.0), (1.0, 1.0)):
+                if sign * dq[j] > 0:
+                    a = (bound - q[j]) / dq[j]
+                    if a < alpha:
+                        alpha, block = max(a, 0.0), ("q", j, bound)
+        if rate_act[j] == 0:
+            for sign in (1.0, -1.0):  # sign * d <= s
+                rate = sign * dd[j] - ds[j]
+                if rate > 0:
+                    a = (s[j] - sign * d[j]) / rate
+                    if a < alpha:
+                        alpha, block = max(a, 0.0), ("rate", j, sign)
+        if ds[j] < 0:
+            a = (s[j] - MIN_S) / -ds[j]
+            if a < alpha:
+                alpha, block = max(a, 0.0), ("s", j, 0.0)
+    return alpha, block
+
+
+def _wrong_signs(nu: np.ndarray, rate_act: np.ndarray, q_act: np.ndarray) -> int | None:
+    """Index of the active bound whose multiplier is most on the wrong side, or None.
+
+    With the rows d - rate_act s = 0 and q = q_act and the Lagrangian f + lam c + nu (A z - b),
+    the inequality (3) |d| <= s needs nu * rate_act >= 0, and the speed bounds need nu <= 0 at
+    v_min (q = 0) and nu >= 0 at v_max (q = 1)."""
+    n = N_PIECES
+    viol = np.zeros(2 * n)
+    viol[:n] = np.where(rate_act != 0, -nu[:n] * rate_act, 0.0)
+    viol[n:] = np.where(q_act >= 0, -nu[n:] * (2.0 * q_act - 1.0), 0.0)
+    worst = int(np.argmax(viol))
+    return worst if viol[worst] > SIGN_TOL else None
+
+
+def _second_order_ok(hess, jac, rate_act, q_act) -> np.ndarray:
+    """The Hessian of the Lagrangian is positive semi-definite on the null space of the active
+    constraints (the second-order necessary condition; flat directions are pieces that can
+    trade time with identical controls)."""
+    k, n = hess.shape[0], N_PIECES
+    out = np.zeros(k, dtype=bool)
+    for i in range(k):
+        rows = [jac[i]]
+        for j in range(n):
+            if rate_act[i, j] != 0:
+                r = np.zeros(N_Z)
+                r[j], r[2 * n + j] = 1.0, -rate_act[i, j]
+                rows.append(r[None])
+            if q_act[i, j] >= 0:
+                r = np.zeros(N_Z)
+                r[n + j] = 1.0
+                rows.append(r[None])
+        C = np.concatenate(rows)
+        _, sv, vt = np.linalg.svd(C)
+        rank = int(np.sum(sv > 1e-10 * max(sv.max(), 1.0)))
+        null = vt[rank:].T
+        if null.shape[1] == 0:
+            out[i] = True
+            continue
+        red = null.T @ hess[i] @ null
+        scale = max(1.0, np.abs(red).max())
+        out[i] = np.linalg.eigvalsh(0.5 * (red + red.T)).min() >= -1e-7 * scale
+    return out
+
+
+# --------------------------------------------------------------------------- starts
+
+
+def _split_to_n(pieces: list[tuple[float, float, float]]) -> list[tuple[float, float, float]]:
+    """Exactly N_PIECES pieces of positive duration: drop empty ones, split the longest."""
+    pieces = [p for p in pieces if p[2] > 1e-6]
+    while len(pieces) > N_PIECES:  # merge the two shortest neighbours' time into one
+        k = min(range(len(pieces) - 1), key=lambda i: pieces[i][2] + pieces[i + 1][2])
+        (o1, v1, t1), (o2, v2, t2) = pieces[k], pieces[k + 1]
+        tt = t1 + t2
+        pieces[k : k + 2] = [((o1 * t1 + o2 * t2) / tt, (v1 * t1 + v2 * t2) / tt, tt)]
+    while pieces and len(pieces) < N_PIECES:
+        k = max(range(len(pieces)), key=lambda i: pieces[i][2])
+        om, vb, tau = pieces[k]
+        pieces[k : k + 1] = [(om, vb, 0.5 * tau), (om, vb, 0.5 * tau)]
+    return pieces
+
+
+def _active_from(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    n = N_PIECES
+    d, q, s = z[:n], z[n : 2 * n], z[2 * n :]
+    rate = np.where(np.abs(d) >= s * (1 - 1e-9), np.sign(d), 0.0)
+    qa = np.where(q <= 1e-12, 0.0, np.where(q >= 1 - 1e-12, 1.0, -1.0))
+    return rate, qa
+
+
+def _taper_pieces(
+    state: State, target: tuple[float, float], vt: VehicleType, T: float, p1: RatePlan
+) -> list[tuple[float, float, float]] | None:
+    """The slow-down family's start: a constant-speed turn-then-straight that takes T
+    (:func:`_slow_pieces`) reshaped as the NLP's answers look: a full-rate turn, two tapering
+    turns, a straight."""
+    pieces = _slow_pieces(state, target, vt, T, p1)
+    if len(pieces) != 2:
+        return None
+    (om, vb, t_turn), _straight = pieces
+    w = vt.turn_rate_max_rps
+    turn = 1.0 if om >= 0 else -1.0
+    taper_turn = sum(f * d for f, d in TAPER)
+    taper_time = sum(d for _, d in TAPER)
+    if t_turn >= 1.0 + taper_turn:
+        r, first = 1.0, t_turn - taper_turn
+    else:
+        r, first = t_turn / (1.0 + taper_turn), 1.0
+    rest = T - first - taper_time
+    if rest <= 1.0:
+        return None
+    out = [(turn * r * w, vb, first)]
+    out += [(turn * r * f * w, vb, d) for f, d in TAPER]
+    return [*out, (0.0, vb, rest)]
+
+
+def _problem2_starts(
+    state: State, target: tuple[float, float], vt: VehicleType, T: float, p1: RatePlan
+) -> list[np.ndarray]:
+    """Starts for the fixed-time problem, tried in order (measured on 80 random cases at 1.05,
+    1.1, 1.3 and 1.6 times the minimum time: the first solved 70-97 %, all four together every
+    case): the constant-speed path that takes T, the minimum-time plan stretched to T, the
+    same at v_min, and an S-turn detour."""
+    w, vmin = vt.turn_rate_max_rps, vt.v_min_mps
+    stretched = _shift_plan(p1, p1.t0_s, T)
+    first_turn = next((om for om in p1.omega_rps if abs(om) > 1e-9), w)
+    turn = 1.0 if first_turn > 0 else -1.0
+    extra = max(T - p1.duration_s, 1.0)
+    turning = sum(
+        tau
+        for om, _, tau in zip(p1.omega_rps, p1.v_bar_mps, p1.tau_s, strict=True)
+        if abs(om) > 1e-9
+    )
+    straight = max(p1.duration_s - turning, 0.0)
+    return [
+        _pieces_to_z(_slow_pieces(state, target, vt, T, p1), vt),
+        _pieces_to_z(stretched, vt),
+        _pieces_to_z([(om, vmin, tau) for om, _, tau in stretched], vt),
+        _pieces_to_z(
+            [
+                (-0.5 * turn * w, vmin, 0.5 * extra),
+                (turn * w, vmin, 0.5 * extra + turning),
+                (0.0, vmin, straight),
+            ],
+            vt,
+        ),
+    ]
+
+
+def _slow_pieces(
+    state: State, target: tuple[float, float], vt: VehicleType, T: float, p1: RatePlan
+) -> list[tuple[float, float, float]]:
+    """A feasible-looking start for the fixed-time problem: the turn-then-straight path at the
+    constant speed command that takes T; if even v_min is too fast, first orbit at full rate."""
+    w, vmin, vmax = vt.turn_rate_max_rps, vt.v_min_mps, vt.v_max_mps
+    first_turn = next((om for om in p1.omega_rps if abs(om) > 1e-9), 1.0)
+    turn = 1.0 if first_turn > 0 else -1.0
+    speeds = np.linspace(vmin, vmax, 28)
+
+    def ts_times(st: State, speeds=speeds) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        guess = cs_turn_time(
+            st.x_m, st.y_m, st.theta_rad, target[0], target[1], speeds / w, w, turn
+        )
+        guess = np.where(np.isnan(guess), 0.5 * np.pi / w, guess)
+        t1, t2, conv, _ = turn_then_straight(
+            st.x_m,
+            st.y_m,
+            st.theta_rad,
+            st.speed_mps,
+            target[0],
+            target[1],
+            vt.alpha_v,
+            w,
+            speeds,
+            turn,
+            guess,
+        )
+        return np.where(conv, t1 + t2, np.nan), t1, t2
+
+    total, _, _ = ts_times(state)
+    if np.all(np.isnan(total)):
+        return list(zip(p1.omega_rps, p1.v_bar_mps, p1.tau_s, strict=True))
+    if np.nanmax(total) >= T:  # slowing down alone is enough: the speed that takes T
+        good = np.isfinite(total)
+        order = np.argsort(total[good])
+        v_star = float(np.interp(T, total[good][order], speeds[good][order]))
+        _, a1, a2 = ts_times(state, np.array([v_star]))
+        return [(turn * w, v_star, float(a1[0])), (0.0, v_star, float(a2[0]))]
+    # orbit first: fixed point on the orbit time
+    loop = 0.0
+    for _ in range(8):
+        x, y, th, v = propagate_piece(
+            state.x_m,
+            state.y_m,
+            state.theta_rad,
+            state.speed_mps,
+            turn * w,
+            vmin,
+            loop,
+            vt.alpha_v,
+        )
+        tot, a1, a2 = ts_times(State(float(x), float(y), float(th), float(v)))
+        if np.isnan(tot[0]):
+            break
+        loop = max(0.0, loop + (T - loop - tot[0]))
+    return [(turn * w, vmin, loop), (turn * w, vmin, float(a1[0])), (0.0, vmin, float(a2[0]))]
+
+
+# --------------------------------------------------------------------------- solvers
+
+
+def _newton_batch(
+    entries: list[tuple[int, np.ndarray]], params: list[np.ndarray]
+) -> dict[int, list[tuple[float, np.ndarray]]]:
+    """Newton from each (task index, start); verified answers per task as (objective, z)."""
+    if not entries:
+        return {}
+    Z0 = np.stack([z for _, z in entries])
+    Pm = np.stack([params[i] for i, _ in entries])
+    acts = [_active_from(z) for z in Z0]
+    Z, f, ok = newton_kkt(Z0, Pm, np.stack([a[0] for a in acts]), np.stack([a[1] for a in acts]))
+    out: dict[int, list[tuple[float, np.ndarray]]] = {}
+    for (i, _), z, fi, good in zip(entries, Z, f, ok, strict=True):
+        if good:
+            out.setdefault(i, []).append((float(fi), z))
+    return out
+
+
+def _accept(task: Problem2Task, z: np.ndarray) -> RatePlan | None:
+    """The plan of a Newton answer if its exact end state is at the target at T."""
+    plan = _z_to_plan(z, task.vtype, task.t0_s)
+    good, _ = _check_end(2, plan.final_state(task.state, task.vtype), task.target, 0.0, 0)
+    if good and abs(plan.duration_s - task.time_s) <= 1e-6:
+        return plan
+    return None
+
+
+def solve_problem2_batch(tasks: Sequence[Problem2Task], *, use_fast: bool = True) -> list[Solution]:
+    """Problem 2 (default formulation) for many vehicles at once. Newton from the warm start
+    (a replan) or the slow-down family's start for all of them in one batch; for those left,
+    Newton from the detour starts (S-turn, loop, stretched minimum-time plan) in one batch;
+    for those still left, the NLP. ``wall_s`` of each answer is its share of the batch stages
+    it took part in, plus its own NLP time."""
+    n = len(tasks)
+    results: list[Solution | None] = [None] * n
+    walls = np.zeros(n)
+    params = [_params(t.state, t.target, t.vtype, t.time_s) for t in tasks]
+    min_times: list[Solution | None] = [t.min_time for t in tasks]
+    t_stage = time.perf_counter()
+    for i, t in enumerate(tasks):
+        if not (math.isfinite(t.time_s) and t.time_s > 0.0):
+            results[i] = Solution(
+                2, "infeasible", "default", None, None, message="time_s must be > 0"
+            )
+    first: list[tuple[int, np.ndarray]] = []
+    for i, t in enumerate(tasks):
+        if results[i] is not None or not use_fast:
+            continue
+        if t.warm is not None:
+            pieces = _split_to_n(_shift_plan(t.warm, t.t0_s, t.time_s))
+            if len(pieces) == N_PIECES:
+                first.append((i, _pieces_to_z(pieces, t.vtype)))
+                continue
+        mt = _min_time(t, min_times, i)
+        if mt is None:
+            continue
+        if not mt.ok or t.time_s < mt.time_s - 1e-6:
+            continue
+        pieces = _taper_pieces(t.state, t.target, t.vtype, t.time_s, mt.plan)
+        if pieces is not None:
+            first.append((i, _pieces_to_z(pieces, t.vtype)))
+    found = _newton_batch(first, params)
+    _take(tasks, found, results, "newton")
+    _share(walls, [i for i, _ in first] or [], time.perf_counter() - t_stage)
+    # infeasible ones and the detour starts
+    t_stage = time.perf_counter()
+    second: list[tuple[int, np.ndarray]] = []
+    for i, t in enumerate(tasks):
+        if results[i] is not None:
+            continue
+        mt = _min_time(t, min_times, i)
+        if mt.ok and t.time_s < mt.time_s - 1e-6:
+            results[i] = Solution(
+                2, "infeasible", "default", None, None,
+                message=f"time_s below the minimum time {mt.time_s:.3f} s",
+            )  # fmt: skip
+            continue
+        if use_fast and mt.ok:
+            for z in _problem2_starts(t.state, t.target, t.vtype, t.time_s, mt.plan):
+                pieces = _split_to_n(list(_pieces_of(z, t)))
+                if len(pieces) == N_PIECES:
+                    second.append((i, _pieces_to_z(pieces, t.vtype)))
+    found = _newton_batch(second, params)
+    _take(tasks, found, results, "newton")
+    _share(walls, [i for i, _ in second], time.perf_counter() - t_stage)
+    for i, t in enumerate(tasks):
+        if results[i] is not None:
+            continue
+        t_nlp = time.perf_counter()
+        mt = _min_time(t, min_times, i)
+        plan, msg = None, ""
+        if t.warm is not None:
+            start_z = [_pieces_to_z(_shift_plan(t.warm, t.t0_s, t.time_s), t.vtype)]
+            plan, _, msg = _solve_default_nlp(
+                2, t.state, t.target, t.vtype, start_z, t.time_s, t0_s=t.t0_s
+            )
+        if plan is None and mt.ok:
+            starts = _problem2_starts(t.state, t.target, t.vtype, t.time_s, mt.plan)
+            plan, _, msg = _solve_default_nlp(
+                2, t.state, t.target, t.vtype, starts, t.time_s, t0_s=t.t0_s, first_success=True
+            )
+        elif not mt.ok:
+            msg = "minimum time unknown: " + mt.message
+        walls[i] += time.perf_counter() - t_nlp
+        if plan is None:
+            results[i] = Solution(2, "failed", "default", None, None, message=msg)
+        else:
+            results[i] = _solution(t, plan, "nlp", msg)
+    return [_rewall(r, w) for r, w in zip(results, walls, strict=True)]
+
+
+def _pieces_of(z: np.ndarray, t: Problem2Task):
+    plan = _z_to_plan(z, t.vtype, 0.0)
+    return zip(plan.omega_rps, plan.v_bar_mps, plan.tau_s, strict=True)
+
+
+def _min_time(t: Problem2Task, cache: list, i: int) -> Solution:
+    if cache[i] is None:
+        cache[i] = solve_problem1(t.state, t.target, t.vtype, t0_s=t.t0_s)
+    return cache[i]
+
+
+def _take(tasks, found, results, method: str) -> None:
+    for i, cands in found.items():
+        for _f, z in sorted(cands, key=lambda c: c[0]):
+            plan = _accept(tasks[i], z)
+            if plan is not None:
+                results[i] = _solution(tasks[i], plan, method, "KKT conditions hold")
+                break
+
+
+def _share(walls: np.ndarray, idx: list[int], wall_s: float) -> None:
+    if idx:
+        uniq = sorted(set(idx))
+        walls[uniq] += wall_s / len(uniq)
+
+
+def _solution(t: Problem2Task, plan: RatePlan, method: str, msg: str) -> Solution:
+    return Solution(
+        2, "optimal", "default", t.time_s, plan, energy=plan_energy(plan, t.state, t.vtype),
+        method=method, message=msg,
+    )  # fmt: skip
+
+
+def _rewall(sol: Solution, wall_s: float) -> Solution:
+    return Solution(
+        sol.problem, sol.status, sol.formulation, sol.time_s, sol.plan, sol.energy, sol.method,
+        float(wall_s), sol.message, sol.circulation,
+    )  # fmt: skip
+
+
+def solve_problem2(
+    state: State,
+    target: tuple[float, float],
+    vt: VehicleType,
+    time_s: float,
+    formulation: str = "default",
+    *,
+    n_p: int = 5,
+    p: int = 10,
+    t0_s: float = 0.0,
+    warm: RatePlan | None = None,
+    min_time: Solution | None = None,
+    use_fast: bool = True,
+) -> Solution:
+    """Minimum energy for one vehicle to reach ``target`` exactly ``time_s`` after ``t0_s``.
+
+    Infeasible when ``time_s`` is below the vehicle's minimum time (Problem 1). ``warm`` is a
+    previous plan (e.g. the last replan), tried first; ``min_time`` a known Problem 1 answer.
+    ``use_fast`` False skips the Newton path (the NLP alone, as a reference)."""
+    _check_formulation(formulation)
+    start = time.perf_counter()
+    if formulation == "default":
+        task = Problem2Task(state, target, vt, time_s, t0_s, warm, min_time)
+        sol = solve_problem2_batch([task], use_fast=use_fast)[0]
+        return _rewall(sol, time.perf_counter() - start)
+    if not (math.isfinite(time_s) and time_s > 0.0):
+        return Solution(2, "infeasible", formulation, None, None, message="time_s must be > 0")
+    plan, msg = _solve_paper(2, state, target, vt, n_p, p, time_s, 0, t0_s, 0.3)
+    if plan is None:
+        if min_time is None:
+            min_time = solve_problem1(state, target, vt, t0_s=t0_s)
+        if min_time.ok and time_s < min_time.time_s - 1e-6:
+            return Solution(
+                2, "infeasible", formulation, None, None, wall_s=time.perf_counter() - start,
+                message=f"time_s below the minimum time {min_time.time_s:.3f} s",
+            )  # fmt: skip
+    wall = time.perf_counter() - start
+    if plan is None:
+        return Solution(2, "failed", formulation, None, None, wall_s=wall, message=msg)
+    return Solution(
+        2, "optimal", formulation, time_s, plan, energy=None, method="nlp", wall_s=wall,
+        message=msg,
+    )  # fmt: skip

@@ -1,0 +1,189 @@
+"""Time-Optimal Control Problem 3: one vehicle to a loiter circle of radius R around a target,
+reached tangentially in a given direction of circulation (or the faster of the two), minimum
+time; the circle is then followed at minimum speed by feedback (:mod:`planners.guidance`).
+
+Extremal structure: as Problem 1's, a full-rate turn (its first part at v_min if that pays),
+then straight at v_max, but the straight must be tangent to the circle with the right
+circulation and the path ends at the tangent point (:mod:`planners.extremal`). The costates are
+Problem 1's, so the same Pontryagin check of the speed command applies. The family is the whole
+story when the circle lies clear of both full-rate turning circles; nearer (or inside the
+circle) the default NLP is solved from Dubins-to-circle starts instead.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from planners.dubins import cs_to_circle
+from planners.extremal import extremal_min_time, turning_centres_clear
+from planners.model import State, VehicleType
+from planners.nlp import Solution, _check_formulation, _pieces_to_z, _solve_default_nlp
+from planners.paper import _solve_paper
+
+CLEARANCE_FACTOR = 1.05  # the circle must clear both turning circles (radius at v_max) by 5 %
+
+
+def closed_form_to_circle(x0, y0, th0, v0, cx, cy, radius_m, circ, vt: VehicleType):
+    """Problem 3 by the extremal for arrays (broadcast together; ``circ`` +1 or -1 per entry):
+    a :class:`planners.extremal.ClosedForm` whose ``valid`` marks the entries it settles."""
+    cf = extremal_min_time(x0, y0, th0, v0, cx, cy, vt, radius_m, circ)
+    r = vt.v_max_mps / vt.turn_rate_max_rps
+    clear = turning_centres_clear(
+        *(np.asarray(a, float) for a in (x0, y0, th0, cx, cy)),
+        vt,
+        np.asarray(radius_m, float) + CLEARANCE_FACTOR * r,
+    )
+    return type(cf)(
+        cf.time_s, cf.tau0_s, cf.tau1_s, cf.tau2_s, cf.turn, cf.valid & clear, cf.circulation
+    )
+
+
+def _problem3_start(
+    state: State, center: tuple[float, float], radius: float, circ: int, vt: VehicleType
+) -> list:
+    w, vmax = vt.turn_rate_max_rps, vt.v_max_mps
+    r = vmax / w
+    starts = []
+    for turn in (1, -1):
+        path = cs_to_circle(
+            state.x_m, state.y_m, state.theta_rad, r, turn, center[0], center[1], radius, circ
+        )
+        if path is None:
+            continue
+        t_arc = path.segments[0][2] / r / w
+        starts.append(
+            _pieces_to_z([(turn * w, vmax, t_arc), (0.0, vmax, path.segments[1][2] / vmax)], vt)
+        )
+    if not starts:  # inside the circle: head out radially first
+        starts.append(_pieces_to_z([(w, vmax, math.pi / w), (0.0, vmax, radius / vmax)], vt))
+    return starts
+
+
+def _check_args(formulation: str, circulation: int, radius_m: float) -> None:
+    _check_formulation(formulation)
+    if circulation not in (-1, 0, 1):
+        raise ValueError("circulation must be -1, 0 or +1")
+    if not radius_m > 0.0:
+        raise ValueError("radius_m must be > 0")
+
+
+def solve_problem3(
+    state: State,
+    center: tuple[float, float],
+    radius_m: float,
+    vt: VehicleType,
+    circulation: int = 0,
+    formulation: str = "default",
+    *,
+    n_p: int = 5,
+    p: int = 10,
+    t0_s: float = 0.0,
+    use_closed_form: bool = True,
+) -> Solution:
+    """Minimum time to reach the circle (``center``, ``radius_m``) tangentially, circulating
+    counter-clockwise (+1), clockwise (-1) or whichever is faster (0)."""
+    _check_args(formulation, circulation, radius_m)
+    if formulation == "default" and use_closed_form:
+        return solve_problem3_batch([state], [center], [radius_m], [vt], circulation, t0_s=t0_s)[0]
+    start = time.perf_counter()
+    best = _solve_nlp(state, center, radius_m, vt, circulation, formulation, n_p, p, t0_s)
+    return _with_wall(best, time.perf_counter() - start)
+
+
+def solve_problem3_batch(
+    states: Sequence[State],
+    centers: Sequence[tuple[float, float]],
+    radii_m: Sequence[float],
+    vtypes: Sequence[VehicleType],
+    circulation: int = 0,
+    *,
+    t0_s: float = 0.0,
+) -> list[Solution]:
+    """Problem 3 (default formulation) for many vehicles at once: the extremal for all of them
+    by one vectorised Newton per vehicle type (both circulations when ``circulation`` is 0),
+    the NLP for the entries it does not settle. ``wall_s`` of each answer is the batch's
+    wall time shared equally, plus its own NLP time."""
+    start = time.perf_counter()
+    for r in radii_m:
+        _check_args("default", circulation, r)
+    n = len(states)
+    circs = (1, -1) if circulation == 0 else (circulation,)
+    results: list[Solution | None] = [None] * n
+    pending: list[tuple[int, int]] = []  # (entry, circulation) the NLP must settle
+    best: dict[int, tuple[float, int, object, int]] = {}
+    for vt in dict.fromkeys(vtypes):
+        idx = [i for i in range(n) if vtypes[i] == vt]
+        st = np.array([states[i].as_array() for i in idx])[:, None]
+        cen = np.array([centers[i] for i in idx], dtype=float)[:, None]
+        rad = np.array([radii_m[i] for i in idx], dtype=float)[:, None]
+        circ = np.array(circs, dtype=float)[None, :]
+        cf = closed_form_to_circle(
+            st[..., 0], st[..., 1], st[..., 2], st[..., 3],
+            cen[..., 0], cen[..., 1], rad, circ, vt,
+        )  # fmt: skip
+        for a, i in enumerate(idx):
+            for b, c in enumerate(circs):
+                if cf.valid[a, b]:
+                    t = float(cf.time_s[a, b])
+                    if i not in best or t < best[i][0]:
+                        best[i] = (t, c, cf, (a, b))
+                else:
+                    pending.append((i, c))
+    shared = (time.perf_counter() - start) / max(n, 1)
+    for i, (t, c, cf, ab) in best.items():
+        results[i] = Solution(
+            3, "optimal", "default", t, cf.plan(ab, vtypes[i], t0_s), method="closed-form",
+            wall_s=shared, circulation=c,
+        )  # fmt: skip
+    for i, c in pending:
+        t_nlp = time.perf_counter()
+        sol = _solve_nlp(states[i], centers[i], radii_m[i], vtypes[i], c, "default", 5, 10, t0_s)
+        wall = shared + time.perf_counter() - t_nlp
+        prev = results[i]
+        if sol.ok and (prev is None or not prev.ok or sol.time_s < prev.time_s):
+            results[i] = _with_wall(sol, wall + (prev.wall_s if prev is not None else 0.0))
+        elif prev is None:
+            results[i] = _with_wall(sol, wall)
+        else:
+            results[i] = _with_wall(prev, prev.wall_s + wall - shared)
+    return [r for r in results if r is not None]
+
+
+def _solve_nlp(
+    state: State,
+    center: tuple[float, float],
+    radius_m: float,
+    vt: VehicleType,
+    circulation: int,
+    formulation: str,
+    n_p: int,
+    p: int,
+    t0_s: float,
+) -> Solution:
+    best: Solution | None = None
+    msg = ""
+    for circ in (1, -1) if circulation == 0 else (circulation,):
+        if formulation == "paper":
+            plan, msg = _solve_paper(3, state, center, vt, n_p, p, radius_m, circ, t0_s, 0.3)
+        else:
+            starts = _problem3_start(state, center, radius_m, circ, vt)
+            plan, _, msg = _solve_default_nlp(3, state, center, vt, starts, radius_m, circ, t0_s)
+        if plan is not None and (best is None or plan.duration_s < best.time_s):
+            best = Solution(
+                3, "optimal", formulation, plan.duration_s, plan, method="nlp", message=msg,
+                circulation=circ,
+            )  # fmt: skip
+    if best is None:
+        return Solution(3, "failed", formulation, None, None, message=msg)
+    return best
+
+
+def _with_wall(sol: Solution, wall_s: float) -> Solution:
+    return Solution(
+        sol.problem, sol.status, sol.formulation, sol.time_s, sol.plan, sol.energy, sol.method,
+        wall_s, sol.message, sol.circulation,
+    )  # fmt: skip
