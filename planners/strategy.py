@@ -165,6 +165,37 @@ def run_control_task(task: ControlTask) -> cptd.Solution:
     )
 
 
+def run_control_batch(tasks: Sequence[ControlTask]) -> list[cptd.Solution]:
+    """Several step-(iii) tasks in one call (top-level, picklable): the default formulation's
+    Problem 2 members and Problem 3 loiterers are each solved together (one vectorised Newton
+    or closed form for all of them), the rest one by one."""
+    out: list[cptd.Solution | None] = [None] * len(tasks)
+    batched = {2: [], 3: []}
+    for k, tk in enumerate(tasks):
+        if tk.formulation == "default" and tk.problem in batched:
+            batched[tk.problem].append(k)
+        else:
+            out[k] = run_control_task(tk)
+    if batched[2]:
+        sols = cptd.solve_problem2_batch(
+            [
+                cptd.Problem2Task(tk.state, tk.point, tk.vtype, tk.time_s, tk.t0_s, tk.warm)
+                for tk in (tasks[k] for k in batched[2])
+            ]
+        )
+        for k, sol in zip(batched[2], sols, strict=True):
+            out[k] = sol
+    if batched[3]:
+        sub = [tasks[k] for k in batched[3]]
+        sols = cptd.solve_problem3_batch(
+            [tk.state for tk in sub], [tk.point for tk in sub], [tk.radius_m for tk in sub],
+            [tk.vtype for tk in sub], 0, t0_s=sub[0].t0_s,
+        )  # fmt: skip
+        for k, sol in zip(batched[3], sols, strict=True):
+            out[k] = sol
+    return [sol for sol in out if sol is not None]
+
+
 # --------------------------------------------------------------------------- internal state
 
 
@@ -417,13 +448,14 @@ class Strategy:
                     n_p=cfg.n_p, p=cfg.p,
                 )
             )  # fmt: skip
-        solutions = dict(
-            zip(
-                ((tk.vehicle, tk.problem) for tk in tasks),
-                self._map(run_control_task, tasks),
-                strict=True,
-            )
-        )
+        n_chunks = max(1, min(cfg.parallel_tasks, len(tasks)))
+        chunks = [tasks[k::n_chunks] for k in range(n_chunks)]
+        solved = list(self._map(run_control_batch, chunks))
+        solutions = {
+            (tk.vehicle, tk.problem): sol
+            for chunk, sols in zip(chunks, solved, strict=True)
+            for tk, sol in zip(chunk, sols, strict=True)
+        }
         for a in alloc.assignments:
             self._attempts[a.target] = _Attempt(
                 a.target, a.vehicles, t, t + a.time_s, t + a.time_s, a.slowest
