@@ -4,7 +4,9 @@
 
 1. Each problem (1, 2 at 1.1 x the minimum time, 3 onto a 1500 m circle) over seeded random
    pose-target pairs 2-40 km apart, both vehicle types, both formulations: success rate,
-   median and max wall time, and for ``paper`` the ratio of its time to the default's.
+   median and max wall time, and for ``paper`` the ratio of its time to the default's. For
+   Problems 2 and 3 also ``nlp-only``: the default formulation without its fast path (the NLP
+   alone, as before issue 9), with the fast answer's energy (2) or time (3) over the NLP's.
 2. Step (i) of a decision: all 150 Problem-1 pairs of 10 vehicles x 15 targets, on one core
    (plain map) and on both (a process pool), median of repeated runs (target: 0.19 s, the
    paper's whole-decision figure; goal 0.019 s).
@@ -55,18 +57,28 @@ def bench_problems(pairs) -> None:
         cptd.solve_problem1(s0, t0, v0, f)
         cptd.solve_problem2(s0, t0, v0, 500.0, f)
         cptd.solve_problem3(s0, t0, 1500.0, v0, 0, f)
+    cptd.solve_problem2(s0, t0, v0, 500.0, use_fast=False)
     default_p1 = [cptd.solve_problem1(s, t, vt) for s, t, vt in pairs]
     for problem in (1, 2, 3):
         per_form = {}
-        for form in cptd.FORMULATIONS:
+        forms = list(cptd.FORMULATIONS)
+        if problem in (2, 3):
+            forms.insert(1, "nlp-only")  # the default formulation without its fast path
+        for form in forms:
             sols, walls = [], []
             for (s, t, vt), p1 in zip(pairs, default_p1, strict=True):
+                fast = form != "nlp-only"
+                f_arg = "default" if form == "nlp-only" else form
                 if problem == 1:
                     sol, w = timed(cptd.solve_problem1, s, t, vt, form)
                 elif problem == 2:
-                    sol, w = timed(cptd.solve_problem2, s, t, vt, 1.1 * p1.time_s, form)
+                    sol, w = timed(
+                        cptd.solve_problem2, s, t, vt, 1.1 * p1.time_s, f_arg, use_fast=fast
+                    )
                 else:
-                    sol, w = timed(cptd.solve_problem3, s, t, 1500.0, vt, 0, form)
+                    sol, w = timed(
+                        cptd.solve_problem3, s, t, 1500.0, vt, 0, f_arg, use_closed_form=fast
+                    )
                 sols.append(sol)
                 walls.append(w)
             per_form[form] = sols
@@ -80,16 +92,22 @@ def bench_problems(pairs) -> None:
                 ]
                 if r:
                     ratio = f"{statistics.median(r):.4f}, {max(r):.4f}"
+            if form == "nlp-only":  # the fast path's answer against the NLP's, same pairs
+                key = "energy" if problem == 2 else "time_s"
+                r = [
+                    getattr(d, key) / getattr(p, key)
+                    for p, d in zip(sols, per_form["default"], strict=True)
+                    if p.ok and d.ok
+                ]
+                if r:
+                    ratio = f"fast/nlp {key} {statistics.median(r):.5f}, max {max(r):.5f}"
             print(
                 f"{problem:>8} {form:>11} {ok:>4}/{len(sols):<3} "
                 f"{1000 * statistics.median(walls):>10.2f} {1000 * max(walls):>9.1f} {ratio:>40}"
             )
-        if problem == 1:
-            methods = [s.method for s in per_form["default"]]
-            print(
-                f"{'':>8} default Problem 1 methods: closed-form {methods.count('closed-form')},"
-                f" nlp {methods.count('nlp')}"
-            )
+        methods = [s.method for s in per_form["default"]]
+        counts = ", ".join(f"{m} {methods.count(m)}" for m in sorted(set(methods)))
+        print(f"{'':>8} default Problem {problem} methods: {counts}")
 
 
 def fleet(rng: np.random.Generator, n_vehicles: int = 10, n_targets: int = 15):
