@@ -20,6 +20,7 @@ Formulations: ``default`` (reaches the true optimum of model (1) under (2)-(3)) 
 from __future__ import annotations
 
 from planners.extremal import ClosedForm
+from planners.newton import _kkt_function
 from planners.nlp import (
     CASADI_OPS,
     FORMULATIONS,
@@ -33,7 +34,7 @@ from planners.nlp import (
 from planners.nlp import _default_nlp as _nlp_solver
 from planners.paper import _paper_nlp
 from planners.problem1 import closed_form_min_time, solve_problem1
-from planners.problem2 import Problem2Task, _kkt_function, solve_problem2, solve_problem2_batch
+from planners.problem2 import Problem2Task, solve_problem2, solve_problem2_batch
 from planners.problem3 import closed_form_to_circle, solve_problem3, solve_problem3_batch
 
 
@@ -41,8 +42,8 @@ def _default_nlp(problem: int, n: int = N_PIECES):
     """The default formulation's IPOPT solver for ``problem`` (built once); building it also
     builds the CasADi functions of Problem 2's Newton path, so that warming the solvers before
     a run warms both."""
-    if problem == 2 and n == N_PIECES:
-        _kkt_function()
+    if problem in (2, 3) and n == N_PIECES:
+        _kkt_function(problem)
     return _nlp_solver(problem, n)
 
 

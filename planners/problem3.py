@@ -2,12 +2,21 @@
 reached tangentially in a given direction of circulation (or the faster of the two), minimum
 time; the circle is then followed at minimum speed by feedback (:mod:`planners.guidance`).
 
-Extremal structure: as Problem 1's, a full-rate turn (its first part at v_min if that pays),
-then straight at v_max, but the straight must be tangent to the circle with the right
-circulation and the path ends at the tangent point (:mod:`planners.extremal`). The costates are
-Problem 1's, so the same Pontryagin check of the speed command applies. The family is the whole
-story when the circle lies clear of both full-rate turning circles; nearer (or inside the
-circle) the default NLP is solved from Dubins-to-circle starts instead.
+Extremal structure, two families, both at v_max:
+
+* turn then straight to the tangent point: as Problem 1's extremal (a full-rate turn, its first
+  part at v_min if that pays, then straight), but the straight is tangent to the circle with
+  the right circulation and the path ends at the tangent point (:mod:`planners.extremal`; the
+  costates are Problem 1's, so the same Pontryagin check of the speed command applies);
+* turn onto the circle: turn toward the centre, fly straight at it, and turn at the full rate
+  the other way round (against the circulation) onto the circle, arriving tangentially at the
+  end of that turn (an arc of acos(r/(R+r)), r the turning radius). From far away this is the
+  faster one (measured on 50 random pairs: 4-15 % faster). Its start is polished by Newton on
+  the default NLP's KKT system (:mod:`planners.newton`), kept only when the KKT conditions hold.
+
+The faster verified answer wins. The families are the whole story when the circle lies clear of
+both full-rate turning circles; nearer (or inside the circle), or when neither verifies, the
+default NLP is solved from Dubins-to-circle starts instead.
 """
 
 from __future__ import annotations
@@ -21,7 +30,16 @@ import numpy as np
 from planners.dubins import cs_to_circle
 from planners.extremal import extremal_min_time, turning_centres_clear
 from planners.model import State, VehicleType
-from planners.nlp import Solution, _check_formulation, _pieces_to_z, _solve_default_nlp
+from planners.newton import _active_from, newton_kkt
+from planners.nlp import (
+    Solution,
+    _check_end,
+    _check_formulation,
+    _params,
+    _pieces_to_z,
+    _solve_default_nlp,
+    _z_to_plan,
+)
 from planners.paper import _solve_paper
 
 CLEARANCE_FACTOR = 1.05  # the circle must clear both turning circles (radius at v_max) by 5 %
@@ -40,6 +58,66 @@ def closed_form_to_circle(x0, y0, th0, v0, cx, cy, radius_m, circ, vt: VehicleTy
     return type(cf)(
         cf.time_s, cf.tau0_s, cf.tau1_s, cf.tau2_s, cf.turn, cf.valid & clear, cf.circulation
     )
+
+
+def _onto_circle_pieces(
+    state: State, center: tuple[float, float], radius: float, circ: int, vt: VehicleType
+) -> list[tuple[float, float, float]] | None:
+    """Start of the turn-onto-the-circle family: Problem 1's extremal toward the centre, cut
+    where a full-rate turn against the circulation ends tangent to the circle."""
+    w, vmin, vmax = vt.turn_rate_max_rps, vt.v_min_mps, vt.v_max_mps
+    r = vmax / w
+    cf = extremal_min_time(
+        state.x_m, state.y_m, state.theta_rad, state.speed_mps, center[0], center[1], vt
+    )
+    if not bool(np.isfinite(cf.time_s)):
+        return None
+    straight = vmax * float(cf.tau2_s) - math.sqrt((radius + r) ** 2 - r * r)
+    if straight <= 1.0:
+        return None
+    turn = float(cf.turn) * w
+    arc = math.acos(r / (radius + r)) / w
+    tau0, tau1 = float(cf.tau0_s), float(cf.tau1_s)
+    if tau0 > 1e-6:
+        return [(turn, vmin, tau0), (turn, vmax, tau1), (0.0, vmax, straight / vmax),
+                (-circ * w, vmax, arc)]  # fmt: skip
+    half = 0.5 * straight / vmax
+    return [(turn, vmax, tau1), (0.0, vmax, half), (0.0, vmax, half), (-circ * w, vmax, arc)]
+
+
+def _onto_circle_batch(
+    entries: list[tuple[int, int]],
+    states: Sequence[State],
+    centers: Sequence[tuple[float, float]],
+    radii_m: Sequence[float],
+    vtypes: Sequence[VehicleType],
+    t0_s: float,
+) -> dict[tuple[int, int], object]:
+    """Newton (all entries at once) from the turn-onto-the-circle starts; verified plans."""
+    rows, Z0, Pm = [], [], []
+    for i, c in entries:
+        pieces = _onto_circle_pieces(states[i], centers[i], radii_m[i], c, vtypes[i])
+        if pieces is None or min(p[2] for p in pieces) <= 1e-3:
+            continue
+        rows.append((i, c))
+        Z0.append(_pieces_to_z(pieces, vtypes[i]))
+        Pm.append(_params(states[i], centers[i], vtypes[i], radii_m[i], c))
+    if not rows:
+        return {}
+    Z0 = np.stack(Z0)
+    acts = [_active_from(z) for z in Z0]
+    Z, _f, ok = newton_kkt(
+        Z0, np.stack(Pm), np.stack([a[0] for a in acts]), np.stack([a[1] for a in acts]), 3
+    )
+    out = {}
+    for (i, c), z, good in zip(rows, Z, ok, strict=True):
+        if not good:
+            continue
+        plan = _z_to_plan(z, vtypes[i], t0_s)
+        end = plan.final_state(states[i], vtypes[i])
+        if _check_end(3, end, centers[i], radii_m[i], c)[0]:
+            out[(i, c)] = plan
+    return out
 
 
 def _problem3_start(
@@ -114,7 +192,8 @@ def solve_problem3_batch(
     circs = (1, -1) if circulation == 0 else (circulation,)
     results: list[Solution | None] = [None] * n
     pending: list[tuple[int, int]] = []  # (entry, circulation) the NLP must settle
-    best: dict[int, tuple[float, int, object, int]] = {}
+    best: dict[int, tuple[float, int, object, str]] = {}
+    clear: list[tuple[int, int]] = []  # entries the families settle
     for vt in dict.fromkeys(vtypes):
         idx = [i for i in range(n) if vtypes[i] == vt]
         st = np.array([states[i].as_array() for i in idx])[:, None]
@@ -130,14 +209,17 @@ def solve_problem3_batch(
                 if cf.valid[a, b]:
                     t = float(cf.time_s[a, b])
                     if i not in best or t < best[i][0]:
-                        best[i] = (t, c, cf, (a, b))
+                        best[i] = (t, c, cf.plan((a, b), vt, t0_s), "closed-form")
+                    clear.append((i, c))
                 else:
                     pending.append((i, c))
+    for (i, c), plan in _onto_circle_batch(clear, states, centers, radii_m, vtypes, t0_s).items():
+        if plan.duration_s < best[i][0]:
+            best[i] = (plan.duration_s, c, plan, "newton")
     shared = (time.perf_counter() - start) / max(n, 1)
-    for i, (t, c, cf, ab) in best.items():
+    for i, (t, c, plan, method) in best.items():
         results[i] = Solution(
-            3, "optimal", "default", t, cf.plan(ab, vtypes[i], t0_s), method="closed-form",
-            wall_s=shared, circulation=c,
+            3, "optimal", "default", t, plan, method=method, wall_s=shared, circulation=c,
         )  # fmt: skip
     for i, c in pending:
         t_nlp = time.perf_counter()
