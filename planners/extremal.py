@@ -188,6 +188,31 @@ def extremal_min_time(
     )
 
 
+def plain_extremal(x0, y0, th0, v0, tx, ty, vt: VehicleType, radius=0.0, circ=1.0) -> ClosedForm:
+    """The extremal without a slow prefix (full-rate turn and straight, both at v_max), the
+    better turn side, for arrays (broadcast together): four Newton solves in all, no grid.
+    ``valid`` is existence and Pontryagin's check (the prefix would not pay)."""
+    x0, y0, th0, v0, tx, ty, radius, circ = np.broadcast_arrays(
+        *(np.asarray(a, dtype=float) for a in (x0, y0, th0, v0, tx, ty, radius, circ))
+    )
+    av, vmin, vmax, w = vt.alpha_v, vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps
+    zero = np.zeros(x0.shape)
+    best_t, best_1, best_2 = np.full(x0.shape, np.inf), zero.copy(), zero.copy()
+    best_s, valid = zero.copy(), np.zeros(x0.shape, dtype=bool)
+    for turn in (1.0, -1.0):
+        t_fin, tau1, tau2 = prefixed_time(
+            x0, y0, th0, v0, tx, ty, av, vmin, vmax, w, turn, zero, radius, circ
+        )
+        better = np.isfinite(t_fin) & (t_fin < best_t)
+        ok = pontryagin_ok(zero, tau1, tau2, av, w, 0.0)
+        best_t = np.where(better, t_fin, best_t)
+        best_1 = np.where(better, tau1, best_1)
+        best_2 = np.where(better, tau2, best_2)
+        best_s = np.where(better, turn, best_s)
+        valid = np.where(better, ok, valid)
+    return ClosedForm(best_t, zero, best_1, best_2, best_s, valid & np.isfinite(best_t), circ)
+
+
 def turning_centres_clear(x0, y0, th0, tx, ty, vt: VehicleType, clearance_m) -> np.ndarray:
     """True where (tx, ty) is at least ``clearance_m`` from the centres of both full-rate turns
     at v_max (the region where the turn-then-straight family is the whole story)."""

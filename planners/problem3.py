@@ -28,7 +28,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from planners.dubins import cs_to_circle
-from planners.extremal import extremal_min_time, turning_centres_clear
+from planners.extremal import extremal_min_time, plain_extremal, turning_centres_clear
 from planners.model import State, VehicleType
 from planners.newton import _active_from, newton_kkt
 from planners.nlp import (
@@ -45,10 +45,16 @@ from planners.paper import _solve_paper
 CLEARANCE_FACTOR = 1.05  # the circle must clear both turning circles (radius at v_max) by 5 %
 
 
-def closed_form_to_circle(x0, y0, th0, v0, cx, cy, radius_m, circ, vt: VehicleType):
-    """Problem 3 by the extremal for arrays (broadcast together; ``circ`` +1 or -1 per entry):
-    a :class:`planners.extremal.ClosedForm` whose ``valid`` marks the entries it settles."""
-    cf = extremal_min_time(x0, y0, th0, v0, cx, cy, vt, radius_m, circ)
+def closed_form_to_circle(
+    x0, y0, th0, v0, cx, cy, radius_m, circ, vt: VehicleType, prefix: bool = True
+):
+    """Problem 3 by the turn-then-straight extremal for arrays (broadcast together; ``circ`` +1
+    or -1 per entry): a :class:`planners.extremal.ClosedForm` whose ``valid`` marks the entries
+    it settles (with ``prefix`` False only the extremal without a slow prefix is tried)."""
+    if prefix:
+        cf = extremal_min_time(x0, y0, th0, v0, cx, cy, vt, radius_m, circ)
+    else:
+        cf = plain_extremal(x0, y0, th0, v0, cx, cy, vt, radius_m, circ)
     r = vt.v_max_mps / vt.turn_rate_max_rps
     clear = turning_centres_clear(
         *(np.asarray(a, float) for a in (x0, y0, th0, cx, cy)),
@@ -67,7 +73,7 @@ def _onto_circle_pieces(
     where a full-rate turn against the circulation ends tangent to the circle."""
     w, vmin, vmax = vt.turn_rate_max_rps, vt.v_min_mps, vt.v_max_mps
     r = vmax / w
-    cf = extremal_min_time(
+    cf = plain_extremal(
         state.x_m, state.y_m, state.theta_rad, state.speed_mps, center[0], center[1], vt
     )
     if not bool(np.isfinite(cf.time_s)):
@@ -192,30 +198,50 @@ def solve_problem3_batch(
     circs = (1, -1) if circulation == 0 else (circulation,)
     results: list[Solution | None] = [None] * n
     pending: list[tuple[int, int]] = []  # (entry, circulation) the NLP must settle
-    best: dict[int, tuple[float, int, object, str]] = {}
-    clear: list[tuple[int, int]] = []  # entries the families settle
+    cands: dict[tuple[int, int], tuple[float, object, str]] = {}  # verified answers
+    clear: list[tuple[int, int]] = []  # entries where the two families are the whole story
+    r_max = {vt: vt.v_max_mps / vt.turn_rate_max_rps for vt in vtypes}
     for vt in dict.fromkeys(vtypes):
         idx = [i for i in range(n) if vtypes[i] == vt]
         st = np.array([states[i].as_array() for i in idx])[:, None]
         cen = np.array([centers[i] for i in idx], dtype=float)[:, None]
         rad = np.array([radii_m[i] for i in idx], dtype=float)[:, None]
         circ = np.array(circs, dtype=float)[None, :]
-        cf = closed_form_to_circle(
-            st[..., 0], st[..., 1], st[..., 2], st[..., 3],
-            cen[..., 0], cen[..., 1], rad, circ, vt,
+        args = (st[..., 0], st[..., 1], st[..., 2], st[..., 3], cen[..., 0], cen[..., 1], rad)
+        cf = closed_form_to_circle(*args, circ, vt, prefix=False)
+        region = turning_centres_clear(
+            st[..., 0], st[..., 1], st[..., 2], cen[..., 0], cen[..., 1], vt,
+            rad + CLEARANCE_FACTOR * r_max[vt],
         )  # fmt: skip
         for a, i in enumerate(idx):
             for b, c in enumerate(circs):
-                if cf.valid[a, b]:
-                    t = float(cf.time_s[a, b])
-                    if i not in best or t < best[i][0]:
-                        best[i] = (t, c, cf.plan((a, b), vt, t0_s), "closed-form")
-                    clear.append((i, c))
-                else:
+                if not region[a, 0]:
                     pending.append((i, c))
-    for (i, c), plan in _onto_circle_batch(clear, states, centers, radii_m, vtypes, t0_s).items():
-        if plan.duration_s < best[i][0]:
-            best[i] = (plan.duration_s, c, plan, "newton")
+                    continue
+                clear.append((i, c))
+                if cf.valid[a, b]:
+                    plan = cf.plan((a, b), vt, t0_s)
+                    cands[(i, c)] = (float(cf.time_s[a, b]), plan, "closed-form")
+    for key, plan in _onto_circle_batch(clear, states, centers, radii_m, vtypes, t0_s).items():
+        if key not in cands or plan.duration_s < cands[key][0]:
+            cands[key] = (plan.duration_s, plan, "newton")
+    for key in clear:
+        if key in cands:
+            continue
+        i, c = key  # neither family verified: the slow prefix, then the NLP
+        s_i = states[i]
+        cf = closed_form_to_circle(
+            s_i.x_m, s_i.y_m, s_i.theta_rad, s_i.speed_mps, centers[i][0], centers[i][1],
+            radii_m[i], float(c), vtypes[i],
+        )  # fmt: skip
+        if bool(cf.valid):
+            cands[key] = (float(cf.time_s), cf.plan((), vtypes[i], t0_s), "closed-form")
+        else:
+            pending.append(key)
+    best: dict[int, tuple[float, int, object, str]] = {}
+    for (i, c), (t, plan, method) in cands.items():
+        if i not in best or t < best[i][0]:
+            best[i] = (t, c, plan, method)
     shared = (time.perf_counter() - start) / max(n, 1)
     for i, (t, c, plan, method) in best.items():
         results[i] = Solution(
