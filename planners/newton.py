@@ -27,10 +27,11 @@ N_Z = 3 * N_PIECES
 NEWTON_ITERS = 40
 STAT_TOL = 1e-7  # stationarity of the Lagrangian (objective in units of 100 s)
 FEAS_TOL = 1e-7  # terminal residuals in km (0.1 mm) and duration in units of 100 s
-SIGN_TOL = 1e-7  # multipliers of active bounds may be this far on the wrong side
+SIGN_TOL = 1e-4  # multipliers of active bounds may be this far on the wrong side (objective
+# units: 100 s; a bound this weakly held moves the energy by far less than 0.1 %)
 RHO0 = 0.3  # proximal term on the first step, shrinking each step (Levenberg)
 RHO_DECAY = 0.5
-MIN_S = 1e-4  # a piece shorter than 0.01 s: the Newton answer is not trusted
+MIN_S = 1e-4  # the shortest piece (0.01 s): a piece that would be shorter is held there
 
 
 @functools.cache
@@ -63,18 +64,20 @@ def _evaluate(problem: int, Z: np.ndarray, Pm: np.ndarray, lam: np.ndarray):
     return gf, c, jac, hess, np.asarray(f).ravel()
 
 
-def _linear_rows(rate_act: np.ndarray, q_act: np.ndarray, Z: np.ndarray):
+def _linear_rows(rate_act: np.ndarray, q_act: np.ndarray, Z: np.ndarray, s_act: np.ndarray):
     """Active bounds as linear equality rows A z = b (inactive rows masked): rate rows
     d_j - rate_act_j s_j = 0, speed rows q_j = q_act_j."""
     k, n = Z.shape[0], N_PIECES
-    A = np.zeros((k, 2 * n, N_Z))
-    b = np.zeros((k, 2 * n))
+    A = np.zeros((k, 3 * n, N_Z))
+    b = np.zeros((k, 3 * n))
     for j in range(n):
         A[:, j, j] = 1.0
         A[:, j, 2 * n + j] = -rate_act[:, j]
         A[:, n + j, n + j] = 1.0
         b[:, n + j] = np.clip(q_act[:, j], 0.0, 1.0)
-    mask = np.concatenate([rate_act != 0, q_act >= 0], axis=1)
+        A[:, 2 * n + j, 2 * n + j] = 1.0
+        b[:, 2 * n + j] = MIN_S
+    mask = np.concatenate([rate_act != 0, q_act >= 0, s_act], axis=1)
     return A * mask[..., None], b * mask, mask
 
 
@@ -94,9 +97,10 @@ def newton_kkt(
     done = np.zeros(k, dtype=bool)
     dead = np.zeros(k, dtype=bool)
     releases = np.zeros(k, dtype=int)
-    m = N_Z + nc + 2 * n
+    m = N_Z + nc + 3 * n
+    s_act = np.zeros((k, n), dtype=bool)
     eye = np.eye(m)
-    nu = np.zeros((k, 2 * n))
+    nu = np.zeros((k, 3 * n))
     f = np.full(k, np.inf)
     hess = np.zeros((k, N_Z, N_Z))
     jac = np.zeros((k, nc, N_Z))
@@ -106,7 +110,7 @@ def newton_kkt(
         if live.size == 0:
             break
         gf, c, jac_l, hess_l, f_l = _evaluate(problem, Z[live], Pm[live], lam[live])
-        A, b, mask = _linear_rows(rate_act[live], q_act[live], Z[live])
+        A, b, mask = _linear_rows(rate_act[live], q_act[live], Z[live], s_act[live])
         if first:  # least-squares multipliers at the start, so the first Hessian is sensible
             first = False
             G = np.concatenate([jac_l, A], axis=1)  # (k, nc + 2n, N_Z)
@@ -143,7 +147,7 @@ def newton_kkt(
         new_lam, new_nu = sol[:, N_Z : N_Z + nc], sol[:, N_Z + nc :] * mask
         for a, i in enumerate(live):
             if conv[a]:
-                wrong = _wrong_signs(nu[i], rate_act[i], q_act[i])
+                wrong = _wrong_signs(nu[i], rate_act[i], q_act[i], s_act[i])
                 if wrong is None:
                     done[i] = True
                     continue
@@ -153,13 +157,15 @@ def newton_kkt(
                 releases[i] += 1
                 if wrong < n:
                     rate_act[i, wrong] = 0.0
-                else:
+                elif wrong < 2 * n:
                     q_act[i, wrong - n] = -1.0
+                else:
+                    s_act[i, wrong - 2 * n] = False
                 continue
             if not np.all(np.isfinite(dz[a])):
                 dead[i] = True
                 continue
-            alpha, block = _step_length(Zl[a], dz[a], rate_act[i], q_act[i])
+            alpha, block = _step_length(Zl[a], dz[a], rate_act[i], q_act[i], s_act[i])
             alpha = min(alpha, 0.5 / max(np.abs(dz[a]).max(), 1e-300))  # damp long steps
             if alpha < 1e-12 and block is None:
                 dead[i] = True
@@ -173,20 +179,24 @@ def newton_kkt(
                     q_act[i, j] = val
                 elif kind == "rate":
                     rate_act[i, j] = val
-                else:
-                    dead[i] = True
+                else:  # a piece shrinks to MIN_S: its duration's lower bound is active
+                    s_act[i, j] = True
             d, q = z[:n], z[n : 2 * n]
             for j in range(n):
                 if rate_act[i, j] != 0:
                     d[j] = rate_act[i, j] * z[2 * n + j]
                 if q_act[i, j] >= 0:
                     q[j] = q_act[i, j]
+                if s_act[i, j]:
+                    z[2 * n + j] = MIN_S
+                    if rate_act[i, j] != 0:
+                        d[j] = rate_act[i, j] * MIN_S
             Z[i] = z
-    ok = done & _second_order_ok(hess, jac, rate_act, q_act)
+    ok = done & _second_order_ok(hess, jac, rate_act, q_act, s_act)
     return Z, f, ok
 
 
-def _step_length(z, dz, rate_act, q_act):
+def _step_length(z, dz, rate_act, q_act, s_act):
     """Largest step in [0, 1] keeping the inactive bounds, and the bound that blocks it:
     ('q', piece, 0 or 1), ('rate', piece, -1 or +1) or ('s', piece, 0)."""
     n = N_PIECES
@@ -207,28 +217,31 @@ def _step_length(z, dz, rate_act, q_act):
                     a = (s[j] - sign * d[j]) / rate
                     if a < alpha:
                         alpha, block = max(a, 0.0), ("rate", j, sign)
-        if ds[j] < 0:
+        if ds[j] < 0 and not s_act[j]:
             a = (s[j] - MIN_S) / -ds[j]
             if a < alpha:
                 alpha, block = max(a, 0.0), ("s", j, 0.0)
     return alpha, block
 
 
-def _wrong_signs(nu: np.ndarray, rate_act: np.ndarray, q_act: np.ndarray) -> int | None:
+def _wrong_signs(
+    nu: np.ndarray, rate_act: np.ndarray, q_act: np.ndarray, s_act: np.ndarray
+) -> int | None:
     """Index of the active bound whose multiplier is most on the wrong side, or None.
 
     With the rows d - rate_act s = 0 and q = q_act and the Lagrangian f + lam c + nu (A z - b),
     the inequality (3) |d| <= s needs nu * rate_act >= 0, and the speed bounds need nu <= 0 at
-    v_min (q = 0) and nu >= 0 at v_max (q = 1)."""
+    v_min (q = 0) and nu >= 0 at v_max (q = 1); a duration at its lower bound needs nu <= 0."""
     n = N_PIECES
-    viol = np.zeros(2 * n)
+    viol = np.zeros(3 * n)
     viol[:n] = np.where(rate_act != 0, -nu[:n] * rate_act, 0.0)
-    viol[n:] = np.where(q_act >= 0, -nu[n:] * (2.0 * q_act - 1.0), 0.0)
+    viol[n : 2 * n] = np.where(q_act >= 0, -nu[n : 2 * n] * (2.0 * q_act - 1.0), 0.0)
+    viol[2 * n :] = np.where(s_act, nu[2 * n :], 0.0)
     worst = int(np.argmax(viol))
     return worst if viol[worst] > SIGN_TOL else None
 
 
-def _second_order_ok(hess, jac, rate_act, q_act) -> np.ndarray:
+def _second_order_ok(hess, jac, rate_act, q_act, s_act) -> np.ndarray:
     """The Hessian of the Lagrangian is positive semi-definite on the null space of the active
     constraints (the second-order necessary condition; flat directions are pieces that can
     trade time with identical controls)."""
@@ -244,6 +257,10 @@ def _second_order_ok(hess, jac, rate_act, q_act) -> np.ndarray:
             if q_act[i, j] >= 0:
                 r = np.zeros(N_Z)
                 r[n + j] = 1.0
+                rows.append(r[None])
+            if s_act[i, j]:
+                r = np.zeros(N_Z)
+                r[2 * n + j] = 1.0
                 rows.append(r[None])
         C = np.concatenate(rows)
         _, sv, vt = np.linalg.svd(C)

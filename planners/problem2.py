@@ -232,22 +232,21 @@ def solve_problem2_batch(tasks: Sequence[Problem2Task], *, use_fast: bool = True
                 2, "infeasible", "default", None, None, message="time_s must be > 0"
             )
     first: list[tuple[int, np.ndarray]] = []
+    tried_taper = set()
     for i, t in enumerate(tasks):
         if results[i] is not None or not use_fast:
             continue
         if t.warm is not None:
-            pieces = _split_to_n(_shift_plan(t.warm, t.t0_s, t.time_s))
-            if len(pieces) == N_PIECES:
-                first.append((i, _pieces_to_z(pieces, t.vtype)))
+            # the rest of the previous plan, if it still has all its pieces (once some are
+            # flown, splitting the last one gives Newton identical pieces to wander along)
+            rest = _shift_plan(t.warm, t.t0_s, t.time_s)
+            if len(rest) == N_PIECES and min(p[2] for p in rest) > 1e-3:
+                first.append((i, _pieces_to_z(rest, t.vtype)))
                 continue
-        mt = _min_time(t, min_times, i)
-        if mt is None:
-            continue
-        if not mt.ok or t.time_s < mt.time_s - 1e-6:
-            continue
-        pieces = _taper_pieces(t.state, t.target, t.vtype, t.time_s, mt.plan)
-        if pieces is not None:
-            first.append((i, _pieces_to_z(pieces, t.vtype)))
+        z = _taper_start(t, min_times, i)
+        if z is not None:
+            tried_taper.add(i)
+            first.append((i, z))
     found = _newton_batch(first, params)
     _take(tasks, found, results, "newton")
     _share(walls, [i for i, _ in first] or [], time.perf_counter() - t_stage)
@@ -265,6 +264,9 @@ def solve_problem2_batch(tasks: Sequence[Problem2Task], *, use_fast: bool = True
             )  # fmt: skip
             continue
         if use_fast and mt.ok:
+            z = None if i in tried_taper else _taper_start(t, min_times, i)
+            if z is not None:
+                second.append((i, z))
             for z in _problem2_starts(t.state, t.target, t.vtype, t.time_s, mt.plan):
                 pieces = _split_to_n(list(_pieces_of(z, t)))
                 if len(pieces) == N_PIECES:
@@ -296,6 +298,14 @@ def solve_problem2_batch(tasks: Sequence[Problem2Task], *, use_fast: bool = True
         else:
             results[i] = _solution(t, plan, "nlp", msg)
     return [_rewall(r, w) for r, w in zip(results, walls, strict=True)]
+
+
+def _taper_start(t: Problem2Task, min_times: list, i: int) -> np.ndarray | None:
+    mt = _min_time(t, min_times, i)
+    if not mt.ok or t.time_s < mt.time_s - 1e-6:
+        return None
+    pieces = _taper_pieces(t.state, t.target, t.vtype, t.time_s, mt.plan)
+    return None if pieces is None else _pieces_to_z(pieces, t.vtype)
 
 
 def _pieces_of(z: np.ndarray, t: Problem2Task):

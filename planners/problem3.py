@@ -87,6 +87,9 @@ def _onto_circle_pieces(
     if tau0 > 1e-6:
         return [(turn, vmin, tau0), (turn, vmax, tau1), (0.0, vmax, straight / vmax),
                 (-circ * w, vmax, arc)]  # fmt: skip
+    if tau1 <= 1e-2:  # already heading at the centre: straight, then the turn
+        third = straight / vmax / 3.0
+        return [(0.0, vmax, third)] * 3 + [(-circ * w, vmax, arc)]
     half = 0.5 * straight / vmax
     return [(turn, vmax, tau1), (0.0, vmax, half), (0.0, vmax, half), (-circ * w, vmax, arc)]
 

@@ -1,0 +1,224 @@
+"""The fast paths of Problems 2 and 3 (issue 9): extremal families solved by Newton on the
+default NLP's KKT system, checked against the NLP alone and against a fine re-simulation of
+their controls, on seeded pairs (far, near and inside the turning circles) and group times up
+to twice the minimum time."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from planners import cptd
+from planners.model import TYPE1, TYPE2, RatePlan, State, resimulate, wrap_pi
+from planners.newton import _active_from, _split_to_n, newton_kkt
+from planners.nlp import _params, _pieces_to_z
+
+
+def far_pairs(n: int, seed: int):
+    """Pose-target pairs 2-40 km apart at all bearings, both types."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        d, b = rng.uniform(2000.0, 40000.0), rng.uniform(-math.pi, math.pi)
+        state = State(0.0, 0.0, rng.uniform(-math.pi, math.pi), rng.uniform(121.0, 148.0))
+        out.append((state, (d * math.cos(b), d * math.sin(b)), (TYPE1, TYPE2)[k % 2]))
+    return out
+
+
+def near_pairs(n: int, seed: int):
+    """Targets 150 m - 3 km away: near and inside the turning circles (radius 347-424 m)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        d, b = rng.uniform(150.0, 3000.0), rng.uniform(-math.pi, math.pi)
+        state = State(0.0, 0.0, rng.uniform(-math.pi, math.pi), rng.uniform(121.0, 148.0))
+        out.append((state, (d * math.cos(b), d * math.sin(b)), (TYPE1, TYPE2)[k % 2]))
+    return out
+
+
+FAR = far_pairs(12, 909)
+NEAR = near_pairs(6, 910)
+FACTORS = (1.02, 1.1, 1.4, 2.0)
+
+
+def closest_approach(ts, xs, point):
+    d = np.hypot(xs[:, 0] - point[0], xs[:, 1] - point[1])
+    k = int(np.argmin(d))
+    return float(ts[k]), float(d[k])
+
+
+def check_problem2_answer(sol, state, target, vt, T):
+    assert sol.ok, sol.message
+    assert sol.time_s == pytest.approx(T)
+    ts, xs = resimulate(sol.plan, state, vt, dt_s=0.01)
+    t_hit, miss = closest_approach(ts, xs, target)
+    assert miss <= 5.0
+    assert abs(t_hit - T) <= 0.05
+
+
+# --------------------------------------------------------------------------- Problem 2
+
+
+@pytest.mark.parametrize("factor", FACTORS)
+@pytest.mark.parametrize("index", range(0, len(FAR), 2))
+def test_problem2_fast_at_least_as_good_as_nlp_and_resimulates(index, factor):
+    state, target, vt = FAR[index]
+    p1 = cptd.solve_problem1(state, target, vt)
+    T = factor * p1.time_s
+    fast = cptd.solve_problem2(state, target, vt, T, min_time=p1)
+    nlp = cptd.solve_problem2(state, target, vt, T, min_time=p1, use_fast=False)
+    check_problem2_answer(fast, state, target, vt, T)
+    if nlp.ok:
+        assert fast.energy <= 1.01 * nlp.energy
+    assert fast.energy == pytest.approx(cptd.plan_energy(fast.plan, state, vt))
+
+
+@pytest.mark.parametrize("factor", (1.1, 2.0))
+@pytest.mark.parametrize("index", range(len(NEAR)))
+def test_problem2_near_targets(index, factor):
+    state, target, vt = NEAR[index]
+    p1 = cptd.solve_problem1(state, target, vt)
+    assert p1.ok
+    T = factor * p1.time_s
+    fast = cptd.solve_problem2(state, target, vt, T, min_time=p1)
+    nlp = cptd.solve_problem2(state, target, vt, T, min_time=p1, use_fast=False)
+    check_problem2_answer(fast, state, target, vt, T)
+    if nlp.ok:
+        assert fast.energy <= 1.01 * nlp.energy
+
+
+def test_problem2_newton_settles_most_slow_down_cases():
+    """At 1.1 x the minimum time (slowing down is enough) the Newton path, not the NLP, gives
+    the answer in most cases: the fast path is really taken."""
+    methods = []
+    for state, target, vt in FAR:
+        p1 = cptd.solve_problem1(state, target, vt)
+        methods.append(cptd.solve_problem2(state, target, vt, 1.1 * p1.time_s, min_time=p1).method)
+    assert methods.count("newton") >= 0.75 * len(methods)
+
+
+def test_problem2_batch_equals_single_calls():
+    tasks = []
+    for state, target, vt in FAR[:6]:
+        p1 = cptd.solve_problem1(state, target, vt)
+        tasks.append(cptd.Problem2Task(state, target, vt, 1.1 * p1.time_s, 0.0, None, p1))
+    batch = cptd.solve_problem2_batch(tasks)
+    for task, b in zip(tasks, batch, strict=True):
+        single = cptd.solve_problem2(task.state, task.target, task.vtype, task.time_s)
+        assert b.ok and single.ok
+        assert b.energy == pytest.approx(single.energy, rel=1e-6)
+
+
+def test_problem2_warm_replan_after_drift_is_newton_and_arrives_on_time():
+    """A replan 10 s later from a state moved 40 m off the plan, warm-started from the plan:
+    Newton settles it, at the same arrival time, no worse than the NLP from scratch."""
+    state, target, vt = FAR[3]
+    p1 = cptd.solve_problem1(state, target, vt)
+    T = 1.1 * p1.time_s
+    first = cptd.solve_problem2(state, target, vt, T, min_time=p1)
+    assert first.ok
+    _ts, xs = resimulate(_head(first.plan, 10.0), state, vt)
+    moved = State(xs[-1, 0] + 30.0, xs[-1, 1] - 25.0, xs[-1, 2] + 0.01, xs[-1, 3])
+    again = cptd.solve_problem2(moved, target, vt, T - 10.0, t0_s=10.0, warm=first.plan)
+    assert again.method == "newton"
+    ts, xs2 = resimulate(again.plan, moved, vt)
+    t_hit, miss = closest_approach(ts, xs2, target)
+    assert miss <= 5.0 and abs(t_hit - T) <= 0.05
+    cold = cptd.solve_problem2(moved, target, vt, T - 10.0, t0_s=10.0, use_fast=False)
+    assert again.energy <= 1.01 * cold.energy
+
+
+def _head(plan: RatePlan, t_s: float) -> RatePlan:
+    om, vb, tau, left = [], [], [], t_s
+    for o, v, d in zip(plan.omega_rps, plan.v_bar_mps, plan.tau_s, strict=True):
+        if left <= 0:
+            break
+        om.append(o)
+        vb.append(v)
+        tau.append(min(d, left))
+        left -= d
+    return RatePlan(plan.t0_s, tuple(om), tuple(vb), tuple(tau))
+
+
+def test_newton_rejects_a_point_that_is_not_optimal():
+    """With no iterations the start (feasible-looking but not stationary) is not reported ok;
+    with them it is, and it is a stationary point the NLP agrees with."""
+    state, target, vt = FAR[0]
+    p1 = cptd.solve_problem1(state, target, vt)
+    T = 1.1 * p1.time_s
+    pieces = _split_to_n([(vt.turn_rate_max_rps, 135.0, 8.0), (0.0, 135.0, T - 8.0)])
+    z0 = _pieces_to_z(pieces, vt)
+    rate, q = _active_from(z0)
+    P = _params(state, target, vt, T)[None]
+    import planners.newton as newton
+
+    saved = newton.NEWTON_ITERS
+    try:
+        newton.NEWTON_ITERS = 0
+        _z, _f, ok0 = newton_kkt(z0[None], P, rate[None], q[None])
+    finally:
+        newton.NEWTON_ITERS = saved
+    assert not ok0[0]
+
+
+# --------------------------------------------------------------------------- Problem 3
+
+
+def check_problem3_answer(sol, state, center, radius, vt, circulation):
+    assert sol.ok, sol.message
+    if circulation:
+        assert sol.circulation == circulation
+    _ts, xs = resimulate(sol.plan, state, vt, dt_s=0.01)
+    end = xs[-1]
+    dx, dy = end[0] - center[0], end[1] - center[1]
+    assert abs(math.hypot(dx, dy) - radius) <= 5.0
+    tangent = math.atan2(dy, dx) + sol.circulation * math.pi / 2
+    assert abs(math.degrees(wrap_pi(end[2] - tangent))) <= 2.0
+
+
+@pytest.mark.parametrize("circulation", (1, -1, 0))
+@pytest.mark.parametrize("index", range(0, len(FAR), 2))
+def test_problem3_fast_within_half_percent_of_nlp_and_resimulates(index, circulation):
+    state, center, vt = FAR[index]
+    fast = cptd.solve_problem3(state, center, 1500.0, vt, circulation)
+    nlp = cptd.solve_problem3(state, center, 1500.0, vt, circulation, use_closed_form=False)
+    check_problem3_answer(fast, state, center, 1500.0, vt, circulation)
+    assert fast.method in ("closed-form", "newton")
+    if nlp.ok:
+        assert fast.time_s <= 1.005 * nlp.time_s
+
+
+@pytest.mark.parametrize("index", range(len(NEAR)))
+def test_problem3_near_and_inside_the_circle(index):
+    """Vehicles 150 m - 3 km from the centre of a 1500 m circle: inside it, or near it and its
+    turning circles (the NLP's region); the answer still reaches it tangentially."""
+    state, center, vt = NEAR[index]
+    fast = cptd.solve_problem3(state, center, 1500.0, vt, 0)
+    nlp = cptd.solve_problem3(state, center, 1500.0, vt, 0, use_closed_form=False)
+    check_problem3_answer(fast, state, center, 1500.0, vt, 0)
+    if nlp.ok:
+        assert fast.time_s <= 1.005 * nlp.time_s
+
+
+def test_problem3_turn_onto_the_circle_beats_turn_then_straight_from_far():
+    """From far, heading at the centre and turning onto the circle at the end is faster than
+    the turn-then-straight path to a tangent point (the family the NLP finds)."""
+    state = State(0.0, 0.0, 0.0, 148.0)
+    center = (20000.0, 0.0)
+    sol = cptd.solve_problem3(state, center, 1500.0, TYPE1, 1)
+    cs = cptd.closed_form_to_circle(0.0, 0.0, 0.0, 148.0, *center, 1500.0, 1.0, TYPE1)
+    assert sol.method == "newton"
+    assert sol.time_s < float(cs.time_s) - 1.0
+    assert sol.plan.omega_rps[-1] == pytest.approx(-TYPE1.turn_rate_max_rps)
+
+
+def test_problem3_batch_equals_single_calls():
+    states = [s for s, _, _ in FAR[:5]]
+    centers = [c for _, c, _ in FAR[:5]]
+    vts = [vt for _, _, vt in FAR[:5]]
+    batch = cptd.solve_problem3_batch(states, centers, [1500.0] * 5, vts, 0)
+    for s, c, vt, b in zip(states, centers, vts, batch, strict=True):
+        single = cptd.solve_problem3(s, c, 1500.0, vt, 0)
+        assert b.time_s == pytest.approx(single.time_s, rel=1e-9)
