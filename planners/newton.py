@@ -30,7 +30,7 @@ FEAS_TOL = 1e-7  # terminal residuals in km (0.1 mm) and duration in units of 10
 SIGN_TOL = 1e-4  # multipliers of active bounds may be this far on the wrong side (objective
 # units: 100 s; a bound this weakly held moves the energy by far less than 0.1 %)
 RHO0 = 0.3  # proximal term on the first step, shrinking each step (Levenberg)
-RHO_DECAY = 0.5
+RHO_DECAY = 0.3
 MIN_S = 1e-4  # the shortest piece (0.01 s): a piece that would be shorter is held there
 
 

@@ -1,0 +1,70 @@
+"""When a process pool pays for a decision's parallel work, and when plain ``map`` is faster
+(issue 9, item 4). Pure: the caller passes the scenario's size and the machine's core count.
+
+A decision's parallel work is step (i) (Problem 1 for every free vehicle-target pair: the
+vectorised closed form, about ``per_pair_s`` a pair, the NLP for the pairs it does not settle)
+and step (iii) (Problems 2 and 3 for the assigned vehicles). A pool splits it over ``workers``
+processes but costs ``pool_call_s`` per map call (pickling, inter-process round trips; measured
+by ``benchmarks/bench_parallel.py``). The pool is chosen only when the time it saves is larger
+than what it costs, with a margin.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+# Measured on the 2-core development machine (benchmarks/bench_parallel.py, kinematic
+# backend, default formulation): step (i) costs about 0.1 ms per vehicle-target pair on one
+# core, and one pool round trip over 2 workers about 8 ms (10 x 15: 16.1 ms plain, 16.5 ms
+# pool); the paper's formulation solves an NLP for every pair, about 14 ms each.
+PER_PAIR_S = {"default": 1.0e-4, "paper": 1.4e-2}
+PER_MEMBER_S = {"default": 6.0e-3, "paper": 2.2e-2}
+POOL_CALL_S = 8.0e-3
+MARGIN = 1.5  # the saving must exceed the pool's cost by half as much again
+
+
+@dataclass(frozen=True)
+class MapChoice:
+    """Which map a run should use: the pool (with ``workers`` processes) or plain map."""
+
+    use_pool: bool
+    workers: int
+    expected_saving_s: float
+    reason: str
+
+
+def choose_map(
+    n_vehicles: int,
+    n_targets: int,
+    cpu_count: int,
+    formulation: str = "default",
+    *,
+    pool_call_s: float = POOL_CALL_S,
+    per_pair_s: float | None = None,
+    per_member_s: float | None = None,
+) -> MapChoice:
+    """Plain map unless a pool of ``cpu_count`` workers is expected to make the largest
+    decision (all vehicles free, all targets open) faster by more than its own cost."""
+    if n_vehicles < 0 or n_targets < 0 or cpu_count < 1:
+        raise ValueError("n_vehicles and n_targets must be >= 0 and cpu_count >= 1")
+    if formulation not in PER_PAIR_S:
+        raise ValueError(f"unknown formulation {formulation!r}; choose from {tuple(PER_PAIR_S)}")
+    pair = PER_PAIR_S[formulation] if per_pair_s is None else per_pair_s
+    member = PER_MEMBER_S[formulation] if per_member_s is None else per_member_s
+    workers = min(cpu_count, max(n_vehicles, 1))
+    if workers < 2:
+        return MapChoice(False, 1, 0.0, "one core (or one vehicle): nothing to share")
+    work_s = n_vehicles * n_targets * pair + n_vehicles * member
+    saving_s = work_s * (1.0 - 1.0 / workers)
+    cost_s = 2.0 * pool_call_s  # step (i) and step (iii): one map call each
+    if saving_s > MARGIN * cost_s:
+        return MapChoice(
+            True, workers, saving_s - cost_s,
+            f"{work_s * 1e3:.0f} ms of parallel work: the pool saves {saving_s * 1e3:.0f} ms "
+            f"for {cost_s * 1e3:.0f} ms",
+        )  # fmt: skip
+    return MapChoice(
+        False, 1, 0.0,
+        f"{work_s * 1e3:.0f} ms of parallel work: the pool would save {saving_s * 1e3:.0f} ms "
+        f"and cost {cost_s * 1e3:.0f} ms",
+    )  # fmt: skip
