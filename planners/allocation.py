@@ -59,19 +59,28 @@ class Allocation:
     unallocated: tuple[int, ...]
 
 
+Pieces = tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]  # omega, v_bar, tau
+
+
 def min_time_rows(
-    vehicles: Sequence[VehicleNow], targets_xy: np.ndarray, formulation: str = "default"
-) -> np.ndarray:
+    vehicles: Sequence[VehicleNow],
+    targets_xy: np.ndarray,
+    formulation: str = "default",
+    with_plans: bool = False,
+):
     """Problem 1 times of some vehicles to every target (inf where no solution was found):
     the closed form for all pairs of each vehicle type at once, the NLP where it does not
-    settle a pair."""
+    settle a pair. With ``with_plans``, also the minimum-time plans' pieces (omega, v_bar,
+    tau tuples; None where unknown or for the paper's formulation), so that a decision reuses
+    them instead of solving Problem 1 again."""
     times = np.full((len(vehicles), len(targets_xy)), np.inf)
+    plans = np.full(times.shape, None, dtype=object)
     if formulation == "paper":
         for i, v in enumerate(vehicles):
             for j, (x, y) in enumerate(targets_xy):
                 sol = cptd.solve_problem1(v.state, (x, y), v.vtype, "paper")
                 times[i, j] = sol.time_s if sol.ok else np.inf
-        return times
+        return (times, plans) if with_plans else times
     for vtype in {v.vtype for v in vehicles}:
         rows = [i for i, v in enumerate(vehicles) if v.vtype == vtype]
         st = np.array([vehicles[i].state.as_array() for i in rows])
@@ -80,16 +89,24 @@ def min_time_rows(
             targets_xy[None, :, 0], targets_xy[None, :, 1], vtype,
         )  # fmt: skip
         times[rows] = np.where(cf.valid, cf.time_s, np.inf)
+        if with_plans:
+            w, vmin, vmax = vtype.turn_rate_max_rps, vtype.v_min_mps, vtype.v_max_mps
+            for r, j in zip(*np.nonzero(cf.valid), strict=True):
+                om = float(cf.turn[r, j]) * w
+                taus = (float(cf.tau0_s[r, j]), float(cf.tau1_s[r, j]), float(cf.tau2_s[r, j]))
+                plans[rows[r], j] = ((om, om, 0.0), (vmin, vmax, vmax), taus)
         for r, j in zip(*np.nonzero(~cf.valid), strict=True):
             i = rows[r]
             sol = cptd.solve_problem1(
                 vehicles[i].state, tuple(targets_xy[j]), vtype, use_closed_form=False
             )
             times[i, j] = sol.time_s if sol.ok else np.inf
-    return times
+            if sol.ok:
+                plans[i, j] = (sol.plan.omega_rps, sol.plan.v_bar_mps, sol.plan.tau_s)
+    return (times, plans) if with_plans else times
 
 
-def _rows_task(args: tuple[Sequence[VehicleNow], np.ndarray, str]) -> np.ndarray:
+def _rows_task(args: tuple[Sequence[VehicleNow], np.ndarray, str, bool]):
     return min_time_rows(*args)
 
 
@@ -99,20 +116,27 @@ def min_time_matrix(
     map_fn: MapFn = map,
     formulation: str = "default",
     tasks: int = 1,
-) -> np.ndarray:
+    with_plans: bool = False,
+):
     """Step (i): minimum times, shape (len(vehicles), len(targets)). The vehicles are split
     into ``tasks`` independent tasks for ``map_fn`` (one per worker; every vehicle's row is
-    independent of the others')."""
+    independent of the others'). With ``with_plans``: (times, plans), the plans' pieces as
+    :func:`min_time_rows` gives them."""
     if not vehicles or not targets:
-        return np.zeros((len(vehicles), len(targets)))
+        empty = np.zeros((len(vehicles), len(targets)))
+        return (empty, np.full(empty.shape, None, dtype=object)) if with_plans else empty
     xy = np.array([[t.x_m, t.y_m] for t in targets], dtype=float)
     tasks = max(1, min(tasks, len(vehicles)))
     chunks = [list(vehicles[k::tasks]) for k in range(tasks)]
-    rows = list(map_fn(_rows_task, [(c, xy, formulation) for c in chunks]))
+    rows = list(map_fn(_rows_task, [(c, xy, formulation, with_plans) for c in chunks]))
     out = np.empty((len(vehicles), len(targets)))
+    plans = np.full(out.shape, None, dtype=object)
     for k, block in enumerate(rows):
-        out[k::tasks] = block
-    return out
+        if with_plans:
+            out[k::tasks], plans[k::tasks] = block
+        else:
+            out[k::tasks] = block
+    return (out, plans) if with_plans else out
 
 
 def allocate(

@@ -148,11 +148,14 @@ class ControlTask:
     n_p: int = 5
     p: int = 10
     warm: RatePlan | None = None
+    min_time: cptd.Solution | None = None  # the vehicle's Problem 1 answer, from step (i)
 
 
 def run_control_task(task: ControlTask) -> cptd.Solution:
     """Top-level (picklable) so that process pools can run it."""
     kw = {"n_p": task.n_p, "p": task.p, "t0_s": task.t0_s}
+    if task.problem == 1 and task.min_time is not None:
+        return task.min_time  # the time matrix already holds it
     if task.problem == 1:
         return cptd.solve_problem1(task.state, task.point, task.vtype, task.formulation, **kw)
     if task.problem == 2:
@@ -179,7 +182,9 @@ def run_control_batch(tasks: Sequence[ControlTask]) -> list[cptd.Solution]:
     if batched[2]:
         sols = cptd.solve_problem2_batch(
             [
-                cptd.Problem2Task(tk.state, tk.point, tk.vtype, tk.time_s, tk.t0_s, tk.warm)
+                cptd.Problem2Task(
+                    tk.state, tk.point, tk.vtype, tk.time_s, tk.t0_s, tk.warm, tk.min_time
+                )
                 for tk in (tasks[k] for k in batched[2])
             ]
         )
@@ -412,7 +417,9 @@ class Strategy:
             VehicleNow(v.setup.vehicle, v.setup.vtype, _state(states[v.setup.vehicle]))
             for v in free
         ]
-        times = min_time_matrix(now, targets, self._map, cfg.formulation, cfg.parallel_tasks)
+        times, p1_pieces = min_time_matrix(
+            now, targets, self._map, cfg.formulation, cfg.parallel_tasks, with_plans=True
+        )
         alloc = allocate(times, [v.vehicle for v in now], targets)
         if not alloc.assignments and not alloc.loiter and not self._attempts:
             # No free vehicle can reach any open target (only the paper's formulation, which
@@ -422,15 +429,26 @@ class Strategy:
                     tgt.target, f"no vehicle can reach it ({cfg.formulation} formulation)"
                 )
         by_id = {v.vehicle: v for v in now}
+        row = {v.vehicle: i for i, v in enumerate(now)}
+        col = {tg.target: j for j, tg in enumerate(targets)}
         tasks: list[ControlTask] = []
         for a in alloc.assignments:
             tgt = self._targets[a.target]
             for vid in a.vehicles:
                 vn = by_id[vid]
+                i, j = row[vid], col[a.target]
+                pieces = p1_pieces[i, j]
+                p1 = None
+                if pieces is not None:  # step (i)'s Problem 1 answer, reused
+                    p1 = cptd.Solution(
+                        1, "optimal", cfg.formulation, float(times[i, j]), RatePlan(t, *pieces),
+                        method="time matrix",
+                    )  # fmt: skip
                 tasks.append(
                     ControlTask(
                         1 if vid == a.slowest else 2, vid, vn.state, vn.vtype, (tgt.x_m, tgt.y_m),
                         t, a.time_s, formulation=cfg.formulation, n_p=cfg.n_p, p=cfg.p,
+                        min_time=p1,
                     )
                 )  # fmt: skip
         loiter_new = []
