@@ -24,7 +24,7 @@ import numpy as np
 from planners.nlp import N_PIECES, _default_expressions
 
 N_Z = 3 * N_PIECES
-NEWTON_ITERS = 40
+NEWTON_ITERS = 25
 STAT_TOL = 1e-7  # stationarity of the Lagrangian (objective in units of 100 s)
 FEAS_TOL = 1e-7  # terminal residuals in km (0.1 mm) and duration in units of 100 s
 SIGN_TOL = 1e-4  # multipliers of active bounds may be this far on the wrong side (objective
