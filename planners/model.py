@@ -232,15 +232,33 @@ class CommandPlan:
 ControlLaw = Callable[[float, np.ndarray], tuple[float, float]]
 
 
+def model1_rates(theta, v, heading_error, v_bar, alpha_theta, alpha_v, w_max, v_min, v_max):
+    """Model (1) under (2)-(3), element-wise on numpy arrays (many vehicles at once):
+    (x_dot, y_dot, theta_dot, v_dot) for heading ``theta``, speed ``v``, heading error
+    ``heading_error`` = wrap(theta_bar - theta) and speed command ``v_bar``. The heading rate is
+    saturated at the turn-rate limit ``w_max`` (3) and the speed command clipped to
+    [v_min, v_max] (2). The one written-out right-hand side of model (1) in the project's
+    planners; backends and tools can call it with their own arrays."""
+    rate = np.clip(alpha_theta * heading_error, -w_max, w_max)
+    vb = np.clip(v_bar, v_min, v_max)
+    return v * np.cos(theta), v * np.sin(theta), rate, alpha_v * (vb - v)
+
+
 def model_rhs(x: np.ndarray, theta_bar: float, v_bar: float, vtype: VehicleType) -> np.ndarray:
-    """Right-hand side of model (1) under (2)-(3): the heading rate is saturated at the type's
-    turn-rate limit and the speed command is clipped to [v_min, v_max] (which keeps v inside)."""
-    rate = vtype.alpha_theta * wrap_pi(theta_bar - x[2])
-    w = vtype.turn_rate_max_rps
-    rate = min(max(rate, -w), w)
-    vb = min(max(v_bar, vtype.v_min_mps), vtype.v_max_mps)
+    """Right-hand side of model (1) under (2)-(3) for one state (:func:`model1_rates`)."""
     return np.array(
-        [x[3] * math.cos(x[2]), x[3] * math.sin(x[2]), rate, vtype.alpha_v * (vb - x[3])]
+        model1_rates(
+            x[2],
+            x[3],
+            wrap_pi(theta_bar - x[2]),
+            v_bar,
+            vtype.alpha_theta,
+            vtype.alpha_v,
+            vtype.turn_rate_max_rps,
+            vtype.v_min_mps,
+            vtype.v_max_mps,
+        ),
+        dtype=float,
     )
 
 
