@@ -13,13 +13,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-# Measured on the 2-core development machine (benchmarks/bench_parallel.py, kinematic
-# backend, default formulation): step (i) costs about 0.1 ms per vehicle-target pair on one
-# core, and one pool round trip over 2 workers about 8 ms (10 x 15: 16.1 ms plain, 16.5 ms
-# pool); the paper's formulation solves an NLP for every pair, about 14 ms each.
+# Measured on the 2-core development machine (kinematic backend, default formulation):
+# step (i) costs about 0.1 ms per vehicle-target pair on one core (bench_planners: 150 pairs in
+# 13-16 ms); the per-member and pool costs are fitted to bench_decisions' largest decisions:
+# example3 (10 vehicles x 15 targets) 0.082 s on one core, 0.087 s through the pool (no gain);
+# 30 x 40, 0.417 s and 0.257 s. The paper's formulation solves an NLP for every pair (about
+# 14 ms each, bench_planners), so the pool pays there at any size worth a second core.
 PER_PAIR_S = {"default": 1.0e-4, "paper": 1.4e-2}
-PER_MEMBER_S = {"default": 6.0e-3, "paper": 2.2e-2}
-POOL_CALL_S = 8.0e-3
+PER_MEMBER_S = {"default": 7.7e-3, "paper": 2.2e-2}
+POOL_CALL_S = 2.5e-2
 MARGIN = 1.5  # the saving must exceed the pool's cost by half as much again
 
 
