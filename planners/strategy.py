@@ -159,11 +159,14 @@ class ControlTask:
     n_p: int = 5
     p: int = 10
     warm: RatePlan | None = None
+    min_time: cptd.Solution | None = None  # the vehicle's Problem 1 answer, from step (i)
 
 
 def run_control_task(task: ControlTask) -> cptd.Solution:
     """Top-level (picklable) so that process pools can run it."""
     kw = {"n_p": task.n_p, "p": task.p, "t0_s": task.t0_s}
+    if task.problem == 1 and task.min_time is not None:
+        return task.min_time  # the time matrix already holds it
     if task.problem == 1:
         return cptd.solve_problem1(task.state, task.point, task.vtype, task.formulation, **kw)
     if task.problem == 2:
@@ -174,6 +177,39 @@ def run_control_task(task: ControlTask) -> cptd.Solution:
     return cptd.solve_problem3(
         task.state, task.point, task.radius_m, task.vtype, 0, task.formulation, **kw
     )
+
+
+def run_control_batch(tasks: Sequence[ControlTask]) -> list[cptd.Solution]:
+    """Several step-(iii) tasks in one call (top-level, picklable): the default formulation's
+    Problem 2 members and Problem 3 loiterers are each solved together (one vectorised Newton
+    or closed form for all of them), the rest one by one."""
+    out: list[cptd.Solution | None] = [None] * len(tasks)
+    batched = {2: [], 3: []}
+    for k, tk in enumerate(tasks):
+        if tk.formulation == "default" and tk.problem in batched:
+            batched[tk.problem].append(k)
+        else:
+            out[k] = run_control_task(tk)
+    if batched[2]:
+        sols = cptd.solve_problem2_batch(
+            [
+                cptd.Problem2Task(
+                    tk.state, tk.point, tk.vtype, tk.time_s, tk.t0_s, tk.warm, tk.min_time
+                )
+                for tk in (tasks[k] for k in batched[2])
+            ]
+        )
+        for k, sol in zip(batched[2], sols, strict=True):
+            out[k] = sol
+    if batched[3]:
+        sub = [tasks[k] for k in batched[3]]
+        sols = cptd.solve_problem3_batch(
+            [tk.state for tk in sub], [tk.point for tk in sub], [tk.radius_m for tk in sub],
+            [tk.vtype for tk in sub], 0, t0_s=sub[0].t0_s,
+        )  # fmt: skip
+        for k, sol in zip(batched[3], sols, strict=True):
+            out[k] = sol
+    return [sol for sol in out if sol is not None]
 
 
 # --------------------------------------------------------------------------- internal state
@@ -399,7 +435,9 @@ class Strategy:
             VehicleNow(v.setup.vehicle, v.setup.vtype, _state(states[v.setup.vehicle]))
             for v in free
         ]
-        times = min_time_matrix(now, targets, self._map, cfg.formulation, cfg.parallel_tasks)
+        times, p1_pieces = min_time_matrix(
+            now, targets, self._map, cfg.formulation, cfg.parallel_tasks, with_plans=True
+        )
         alloc = allocate(times, [v.vehicle for v in now], targets)
         if not alloc.assignments and not alloc.loiter and not self._attempts:
             # No free vehicle can reach any open target (only the paper's formulation, which
@@ -409,15 +447,26 @@ class Strategy:
                     tgt.target, f"no vehicle can reach it ({cfg.formulation} formulation)"
                 )
         by_id = {v.vehicle: v for v in now}
+        row = {v.vehicle: i for i, v in enumerate(now)}
+        col = {tg.target: j for j, tg in enumerate(targets)}
         tasks: list[ControlTask] = []
         for a in alloc.assignments:
             tgt = self._targets[a.target]
             for vid in a.vehicles:
                 vn = by_id[vid]
+                i, j = row[vid], col[a.target]
+                pieces = p1_pieces[i, j]
+                p1 = None
+                if pieces is not None:  # step (i)'s Problem 1 answer, reused
+                    p1 = cptd.Solution(
+                        1, "optimal", cfg.formulation, float(times[i, j]), RatePlan(t, *pieces),
+                        method="time matrix",
+                    )  # fmt: skip
                 tasks.append(
                     ControlTask(
                         1 if vid == a.slowest else 2, vid, vn.state, vn.vtype, (tgt.x_m, tgt.y_m),
                         t, a.time_s, formulation=cfg.formulation, n_p=cfg.n_p, p=cfg.p,
+                        min_time=p1,
                     )
                 )  # fmt: skip
         loiter_new = []
@@ -435,13 +484,14 @@ class Strategy:
                     n_p=cfg.n_p, p=cfg.p,
                 )
             )  # fmt: skip
-        solutions = dict(
-            zip(
-                ((tk.vehicle, tk.problem) for tk in tasks),
-                self._map(run_control_task, tasks),
-                strict=True,
-            )
-        )
+        n_chunks = max(1, min(cfg.parallel_tasks, len(tasks)))
+        chunks = [tasks[k::n_chunks] for k in range(n_chunks)]
+        solved = list(self._map(run_control_batch, chunks))
+        solutions = {
+            (tk.vehicle, tk.problem): sol
+            for chunk, sols in zip(chunks, solved, strict=True)
+            for tk, sol in zip(chunk, sols, strict=True)
+        }
         for a in alloc.assignments:
             self._attempts[a.target] = _Attempt(
                 a.target, a.vehicles, t, t + a.time_s, t + a.time_s, a.slowest
