@@ -35,12 +35,14 @@ def lockstep(path: str, backend: str, repeats: int) -> None:
     scenario = load_scenario(path)
     run(scenario, "kinematic", link="direct")  # warm the solvers and imports
     walls: dict[str, list[float]] = {"direct": [], "mavlink": []}
+    cpus: dict[str, list[float]] = {"direct": [], "mavlink": []}
     last = {}
     for _ in range(repeats):
         for link in ("direct", "mavlink"):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             result = run(scenario, backend, link=link)
             walls[link].append(time.perf_counter() - t0)
+            cpus[link].append(time.process_time() - c0)
             last[link] = result
     d, m = statistics.median(walls["direct"]), statistics.median(walls["mavlink"])
     ratios = [b / a for a, b in zip(walls["direct"], walls["mavlink"], strict=True)]
@@ -49,6 +51,8 @@ def lockstep(path: str, backend: str, repeats: int) -> None:
     print(f"  mavlink: median {m:7.2f} s   runs {', '.join(f'{w:.2f}' for w in walls['mavlink'])}")
     print(f"  ratio of medians {m / d:.3f}; per pair {', '.join(f'{r:.3f}' for r in ratios)} "
           f"(goal <= 1.15)")  # fmt: skip
+    cd, cm = statistics.median(cpus["direct"]), statistics.median(cpus["mavlink"])
+    print(f"  CPU time of this process: direct {cd:.2f} s, mavlink {cm:.2f} s, ratio {cm / cd:.3f}")
     s = last["mavlink"].link_stats
     print(f"  mavlink traffic: {s['vehicles_datagrams_sent']} datagrams from the vehicles, "
           f"{s['vehicles_datagrams_received']} to them, {s['ground_commands_sent']} commands, "

@@ -178,7 +178,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     try:
         try:
-            with worker_pool(args.workers) as (map_fn, n):
+            with worker_pool(_workers(args.workers, scenario)) as (map_fn, n):
                 result = run(
                     scenario, args.backend, map_fn, n, progress=step, link=link,
                     link_options=options, realtime=args.realtime,
@@ -209,6 +209,17 @@ def cmd_run(args: argparse.Namespace) -> int:
         + (f", {args.tlog}" if args.tlog else "")
     )
     return 0
+
+
+def _workers(workers: int | None, scenario: Scenario) -> int:
+    """``--workers``, or (not given) a pool only where it pays for the scenario's size."""
+    if workers is not None:
+        return workers
+    from sitl_bridge.parallel import choose_map
+
+    c = choose_map(len(scenario.vehicles), len(scenario.targets), os.cpu_count() or 1,
+                   scenario.planner.formulation)  # fmt: skip
+    return c.workers if c.use_pool else 1
 
 
 def _link_options(args: argparse.Namespace) -> tuple[str, dict]:
@@ -569,7 +580,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, help="override the scenario's seed")
     run.add_argument(
         "--workers", type=int,
-        help="worker processes for the per-vehicle solves (default: one per core; 1: none)",
+        help="worker processes for the per-vehicle solves (default: a pool of one per core only "
+        "where it pays for the scenario's size, else none; 1: none)",
     )  # fmt: skip
     run.add_argument("--no-plot", action="store_true", help="skip trajectory.png")
     _add_link_options(run)
