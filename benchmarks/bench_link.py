@@ -69,7 +69,7 @@ def round_trip(commands: int) -> None:
     proc = subprocess.Popen(
         [sys.executable, "-m", "sitl_bridge.cli", "serve", str(scen), "--base-port", "0",
          "--realtime", "1", "--gcs", "udpout:127.0.0.1:9"],
-        stdout=subprocess.PIPE, text=True,
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
     )  # fmt: skip
     target = None
     assert proc.stdout is not None

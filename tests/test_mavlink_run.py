@@ -135,3 +135,57 @@ def test_every_decision_is_an_event_of_the_run():
     declared = {(j, d.time_s) for d in result.decisions for j, _, _ in d.assignments}
     assert assigned == declared
     assert not result.disagreements
+
+
+FAR = """name: far
+vehicles:
+  - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 90, speed_mps: 135}
+  - {id: 2, type: type2, x_m: 0, y_m: 3000, heading_deg: 45, speed_mps: 130}
+  - {id: 3, type: type1, x_m: 2000, y_m: -2000, heading_deg: 0, speed_mps: 140}
+  - {id: 4, type: type2, x_m: -3000, y_m: 1000, heading_deg: 120, speed_mps: 125}
+targets:
+  - {id: 1, x_m: 30000, y_m: 4000, required: 2}
+  - {id: 2, x_m: 4000, y_m: -30000, required: 2}
+"""
+
+
+def test_a_vehicle_a_ground_station_takes_out_of_guided_is_replanned_around():
+    """A ground station switches vehicle 1 to LOITER at 20 s and back to GUIDED at 60 s (over
+    its own UDP socket, as QGroundControl would): the planner side treats it as unavailable,
+    re-allocates its target to the others, and takes it back as free."""
+    import socket
+
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    mav = mavlink.MAVLink(None, 250, 190)
+    sent: dict[int, float] = {}
+
+    def at(t: float) -> None:
+        for mode, when in ((12, 20.0), (15, 60.0)):
+            if t >= when and mode not in sent:
+                sent[mode] = t
+                gcs.sendto(mav.set_mode_encode(1, 1, mode).pack(mav), ("127.0.0.1", port))
+
+    try:
+        result = run(parse_scenario(FAR, "far"), "kinematic", link="mavlink", progress=at,
+                     link_options={"gcs": [f"udpin:127.0.0.1:{port}"]})  # fmt: skip
+    finally:
+        gcs.close()
+    first = result.decisions[0]
+    assert any(1 in vs for _, vs, _ in first.assignments)
+    out, back = sent[12], sent[15]
+    during = [d for d in result.decisions if out < d.time_s < back]
+    assert during and during[0].time_s - out <= 1.1  # the next heartbeat says LOITER
+    assert all(1 not in vs for d in during for _, vs, _ in d.assignments)
+    assert all(1 not in d.unallocated for d in during)
+    t1 = next(j for j, vs, _ in first.assignments if 1 in vs)
+    failed = [a for a in result.planner_attempts if a.target == t1 and not a.engaged]
+    assert failed and "vehicle 1 lost" in failed[0].reason
+    after = [d for d in result.decisions if d.time_s > back]
+    assert after and after[0].time_s - back <= 1.1
+    assert any(1 in vs for _, vs, _ in after[0].assignments) or 1 in dict(after[0].loiter)
+    assert result.all_engaged

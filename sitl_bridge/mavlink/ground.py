@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 from planners.model import VehicleType
 from planners.records import Setpoint, Telemetry
@@ -248,7 +247,7 @@ class GroundStation:
                 if self._due(v, cmd, value, band, now_s):
                     msgs.append(self._encode(sp.vehicle, cmd, value, speed, vt))
             if msgs:
-                v.endpoint.send(b"".join(m.pack(self.mav) for m in msgs), v.address)
+                v.endpoint.send(b"".join(msgs), v.address)
                 self.stats.commands_sent += len(msgs)
 
     def _due(self, v: _View, cmd: int, value: float, band: float, now: float) -> bool:
@@ -270,7 +269,7 @@ class GroundStation:
         last.acked = False
         return True
 
-    def _encode(self, vid: int, cmd: int, value: float, speed: float, vt: VehicleType) -> Any:
+    def _encode(self, vid: int, cmd: int, value: float, speed: float, vt: VehicleType) -> bytes:
         frame = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
         p1 = p2 = p3 = 0.0
         z = 0.0
@@ -280,7 +279,10 @@ class GroundStation:
             p1, p2 = 0.0, value
         else:
             z = value
-        return self.mav.command_int_encode(vid, 1, frame, cmd, 0, 0, p1, p2, p3, 0.0, 0, 0, z)
+        return fast.pack(
+            self.mav, mavlink.MAVLINK_MSG_ID_COMMAND_INT, vid, 1, frame, cmd, 0, 0, p1, p2, p3,
+            0.0, 0, 0, z,
+        )  # fmt: skip
 
     def close(self) -> None:
         for ep in self.endpoints:
