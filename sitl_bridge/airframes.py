@@ -20,7 +20,10 @@ from planners.model import BUILTIN_TYPES, VehicleType
 if TYPE_CHECKING:
     from sitl_bridge.scenario import Scenario
 
-AIRCRAFT_DIR = Path(__file__).resolve().parents[1] / "aircraft"
+_HERE = Path(__file__).resolve().parent
+# a wheel carries them as sitl_bridge/aircraft/; a checkout (and an editable install) has them
+# at its top level
+AIRCRAFT_DIR = _HERE / "aircraft" if (_HERE / "aircraft").is_dir() else _HERE.parent / "aircraft"
 
 
 def aircraft_yaml(config: str) -> Path:

@@ -14,7 +14,7 @@ import socket
 import struct
 import tempfile
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -165,22 +165,6 @@ def wait_readable(endpoints: Iterable[Endpoint], timeout_s: float) -> None:
     socks = [e.sock for e in endpoints]
     if socks:
         select.select(socks, [], [], max(timeout_s, 0.0))
-
-
-def drain_until(
-    poll: Callable[[], None], done: Callable[[], bool], endpoints: list[Endpoint], timeout_s: float
-) -> bool:
-    """Lockstep: ``poll`` the endpoints until ``done()`` (every datagram sent has been read), or
-    ``timeout_s`` of wall time (a datagram lost in the kernel). Returns ``done()``."""
-    poll()
-    deadline = time.monotonic() + timeout_s
-    while not done():
-        left = deadline - time.monotonic()
-        if left <= 0:
-            return False
-        wait_readable(endpoints, min(left, 0.05))
-        poll()
-    return True
 
 
 # --------------------------------------------------------------------------- .tlog

@@ -135,8 +135,9 @@ class GroundStation:
         self._was_active: dict[int, bool] = {}
 
     # ------------------------------------------------------------------ in
-    def poll(self, now_s: float) -> None:
-        for ep in self.endpoints:
+    def poll(self, now_s: float, endpoints: Sequence[Endpoint] | None = None) -> None:
+        """Read everything that has arrived (on ``endpoints``, default all); never blocks."""
+        for ep in self.endpoints if endpoints is None else endpoints:
             for data, addr in ep.receive():
                 for frame in split_frames(data):
                     got = fast.decode(frame)
