@@ -9,13 +9,14 @@ deterministic. Without lockstep (``run --realtime``) each side reads what has ar
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Sequence
 from typing import Any
 
 from planners.records import Setpoint, Telemetry
 from sitl_bridge.airframes import planning_types
 from sitl_bridge.frames import FlatEarth
-from sitl_bridge.mavlink.codec import TlogWriter, drain_until
+from sitl_bridge.mavlink.codec import TlogWriter, wait_readable
 from sitl_bridge.mavlink.ground import GroundStation
 from sitl_bridge.mavlink.vehicle import VehicleServer
 from sitl_bridge.world.world import World
@@ -65,18 +66,31 @@ class MavlinkLink:
 
     # ------------------------------------------------------------------ lockstep sync
     def _sync(self, senders: list, receivers: list, poll) -> None:
-        def done() -> bool:
-            for s in senders:
-                for r in receivers:
-                    if s.tx.get(r.address, 0) > r.rx.get(s.address, 0):
-                        return False
-            return True
+        """``poll(endpoints)`` reads those endpoints; in lockstep until every datagram the
+        senders sent them has been read (only the endpoints still owed one are read)."""
 
-        if self.lockstep:
-            if not drain_until(poll, done, receivers, LOCKSTEP_TIMEOUT_S):
+        def owed() -> list:
+            out = []
+            for r in receivers:
+                got = r.rx
+                for s in senders:
+                    if s.tx.get(r.address, 0) > got.get(s.address, 0):
+                        out.append(r)
+                        break
+            return out
+
+        if not self.lockstep:
+            poll(receivers)
+            return
+        poll(owed())
+        deadline = None
+        while waiting := owed():
+            now = time.monotonic()
+            deadline = deadline or now + LOCKSTEP_TIMEOUT_S
+            if now > deadline:
                 raise LinkError(f"lockstep: datagrams did not arrive within {LOCKSTEP_TIMEOUT_S} s")
-        else:
-            poll()
+            wait_readable(waiting, 0.05)
+            poll(waiting)
 
     # ------------------------------------------------------------------ the Link interface
     def to_planner(self) -> None:
@@ -85,7 +99,7 @@ class MavlinkLink:
         self._sync(
             list(self.vehicles.endpoints.values()),
             self.ground.endpoints,
-            lambda: self.ground.poll(t),
+            lambda eps: self.ground.poll(t, eps),
         )
 
     def telemetry(self, time_s: float) -> list[Telemetry]:
@@ -99,6 +113,8 @@ class MavlinkLink:
         self._sync(
             self.ground.endpoints, list(self.vehicles.endpoints.values()), self.vehicles.poll
         )
+        if self.vehicles.gcs:  # ground stations' commands, whenever they come
+            self.vehicles.poll([])
 
     def stats(self) -> dict[str, Any]:
         out = {f"ground_{k}": v for k, v in vars(self.ground.stats).items()}

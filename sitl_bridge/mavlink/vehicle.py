@@ -530,10 +530,14 @@ class VehicleServer:
             self._send(vid, sysm.due(t, tr), dests)
 
     # ------------------------------------------------------------------ in
-    def poll(self) -> None:
-        """Read and act on everything that has arrived (never blocks)."""
+    def poll(self, endpoints: Sequence[Endpoint] | None = None) -> None:
+        """Read and act on everything that has arrived (never blocks): on every endpoint, or
+        on the vehicle endpoints given (and the ground-station endpoints)."""
         truth = {tr.vehicle: tr for tr in self.world.truth()}
+        wanted = None if endpoints is None else {id(e) for e in endpoints}
         for vid, ep in self.endpoints.items():
+            if wanted is not None and id(ep) not in wanted:
+                continue
             for data, addr in ep.receive():
                 self._datagram(data, addr, ep, truth, only=vid)
         for ep in self.gcs:
