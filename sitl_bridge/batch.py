@@ -9,12 +9,13 @@ import csv
 import io
 import json
 import os
-import statistics
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+
+import numpy as np
 
 from sitl_bridge.report import summary
 from sitl_bridge.runner import default_link, run
@@ -23,8 +24,8 @@ from sitl_bridge.scenario import Scenario
 
 BATCH_COLUMNS = (
     "scenario", "seed", "backend", "link", "all_engaged", "total_time_s", "max_decision_compute_s",
-    "attempts", "engaged", "failed_attempts", "worst_spread_s", "worst_miss_m", "faults",
-    "unengaged_targets", "end_time_s", "wall_s", "error",
+    "attempts", "engaged", "failed_attempts", "worst_spread_s", "p95_spread_s", "max_miss_m",
+    "p95_miss_m", "disagreements", "faults", "unengaged_targets", "end_time_s", "wall_s", "error",
 )  # fmt: skip
 MAX_RUNS = 100_000  # runs in one batch (scenarios x seeds)
 MAX_SEED = 2**32 - 1
@@ -45,12 +46,18 @@ class BatchRow:
     engaged: int | None
     failed_attempts: int | None
     worst_spread_s: float | None
-    worst_miss_m: float | None
+    p95_spread_s: float | None
+    max_miss_m: float | None
+    p95_miss_m: float | None
+    disagreements: int | None
     faults: int | None
     unengaged_targets: str
     end_time_s: float | None
     wall_s: float | None
     error: str = ""
+    # not columns: every engaged attempt's spread and every arrival's miss, for the summary
+    spreads_s: tuple[float, ...] = ()
+    misses_m: tuple[float, ...] = ()
 
     @property
     def key(self) -> tuple[str, int, str]:
@@ -82,7 +89,8 @@ def failed_row(
     """The row of a run that raised ``exc``."""
     return BatchRow(
         scenario.name, scenario.seed, backend, link or default_link(backend), False, None,
-        None, None, None, None, None, None, None, "", None, wall_s, _one_line(exc),
+        None, None, None, None, None, None, None, None, None, None, "", None, wall_s,
+        _one_line(exc),
     )  # fmt: skip
 
 
@@ -103,14 +111,15 @@ def run_one(job: tuple) -> tuple[BatchRow, dict | None]:
     try:
         result = run(scenario, backend, link=link)
         engaged = [a for a in result.attempts if a.engaged]
+        spreads = tuple(a.spread_s for a in engaged)
+        misses = tuple(d for a in engaged for _, d in a.miss_m)
         row = BatchRow(
             scenario.name, scenario.seed, backend, result.link, result.all_engaged,
-            result.total_time_s, result.max_decision_compute_s, len(result.attempts), len(engaged),
-            len(result.attempts) - len(engaged),
-            max((a.spread_s for a in engaged), default=None),
-            max((d for a in engaged for _, d in a.miss_m), default=None),
+            result.total_time_s, result.max_decision_compute_s, len(result.attempts),
+            len(engaged), len(result.attempts) - len(engaged), _pct(spreads, 100),
+            _pct(spreads, 95), _pct(misses, 100), _pct(misses, 95), len(result.disagreements),
             len(result.faults), " ".join(str(j) for j, _ in result.unengaged),
-            result.end_time_s, result.wall_s,
+            result.end_time_s, result.wall_s, "", spreads, misses,
         )  # fmt: skip
         return row, json_safe(summary(result))
     except Exception as exc:
@@ -213,8 +222,13 @@ def read_rows(path: str | Path) -> list[dict[str, str]]:
         raise ResumeError(f"{p}: cannot be read: {_one_line(exc)}") from None
 
 
+def _pct(xs: Sequence[float], q: float) -> float | None:
+    """The q-th percentile (linear interpolation), None of nothing."""
+    return float(np.percentile(xs, q)) if len(xs) else None
+
+
 def _csv_row(row: BatchRow) -> dict[str, object]:
-    return {k: ("" if v is None else v) for k, v in asdict(row).items()}
+    return {k: ("" if v is None else v) for k, v in asdict(row).items() if k in BATCH_COLUMNS}
 
 
 def run_batch(
@@ -299,8 +313,8 @@ def _from_csv(r: dict[str, str]) -> BatchRow:
         r["scenario"], int(r["seed"]), r["backend"], r["link"], r["all_engaged"] == "True",
         num("total_time_s"), num("max_decision_compute_s"), num("attempts", int),
         num("engaged", int), num("failed_attempts", int), num("worst_spread_s"),
-        num("worst_miss_m"), num("faults", int), r["unengaged_targets"], num("end_time_s"),
-        num("wall_s"), r["error"],
+        num("p95_spread_s"), num("max_miss_m"), num("p95_miss_m"), num("disagreements", int),
+        num("faults", int), r["unengaged_targets"], num("end_time_s"), num("wall_s"), r["error"],
     )  # fmt: skip
 
 
@@ -315,33 +329,81 @@ def _write_atomic(path: Path, text: str) -> None:
 
 
 def describe(rows: Sequence[BatchRow]) -> str:
-    """The printed summary of a batch."""
+    """The printed summary of a batch: share of runs with every target engaged, and p50 / p95 /
+    max of the spreads of every engaged attempt and the misses of every arrival (runs of this
+    batch; runs kept by ``--resume`` count by their rows' figures)."""
     failed = [r for r in rows if r.error]
     n = len(rows)
     rows = [r for r in rows if not r.error]
     all_eng = sum(r.all_engaged for r in rows)
     totals = [r.total_time_s for r in rows if r.total_time_s is not None]
-    spreads = [r.worst_spread_s for r in rows if r.worst_spread_s is not None]
-    misses = [r.worst_miss_m for r in rows if r.worst_miss_m is not None]
+    spreads = [x for r in rows for x in (r.spreads_s or _kept(r.worst_spread_s))]
+    misses = [x for r in rows for x in (r.misses_m or _kept(r.max_miss_m))]
     decisions = [r.max_decision_compute_s for r in rows if r.max_decision_compute_s is not None]
+    walls = [r.wall_s for r in rows if r.wall_s]
+    sim = sum(r.end_time_s or 0.0 for r in rows)
 
-    def med(xs: list[float]) -> str:
-        return f"{statistics.median(xs):.3f}" if xs else "-"
-
-    def mx(xs: list[float]) -> str:
-        return f"{max(xs):.3f}" if xs else "-"
+    def pcts(xs: Sequence[float], unit: str) -> str:
+        if not xs:
+            return "-"
+        p50, p95 = (float(np.percentile(xs, q)) for q in (50, 95))
+        return f"p50 {p50:.4f} {unit}  p95 {p95:.4f} {unit}  max {max(xs):.4f} {unit}"
 
     lines = [
-        f"runs: {n}   all targets engaged: {all_eng}/{n}   "
+        f"runs: {n}   all targets engaged: {all_eng}/{n} ({100.0 * all_eng / max(n, 1):.1f} %)   "
         f"failed attempts: {sum(r.failed_attempts or 0 for r in rows)}   "
-        f"faults: {sum(r.faults or 0 for r in rows)}"
+        f"faults: {sum(r.faults or 0 for r in rows)}   "
+        f"disagreements: {sum(r.disagreements or 0 for r in rows)}"
         + (f"   failed runs: {len(failed)}" if failed else ""),
-        f"total time s: median {med(totals)}  max {mx(totals)}",
-        f"worst spread s: median {med(spreads)}  max {mx(spreads)}   "
-        f"worst miss m: median {med(misses)}  max {mx(misses)}",
-        f"max decision compute s: median {med(decisions)}  max {mx(decisions)}",
+        f"spread ({len(spreads)} engagements): {pcts(spreads, 's')}",
+        f"miss ({len(misses)} arrivals): {pcts(misses, 'm')}",
+        f"total time: {pcts(totals, 's')}",
+        f"max decision compute: {pcts(decisions, 's')}",
     ]
+    if walls:
+        rate = sim / sum(walls)
+        lines.append(f"run wall time: {sum(walls):.1f} s in all, {rate:.1f} simulated s per wall s")
     lines += [f"run {r.scenario} seed {r.seed} ({r.backend}) failed: {r.error}" for r in failed[:5]]
     if len(failed) > 5:
         lines.append(f"... and {len(failed) - 5} more failed runs (the error column of batch.csv)")
     return "\n".join(lines)
+
+
+def _kept(value: float | None) -> tuple[float, ...]:
+    return () if value is None else (value,)
+
+
+def plot_batch(rows: Sequence[BatchRow], path: str | Path) -> None:
+    """``batch.png``: the distributions of spread and miss, by backend (matplotlib imported only
+    here)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ok = [r for r in rows if not r.error]
+    backends = sorted({r.backend for r in ok})
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), dpi=100)
+    for ax, field, label in (
+        (axes[0], "spreads_s", "spread (s)"),
+        (axes[1], "misses_m", "miss (m)"),
+    ):
+        for b in backends:
+            xs = [x for r in ok if r.backend == b for x in getattr(r, field)]
+            if xs:
+                ax.hist(xs, bins=30, alpha=0.6, label=f"{b} ({len(xs)})")
+        ax.set_xlabel(label)
+        ax.set_ylabel("count")
+        ax.grid(True, lw=0.3)
+        ax.legend(fontsize=8)
+    n_all = sum(r.all_engaged for r in ok)
+    fig.suptitle(f"{len(rows)} runs, {n_all} with every target engaged")
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", bbox_inches="tight")
+    plt.close(fig)
+    p = Path(path)
+    tmp = p.with_name(f".{p.name}.tmp")
+    tmp.write_bytes(buf.getvalue())
+    os.replace(tmp, p)

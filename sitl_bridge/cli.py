@@ -409,10 +409,15 @@ def cmd_batch(args: argparse.Namespace) -> int:
             raise UsageError(f"{path}: name: {sc.name!r} is also the name of "
                              f"{names[sc.name]} (runs are filed by name and seed)")  # fmt: skip
         for seed in seeds if seeds is not None else (sc.seed,):
-            jobs.append((sc.with_seed(seed), args.backend, args.link))
+            run_sc = sc.with_seed(seed)
+            if args.jitter:
+                from sitl_bridge.scenario_gen import jitter
+
+                run_sc = jitter(run_sc, seed)
+            jobs.append((run_sc, args.backend, args.link))
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise UsageError(f"--out: {args.out} exists and is not a directory")
-    outputs = {"batch.csv", *(run_file(s.name, s.seed, b) for s, b, *_ in jobs)}
+    outputs = {"batch.csv", "batch.png", *(run_file(s.name, s.seed, b) for s, b, *_ in jobs)}
     try:  # before flying: the batch must not end in an unwritable directory
         check_output_dir(args.out, sorted(outputs, key=len, reverse=True))
     except OutputError as exc:
@@ -440,12 +445,47 @@ def cmd_batch(args: argparse.Namespace) -> int:
     finally:
         progress.close()
     print(describe(rows))
-    print(f"outputs: {args.out}/batch.csv, {args.out}/runs/")
+    plotted = ""
+    if not args.no_plot and any(not r.error for r in rows):
+        from sitl_bridge.batch import plot_batch
+
+        plot_batch(rows, os.path.join(args.out, "batch.png"))
+        plotted = f", {args.out}/batch.png"
+    print(f"outputs: {args.out}/batch.csv, {args.out}/runs/{plotted}")
     failed = [r for r in rows if r.error]
     if failed:
         print(f"error: {len(failed)} of {len(rows)} runs failed (the error column of "
               f"{args.out}/batch.csv says why)", file=sys.stderr)  # fmt: skip
         return 1
+    return 0
+
+
+def cmd_scenario(args: argparse.Namespace) -> int:
+    from sitl_bridge.scenario_gen import random_scenario
+
+    try:
+        a, _, b = (args.required or "1:3").partition(":")
+        required = (int(a), int(b or a))
+    except ValueError:
+        raise UsageError(f"--required: expected A:B with integers, got {args.required!r}") from None
+    types = [t for t in args.types.split(",") if t]
+    if args.seed is not None and not 0 <= args.seed <= 2**32 - 1:
+        raise UsageError(f"--seed: must be 0..{2**32 - 1}")
+    try:
+        text = random_scenario(args.vehicles, args.targets, required, types, args.seed or 0,
+                               args.name)  # fmt: skip
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if args.out:
+        parent = os.path.dirname(os.path.abspath(args.out))
+        if not os.path.isdir(parent) or os.path.isdir(args.out):
+            raise UsageError(f"--out: cannot write {args.out}")
+        tmp = os.path.join(parent, f".{os.path.basename(args.out)}.tmp")
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, args.out)
+    else:
+        sys.stdout.write(text)
     return 0
 
 
@@ -625,6 +665,12 @@ def build_parser() -> argparse.ArgumentParser:
     batch.add_argument("--out", default="runs/batch", help="output directory")
     _add_link_options(batch)
     batch.add_argument(
+        "--jitter", action="store_true",
+        help="move every vehicle's start by the seed (up to 500 m, 20 deg, 5 m/s), so that one "
+        "file gives many different runs",
+    )  # fmt: skip
+    batch.add_argument("--no-plot", action="store_true", help="skip batch.png")
+    batch.add_argument(
         "--resume", action="store_true",
         help="keep the runs DIR/batch.csv already has (without error) and run only the others",
     )  # fmt: skip
@@ -663,6 +709,35 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument("--tlog", metavar="FILE", help="write every MAVLink message to FILE")
     srv.add_argument("--max-time-s", type=float, help="stop after this much simulated time")
     srv.set_defaults(func=cmd_serve)
+
+    scn = sub.add_parser(
+        "scenario",
+        help="make scenario files: 'scenario random' prints a random valid scenario",
+        description="Make scenario files.",
+    )
+    scn_sub = scn.add_subparsers(dest="action", required=True, parser_class=_Parser)
+    rnd = scn_sub.add_parser(
+        "random",
+        help="a random scenario whose every target is engageable",
+        description=(
+            "Print a random, valid scenario (YAML) whose every target is engageable: vehicles "
+            "within 3 + 0.5 M km of the origin, at least 300 m apart, uniform headings and "
+            "speeds, altitudes 1000-2500 m; targets 8-25 km out, at least 3 km apart; required "
+            "uniform in A..B, at most M. The same arguments give the same file."
+        ),
+    )
+    rnd.add_argument("--vehicles", type=int, required=True, metavar="M", help="1..250")
+    rnd.add_argument("--targets", type=int, required=True, metavar="Q", help="1..250")
+    rnd.add_argument("--required", metavar="A:B", help="vehicles a target needs (default 1:3)")
+    rnd.add_argument(
+        "--types", default="type1,type2",
+        help="comma-separated vehicle types to draw from: type1, type2 or an identified "
+        "configuration such as f16-agile (default type1,type2)",
+    )  # fmt: skip
+    rnd.add_argument("--seed", type=int, help="seed of the placement (default 0)")
+    rnd.add_argument("--name", help="the scenario's name (default random-vM-tQ-sSEED)")
+    rnd.add_argument("--out", metavar="FILE", help="write here instead of to stdout")
+    rnd.set_defaults(func=cmd_scenario)
 
     pln = sub.add_parser(
         "plan",

@@ -39,9 +39,11 @@ def engageable_ok(result, scenario) -> None:
 
 
 @pytest.mark.parametrize("name", ["example1", "example2", "example3"])
-def test_examples_engage_every_target_simultaneously(name, tmp_path):
+def test_examples_engage_every_target_simultaneously(name, tmp_path, sitl_run):
     scenario = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
-    result = run(scenario)
+    flown = sitl_run(ROOT / "scenarios" / f"{name}.yaml")  # the plugin users get
+    result = flown.run
+    assert flown.max_spread_s <= SPREAD_MAX_S and flown.max_miss_m <= MISS_MAX_M
     engageable_ok(result, scenario)
     check_engagements(result)
     # the paper's order of magnitude for the total time (254.42 s, 290.11 s)
