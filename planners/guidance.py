@@ -86,3 +86,27 @@ def follow_circle(circle: Circle, state: State, vt: VehicleType) -> tuple[float,
 def fly_straight(state: State, vt: VehicleType) -> tuple[float, float]:
     """Unallocated: straight on, at minimum speed (the paper's terminal condition)."""
     return state.theta_rad, vt.v_min_mps
+
+
+TERMINAL_GAIN_PER_S = 2.0  # course-error feedback while homing
+
+
+def terminal_homing(
+    state: State, vt: VehicleType, point: tuple[float, float], time_to_go_s: float, config
+) -> float | None:
+    """Terminal guidance: in the last ``config.terminal_s`` before the group's time, fly the
+    course to the target (pursuit: a heading rate proportional to the bearing error, within
+    the type's limit) so that a plan the airframe could not follow exactly (bank-angle lag,
+    speed lost in a turn) does not show in the miss. None (follow the plan) outside that
+    window, or when the target is more than ``config.terminal_max_error_deg`` off the nose
+    (a pass that would need a turn is the plan's to fly). The speed stays the plan's: the
+    speed lag is too slow to matter in the last seconds."""
+    if not 0.0 < time_to_go_s <= config.terminal_s:
+        return None
+    bearing = math.atan2(point[1] - state.y_m, point[0] - state.x_m)
+    err = wrap_pi(bearing - state.theta_rad)
+    if abs(err) > math.radians(config.terminal_max_error_deg):
+        return None
+    w = vt.turn_rate_max_rps
+    rate = min(max(TERMINAL_GAIN_PER_S * err, -w), w)
+    return state.theta_rad + held_heading_lead(rate, vt, config.control_period_s)

@@ -54,6 +54,8 @@ class StrategyConfig:
     max_time_s: float = 3600.0  # the run's guard (used by the runner)
     control_period_s: float = 0.05  # how long each setpoint is held (0: continuously updated)
     final_approach_s: float = 2.0  # no re-solve closer to the arrival than this
+    terminal_s: float = 2.0  # home on the target (course to it) in the last seconds
+    terminal_max_error_deg: float = 30.0  # ... when the target is this close to the nose
     replan_miss_m: float = 1.0  # re-solve only when the plan, from the current state, misses more
     attempt_grace_s: float = 20.0  # an attempt fails if a member has not arrived this long after
     early_pass_s: float = 10.0  # a pass this long before the group's time is not its arrival
@@ -430,6 +432,9 @@ class Strategy:
             if j not in self._engaged and j not in self._attempts
         ]  # fmt: skip
         if not free or not targets:
+            # nothing to decide yet; with no telemetry at all (a delayed link at the start) the
+            # decision is still owed
+            self._need_allocation = not states
             return
         now = [
             VehicleNow(v.setup.vehicle, v.setup.vtype, _state(states[v.setup.vehicle]))
@@ -596,6 +601,14 @@ class Strategy:
         vt = v.setup.vtype
         if v.mode == "cooperating" and v.plan is not None:
             theta_bar, v_bar = _follow(v.plan, st, vt, t, self.config.control_period_s)
+            att = self._attempts.get(v.target) if v.target is not None else None
+            if att is not None and v.setup.vehicle not in att.arrivals:
+                tgt = self._targets[v.target]
+                home = guidance.terminal_homing(
+                    st, vt, (tgt.x_m, tgt.y_m), att.group_time_s - t, self.config
+                )
+                if home is not None:
+                    theta_bar = home
         elif v.mode == "loitering" and v.circle is not None:
             if v.plan is not None and t < v.plan.t0_s + v.plan.duration_s:
                 theta_bar, v_bar = _follow(v.plan, st, vt, t, self.config.control_period_s)

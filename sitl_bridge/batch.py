@@ -101,15 +101,17 @@ def run_file(scenario: str, seed: int, backend: str) -> str:
 
 def run_one(job: tuple) -> tuple[BatchRow, dict | None]:
     """One run (top-level so that worker processes and Ray can call it): ``(scenario,
-    backend)`` or ``(scenario, backend, link)`` (None: the backend's default link). A run that
+    backend)``, ``(scenario, backend, link)`` (None: the backend's default link) or
+    ``(scenario, backend, link, options)`` (keyword arguments of ``run``). A run that
     raises (a solver's ``RuntimeError``, anything) is a row with its ``error``, not the batch's
     end."""
     scenario, backend = job[:2]
     link = job[2] if len(job) > 2 else None
+    options = job[3] if len(job) > 3 else {}
     wall0 = time.perf_counter()
     interrupts = sigints()
     try:
-        result = run(scenario, backend, link=link)
+        result = run(scenario, backend, link=link, **options)
         engaged = [a for a in result.attempts if a.engaged]
         spreads = tuple(a.spread_s for a in engaged)
         misses = tuple(d for a in engaged for _, d in a.miss_m)

@@ -181,7 +181,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             with worker_pool(_workers(args.workers, scenario)) as (map_fn, n):
                 result = run(
                     scenario, args.backend, map_fn, n, progress=step, link=link,
-                    link_options=options, realtime=args.realtime,
+                    link_options=options, realtime=args.realtime, latency_s=args.latency_s,
+                    charge_compute=args.charge_compute,
                 )  # fmt: skip
         except RuntimeError:
             if sigints() == interrupts:
@@ -228,6 +229,7 @@ def _link_options(args: argparse.Namespace) -> tuple[str, dict]:
     from sitl_bridge.runner import default_link
 
     link = args.link or default_link(args.backend)
+    _check_latency(args)
     if args.realtime is not None and not (math.isfinite(args.realtime) and args.realtime > 0):
         raise UsageError(f"--realtime: the factor must be a number > 0, got {args.realtime}")
     gcs = list(args.gcs or [])
@@ -239,10 +241,12 @@ def _link_options(args: argparse.Namespace) -> tuple[str, dict]:
         except ValueError as exc:
             raise UsageError(f"--gcs: {exc}") from None
     if link == "direct":
-        if args.gcs or args.tlog:
-            raise UsageError("--gcs and --tlog need --link mavlink")
+        if args.gcs or args.tlog or args.impair or args.latency_s:
+            raise UsageError("--gcs, --tlog, --impair and --latency-s need --link mavlink")
         return link, {}
     options: dict = {"gcs": gcs}
+    if args.impair:
+        options["impair"] = _impair(args.impair)
     if args.tlog:
         parent = os.path.dirname(os.path.abspath(args.tlog))
         if not os.path.isdir(parent) or os.path.isdir(args.tlog):
@@ -252,6 +256,21 @@ def _link_options(args: argparse.Namespace) -> tuple[str, dict]:
 
 
 DEFAULT_GCS = "udpout:127.0.0.1:14550"
+
+
+def _impair(text: str):
+    from sitl_bridge.mavlink.impair import ImpairSpec
+
+    try:
+        return ImpairSpec.parse(text)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _check_latency(args: argparse.Namespace) -> None:
+    if args.latency_s is not None and not (math.isfinite(args.latency_s)
+                                           and 0 <= args.latency_s <= 10):  # fmt: skip
+        raise UsageError(f"--latency-s: seconds in 0..10, got {args.latency_s}")
 
 
 def _load(path: str, seed: int | None = None) -> Scenario:
@@ -372,6 +391,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
         run_batch,
         run_file,
     )
+    from sitl_bridge.runner import default_link
     from sitl_bridge.safety import (
         INTERRUPTED_STATUS,
         OutputError,
@@ -390,6 +410,13 @@ def cmd_batch(args: argparse.Namespace) -> int:
     if len(args.scenarios) * (len(seeds) if seeds is not None else 1) > MAX_RUNS:
         raise UsageError(f"--seeds: at most {MAX_RUNS} runs in a batch (scenarios x seeds), got "
                          f"{len(args.scenarios)} x {len(seeds or ())}")  # fmt: skip
+    _check_latency(args)
+    link = args.link or default_link(args.backend)
+    if link == "direct" and (args.impair or args.latency_s):
+        raise UsageError("--impair and --latency-s need --link mavlink")
+    batch_options: dict = {"latency_s": args.latency_s, "charge_compute": args.charge_compute}
+    if args.impair:
+        batch_options["link_options"] = {"impair": _impair(args.impair)}
     jobs = []
     names: dict[str, str] = {}
     files: dict[str, str] = {}
@@ -414,7 +441,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
                 from sitl_bridge.scenario_gen import jitter
 
                 run_sc = jitter(run_sc, seed)
-            jobs.append((run_sc, args.backend, args.link))
+            jobs.append((run_sc, args.backend, args.link, batch_options))
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise UsageError(f"--out: {args.out} exists and is not a directory")
     outputs = {"batch.csv", "batch.png", *(run_file(s.name, s.seed, b) for s, b, *_ in jobs)}
@@ -494,6 +521,20 @@ def _add_link_options(p: argparse.ArgumentParser) -> None:
         "--link", choices=("direct", "mavlink"),
         help="how setpoints and telemetry travel: mavlink (MAVLink 2 over loopback UDP, the "
         "default on jsbsim) or direct (in-process, the default on kinematic)",
+    )  # fmt: skip
+    p.add_argument(
+        "--latency-s", type=float, metavar="S",
+        help="delay of the MAVLink link each way, simulated seconds (default 0.05 on mavlink)",
+    )  # fmt: skip
+    p.add_argument(
+        "--impair", metavar="SPEC",
+        help="what the MAVLink link does to datagrams, both ways, seeded by the scenario seed: "
+        "loss=P,dup=P,reorder=P,delay=S,jitter=S (any subset; delay adds to --latency-s)",
+    )  # fmt: skip
+    p.add_argument(
+        "--charge-compute", action="store_true",
+        help="setpoints take effect only after the decision's measured wall time (rounded up to "
+        "frames): realistic, not bit-for-bit repeatable",
     )  # fmt: skip
 
 

@@ -10,6 +10,7 @@ the same scenario, seed, backend and link give the same events."""
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Callable
@@ -125,6 +126,17 @@ def _noop(x: int) -> int:
     return x
 
 
+DEFAULT_LATENCY_S = 0.05  # each way, on the mavlink link
+
+
+def with_latency(impair: Any, latency_s: float) -> Any:
+    """An impairment spec (or its text) with ``latency_s`` more delay."""
+    from sitl_bridge.mavlink.impair import ImpairSpec
+
+    spec = ImpairSpec.parse(impair) if isinstance(impair, str) else impair or ImpairSpec()
+    return replace(spec, delay=spec.delay + latency_s)
+
+
 def default_link(backend: str) -> str:
     """``mavlink`` on JSBSim (the project's purpose: real aircraft, real link), ``direct`` on the
     kinematic backend."""
@@ -141,12 +153,17 @@ def run(
     link: str | None = None,
     link_options: dict[str, Any] | None = None,
     realtime: float | None = None,
+    latency_s: float | None = None,
+    charge_compute: bool = False,
 ) -> RunResult:
     """Fly one scenario to its end (all targets engaged, the rest unengageable, or
     ``planner.max_time_s``). ``backend``: a name, or a backend object (tests); ``link``: None
     for the backend's default (:func:`default_link`); ``link_options`` go to the MAVLink link
     (``gcs``, ``tlog``, ...); ``realtime``: follow the wall clock at this factor instead of
-    lockstep."""
+    lockstep; ``latency_s``: each way on the MAVLink link (None: :data:`DEFAULT_LATENCY_S` on
+    ``mavlink``, 0 on ``direct``); ``charge_compute``: setpoints computed from the telemetry at
+    t take effect at t plus the decision's measured wall time, rounded up to whole frames
+    (realistic, not bit-for-bit repeatable)."""
     wall0 = time.perf_counter()
     _warm_solvers()
     cfg = scenario.planner
@@ -163,6 +180,11 @@ def run(
     opts = dict(link_options or {})
     if link_name == "mavlink" and realtime is not None:
         opts.setdefault("lockstep", False)
+    if link_name == "mavlink":
+        opts["impair"] = with_latency(opts.get("impair"), DEFAULT_LATENCY_S if latency_s is None
+                                      else latency_s)  # fmt: skip
+    elif latency_s:
+        raise ValueError("latency needs the mavlink link (the direct link has none)")
     lk: Link = make_link(link_name, world, **opts)
     rows: list[TrajectoryRow] = []
     replans = 0
@@ -170,13 +192,17 @@ def run(
     dt = cfg.control_period_s
     referee = world.referee
     closed = 0
+    frame_s = world.backend.frame_s
+    pending: list[tuple[float, Any]] = []  # (when, setpoints) not yet in effect
     t = 0.0
     try:
         while True:
             world.begin_step()
             lk.to_planner()
             telemetry = lk.telemetry(t)
+            c0 = time.perf_counter()
             out = strategy.step(telemetry, t)
+            compute_s = time.perf_counter() - c0
             for rec in strategy.records[closed:]:  # the planner's tasking, for the referee
                 referee.given_up(rec.target, t, rec.reason or "engaged in its view")
             closed = len(strategy.records)
@@ -198,9 +224,19 @@ def run(
                 next_record += record_every_s
             if out.done or t >= cfg.max_time_s:
                 break
-            lk.send(out.setpoints, t)
-            lk.to_world()
-            world.advance(dt)
+            hold = 0.0
+            if charge_compute:  # the decision's own time, in whole frames
+                hold = math.ceil(compute_s / frame_s - 1e-9) * frame_s
+            pending.append((t + hold, out.setpoints))
+            t_end = t + dt
+            while pending and pending[0][0] <= t_end + 1e-9:
+                due, setpoints = pending.pop(0)
+                if due > world.time_s + 1e-9:
+                    world.advance(due - world.time_s)
+                lk.send(setpoints, world.time_s)
+                lk.to_world()
+            if world.time_s < t_end - 1e-9:
+                world.advance(t_end - world.time_s)
             t = world.time_s
             if realtime is not None:
                 lag = wall0 + t / realtime - time.perf_counter()

@@ -172,8 +172,8 @@ def test_serve_and_plan_as_two_processes_engage_the_targets(tmp_path):
     print(planner.stdout, out)
     assert planner.returncode == 0, planner.stderr
     assert "engaged: 1" in planner.stdout  # the planner's view
-    m = re.search(r"target 1: engaged by vehicles 1, 2 at [\d.]+ s \(spread ([\d.]+) s, max miss "
-                  r"([\d.]+) m\)", out)  # fmt: skip
+    m = re.search(r"target 1: engaged by vehicles (?:1, 2|2, 1) at [\d.]+ s \(spread ([\d.]+) s, "
+                  r"max miss ([\d.]+) m\)", out)  # fmt: skip
     assert m, out  # and the ground truth on the vehicles' side
     assert float(m.group(1)) <= 0.5 and float(m.group(2)) <= 50.0
     assert code == 130

@@ -58,7 +58,7 @@ def test_example1_on_jsbsim_over_mavlink_in_lockstep():
 def test_direct_and_mavlink_links_agree_on_a_fault_free_scenario():
     scenario = parse_scenario(FOUR, "four")
     direct = run(scenario, "kinematic", link="direct")
-    mav = run(scenario, "kinematic", link="mavlink")
+    mav = run(scenario, "kinematic", link="mavlink", latency_s=0.0)
     assert direct.all_engaged and mav.all_engaged and not direct.faults
     d_alloc = [(d.time_s, [(j, v) for j, v, _ in d.assignments]) for d in direct.decisions]
     m_alloc = [(d.time_s, [(j, v) for j, v, _ in d.assignments]) for d in mav.decisions]
@@ -85,8 +85,9 @@ def test_a_fault_reaches_the_planner_only_as_silence():
     later = [d for d in result.decisions if d.time_s > 20.0]
     assert later, "the loss makes the planner allocate again"
     declared = later[0].time_s - 20.0
-    # the planner hears of the loss only when the heartbeat timeout (3 s) has run out
-    assert 2.9 <= declared <= 3.0 + 0.06, declared
+    # the planner hears of the loss only when the heartbeat timeout (3 s) has run out after the
+    # last message, which the link's latency (0.05 s) delivered that much later
+    assert 2.9 <= declared <= 3.0 + 0.05 + 0.06, declared
     assert all(victim not in vs for _, vs, _ in later[0].assignments)
     lost_target = base.attempts[0].target
     failed = [a for a in result.attempts if a.target == lost_target and not a.engaged]
@@ -189,3 +190,86 @@ def test_a_vehicle_a_ground_station_takes_out_of_guided_is_replanned_around():
     assert after and after[0].time_s - back <= 1.1
     assert any(1 in vs for _, vs, _ in after[0].assignments) or 1 in dict(after[0].loiter)
     assert result.all_engaged
+
+
+def test_loss_does_not_fake_faults_and_commands_get_through():
+    """20 % of datagrams lost both ways: no vehicle is declared inactive, every target is
+    engaged, and the commands got through by acknowledgement and retry."""
+    result = run(parse_scenario(FOUR, "four"), "kinematic", link="mavlink",
+                 link_options={"impair": "loss=0.2"})  # fmt: skip
+    s = result.link_stats
+    assert s["to_vehicles_lost"] > 100 and s["to_ground_lost"] > 100
+    assert s["ground_declared_inactive"] == 0 and not result.faults
+    assert result.all_engaged and not result.disagreements
+    assert s["ground_retries"] > 10
+    again = run(parse_scenario(FOUR, "four"), "kinematic", link="mavlink",
+                link_options={"impair": "loss=0.2"})  # fmt: skip
+    assert _timeless(summary(again)) == _timeless(summary(result))  # seeded: it repeats
+
+
+def test_reordered_duplicated_and_jittered_datagrams_never_let_an_old_command_win():
+    """Duplicates and reordering deliver old commands after newer ones; the vehicle must end
+    each hold on the newest value (the planner side re-sends the newest, never an older one),
+    and the run still engages every target."""
+    result = run(parse_scenario(FOUR, "four"), "kinematic", link="mavlink",
+                 link_options={"impair": "dup=0.3,reorder=0.3,jitter=0.05"})  # fmt: skip
+    s = result.link_stats
+    assert s["to_vehicles_duplicated"] > 100 and s["to_vehicles_reordered"] > 100
+    assert result.all_engaged and s["ground_declared_inactive"] == 0
+    spreads = [a.spread_s for a in result.attempts if a.engaged]
+    print(f"dup/reorder/jitter: worst spread {max(spreads):.4f} s")
+    assert max(spreads) <= 0.05
+
+
+def test_a_vehicle_whose_link_is_cut_for_ten_seconds_is_replanned_around_and_taken_back():
+    scenario = parse_scenario(FAR, "far")
+    result = run(scenario, "kinematic", link="mavlink",
+                 link_options={"outages": {1: (20.0, 30.0)}})  # fmt: skip
+    assert not result.faults  # the aircraft flew on
+    first = result.decisions[0]
+    assert any(1 in vs for _, vs, _ in first.assignments)
+    during = [d for d in result.decisions if 20.0 < d.time_s < 30.0]
+    assert during and 3.0 <= during[0].time_s - 20.0 <= 3.0 + 0.05 + 0.11
+    assert all(1 not in vs for d in during for _, vs, _ in d.assignments)
+    after = [d for d in result.decisions if d.time_s >= 30.0]
+    assert after and after[0].time_s - 30.0 <= 0.2  # heard again: free for the next decision
+    assert any(1 in vs for _, vs, _ in after[0].assignments) or 1 in dict(after[0].loiter)
+    assert result.all_engaged
+    assert result.link_stats["ground_declared_inactive"] == 1
+
+
+def _engaged_all_engageable(result, scenario) -> tuple[float, float]:
+    n_active = len(scenario.vehicles) - len(result.faults)
+    engaged = {a.target for a in result.attempts if a.engaged}
+    for t in scenario.targets:
+        if t.required <= n_active:
+            assert t.id in engaged, (t, result.unengaged)
+    spreads = [a.spread_s for a in result.attempts if a.engaged]
+    misses = [d for a in result.attempts if a.engaged for _, d in a.miss_m]
+    return max(spreads), max(misses)
+
+
+@pytest.mark.slow
+def test_example1_on_jsbsim_with_latency_and_its_compute_time_charged():
+    scenario = load_scenario(ROOT / "scenarios" / "example1.yaml")
+    result = run(scenario, "jsbsim", latency_s=0.2, charge_compute=True)
+    spread, miss = _engaged_all_engageable(result, scenario)
+    print(f"jsbsim example1, latency 0.2 s each way, compute charged: worst spread {spread:.4f} s,"
+          f" worst miss {miss:.1f} m")  # fmt: skip
+    assert spread <= scenario.planner.simultaneity_tolerance_s
+    assert "delay=0.2" in result.link_stats["impair"]
+
+
+@pytest.mark.slow
+def test_example1_on_jsbsim_over_a_lossy_link_with_an_outage():
+    """20 % loss both ways, and vehicle 1's link cut for 10 s mid-flight."""
+    scenario = load_scenario(ROOT / "scenarios" / "example1.yaml")
+    result = run(scenario, "jsbsim",
+                 link_options={"impair": "loss=0.2", "outages": {1: (60.0, 70.0)}})  # fmt: skip
+    spread, miss = _engaged_all_engageable(result, scenario)
+    s = result.link_stats
+    print(f"jsbsim example1, 20 % loss and a 10 s outage: worst spread {spread:.4f} s, worst miss "
+          f"{miss:.1f} m, {s['ground_retries']} retries")  # fmt: skip
+    assert spread <= scenario.planner.simultaneity_tolerance_s
+    # declared inactive: the outage once, and each real fault once (loss alone: never)
+    assert s["ground_declared_inactive"] == 1 + len(result.faults)

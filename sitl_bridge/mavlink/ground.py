@@ -40,6 +40,7 @@ from sitl_bridge.mavlink.codec import (
     open_endpoint,
     split_frames,
 )
+from sitl_bridge.mavlink.impair import Impairment
 
 CMD_HEADING = 43002
 CMD_SPEED = 43000
@@ -106,7 +107,12 @@ class GroundStation:
         retry_s: float = 0.5,
         refresh_s: float = 1.0,
         bind_host: str = "127.0.0.1",
+        shared_clock: bool = False,
     ) -> None:
+        """``shared_clock``: the vehicles' ``time_boot_ms`` is this side's clock (one process,
+        simulated time): telemetry is aged from its own stamp, so link delay is carried forward
+        too; otherwise from its receipt."""
+        self.shared_clock = shared_clock
         self.frame = frame
         self.origin_alt_m = origin_alt_m
         self.types = dict(vehicles)
@@ -131,6 +137,7 @@ class GroundStation:
             raise
         self.views: dict[int, _View] = {}
         self.stats = GroundStats()
+        self.impairment: Impairment | None = None  # what the link does to arriving datagrams
         self._next_heartbeat = -math.inf
         self._was_active: dict[int, bool] = {}
 
@@ -139,16 +146,25 @@ class GroundStation:
         """Read everything that has arrived (on ``endpoints``, default all); never blocks."""
         for ep in self.endpoints if endpoints is None else endpoints:
             for data, addr in ep.receive():
-                for frame in split_frames(data):
-                    got = fast.decode(frame)
-                    if got is None:
-                        if frame[:1] == b"\xfd" and len(frame) >= 10:
-                            msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16)
-                            self.stats.bad_datagrams += msgid in _WANTED
-                        continue
-                    msgid, sysid, compid, f = got
-                    if msgid in _WANTED and sysid in self.types and compid == 1:
-                        self._message(msgid, sysid, f, ep, addr, now_s)
+                if self.impairment is None:
+                    self._datagram(data, ep, addr, now_s)
+                else:
+                    self.impairment.push((data, ep, addr), now_s)
+        if self.impairment is not None:
+            for data, ep, addr in self.impairment.due(now_s):
+                self._datagram(data, ep, addr, now_s)
+
+    def _datagram(self, data: bytes, ep: Endpoint, addr: Address, now_s: float) -> None:
+        for frame in split_frames(data):
+            got = fast.decode(frame)
+            if got is None:
+                if frame[:1] == b"\xfd" and len(frame) >= 10:
+                    msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16)
+                    self.stats.bad_datagrams += msgid in _WANTED
+                continue
+            msgid, sysid, compid, f = got
+            if msgid in _WANTED and sysid in self.types and compid == 1:
+                self._message(msgid, sysid, f, ep, addr, now_s)
 
     def _message(self, msgid: int, vid: int, f: tuple, ep: Endpoint, addr: Address, now: float):
         v = self.views.get(vid)
@@ -164,7 +180,8 @@ class GroundStation:
         elif msgid == _GPI:
             self.stats.positions += 1
             x, y = self.frame.to_xy(f[_P["lat"]] * 1e-7, f[_P["lon"]] * 1e-7)
-            v.gpi = (now, x, y, f[_P["relative_alt"]] * 1e-3, f[_P["vx"]] * 0.01,
+            stamp = f[_P["time_boot_ms"]] * 1e-3 if self.shared_clock else now
+            v.gpi = (stamp, x, y, f[_P["relative_alt"]] * 1e-3, f[_P["vx"]] * 0.01,
                      f[_P["vy"]] * 0.01)  # fmt: skip
         elif msgid == _VFR:
             v.airspeed_mps = float(f[_V["airspeed"]])

@@ -18,6 +18,7 @@ from sitl_bridge.airframes import planning_types
 from sitl_bridge.frames import FlatEarth
 from sitl_bridge.mavlink.codec import TlogWriter, wait_readable
 from sitl_bridge.mavlink.ground import GroundStation
+from sitl_bridge.mavlink.impair import Impairment, ImpairSpec
 from sitl_bridge.mavlink.vehicle import VehicleServer
 from sitl_bridge.world.world import World
 
@@ -39,12 +40,17 @@ class MavlinkLink:
         lockstep: bool = True,
         heartbeat_timeout_s: float = 3.0,
         base_port: int = 0,
+        impair: ImpairSpec | str | None = None,
+        outages: dict[int, tuple[float, float]] | None = None,
     ) -> None:
+        """``outages``: vehicle -> (from, until) simulated seconds during which its link is cut
+        both ways (fault injection; the aircraft flies on)."""
         self.world = world
         self.lockstep = lockstep
         self._tlog = TlogWriter(tlog) if tlog is not None else None
         try:
             self.vehicles = VehicleServer(world, gcs, self._tlog, base_port)
+            self.vehicles.outages = dict(outages or {})
             sc = world.scenario
             self.ground = GroundStation(
                 FlatEarth(sc.origin.lat_deg, sc.origin.lon_deg),
@@ -52,6 +58,7 @@ class MavlinkLink:
                 planning_types(sc, world.name),
                 [self.vehicles.address(v) for v in self.vehicles.systems],
                 heartbeat_timeout_s=heartbeat_timeout_s,
+                shared_clock=True,
             )
         except BaseException:
             if self._tlog is not None:
@@ -59,6 +66,11 @@ class MavlinkLink:
             if hasattr(self, "vehicles"):
                 self.vehicles.close()
             raise
+        spec = ImpairSpec.parse(impair) if isinstance(impair, str) else impair
+        self.impair = spec if spec is not None and spec.active else None
+        if self.impair is not None:  # one generator a direction, from the scenario seed
+            self.vehicles.impairment = Impairment(self.impair, world.scenario.seed, 0)
+            self.ground.impairment = Impairment(self.impair, world.scenario.seed, 1)
         self._closed = False
         # connect: the ground's heartbeat makes it a peer of every vehicle
         self.ground.heartbeat(world.time_s)
@@ -101,6 +113,8 @@ class MavlinkLink:
             self.ground.endpoints,
             lambda eps: self.ground.poll(t, eps),
         )
+        if self.impair is not None:
+            self.ground.poll(t, [])  # what the impaired link hands on now
 
     def telemetry(self, time_s: float) -> list[Telemetry]:
         return self.ground.telemetry(time_s)
@@ -113,14 +127,21 @@ class MavlinkLink:
         self._sync(
             self.ground.endpoints, list(self.vehicles.endpoints.values()), self.vehicles.poll
         )
-        if self.vehicles.gcs:  # ground stations' commands, whenever they come
-            self.vehicles.poll([])
+        if self.vehicles.gcs or self.impair is not None:  # ground stations' commands, and
+            self.vehicles.poll([])  # what the impaired link hands on now
 
     def stats(self) -> dict[str, Any]:
         out = {f"ground_{k}": v for k, v in vars(self.ground.stats).items()}
         out.update({f"vehicles_{k}": v for k, v in self.vehicles.stats().items()})
         if self._tlog is not None:
             out["tlog_frames"] = self._tlog.frames
+        if self.impair is not None:
+            out["impair"] = str(self.impair)
+            for side, imp in (("to_vehicles", self.vehicles.impairment),
+                              ("to_ground", self.ground.impairment)):  # fmt: skip
+                out[f"{side}_lost"] = imp.lost
+                out[f"{side}_duplicated"] = imp.duplicated
+                out[f"{side}_reordered"] = imp.reordered
         return out
 
     def close(self, ok: bool = True) -> None:

@@ -54,6 +54,7 @@ from sitl_bridge.mavlink.codec import (
     open_endpoint,
     parse_datagram,
 )
+from sitl_bridge.mavlink.impair import Impairment
 from sitl_bridge.world.base import VehicleTruth
 from sitl_bridge.world.world import World
 
@@ -482,6 +483,10 @@ class VehicleServer:
             raise
         self._announced: set[tuple[int, Address]] = set()
         self.bad_datagrams = 0
+        self.impairment: Impairment | None = None  # what the link does to arriving datagrams
+        # vehicle -> (from, until) simulated times its link is cut (fault injection: the
+        # aircraft flies on, nothing crosses either way)
+        self.outages: dict[int, tuple[float, float]] = {}
 
     # ------------------------------------------------------------------ views
     def all_endpoints(self) -> list[Endpoint]:
@@ -516,7 +521,7 @@ class VehicleServer:
         t = self.world.time_s
         for tr in self.world.truth():
             vid = tr.vehicle
-            if self.world.lost(vid):
+            if self.world.lost(vid) or self._cut(vid, t):
                 continue
             sysm = self.systems[vid]
             ep = self.endpoints[vid]
@@ -539,10 +544,19 @@ class VehicleServer:
             if wanted is not None and id(ep) not in wanted:
                 continue
             for data, addr in ep.receive():
-                self._datagram(data, addr, ep, truth, only=vid)
+                self._arrived(data, addr, ep, truth, vid)
         for ep in self.gcs:
             for data, addr in ep.receive():
-                self._datagram(data, addr, ep, truth, only=None)
+                self._arrived(data, addr, ep, truth, None)
+        if self.impairment is not None:
+            for data, addr, ep, only in self.impairment.due(self.world.time_s):
+                self._datagram(data, addr, ep, truth, only)
+
+    def _arrived(self, data: bytes, addr: Address, ep: Endpoint, truth: dict, only: int | None):
+        if self.impairment is None:
+            self._datagram(data, addr, ep, truth, only)
+        else:
+            self.impairment.push((data, addr, ep, only), self.world.time_s)
 
     def _datagram(self, data: bytes, addr: Address, ep: Endpoint, truth: dict, only: int | None):
         if self.tlog is not None:
@@ -561,7 +575,7 @@ class VehicleServer:
             comp = getattr(msg, "target_component", 0)
             for vid in targets:
                 sysm = self.systems.get(vid)
-                if sysm is None or self.world.lost(vid):
+                if sysm is None or self.world.lost(vid) or self._cut(vid, self.world.time_s):
                     continue
                 if comp not in (0, 1):
                     sysm.stats.ignored += 1
@@ -570,6 +584,10 @@ class VehicleServer:
                 self._send(vid, replies, [(ep, addr)])
             if only is not None and not targets:
                 self.systems[only].stats.ignored += 1
+
+    def _cut(self, vehicle: int, t: float) -> bool:
+        window = self.outages.get(vehicle)
+        return window is not None and window[0] <= t < window[1]
 
     def close(self) -> None:
         for ep in self.all_endpoints():

@@ -1,0 +1,94 @@
+"""What a real link does to datagrams: delay (latency), jitter, loss, duplication, reordering.
+
+Applied on the receiving side of each direction of the ``mavlink`` link: every datagram still
+crosses the real socket (so lockstep knows it arrived), then :class:`Impairment` decides when,
+how often, and whether it is handed on. Seeded from the scenario seed (one generator a
+direction), so an impaired run repeats exactly.
+
+``--impair loss=P,dup=P,reorder=P,delay=S,jitter=S``: each datagram is lost with probability
+``loss``; otherwise handed on after ``delay`` plus a uniform ``0..jitter`` seconds of simulated
+time, a second time (after another ``0..jitter + 0.01`` s) with probability ``dup``, and with
+probability ``reorder`` held back a further 0.02-0.1 s so that later datagrams overtake it.
+``--latency-s S`` is ``delay=S``."""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ImpairSpec:
+    loss: float = 0.0
+    dup: float = 0.0
+    reorder: float = 0.0
+    delay: float = 0.0
+    jitter: float = 0.0
+
+    @classmethod
+    def parse(cls, text: str) -> ImpairSpec:
+        """``loss=P,dup=P,reorder=P,delay=S,jitter=S`` (any subset)."""
+        values: dict[str, float] = {}
+        for part in (p for p in text.split(",") if p.strip()):
+            key, sep, val = part.partition("=")
+            key = key.strip()
+            if not sep or key not in cls.__dataclass_fields__:
+                raise ValueError(f"--impair: {part!r}: expected one of loss, dup, reorder, delay, "
+                                 "jitter as KEY=VALUE")  # fmt: skip
+            try:
+                x = float(val)
+            except ValueError:
+                raise ValueError(f"--impair: {key}: not a number: {val!r}") from None
+            if key in ("loss", "dup", "reorder") and not 0.0 <= x <= 1.0:
+                raise ValueError(f"--impair: {key}: a probability in 0..1, got {val}")
+            if key in ("delay", "jitter") and not 0.0 <= x <= 10.0:
+                raise ValueError(f"--impair: {key}: seconds in 0..10, got {val}")
+            values[key] = x
+        return cls(**values)
+
+    @property
+    def active(self) -> bool:
+        return any((self.loss, self.dup, self.reorder, self.delay, self.jitter))
+
+    def __str__(self) -> str:
+        return ",".join(f"{k}={getattr(self, k):g}" for k in self.__dataclass_fields__)
+
+
+class Impairment:
+    """A queue of datagrams due at simulated times."""
+
+    def __init__(self, spec: ImpairSpec, seed: int, direction: int) -> None:
+        self.spec = spec
+        self._rng = np.random.default_rng([seed, 0x11A, direction])
+        self._queue: list[tuple[float, int, Any]] = []
+        self._order = itertools.count()
+        self.lost = self.duplicated = self.reordered = 0
+
+    def push(self, item: Any, now_s: float) -> None:
+        s, rng = self.spec, self._rng
+        if s.loss and rng.random() < s.loss:
+            self.lost += 1
+            return
+        at = now_s + s.delay + (rng.uniform(0.0, s.jitter) if s.jitter else 0.0)
+        if s.reorder and rng.random() < s.reorder:
+            self.reordered += 1
+            at += rng.uniform(0.02, 0.1)
+        heapq.heappush(self._queue, (at, next(self._order), item))
+        if s.dup and rng.random() < s.dup:
+            self.duplicated += 1
+            again = at + rng.uniform(0.0, s.jitter + 0.01)
+            heapq.heappush(self._queue, (again, next(self._order), item))
+
+    def due(self, now_s: float) -> list[Any]:
+        out = []
+        q = self._queue
+        while q and q[0][0] <= now_s + 1e-9:
+            out.append(heapq.heappop(q)[2])
+        return out
+
+    def __len__(self) -> int:
+        return len(self._queue)
