@@ -34,26 +34,31 @@ from sitl_bridge.scenario import load_scenario  # noqa: E402
 def lockstep(path: str, backend: str, repeats: int) -> None:
     scenario = load_scenario(path)
     run(scenario, "kinematic", link="direct")  # warm the solvers and imports
-    walls: dict[str, list[float]] = {"direct": [], "mavlink": []}
-    cpus: dict[str, list[float]] = {"direct": [], "mavlink": []}
+    kinds = {"direct": ("direct", None), "mavlink": ("mavlink", 0.0),
+             "mavlink+0.05s": ("mavlink", None)}  # fmt: skip
+    walls: dict[str, list[float]] = {k: [] for k in kinds}
+    cpus: dict[str, list[float]] = {k: [] for k in kinds}
     last = {}
     for _ in range(repeats):
-        for link in ("direct", "mavlink"):
+        for kind, (link, latency) in kinds.items():
             t0, c0 = time.perf_counter(), time.process_time()
-            result = run(scenario, backend, link=link)
-            walls[link].append(time.perf_counter() - t0)
-            cpus[link].append(time.process_time() - c0)
-            last[link] = result
-    d, m = statistics.median(walls["direct"]), statistics.median(walls["mavlink"])
-    ratios = [b / a for a, b in zip(walls["direct"], walls["mavlink"], strict=True)]
-    print(f"{scenario.name} on {backend}, lockstep, {repeats} runs each (alternated):")
-    print(f"  direct : median {d:7.2f} s   runs {', '.join(f'{w:.2f}' for w in walls['direct'])}")
-    print(f"  mavlink: median {m:7.2f} s   runs {', '.join(f'{w:.2f}' for w in walls['mavlink'])}")
-    print(f"  ratio of medians {m / d:.3f}; per pair {', '.join(f'{r:.3f}' for r in ratios)} "
-          f"(goal <= 1.15)")  # fmt: skip
-    cd, cm = statistics.median(cpus["direct"]), statistics.median(cpus["mavlink"])
-    print(f"  CPU time of this process: direct {cd:.2f} s, mavlink {cm:.2f} s, ratio {cm / cd:.3f}")
-    s = last["mavlink"].link_stats
+            result = run(scenario, backend, link=link, latency_s=latency)
+            walls[kind].append(time.perf_counter() - t0)
+            cpus[kind].append(time.process_time() - c0)
+            last[kind] = result
+    print(f"{scenario.name} on {backend}, lockstep, {repeats} runs each (alternated); mavlink "
+          "without latency and with the default 0.05 s each way:")  # fmt: skip
+    d = statistics.median(walls["direct"])
+    for kind in kinds:
+        m = statistics.median(walls[kind])
+        ratios = [b / a for a, b in zip(walls["direct"], walls[kind], strict=True)]
+        cpu = statistics.median(cpus[kind]) / statistics.median(cpus["direct"])
+        print(
+            f"  {kind:14s} median {m:6.2f} s (runs {', '.join(f'{w:.2f}' for w in walls[kind])})"
+            f"  ratio {m / d:.3f} (pairs {', '.join(f'{r:.3f}' for r in ratios)}; CPU {cpu:.3f})"
+        )
+    print("  goal: mavlink / direct <= 1.15")
+    s = last["mavlink+0.05s"].link_stats
     print(f"  mavlink traffic: {s['vehicles_datagrams_sent']} datagrams from the vehicles, "
           f"{s['vehicles_datagrams_received']} to them, {s['ground_commands_sent']} commands, "
           f"{s['ground_acks_accepted']} accepted")  # fmt: skip

@@ -36,7 +36,7 @@ def test_example1_on_jsbsim_engages_every_engageable_target(airframe):
     spreads = [a.spread_s for a in result.attempts if a.engaged]
     misses = [d for a in result.attempts if a.engaged for _, d in a.miss_m]
     # measured bounds, well inside the engagement definition (tolerance 1 s, capture 50 m):
-    # measured 0.010 s / 29.7 m (f16), 0.004 s / 5.6 m (agile), 0.008 s / 9.6 m (agile-light)
+    # measured 0.032 s / 20.6 m (f16), 0.004 s / 3.0 m (agile), 0.005 s / 1.5 m (agile-light)
     assert max(spreads) <= 0.05
     assert max(misses) <= 40.0
     print(

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -67,8 +68,15 @@ class Impairment:
         self._queue: list[tuple[float, int, Any]] = []
         self._order = itertools.count()
         self.lost = self.duplicated = self.reordered = 0
+        # a pure delay keeps the order: a FIFO, no heap, no draws
+        self._fifo: deque[tuple[float, Any]] | None = None
+        if not (spec.loss or spec.dup or spec.reorder or spec.jitter):
+            self._fifo = deque()
 
     def push(self, item: Any, now_s: float) -> None:
+        if self._fifo is not None:
+            self._fifo.append((now_s + self.spec.delay, item))
+            return
         s, rng = self.spec, self._rng
         if s.loss and rng.random() < s.loss:
             self.lost += 1
@@ -85,10 +93,15 @@ class Impairment:
 
     def due(self, now_s: float) -> list[Any]:
         out = []
+        if self._fifo is not None:
+            f = self._fifo
+            while f and f[0][0] <= now_s + 1e-9:
+                out.append(f.popleft()[1])
+            return out
         q = self._queue
         while q and q[0][0] <= now_s + 1e-9:
             out.append(heapq.heappop(q)[2])
         return out
 
     def __len__(self) -> int:
-        return len(self._queue)
+        return len(self._queue) + (len(self._fifo) if self._fifo is not None else 0)
