@@ -225,21 +225,16 @@ def _workers(workers: int | None, scenario: Scenario) -> int:
 
 def _link_options(args: argparse.Namespace) -> tuple[str, dict]:
     """``--link``, ``--gcs``, ``--tlog``, ``--realtime`` of ``run``, checked."""
-    from sitl_bridge.mavlink.codec import EndpointURL
     from sitl_bridge.runner import default_link
 
     link = args.link or default_link(args.backend)
     _check_latency(args)
-    if args.realtime is not None and not (math.isfinite(args.realtime) and args.realtime > 0):
-        raise UsageError(f"--realtime: the factor must be a number > 0, got {args.realtime}")
+    if args.realtime is not None:
+        _check_factor(args.realtime)
     gcs = list(args.gcs or [])
     if not gcs and args.realtime is not None and link == "mavlink":
         gcs = [DEFAULT_GCS]  # where QGroundControl listens
-    for url in gcs:
-        try:
-            EndpointURL.parse(url)
-        except ValueError as exc:
-            raise UsageError(f"--gcs: {exc}") from None
+    _check_urls("--gcs", gcs)
     if link == "direct":
         if args.gcs or args.tlog or args.impair or args.latency_s:
             raise UsageError("--gcs, --tlog, --impair and --latency-s need --link mavlink")
@@ -306,23 +301,32 @@ def _stopped(got: dict[str, int]) -> int:
     return 143 if term else 130
 
 
-def cmd_serve(args: argparse.Namespace) -> int:
-    from sitl_bridge import serve
+def _check_factor(value: float) -> None:
+    if not (math.isfinite(value) and value > 0):
+        raise UsageError(f"--realtime: the factor must be a number > 0, got {value}")
+
+
+def _check_urls(option: str, urls: Sequence[str]) -> None:
     from sitl_bridge.mavlink.codec import EndpointURL
 
+    for url in urls:
+        try:
+            EndpointURL.parse(url)
+        except ValueError as exc:
+            raise UsageError(f"{option}: {exc}") from None
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    from sitl_bridge import serve
+
     scenario = _load(args.scenario)
-    if not (math.isfinite(args.realtime) and args.realtime > 0):
-        raise UsageError(f"--realtime: the factor must be a number > 0, got {args.realtime}")
+    _check_factor(args.realtime)
     if not 0 <= args.base_port <= 65535 - 10 * len(scenario.vehicles):
         raise UsageError(f"--base-port: {args.base_port} leaves no room for every vehicle")
     if args.max_time_s is not None and not args.max_time_s > 0:
         raise UsageError("--max-time-s: must be > 0")
     gcs = list(args.gcs) if args.gcs is not None else [DEFAULT_GCS]
-    for url in gcs:
-        try:
-            EndpointURL.parse(url)
-        except ValueError as exc:
-            raise UsageError(f"--gcs: {exc}") from None
+    _check_urls("--gcs", gcs)
     _check_airframes(scenario, args.backend)
     got = _stop_on_signals()
     try:
@@ -340,16 +344,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 def cmd_plan(args: argparse.Namespace) -> int:
     from sitl_bridge import plan
-    from sitl_bridge.mavlink.codec import EndpointURL
 
     scenario = _load(args.scenario)
-    if not (math.isfinite(args.realtime) and args.realtime > 0):
-        raise UsageError(f"--realtime: the factor must be a number > 0, got {args.realtime}")
-    for url in args.connect:
-        try:
-            EndpointURL.parse(url)
-        except ValueError as exc:
-            raise UsageError(f"--connect: {exc}") from None
+    _check_factor(args.realtime)
+    _check_urls("--connect", args.connect)
     _check_airframes(scenario, args.backend)
     got = _stop_on_signals()
     try:

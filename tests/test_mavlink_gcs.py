@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
+from scenario_texts import PAIR
 
 pytestmark = pytest.mark.slow
 
@@ -25,14 +26,6 @@ vehicles:
   - {id: 3, type: type2, x_m: 3000, y_m: 0, heading_deg: 270, speed_mps: 130}
 targets:
   - {id: 1, x_m: 40000, y_m: 40000, required: 3}
-"""
-
-PAIR = """name: pair
-vehicles:
-  - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 90, speed_mps: 135}
-  - {id: 2, type: type1, x_m: 0, y_m: 2000, heading_deg: 90, speed_mps: 135}
-targets:
-  - {id: 1, x_m: 6000, y_m: 1500, required: 2}
 """
 
 

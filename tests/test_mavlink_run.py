@@ -38,17 +38,11 @@ def test_example1_on_jsbsim_over_mavlink_in_lockstep():
     scenario = load_scenario(ROOT / "scenarios" / "example1.yaml")
     first = run(scenario, "jsbsim")  # mavlink is the default link on JSBSim
     assert first.link == "mavlink"
-    n_active = len(scenario.vehicles) - len(first.faults)
-    engaged = {a.target for a in first.attempts if a.engaged}
-    for t in scenario.targets:
-        if t.required <= n_active:
-            assert t.id in engaged, (t, first.unengaged)
-    spreads = [a.spread_s for a in first.attempts if a.engaged]
-    misses = [d for a in first.attempts if a.engaged for _, d in a.miss_m]
-    print(f"jsbsim example1 over mavlink: worst spread {max(spreads):.4f} s, worst miss "
-          f"{max(misses):.1f} m, {first.link_stats}")  # fmt: skip
-    assert max(spreads) <= 0.05
-    assert max(misses) <= 40.0
+    spread, miss = _engaged_all_engageable(first, scenario)
+    print(f"jsbsim example1 over mavlink: worst spread {spread:.4f} s, worst miss {miss:.1f} m, "
+          f"{first.link_stats}")  # fmt: skip
+    assert spread <= 0.05
+    assert miss <= 40.0
     assert first.link_stats["ground_acks_accepted"] > 1000
     assert first.link_stats["vehicles_denied"] == 0
     second = run(scenario, "jsbsim")
@@ -138,16 +132,11 @@ def test_every_decision_is_an_event_of_the_run():
     assert not result.disagreements
 
 
-FAR = """name: far
-vehicles:
-  - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 90, speed_mps: 135}
-  - {id: 2, type: type2, x_m: 0, y_m: 3000, heading_deg: 45, speed_mps: 130}
-  - {id: 3, type: type1, x_m: 2000, y_m: -2000, heading_deg: 0, speed_mps: 140}
-  - {id: 4, type: type2, x_m: -3000, y_m: 1000, heading_deg: 120, speed_mps: 125}
-targets:
-  - {id: 1, x_m: 30000, y_m: 4000, required: 2}
-  - {id: 2, x_m: 4000, y_m: -30000, required: 2}
-"""
+FAR = (
+    FOUR.replace("name: four", "name: far")
+    .replace("x_m: 9000, y_m: 4000", "x_m: 30000, y_m: 4000")
+    .replace("x_m: 4000, y_m: -9000", "x_m: 4000, y_m: -30000")
+)
 
 
 def test_a_vehicle_a_ground_station_takes_out_of_guided_is_replanned_around():

@@ -11,6 +11,7 @@ import time
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from scenario_texts import PAIR
 
 from sitl_bridge.link import DirectLink, check_link
 from sitl_bridge.mavlink import fast
@@ -20,14 +21,6 @@ from sitl_bridge.mavlink.vehicle import VehicleServer
 from sitl_bridge.scenario import parse_scenario
 from sitl_bridge.world.base import VehicleInit, check_backend
 from sitl_bridge.world.world import World
-
-PAIR = """name: pair
-vehicles:
-  - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 90, speed_mps: 135}
-  - {id: 2, type: type1, x_m: 0, y_m: 2000, heading_deg: 90, speed_mps: 135}
-targets:
-  - {id: 1, x_m: 6000, y_m: 1500, required: 2}
-"""
 
 
 class Client:

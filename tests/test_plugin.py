@@ -10,16 +10,9 @@ import venv
 from pathlib import Path
 
 import pytest
+from scenario_texts import PAIR
 
 ROOT = Path(__file__).resolve().parents[1]
-
-PAIR = """name: pair
-vehicles:
-  - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 90, speed_mps: 135}
-  - {id: 2, type: type1, x_m: 0, y_m: 2000, heading_deg: 90, speed_mps: 135}
-targets:
-  - {id: 1, x_m: 6000, y_m: 1500, required: 2}
-"""
 
 
 def test_sitl_run_flies_a_scenario_and_reports_its_engagements(sitl_run, tmp_path):

@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planners.strategy import AttemptRecord
+
 
 @dataclass(frozen=True)
 class Pass:
@@ -32,20 +34,9 @@ class Pass:
     miss_m: float
 
 
-@dataclass(frozen=True)
-class Judgement:
-    """One engagement attempt as the referee scored it (a row of ``summary.json``)."""
-
-    target: int
-    vehicles: tuple[int, ...]
-    assigned_at_s: float
-    planned_arrival_s: float
-    arrivals_s: tuple[tuple[int, float], ...]
-    miss_m: tuple[tuple[int, float], ...]
-    spread_s: float | None
-    engaged: bool
-    reason: str
-    closed_at_s: float
+# One attempt as the referee scored it: the same record the planner keeps of its own view
+# (``summary.json``'s engagement rows), so that the two can be set side by side.
+Judgement = AttemptRecord
 
 
 @dataclass
@@ -204,7 +195,7 @@ class Referee:
             Judgement(
                 att.target, att.members, att.assigned_at_s, att.planned_arrival_s,
                 tuple(sorted(att.arrivals.items())), tuple(sorted(att.misses.items())),
-                spread, engaged, reason, t,
+                spread, engaged, reason,
             )
         )  # fmt: skip
         del self._open[att.target]

@@ -1,0 +1,9 @@
+"""Small scenarios the tests share (YAML text)."""
+
+PAIR = """name: pair
+vehicles:
+  - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 90, speed_mps: 135}
+  - {id: 2, type: type1, x_m: 0, y_m: 2000, heading_deg: 90, speed_mps: 135}
+targets:
+  - {id: 1, x_m: 6000, y_m: 1500, required: 2}
+"""

@@ -1,0 +1,47 @@
+"""The project's headline, as a test: under JSBSim dynamics, commanded over MAVLink with the
+default link latency (0.05 s each way), cooperating aircraft still arrive together: the paper's
+examples and ten seeded random scenarios (m_j 1-3, Table III's two types and f16-agile)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from sitl_bridge.scenario_gen import random_scenario
+
+pytestmark = pytest.mark.slow
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _check(result, scenario_path=None):
+    run = result.run
+    n_active = len(run.starts) - len(run.faults)
+    engaged = {a.target for a in run.attempts if a.engaged}
+    for t in run.targets:
+        if t.required <= n_active:
+            assert t.target in engaged, (t, run.unengaged)
+    assert result.summary["link"] == "mavlink" and "delay=0.05" in run.link_stats["impair"]
+    return result.max_spread_s, result.max_miss_m
+
+
+@pytest.mark.parametrize("name", ["example2", "example3"])  # example1: test_mavlink_run
+def test_the_papers_examples_on_jsbsim_over_mavlink(name, sitl_run):
+    spread, miss = _check(sitl_run(ROOT / "scenarios" / f"{name}.yaml", backend="jsbsim"))
+    print(f"{name} on jsbsim over mavlink: worst spread {spread:.4f} s, worst miss {miss:.1f} m")
+    # measured 0.006-0.010 s and 33.2 m (one arrival: the short hop from target 9 to target 1,
+    # a turn the F-16 rolls into late; every other arrival within 6 m)
+    assert spread <= 0.1
+    assert miss <= 40.0
+
+
+@pytest.mark.parametrize("seed", range(1, 11))
+def test_random_scenarios_on_jsbsim_over_mavlink(seed, sitl_run, tmp_path):
+    path = tmp_path / f"r{seed}.yaml"
+    path.write_text(random_scenario(6, 4, (1, 3), ("type1", "type2", "f16-agile"), seed))
+    spread, miss = _check(sitl_run(path, backend="jsbsim"))
+    print(f"random seed {seed}: worst spread {spread:.4f} s, worst miss {miss:.1f} m")
+    # measured over the ten: spread at most 0.0065 s, miss at most 3.7 m
+    assert spread <= 0.1
+    assert miss <= 30.0
