@@ -236,10 +236,11 @@ def _link_options(args: argparse.Namespace) -> tuple[str, dict]:
         gcs = [DEFAULT_GCS]  # where QGroundControl listens
     _check_urls("--gcs", gcs)
     if link == "direct":
-        if args.gcs or args.tlog or args.impair or args.latency_s:
-            raise UsageError("--gcs, --tlog, --impair and --latency-s need --link mavlink")
+        if args.gcs or args.tlog or args.impair or args.latency_s or args.allow_sysid:
+            raise UsageError("--gcs, --tlog, --impair, --latency-s and --allow-sysid need "
+                             "--link mavlink")  # fmt: skip
         return link, {}
-    options: dict = {"gcs": gcs}
+    options: dict = {"gcs": gcs, "allow_sysids": tuple(args.allow_sysid or ())}
     if args.impair:
         options["impair"] = _impair(args.impair)
     if args.tlog:
@@ -333,6 +334,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         result = serve.serve(
             scenario, args.backend, args.realtime, gcs, args.base_port, args.bind, args.tlog,
             announce=lambda line: print(line, flush=True), max_time_s=args.max_time_s,
+            allow_sysids=tuple(args.allow_sysid or ()),
         )  # fmt: skip
     except OSError as exc:
         raise UsageError(f"serve: {exc.strerror or exc}") from None
@@ -514,6 +516,25 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sysid(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a system id 1..255, got {text!r}") from None
+    if not 1 <= n <= 255:
+        raise argparse.ArgumentTypeError(f"a system id 1..255, got {text!r}")
+    return n
+
+
+def _add_allow_sysid(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--allow-sysid", action="append", type=_sysid, metavar="N",
+        help="a ground station's system id whose commands the vehicles obey, repeatable (the "
+        "planner side's 255, which QGroundControl and MAVProxy also use, always is); commands "
+        "from any other sysid are ignored, counted and answered by a STATUSTEXT warning",
+    )  # fmt: skip
+
+
 def _add_link_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--link", choices=("direct", "mavlink"),
@@ -680,6 +701,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="write every MAVLink message of the run to FILE (.tlog, stamped with simulated time "
         "from 2026-01-01T00:00:00Z; MAVExplorer, QGroundControl and pymavlink read it)",
     )  # fmt: skip
+    _add_allow_sysid(run)
     run.set_defaults(func=cmd_run)
 
     batch = sub.add_parser(
@@ -747,6 +769,7 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument("--bind", default="127.0.0.1", help="address the endpoints bind to")
     srv.add_argument("--tlog", metavar="FILE", help="write every MAVLink message to FILE")
     srv.add_argument("--max-time-s", type=float, help="stop after this much simulated time")
+    _add_allow_sysid(srv)
     srv.set_defaults(func=cmd_serve)
 
     scn = sub.add_parser(

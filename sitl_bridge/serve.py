@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from sitl_bridge.mavlink.codec import TlogWriter, wait_readable
+from sitl_bridge.mavlink.codec import PLANNER_SYSID, TlogWriter, wait_readable
 from sitl_bridge.mavlink.vehicle import VehicleServer
 from sitl_bridge.scenario import Scenario
 from sitl_bridge.world.referee import Pass
@@ -43,13 +43,16 @@ def serve(
     announce: Callable[[str], None] = print,
     stop: threading.Event | None = None,
     max_time_s: float | None = None,
+    allow_sysids: Sequence[int] = (),
 ) -> ServeResult:
     """Serve until ``stop`` is set, ``max_time_s`` of simulated time, or KeyboardInterrupt
     (Ctrl-C: the result says ``interrupted``; the sockets are closed and the .tlog complete)."""
     world = World(scenario, backend)
     writer = TlogWriter(tlog) if tlog is not None else None
     try:
-        server = VehicleServer(world, gcs, writer, base_port, bind_host)
+        server = VehicleServer(
+            world, gcs, writer, base_port, bind_host, (PLANNER_SYSID, *allow_sysids)
+        )
     except BaseException:
         if writer is not None:
             writer.abort()
@@ -60,6 +63,11 @@ def serve(
                  f"(connect with udpout:{host}:{port})")  # fmt: skip
     for ep, url in zip(server.gcs, gcs, strict=True):
         announce(f"ground stations: {url} (from udp {ep.address[0]}:{ep.address[1]})")
+    if bind_host not in ("127.0.0.1", "localhost", "::1"):
+        announce(f"warning: the vehicles listen on {bind_host}, beyond this machine, without "
+                 "message signing: anyone who can reach it and use an allowed sysid can command "
+                 "them")  # fmt: skip
+    announce(f"commands accepted from sysids {sorted(server.allowed_sysids)}")
     announce(f"serving {len(server.endpoints)} vehicles ({world.name}, {realtime:g}x real time); "
              "Ctrl-C ends")  # fmt: skip
     dt = scenario.planner.control_period_s

@@ -161,8 +161,9 @@ def test_a_vehicle_a_ground_station_takes_out_of_guided_is_replanned_around():
                 gcs.sendto(mav.set_mode_encode(1, 1, mode).pack(mav), ("127.0.0.1", port))
 
     try:
+        options = {"gcs": [f"udpin:127.0.0.1:{port}"], "allow_sysids": (250,)}
         result = run(parse_scenario(FAR, "far"), "kinematic", link="mavlink", progress=at,
-                     link_options={"gcs": [f"udpin:127.0.0.1:{port}"]})  # fmt: skip
+                     link_options=options)  # fmt: skip
     finally:
         gcs.close()
     first = result.decisions[0]

@@ -286,3 +286,28 @@ def test_every_link_passes_the_conformance_check(backend):
             check_link(link, world)
         finally:
             link.close()
+
+
+def test_only_allowed_systems_command_the_vehicles():
+    world = World(parse_scenario(PAIR, "pair"), "kinematic")
+    server = VehicleServer(world, allow_sysids=(255, 42))
+    try:
+        stranger = Client(server, 1, sysid=77)
+        before = server.systems[1].state()
+        result, replies = stranger.command(43002, 0, 10.0, 0.0)
+        assert result is None and server.systems[1].state() == before
+        warn = [m for m in replies if m.get_type() == "STATUSTEXT"]
+        assert warn and "sysid 77" in warn[0].text
+        assert server.systems[1].stats.rejected == 1
+        stranger.command(176, 1, 12)  # a mode change is a command too
+        assert server.systems[1].mode == 15 and server.systems[1].stats.rejected == 2
+        c = stranger.mav  # reading is anyone's: parameters answer
+        stranger._rx = server.stats()["datagrams_received"]
+        params = stranger.exchange(c.param_request_list_encode(1, 1))
+        assert any(m.get_type() == "PARAM_VALUE" for m in params)
+        friend = Client(server, 1, sysid=42)
+        assert friend.command(43002, 0, 10.0, 0.0)[0] == mavlink.MAV_RESULT_ACCEPTED
+        assert server.systems[1].heading_deg == 10.0
+        assert server.stats()["rejected"] == 2
+    finally:
+        server.close()

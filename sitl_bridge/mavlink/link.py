@@ -16,7 +16,7 @@ from typing import Any
 from planners.records import Setpoint, Telemetry
 from sitl_bridge.airframes import planning_types
 from sitl_bridge.frames import FlatEarth
-from sitl_bridge.mavlink.codec import TlogWriter, wait_readable
+from sitl_bridge.mavlink.codec import PLANNER_SYSID, TlogWriter, wait_readable
 from sitl_bridge.mavlink.ground import GroundStation
 from sitl_bridge.mavlink.impair import Impairment, ImpairSpec
 from sitl_bridge.mavlink.vehicle import VehicleServer
@@ -42,6 +42,7 @@ class MavlinkLink:
         base_port: int = 0,
         impair: ImpairSpec | str | None = None,
         outages: dict[int, tuple[float, float]] | None = None,
+        allow_sysids: Sequence[int] = (PLANNER_SYSID,),
     ) -> None:
         """``outages``: vehicle -> (from, until) simulated seconds during which its link is cut
         both ways (fault injection; the aircraft flies on)."""
@@ -49,7 +50,9 @@ class MavlinkLink:
         self.lockstep = lockstep
         self._tlog = TlogWriter(tlog) if tlog is not None else None
         try:
-            self.vehicles = VehicleServer(world, gcs, self._tlog, base_port)
+            self.vehicles = VehicleServer(
+                world, gcs, self._tlog, base_port, allow_sysids=(PLANNER_SYSID, *allow_sysids)
+            )
             self.vehicles.outages = dict(outages or {})
             sc = world.scenario
             self.ground = GroundStation(

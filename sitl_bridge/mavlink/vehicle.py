@@ -43,6 +43,7 @@ from sitl_bridge.mavlink.codec import (
     MODE_LOITER,
     MODE_NAMES,
     MODE_RTL,
+    PLANNER_SYSID,
     Address,
     Endpoint,
     EndpointURL,
@@ -85,6 +86,8 @@ STREAMS = {
     mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 0.5,
 }
 ON_REQUEST = {mavlink.MAVLINK_MSG_ID_HOME_POSITION, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION}
+# what changes a vehicle: only allowed systems may send it (requests to read are anyone's)
+COMMANDING = {"COMMAND_LONG", "COMMAND_INT", "SET_MODE", "PARAM_SET"}
 
 
 @dataclass
@@ -95,6 +98,7 @@ class VehicleStats:
     unsupported: int = 0
     failed: int = 0
     ignored: int = 0  # addressed to another system
+    rejected: int = 0  # commands from a system that is not allowed to command
     bad_datagrams: int = 0
 
 
@@ -449,6 +453,7 @@ class VehicleServer:
         tlog: TlogWriter | None = None,
         base_port: int = 0,
         bind_host: str = "127.0.0.1",
+        allow_sysids: Sequence[int] = (PLANNER_SYSID,),
     ) -> None:
         self.world = world
         sc = world.scenario
@@ -484,6 +489,9 @@ class VehicleServer:
         self._announced: set[tuple[int, Address]] = set()
         self.bad_datagrams = 0
         self.impairment: Impairment | None = None  # what the link does to arriving datagrams
+        # who may command the vehicles (without signing): the planner side and ground stations
+        self.allowed_sysids: set[int] = set(allow_sysids)
+        self._warned: set[tuple[int, int]] = set()
         # vehicle -> (from, until) simulated times its link is cut (fault injection: the
         # aircraft flies on, nothing crosses either way)
         self.outages: dict[int, tuple[float, float]] = {}
@@ -580,10 +588,27 @@ class VehicleServer:
                 if comp not in (0, 1):
                     sysm.stats.ignored += 1
                     continue
+                src = msg.get_srcSystem()
+                if msg.get_type() in COMMANDING and src not in self.allowed_sysids:
+                    sysm.stats.rejected += 1
+                    self._warn_stranger(vid, src, ep, addr)
+                    continue
                 replies = sysm.handle(msg, truth[vid])
                 self._send(vid, replies, [(ep, addr)])
             if only is not None and not targets:
                 self.systems[only].stats.ignored += 1
+
+    def _warn_stranger(self, vid: int, src: int, ep: Endpoint, addr: Address) -> None:
+        """A STATUSTEXT warning, once a vehicle and stranger, to the stranger and to every
+        ground station."""
+        if (vid, src) in self._warned:
+            return
+        self._warned.add((vid, src))
+        sysm = self.systems[vid]
+        text = f"ignoring commands from sysid {src} (not allowed)".encode()[:50]
+        frame = sysm.mav.statustext_encode(mavlink.MAV_SEVERITY_WARNING, text).pack(sysm.mav)
+        dests = [(ep, addr), *((g, a) for g in self.gcs for a in g.destinations())]
+        self._send(vid, [frame], list(dict.fromkeys(dests)))
 
     def _cut(self, vehicle: int, t: float) -> bool:
         window = self.outages.get(vehicle)
