@@ -3,7 +3,8 @@ serves (``sitl-bridge serve``, or ArduPlane SITL instances whose sysids are the 
 vehicle ids).
 
 The planner's clock is the wall clock times ``realtime`` (which must match the speed of the
-vehicles' world), from 0 when every vehicle of the scenario has been heard; the strategy knows
+vehicles' world), from 0 when ``plan`` starts; it plans once every vehicle of the scenario has
+been heard; the strategy knows
 only what the link tells it, so the engagements it reports are its own view (a referee with the
 ground truth sits with the vehicles)."""
 
@@ -77,12 +78,11 @@ def plan(
             [VehicleSetup(v.id, types[v.id], v.altitude_m) for v in scenario.vehicles],
             [TargetNow(t.id, t.x_m, t.y_m, t.required) for t in scenario.targets],
         )
-        wall0 = time.monotonic()
-        t = 0.0
+        t0 = t = clock()  # one clock for the planner and its ground station
         while True:
             ground.poll(t)
             out = strategy.step(ground.telemetry(t), t)
-            if out.done or t >= cfg.max_time_s:
+            if out.done or t - t0 >= cfg.max_time_s:
                 break
             ground.heartbeat(t)
             ground.command(out.setpoints, t)

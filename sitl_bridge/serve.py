@@ -88,10 +88,14 @@ def serve(
             world.advance(dt)
     except KeyboardInterrupt:
         interrupted = True
-    finally:
+    except BaseException:
         server.close()
         if writer is not None:
-            writer.close()
+            writer.abort()  # complete or absent
+        raise
+    server.close()
+    if writer is not None:
+        writer.close()
     ref = world.referee
     return ServeResult(
         world.time_s, tuple(ref.untasked()), tuple(ref.passes),

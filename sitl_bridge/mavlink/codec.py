@@ -140,8 +140,10 @@ class Endpoint:
                 data, addr = self.sock.recvfrom(MAX_DATAGRAM)
             except (BlockingIOError, InterruptedError):
                 return out
-            except OSError:  # e.g. ICMP port unreachable reported on a later call
+            except ConnectionRefusedError:  # ICMP port unreachable, reported on a later call
                 continue
+            except OSError:  # the socket itself is broken: nothing more to read
+                return out
             self.rx[addr] = self.rx.get(addr, 0) + 1
             self.rx_bytes += len(data)
             if self.fixed_peer is None:

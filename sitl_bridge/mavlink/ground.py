@@ -64,6 +64,7 @@ class _Command:
     value: float
     sent_s: float  # when this value was last sent
     acked: bool = False
+    outstanding: int = 1  # sends of this command id (any value) not yet acknowledged
 
 
 @dataclass
@@ -132,7 +133,7 @@ class GroundStation:
                     self._shared.max_peers = max(self._shared.max_peers, len(endpoints))
                 else:
                     self.endpoints.append(open_endpoint(EndpointURL.parse(ep), bind_host))
-        except OSError:
+        except BaseException:
             self.close()
             raise
         self.views: dict[int, _View] = {}
@@ -172,9 +173,11 @@ class GroundStation:
             if msgid != _HEARTBEAT:
                 return  # discovered by heartbeat
             v = self.views[vid] = _View(vid, ep, addr, now)
+        if not all(isinstance(x, int) or math.isfinite(x) for x in f):
+            return  # nonsense (NaN, infinity) is not telemetry
         v.heard_s = now
-        v.endpoint, v.address = ep, addr
-        if msgid == _HEARTBEAT:
+        if msgid == _HEARTBEAT:  # where a vehicle is: where its heartbeat comes from
+            v.endpoint, v.address = ep, addr
             self.stats.heartbeats += 1
             v.mode = f[_HB["custom_mode"]]
         elif msgid == _GPI:
@@ -199,8 +202,9 @@ class GroundStation:
                 self.stats.acks_accepted += 1
             else:  # not retried; a new value is sent when it changes
                 self.stats.acks_rejected += 1
-            if cmd is not None:
-                cmd.acked = True
+            if cmd is not None:  # the newest value is acknowledged when every send is
+                cmd.outstanding = max(cmd.outstanding - 1, 0)
+                cmd.acked = cmd.outstanding == 0
 
     # ------------------------------------------------------------------ the planners' view
     def alive(self, vehicle: int, now_s: float) -> bool:
@@ -255,6 +259,8 @@ class GroundStation:
             heading = sp.heading_deg % 360.0
             if heading >= 359.995:
                 heading = 0.0
+            if not all(math.isfinite(x) for x in (sp.heading_deg, sp.speed_mps, sp.altitude_m)):
+                continue  # never send nonsense
             speed = min(max(sp.speed_mps, vt.v_min_mps), vt.v_max_mps)
             msgs = []
             for cmd, value, band in (
@@ -277,7 +283,7 @@ class GroundStation:
         if cmd == CMD_HEADING:
             delta = abs((value - last.value + 180.0) % 360.0 - 180.0)
         if delta > band:
-            v.commands[cmd] = _Command(value, now)
+            v.commands[cmd] = _Command(value, now, outstanding=last.outstanding + 1)
             return True
         if not last.acked and now - last.sent_s >= self.retry_s - 1e-9:
             self.stats.retries += 1
@@ -285,6 +291,7 @@ class GroundStation:
             return False
         last.sent_s = now
         last.acked = False
+        last.outstanding += 1
         return True
 
     def _encode(self, vid: int, cmd: int, value: float, speed: float, vt: VehicleType) -> bytes:

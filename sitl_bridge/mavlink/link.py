@@ -63,21 +63,22 @@ class MavlinkLink:
                 heartbeat_timeout_s=heartbeat_timeout_s,
                 shared_clock=True,
             )
+            spec = ImpairSpec.parse(impair) if isinstance(impair, str) else impair
+            self.impair = spec if spec is not None and spec.active else None
+            if self.impair is not None:  # one generator a direction, from the scenario seed
+                self.vehicles.impairment = Impairment(self.impair, world.scenario.seed, 0)
+                self.ground.impairment = Impairment(self.impair, world.scenario.seed, 1)
+            self._closed = False
+            # connect: the ground's heartbeat makes it a peer of every vehicle
+            self.ground.heartbeat(world.time_s)
+            self.to_world()
         except BaseException:
             if self._tlog is not None:
                 self._tlog.abort()
-            if hasattr(self, "vehicles"):
-                self.vehicles.close()
+            for side in ("vehicles", "ground"):
+                if hasattr(self, side):
+                    getattr(self, side).close()
             raise
-        spec = ImpairSpec.parse(impair) if isinstance(impair, str) else impair
-        self.impair = spec if spec is not None and spec.active else None
-        if self.impair is not None:  # one generator a direction, from the scenario seed
-            self.vehicles.impairment = Impairment(self.impair, world.scenario.seed, 0)
-            self.ground.impairment = Impairment(self.impair, world.scenario.seed, 1)
-        self._closed = False
-        # connect: the ground's heartbeat makes it a peer of every vehicle
-        self.ground.heartbeat(world.time_s)
-        self.to_world()
 
     # ------------------------------------------------------------------ lockstep sync
     def _sync(self, senders: list, receivers: list, poll) -> None:

@@ -88,6 +88,16 @@ STREAMS = {
 ON_REQUEST = {mavlink.MAVLINK_MSG_ID_HOME_POSITION, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION}
 # what changes a vehicle: only allowed systems may send it (requests to read are anyone's)
 COMMANDING = {"COMMAND_LONG", "COMMAND_INT", "SET_MODE", "PARAM_SET"}
+READ_ONLY_COMMANDS = {
+    mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+}  # fmt: skip
+
+
+def _commanding(msg: Any) -> bool:
+    kind = msg.get_type()
+    if kind in ("COMMAND_LONG", "COMMAND_INT"):
+        return msg.command not in READ_ONLY_COMMANDS
+    return kind in COMMANDING
 
 
 @dataclass
@@ -483,7 +493,7 @@ class VehicleServer:
                 self.endpoints[vid] = Endpoint((bind_host, port))
             for url in gcs:
                 self.gcs.append(open_endpoint(EndpointURL.parse(url), bind_host))
-        except OSError:
+        except BaseException:
             self.close()
             raise
         self._announced: set[tuple[int, Address]] = set()
@@ -589,7 +599,7 @@ class VehicleServer:
                     sysm.stats.ignored += 1
                     continue
                 src = msg.get_srcSystem()
-                if msg.get_type() in COMMANDING and src not in self.allowed_sysids:
+                if _commanding(msg) and src not in self.allowed_sysids:
                     sysm.stats.rejected += 1
                     self._warn_stranger(vid, src, ep, addr)
                     continue

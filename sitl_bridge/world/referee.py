@@ -104,6 +104,7 @@ class Referee:
         n = track.shape[0]
         if n == 0:
             return []
+        self._close_given_up(self._last_t)
         h = (t_end_s - self._last_t) / n
         r = self.rules.capture_radius_m
         if not self._in_pass.any():  # nobody near a target: nothing to look at frame by frame
@@ -138,18 +139,23 @@ class Referee:
         found.sort(key=lambda p: (p.time_s, p.vehicle, p.target))
         self.passes.extend(found)
         recorded = [p for p in found if self._record(p)]
-        for att in list(self._open.values()):
-            if att.given_up and t_end_s > att.given_up[0] + self.rules.release_grace_s:
-                self._close(
-                    att, att.given_up[0], False, f"the planner gave it up ({att.given_up[1]})"
-                )
+        self._close_given_up(t_end_s)
         return recorded
+
+    def _close_given_up(self, t: float) -> None:
+        """Attempts the planner gave up more than ``release_grace_s`` before ``t`` have failed."""
+        for att in list(self._open.values()):
+            if att.given_up and t > att.given_up[0] + self.rules.release_grace_s:
+                why = f"the planner gave it up ({att.given_up[1]})"
+                self._close(att, att.given_up[0], False, why)
 
     def _record(self, p: Pass) -> bool:
         att = self._open.get(p.target)
         if att is None or p.vehicle not in att.members or p.vehicle in att.arrivals:
             return False
         if p.time_s < att.planned_arrival_s - self.rules.early_pass_s:
+            return False
+        if att.given_up and p.time_s > att.given_up[0] + self.rules.release_grace_s:
             return False
         att.arrivals[p.vehicle] = p.time_s
         att.misses[p.vehicle] = p.miss_m
