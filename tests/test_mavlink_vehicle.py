@@ -311,3 +311,51 @@ def test_only_allowed_systems_command_the_vehicles():
         assert server.stats()["rejected"] == 2
     finally:
         server.close()
+
+
+def test_a_flood_of_commands_neither_stops_telemetry_nor_grows_memory(served):
+    """10,000 commands in one second of simulated time at one vehicle (valid, NaN, infinite and
+    out of range, from 50 source ports): every bad one DENIED, telemetry keeps its rate, and
+    the vehicle side's memory does not grow with the flood."""
+    import tracemalloc
+
+    world, server = served
+    listener = Client(server, 1)
+    listener._rx = server.stats()["datagrams_received"]
+    listener.exchange(listener.mav.heartbeat_encode(6, 8, 0, 0, 4))  # a peer that listens
+    floods = [Client(server, 1) for _ in range(50)]
+    values = [123.0, math.nan, math.inf, -math.inf, 400.0, -5.0]
+    frames = [
+        floods[0]
+        .mav.command_int_encode(1, 1, 3, 43002, 0, 0, 0, v, 0, 0, 0, 0, 0)
+        .pack(floods[0].mav)
+        for v in values
+    ]
+    denied0 = server.systems[1].stats.denied
+
+    def flood_second(k0: int) -> None:
+        listener.send(listener.mav.heartbeat_encode(6, 8, 0, 0, 4))  # a GCS's 1 Hz heartbeat
+        for step in range(20):  # 20 steps of 0.05 s, 500 commands each
+            for k in range(500):
+                c = floods[(k0 + step * 500 + k) % len(floods)]
+                c.sock.sendto(frames[k % len(frames)], c.to)
+            server.poll()
+            server.publish()
+            world.advance(0.05)
+
+    flood_second(0)  # warm: peers, caches
+    tracemalloc.start()
+    before = tracemalloc.take_snapshot()
+    listener.read()
+    flood_second(10_000)
+    after = tracemalloc.take_snapshot()
+    tracemalloc.stop()
+    grown = sum(s.size_diff for s in after.compare_to(before, "filename"))
+    assert grown < 200_000, grown  # bytes: nothing kept per command
+    got = [m for m in listener.read() if m.get_type() == "GLOBAL_POSITION_INT"]
+    assert len(got) >= 9  # 10 Hz of simulated time, through the flood (commands do not make
+    # their senders peers: only heartbeats do, and allowed systems' peers are kept first)
+    st = server.systems[1].stats
+    good = 2 * 20 * sum(1 for k in range(500) if k % len(frames) == 0)  # the valid 123.0s
+    assert st.accepted == good and st.denied - denied0 == 20_000 - good  # every bad one
+    assert server.systems[1].heading_deg == 123.0

@@ -13,7 +13,6 @@ import select
 import socket
 import struct
 import tempfile
-import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -111,7 +110,9 @@ class Endpoint:
         self.sock.setblocking(False)
         self.address: Address = self.sock.getsockname()
         self.fixed_peer = fixed_peer
-        self.peers: dict[Address, float] = {}  # who sent to us (udpin): last heard, wall time
+        # who has announced itself (udpin): address -> kept (an allowed system's peer is kept
+        # before another's when the table is full), in order of last announcement
+        self.peers: dict[Address, bool] = {}
         self.max_peers = max_peers
         self.tx: dict[Address, int] = {}
         self.rx: dict[Address, int] = {}
@@ -146,12 +147,19 @@ class Endpoint:
                 return out
             self.rx[addr] = self.rx.get(addr, 0) + 1
             self.rx_bytes += len(data)
-            if self.fixed_peer is None:
-                self.peers.pop(addr, None)
-                self.peers[addr] = time.monotonic()
-                while len(self.peers) > self.max_peers:
-                    self.peers.pop(next(iter(self.peers)))
             out.append((data, addr))
+
+    def add_peer(self, addr: Address, keep: bool = True) -> None:
+        """``addr`` announced itself (a HEARTBEAT): it gets what this endpoint streams. The
+        table holds ``max_peers``; when full, the longest-silent peer that is not ``keep`` goes
+        first, so a flood of strangers cannot push out the planner."""
+        if self.fixed_peer is not None:
+            return
+        self.peers.pop(addr, None)
+        self.peers[addr] = keep
+        while len(self.peers) > self.max_peers:
+            drop = next((a for a, k in self.peers.items() if not k), next(iter(self.peers)))
+            self.peers.pop(drop)
 
     def close(self) -> None:
         self.sock.close()

@@ -129,7 +129,7 @@ class GroundStation:
                     if self._shared is None:
                         self._shared = Endpoint((bind_host, 0))
                         self.endpoints.append(self._shared)
-                    self._shared.peers[ep] = 0.0
+                    self._shared.peers[ep] = True
                     self._shared.max_peers = max(self._shared.max_peers, len(endpoints))
                 else:
                     self.endpoints.append(open_endpoint(EndpointURL.parse(ep), bind_host))
@@ -147,6 +147,8 @@ class GroundStation:
         """Read everything that has arrived (on ``endpoints``, default all); never blocks."""
         for ep in self.endpoints if endpoints is None else endpoints:
             for data, addr in ep.receive():
+                if ep is not self._shared:
+                    ep.add_peer(addr)  # udpin: whoever sends here hears our heartbeat
                 if self.impairment is None:
                     self._datagram(data, ep, addr, now_s)
                 else:

@@ -584,7 +584,9 @@ class VehicleServer:
             self.bad_datagrams += 1
         for msg in msgs:
             target = getattr(msg, "target_system", None)
-            if target is None:  # HEARTBEAT and other broadcasts: the peer is registered
+            if target is None:  # HEARTBEAT and other broadcasts
+                if msg.get_type() == "HEARTBEAT":  # a ground station announces itself
+                    ep.add_peer(addr, keep=msg.get_srcSystem() in self.allowed_sysids)
                 continue
             if only is not None:
                 targets = [only] if target in (0, only) else []
