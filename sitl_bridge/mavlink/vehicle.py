@@ -545,12 +545,16 @@ class VehicleServer:
             ep = self.endpoints[vid]
             dests = [(ep, a) for a in ep.destinations()]
             dests += [(g, a) for g in self.gcs for a in g.destinations()]
-            for e, a in dests:  # a new peer hears where home is
+            frames = sysm.due(t, tr)
+            beat = any(f[7] == mavlink.MAVLINK_MSG_ID_HEARTBEAT for f in frames)
+            for e, a in dests:  # a new peer hears who is there and where home is at once
                 if (vid, a) not in self._announced:
                     self._announced.add((vid, a))
-                    home = sysm.message(mavlink.MAVLINK_MSG_ID_HOME_POSITION, tr)
-                    self._send(vid, [home], [(e, a)])
-            self._send(vid, sysm.due(t, tr), dests)
+                    hello = [sysm.message(mavlink.MAVLINK_MSG_ID_HOME_POSITION, tr)]
+                    if not beat:
+                        hello.insert(0, sysm.message(mavlink.MAVLINK_MSG_ID_HEARTBEAT, tr))
+                    self._send(vid, hello, [(e, a)])
+            self._send(vid, frames, dests)
 
     # ------------------------------------------------------------------ in
     def poll(self, endpoints: Sequence[Endpoint] | None = None) -> None:
