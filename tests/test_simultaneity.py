@@ -30,8 +30,8 @@ def _check(result, scenario_path=None):
 def test_the_papers_examples_on_jsbsim_over_mavlink(name, sitl_run):
     spread, miss = _check(sitl_run(ROOT / "scenarios" / f"{name}.yaml", backend="jsbsim"))
     print(f"{name} on jsbsim over mavlink: worst spread {spread:.4f} s, worst miss {miss:.1f} m")
-    # measured 0.006-0.010 s and 33.2 m (one arrival: the short hop from target 9 to target 1,
-    # a turn the F-16 rolls into late; every other arrival within 6 m)
+    # measured 0.0085 s and 12.9 m (one arrival: the short hop from target 9 to target 1, a
+    # turn the F-16 rolls into late; earlier versions of the link measured up to 33.2 m there)
     assert spread <= 0.1
     assert miss <= 40.0
 
