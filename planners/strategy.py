@@ -227,6 +227,7 @@ class _Vehicle:
     circle: guidance.Circle | None = None
     last_replan_s: float = -math.inf
     prev: tuple[float, float, float] | None = None  # (t, x, y) of the previous step
+    seen: bool = False  # telemetry has come from it
 
     def release(self, mode: str = "straight") -> None:
         """Back to unallocated and non-cooperating (or inactive), with no plan."""
@@ -325,6 +326,10 @@ class Strategy:
     def _faults(self, states: dict[int, Telemetry], t: float, events: list) -> None:
         for v in self._vehicles.values():
             tm = states.get(v.setup.vehicle)
+            if tm is not None and not v.seen:  # first heard after a decision: one more to use
+                v.seen = True
+                if self.decisions:
+                    self._need_allocation = True
             if not v.active and tm is not None and tm.active:
                 v.active = True
                 v.release()

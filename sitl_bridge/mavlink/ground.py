@@ -64,7 +64,6 @@ class _Command:
     value: float
     sent_s: float  # when this value was last sent
     acked: bool = False
-    outstanding: int = 1  # sends of this command id (any value) not yet acknowledged
 
 
 @dataclass
@@ -204,9 +203,8 @@ class GroundStation:
                 self.stats.acks_accepted += 1
             else:  # not retried; a new value is sent when it changes
                 self.stats.acks_rejected += 1
-            if cmd is not None:  # the newest value is acknowledged when every send is
-                cmd.outstanding = max(cmd.outstanding - 1, 0)
-                cmd.acked = cmd.outstanding == 0
+            if cmd is not None:  # (an ACK does not say which value: a late one for an older
+                cmd.acked = True  # value passes for the newest, which the refresh re-sends)
 
     # ------------------------------------------------------------------ the planners' view
     def alive(self, vehicle: int, now_s: float) -> bool:
@@ -285,7 +283,7 @@ class GroundStation:
         if cmd == CMD_HEADING:
             delta = abs((value - last.value + 180.0) % 360.0 - 180.0)
         if delta > band:
-            v.commands[cmd] = _Command(value, now, outstanding=last.outstanding + 1)
+            v.commands[cmd] = _Command(value, now)
             return True
         if not last.acked and now - last.sent_s >= self.retry_s - 1e-9:
             self.stats.retries += 1
@@ -293,7 +291,6 @@ class GroundStation:
             return False
         last.sent_s = now
         last.acked = False
-        last.outstanding += 1
         return True
 
     def _encode(self, vid: int, cmd: int, value: float, speed: float, vt: VehicleType) -> bytes:
