@@ -133,6 +133,28 @@ class AttemptRecord:
     engaged: bool
     reason: str = ""
 
+    @classmethod
+    def judged(
+        cls,
+        target: int,
+        vehicles: tuple[int, ...],
+        assigned_at_s: float,
+        planned_arrival_s: float,
+        arrivals_s: dict[int, float],
+        miss_m: dict[int, float],
+        engaged: bool,
+        reason: str,
+    ) -> AttemptRecord:
+        """The record of an attempt from its arrivals and misses by vehicle (the spread when
+        every member arrived)."""
+        spread = None
+        if len(arrivals_s) == len(vehicles):
+            spread = max(arrivals_s.values()) - min(arrivals_s.values())
+        return cls(
+            target, vehicles, assigned_at_s, planned_arrival_s, tuple(sorted(arrivals_s.items())),
+            tuple(sorted(miss_m.items())), spread, engaged, reason,
+        )  # fmt: skip
+
 
 @dataclass(frozen=True)
 class StepOutput:
@@ -385,16 +407,18 @@ class Strategy:
                 self._close(att, t, False, f"the group's time slipped by {slip:.1f} s")
 
     def _close(self, att: _Attempt, t: float, engaged: bool, reason: str) -> None:
-        spread = None
-        if len(att.arrivals) == len(att.members):
-            spread = max(att.arrivals.values()) - min(att.arrivals.values())
         self.records.append(
-            AttemptRecord(
-                att.target, att.members, att.assigned_at_s, att.planned_arrival_s,
-                tuple(sorted(att.arrivals.items())), tuple(sorted(att.misses.items())),
-                spread, engaged, reason,
+            AttemptRecord.judged(
+                att.target,
+                att.members,
+                att.assigned_at_s,
+                att.planned_arrival_s,
+                att.arrivals,
+                att.misses,
+                engaged,
+                reason,
             )
-        )  # fmt: skip
+        )
         del self._attempts[att.target]
         if engaged:
             self._engaged[att.target] = max(att.arrivals.values())

@@ -194,16 +194,18 @@ class Referee:
             self._close(att, time_s, False, "the run ended before every member arrived")
 
     def _close(self, att: _Open, t: float, engaged: bool, reason: str) -> None:
-        spread = None
-        if len(att.arrivals) == len(att.members):
-            spread = max(att.arrivals.values()) - min(att.arrivals.values())
         self.judgements.append(
-            Judgement(
-                att.target, att.members, att.assigned_at_s, att.planned_arrival_s,
-                tuple(sorted(att.arrivals.items())), tuple(sorted(att.misses.items())),
-                spread, engaged, reason,
+            Judgement.judged(
+                att.target,
+                att.members,
+                att.assigned_at_s,
+                att.planned_arrival_s,
+                att.arrivals,
+                att.misses,
+                engaged,
+                reason,
             )
-        )  # fmt: skip
+        )
         del self._open[att.target]
         if engaged:
             self.engaged.setdefault(att.target, max(att.arrivals.values()))
