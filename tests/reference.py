@@ -10,7 +10,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from planners.model import State, VehicleType
+from planners.model import TYPE1, TYPE2, State, VehicleType
 
 
 @functools.cache
@@ -120,3 +120,15 @@ def _geometric_start(state, target, vt, turn, n):
     W = np.interp(ts[:-1], traj[:, 0], traj[:, 4])
     Q = np.full(n, v / 100)
     return np.concatenate([X.T.ravel(), W, Q, [T / 100]])
+
+
+def pose_target_pairs(n: int, seed: int, d_min_m: float, d_max_m: float):
+    """Seeded (state, target, type) pairs: the vehicle at the origin on a uniform heading and
+    speed, the target ``d_min_m``-``d_max_m`` away at a uniform bearing, types alternating."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        d, b = rng.uniform(d_min_m, d_max_m), rng.uniform(-math.pi, math.pi)
+        state = State(0.0, 0.0, rng.uniform(-math.pi, math.pi), rng.uniform(121.0, 148.0))
+        out.append((state, (d * math.cos(b), d * math.sin(b)), (TYPE1, TYPE2)[k % 2]))
+    return out

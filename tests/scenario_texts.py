@@ -7,3 +7,11 @@ vehicles:
 targets:
   - {id: 1, x_m: 6000, y_m: 1500, required: 2}
 """
+
+TINY = """\
+name: tiny
+vehicles:
+  - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 90, speed_mps: 135}
+targets:
+  - {id: 1, x_m: 3000, y_m: 0}
+"""

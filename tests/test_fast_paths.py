@@ -9,33 +9,22 @@ import math
 
 import numpy as np
 import pytest
+from reference import pose_target_pairs
 
 from planners import cptd
-from planners.model import TYPE1, TYPE2, RatePlan, State, resimulate, wrap_pi
+from planners.model import TYPE1, RatePlan, State, resimulate, wrap_pi
 from planners.newton import _active_from, _split_to_n, newton_kkt
 from planners.nlp import _params, _pieces_to_z
 
 
 def far_pairs(n: int, seed: int):
     """Pose-target pairs 2-40 km apart at all bearings, both types."""
-    rng = np.random.default_rng(seed)
-    out = []
-    for k in range(n):
-        d, b = rng.uniform(2000.0, 40000.0), rng.uniform(-math.pi, math.pi)
-        state = State(0.0, 0.0, rng.uniform(-math.pi, math.pi), rng.uniform(121.0, 148.0))
-        out.append((state, (d * math.cos(b), d * math.sin(b)), (TYPE1, TYPE2)[k % 2]))
-    return out
+    return pose_target_pairs(n, seed, 2000.0, 40000.0)
 
 
 def near_pairs(n: int, seed: int):
     """Targets 150 m - 3 km away: near and inside the turning circles (radius 347-424 m)."""
-    rng = np.random.default_rng(seed)
-    out = []
-    for k in range(n):
-        d, b = rng.uniform(150.0, 3000.0), rng.uniform(-math.pi, math.pi)
-        state = State(0.0, 0.0, rng.uniform(-math.pi, math.pi), rng.uniform(121.0, 148.0))
-        out.append((state, (d * math.cos(b), d * math.sin(b)), (TYPE1, TYPE2)[k % 2]))
-    return out
+    return pose_target_pairs(n, seed, 150.0, 3000.0)
 
 
 FAR = far_pairs(12, 909)

@@ -10,18 +10,11 @@ import threading
 from pathlib import Path
 
 import pytest
+from scenario_texts import TINY
 
 from sitl_bridge.scenario import ScenarioError, load_scenario, parse_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
-
-TINY = """\
-name: tiny
-vehicles:
-  - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 90, speed_mps: 135}
-targets:
-  - {id: 1, x_m: 3000, y_m: 0}
-"""
 
 
 def _cli(*argv: str, timeout: float = 60, **kw) -> subprocess.CompletedProcess:

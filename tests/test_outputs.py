@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
+from scenario_texts import TINY
 
 import sitl_bridge.batch as batch_mod
 from sitl_bridge.cli import main
@@ -21,13 +22,6 @@ from sitl_bridge.safety import OutputError, check_output_dir, write_files_togeth
 
 ROOT = Path(__file__).resolve().parents[1]
 
-TINY = """\
-name: tiny
-vehicles:
-  - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 90, speed_mps: 135}
-targets:
-  - {id: 1, x_m: 3000, y_m: 0}
-"""
 FAR = TINY.replace("x_m: 3000", "x_m: 300000")  # about 2000 s simulated, several s of wall time
 
 

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from reference import reference_min_time
+from reference import pose_target_pairs, reference_min_time
 
 from planners import cptd
 from planners.dubins import cs_to_circle, min_time_lower_bound_s, shortest_to_point
@@ -190,13 +190,7 @@ def test_problem1_near_targets(target):
 
 def near_pairs(n: int, seed: int):
     """Targets 150 m - 3 km away at all bearings: near and inside the turning circles."""
-    rng = np.random.default_rng(seed)
-    out = []
-    for k in range(n):
-        d, b = rng.uniform(150.0, 3000.0), rng.uniform(-math.pi, math.pi)
-        state = State(0.0, 0.0, rng.uniform(-math.pi, math.pi), rng.uniform(121.0, 148.0))
-        out.append((state, (d * math.cos(b), d * math.sin(b)), (TYPE1, TYPE2)[k % 2]))
-    return out
+    return pose_target_pairs(n, seed, 150.0, 3000.0)
 
 
 @pytest.mark.parametrize("index", range(20))
