@@ -1,8 +1,9 @@
 """What the MAVLink link costs.
 
-1. The same scenario and backend in lockstep over ``direct`` and ``mavlink``, runs alternated in
-   one process so that both see the same machine load: median wall time of each and the ratio
-   (goal: MAVLink adds at most 15 % on JSBSim example1).
+1. The same scenario and backend in lockstep over ``direct`` and ``mavlink`` (and ``mavlink``
+   with message signing), runs alternated in one process so that all see the same machine
+   load: median wall time of each and the ratio (goal: MAVLink adds at most 15 % on JSBSim
+   example1).
 2. Command-to-ACK round trip in real-time mode: a ``sitl-bridge serve`` process at 1x and a UDP
    client sending COMMAND_INT 43002 to one vehicle, waiting for each COMMAND_ACK.
 
@@ -34,20 +35,23 @@ from sitl_bridge.scenario import load_scenario  # noqa: E402
 def lockstep(path: str, backend: str, repeats: int) -> None:
     scenario = load_scenario(path)
     run(scenario, "kinematic", link="direct")  # warm the solvers and imports
-    kinds = {"direct": ("direct", None), "mavlink": ("mavlink", 0.0),
-             "mavlink+0.05s": ("mavlink", None)}  # fmt: skip
+    signed = {"signing_key": bytes(range(32))}
+    kinds = {"direct": ("direct", None, None), "mavlink": ("mavlink", 0.0, None),
+             "mavlink+0.05s": ("mavlink", None, None),
+             "+signing": ("mavlink", None, signed)}  # fmt: skip
     walls: dict[str, list[float]] = {k: [] for k in kinds}
     cpus: dict[str, list[float]] = {k: [] for k in kinds}
     last = {}
     for _ in range(repeats):
-        for kind, (link, latency) in kinds.items():
+        for kind, (link, latency, options) in kinds.items():
             t0, c0 = time.perf_counter(), time.process_time()
-            result = run(scenario, backend, link=link, latency_s=latency)
+            result = run(scenario, backend, link=link, latency_s=latency, link_options=options)
             walls[kind].append(time.perf_counter() - t0)
             cpus[kind].append(time.process_time() - c0)
             last[kind] = result
     print(f"{scenario.name} on {backend}, lockstep, {repeats} runs each (alternated); mavlink "
-          "without latency and with the default 0.05 s each way:")  # fmt: skip
+          "without latency, with the default 0.05 s each way, and that signed (MAVLink 2 "
+          "signing on both sides):")  # fmt: skip
     d = statistics.median(walls["direct"])
     for kind in kinds:
         m = statistics.median(walls[kind])

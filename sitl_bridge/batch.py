@@ -325,7 +325,7 @@ def _write_atomic(path: Path, text: str) -> None:
     try:
         tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, path)
-    except OSError:
+    except BaseException:  # an error, or a signal mid-write: no stray temporary file
         tmp.unlink(missing_ok=True)
         raise
 

@@ -138,12 +138,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     from sitl_bridge.report import RUN_FILES, engagement_table, write_outputs
     from sitl_bridge.runner import run, worker_pool
     from sitl_bridge.safety import (
-        INTERRUPTED_STATUS,
         OutputError,
         check_output_dir,
         max_workers,
         sigints,
-        watch_sigint,
+        stopped_by,
+        stopped_status,
+        watch_signals,
     )
     from sitl_bridge.scenario import ScenarioError, check_backend, load_scenario
 
@@ -168,7 +169,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"warning: {line}", file=sys.stderr)
     link, options = _link_options(args)
     progress = _Progress(f"{scenario.name} ({args.backend})", scenario.planner.max_time_s)
-    watch_sigint()
+    watch_signals()
     interrupts = sigints()
 
     def step(t: float) -> None:
@@ -193,16 +194,16 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UsageError(f"{exc.filename or 'link'}: {exc.strerror or exc}") from None
     except KeyboardInterrupt:
         progress.close()
-        print(f"interrupted at {progress.shown} s simulated; nothing written", file=sys.stderr)
-        return INTERRUPTED_STATUS
+        print(f"{stopped_by()} at {progress.shown} s simulated; nothing written", file=sys.stderr)
+        return stopped_status()
     progress.close()
     try:
         write_outputs(result, out_dir, plot=not args.no_plot)
     except OutputError as exc:
         raise UsageError(f"--out: {exc}") from None
     except KeyboardInterrupt:
-        print("interrupted while writing the outputs; none written", file=sys.stderr)
-        return INTERRUPTED_STATUS
+        print(f"{stopped_by()} while writing the outputs; none written", file=sys.stderr)
+        return stopped_status()
     print(engagement_table(result))
     print(
         f"outputs: {out_dir}/summary.json, trajectory.csv"
@@ -236,11 +237,13 @@ def _link_options(args: argparse.Namespace) -> tuple[str, dict]:
         gcs = [DEFAULT_GCS]  # where QGroundControl listens
     _check_urls("--gcs", gcs)
     if link == "direct":
-        if args.gcs or args.tlog or args.impair or args.latency_s or args.allow_sysid:
-            raise UsageError("--gcs, --tlog, --impair, --latency-s and --allow-sysid need "
-                             "--link mavlink")  # fmt: skip
+        if (args.gcs or args.tlog or args.impair or args.latency_s or args.allow_sysid
+                or args.signing_key):  # fmt: skip
+            raise UsageError("--gcs, --tlog, --impair, --latency-s, --allow-sysid and "
+                             "--signing-key need --link mavlink")  # fmt: skip
         return link, {}
-    options: dict = {"gcs": gcs, "allow_sysids": tuple(args.allow_sysid or ())}
+    options: dict = {"gcs": gcs, "allow_sysids": tuple(args.allow_sysid or ()),
+                     "signing_key": _signing_key(args)}  # fmt: skip
     if args.impair:
         options["impair"] = _impair(args.impair)
     if args.tlog:
@@ -279,27 +282,18 @@ def _load(path: str, seed: int | None = None) -> Scenario:
         raise UsageError(str(exc)) from None
 
 
-def _stop_on_signals() -> dict[str, int]:
-    """SIGTERM ends ``serve`` and ``plan`` as Ctrl-C does (exit status 143 instead of 130);
-    the returned dict records which signal came."""
-    import signal
+def _stop_on_signals() -> None:
+    """SIGINT and SIGTERM end the command as Ctrl-C does (exit status 130 or 143)."""
+    from sitl_bridge.safety import watch_signals
 
-    got: dict[str, int] = {}
-
-    def handler(signum, frame):
-        got["signal"] = signum
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, handler)
-    return got
+    watch_signals()
 
 
-def _stopped(got: dict[str, int]) -> int:
-    import signal
+def _stopped() -> int:
+    from sitl_bridge.safety import stopped_by, stopped_status
 
-    term = got.get("signal") == signal.SIGTERM
-    print("stopped: " + ("SIGTERM" if term else "interrupted"), file=sys.stderr)
-    return 143 if term else 130
+    print(f"{stopped_by()}; sockets closed", file=sys.stderr)
+    return stopped_status()
 
 
 def _check_factor(value: float) -> None:
@@ -329,19 +323,20 @@ def cmd_serve(args: argparse.Namespace) -> int:
     gcs = list(args.gcs) if args.gcs is not None else [DEFAULT_GCS]
     _check_urls("--gcs", gcs)
     _check_airframes(scenario, args.backend)
-    got = _stop_on_signals()
+    key = _signing_key(args)
+    _stop_on_signals()
     try:
         result = serve.serve(
             scenario, args.backend, args.realtime, gcs, args.base_port, args.bind, args.tlog,
             announce=lambda line: print(line, flush=True), max_time_s=args.max_time_s,
-            allow_sysids=tuple(args.allow_sysid or ()),
+            allow_sysids=tuple(args.allow_sysid or ()), signing_key=key,
         )  # fmt: skip
     except OSError as exc:
         raise UsageError(f"serve: {exc.strerror or exc}") from None
     except KeyboardInterrupt:  # during set-up
-        return _stopped(got)
+        return _stopped()
     print(serve.describe(result), flush=True)
-    return _stopped(got) if result.interrupted else 0
+    return _stopped() if result.interrupted else 0
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -351,19 +346,20 @@ def cmd_plan(args: argparse.Namespace) -> int:
     _check_factor(args.realtime)
     _check_urls("--connect", args.connect)
     _check_airframes(scenario, args.backend)
-    got = _stop_on_signals()
+    key = _signing_key(args)
+    _stop_on_signals()
     try:
         result = plan.plan(
             scenario, args.connect, args.backend, args.realtime,
             discover_timeout_s=args.discover_timeout_s,
-            announce=lambda line: print(line, flush=True),
+            announce=lambda line: print(line, flush=True), signing_key=key,
         )  # fmt: skip
     except plan.DiscoveryError as exc:
         raise UsageError(str(exc)) from None
     except OSError as exc:
         raise UsageError(f"--connect: {exc.strerror or exc}") from None
     except KeyboardInterrupt:
-        return _stopped(got)
+        return _stopped()
     print(plan.describe(result))
     return 0
 
@@ -393,11 +389,12 @@ def cmd_batch(args: argparse.Namespace) -> int:
     )
     from sitl_bridge.runner import default_link
     from sitl_bridge.safety import (
-        INTERRUPTED_STATUS,
         OutputError,
         check_output_dir,
         max_workers,
-        watch_sigint,
+        stopped_by,
+        stopped_status,
+        watch_signals,
     )
     from sitl_bridge.scenario import ScenarioError, check_backend, load_scenario
 
@@ -450,7 +447,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     except OutputError as exc:
         raise UsageError(f"--out: {exc}") from None
     progress = _Progress(f"batch ({args.backend})", len(jobs), unit="run")
-    watch_sigint()
+    watch_signals()
     try:
         rows = run_batch(
             jobs, args.out, args.workers, args.ray, use_ray=args.ray is not None,
@@ -466,9 +463,9 @@ def cmd_batch(args: argparse.Namespace) -> int:
         ) from None
     except KeyboardInterrupt:
         progress.close()
-        print(f"interrupted: {progress.shown} of {len(jobs)} runs done; their rows are in "
+        print(f"{stopped_by()}: {progress.shown} of {len(jobs)} runs done; their rows are in "
               f"{args.out}/batch.csv (--resume runs the rest)", file=sys.stderr)  # fmt: skip
-        return INTERRUPTED_STATUS
+        return stopped_status()
     finally:
         progress.close()
     print(describe(rows))
@@ -524,6 +521,30 @@ def _sysid(text: str) -> int:
     if not 1 <= n <= 255:
         raise argparse.ArgumentTypeError(f"a system id 1..255, got {text!r}")
     return n
+
+
+def _signing_key(args: argparse.Namespace) -> bytes | None:
+    """``--signing-key FILE``'s key (None without it); a warning when others can read it."""
+    from sitl_bridge.mavlink.signing import SigningKeyError, key_readable_by_others, read_key
+
+    if args.signing_key is None:
+        return None
+    try:
+        key = read_key(args.signing_key)
+    except SigningKeyError as exc:
+        raise UsageError(f"--signing-key: {exc}") from None
+    if key_readable_by_others(args.signing_key):
+        print(f"warning: --signing-key: {args.signing_key} is readable by other users "
+              "(chmod 600 it)", file=sys.stderr)  # fmt: skip
+    return key
+
+
+def _add_signing_key(p: argparse.ArgumentParser, side: str) -> None:
+    p.add_argument(
+        "--signing-key", metavar="FILE",
+        help="MAVLink 2 message signing with the 32-byte key in FILE (64 hex digits on one line, "
+        f"e.g. from 'openssl rand -hex 32'): {side}",
+    )  # fmt: skip
 
 
 def _add_allow_sysid(p: argparse.ArgumentParser) -> None:
@@ -702,6 +723,7 @@ def build_parser() -> argparse.ArgumentParser:
         "from 2026-01-01T00:00:00Z; MAVExplorer, QGroundControl and pymavlink read it)",
     )  # fmt: skip
     _add_allow_sysid(run)
+    _add_signing_key(run, "both sides of the mavlink link sign and check every frame")
     run.set_defaults(func=cmd_run)
 
     batch = sub.add_parser(
@@ -770,6 +792,11 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument("--tlog", metavar="FILE", help="write every MAVLink message to FILE")
     srv.add_argument("--max-time-s", type=float, help="stop after this much simulated time")
     _add_allow_sysid(srv)
+    _add_signing_key(
+        srv,
+        "every frame is signed and only correctly signed, fresh frames are "
+        "acted on, from any sysid (unsigned ones are ignored and counted)",
+    )
     srv.set_defaults(func=cmd_serve)
 
     scn = sub.add_parser(
@@ -835,6 +862,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=30.0,
         help="wall seconds to wait for every vehicle's heartbeat",
     )
+    _add_signing_key(pln, "commands are signed and only correctly signed telemetry is believed")
     pln.set_defaults(func=cmd_plan)
 
     ident = sub.add_parser(

@@ -20,6 +20,7 @@ from sitl_bridge.airframes import planning_types
 from sitl_bridge.frames import FlatEarth
 from sitl_bridge.mavlink.codec import wait_readable
 from sitl_bridge.mavlink.ground import GroundStation
+from sitl_bridge.mavlink.signing import Signing
 from sitl_bridge.scenario import Scenario
 
 
@@ -45,7 +46,10 @@ def plan(
     heartbeat_timeout_s: float = 3.0,
     discover_timeout_s: float = 30.0,
     announce: Callable[[str], None] = print,
+    signing_key: bytes | None = None,
 ) -> PlanResult:
+    """Plan until every target is settled or ``max_time_s``; ``signing_key``: sign the
+    commands and believe only correctly signed telemetry."""
     from sitl_bridge.runner import _warm_solvers
 
     _warm_solvers()  # build the CasADi problems before the clock runs
@@ -53,6 +57,7 @@ def plan(
     ground = GroundStation(
         FlatEarth(scenario.origin.lat_deg, scenario.origin.lon_deg), scenario.origin.alt_m,
         types, list(connect), heartbeat_timeout_s=heartbeat_timeout_s,
+        signing=None if signing_key is None else Signing(signing_key),
     )  # fmt: skip
     cfg = scenario.planner
     try:
@@ -97,8 +102,15 @@ def plan(
     return PlanResult(
         tuple(sorted(strategy.records, key=lambda a: (a.assigned_at_s, a.target))),
         tuple(sorted(strategy.engaged_targets)), tuple(sorted(strategy.unengageable.items())),
-        t, max((d.compute_s for d in strategy.decisions), default=0.0), vars(ground.stats),
+        t, max((d.compute_s for d in strategy.decisions), default=0.0), _stats(ground),
     )  # fmt: skip
+
+
+def _stats(ground: GroundStation) -> dict[str, int]:
+    out = dict(vars(ground.stats))
+    if ground.signing is not None:
+        out.update({f"signing_{k}": v for k, v in vars(ground.signing.stats).items()})
+    return out
 
 
 def describe(result: PlanResult) -> str:

@@ -32,6 +32,7 @@ def max_workers() -> int:
 # a MiB (about 10 s a MiB of flow-style mappings on the 2-core development machine).
 MAX_SCENARIO_BYTES = 256 * 1024
 INTERRUPTED_STATUS = 130  # 128 + SIGINT, what shells report for Ctrl-C
+TERMINATED_STATUS = 143  # 128 + SIGTERM
 
 
 class InputTooLargeError(OSError):
@@ -195,33 +196,52 @@ def write_files_together(out_dir: str | os.PathLike[str], files: Mapping[str, by
 
 def ignore_sigint() -> None:
     """Pool worker initializer: Ctrl-C goes to the whole foreground process group; the parent
-    handles it (ends the workers), the workers ignore it (no traceback from each)."""
+    handles it (ends the workers), the workers ignore it (no traceback from each). SIGTERM, the
+    parent's way to end them, kills a worker at once (a forked worker would otherwise inherit
+    the parent's handler and take it as an interrupt of its run)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 _sigints = 0
+_last_signal: int | None = None
 
 
-def _count_sigint(signum: int, frame: Any) -> None:
-    global _sigints
+def _count_signal(signum: int, frame: Any) -> None:
+    global _sigints, _last_signal
     _sigints += 1
+    _last_signal = signum
     raise KeyboardInterrupt
 
 
-def watch_sigint() -> None:
-    """From now on SIGINT raises :class:`KeyboardInterrupt` as Python's default handler does, and
-    is counted: an interrupt that a C extension turned into another exception (CasADi reports
-    one as a ``RuntimeError``) is still seen by :func:`sigints`. Only in the main thread, and
-    only over Python's default handler (a caller's own handler stays)."""
+def watch_signals() -> None:
+    """From now on SIGINT (Ctrl-C) and SIGTERM raise :class:`KeyboardInterrupt`, as Python's
+    default SIGINT handler does, and are counted: an interrupt that a C extension turned into
+    another exception (CasADi reports one as a ``RuntimeError``) is still seen by
+    :func:`sigints`, and :func:`stopped_status` tells which came. Only in the main thread, and
+    only over Python's default handlers (a caller's own handler stays)."""
     if threading.current_thread() is not threading.main_thread():
         return
     if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-        signal.signal(signal.SIGINT, _count_sigint)
+        signal.signal(signal.SIGINT, _count_signal)
+    if signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, _count_signal)
 
 
 def sigints() -> int:
-    """How many SIGINTs :func:`watch_sigint`'s handler has seen in this process."""
+    """How many SIGINTs and SIGTERMs :func:`watch_signals`' handler has seen in this process."""
     return _sigints
+
+
+def stopped_status() -> int:
+    """The exit status of a command that a signal stopped: 143 after SIGTERM, else 130."""
+    return TERMINATED_STATUS if _last_signal == signal.SIGTERM else INTERRUPTED_STATUS
+
+
+def stopped_by() -> str:
+    """What stopped the command, to begin its message: ``stopped by SIGTERM`` or
+    ``interrupted`` (Ctrl-C)."""
+    return "stopped by SIGTERM" if _last_signal == signal.SIGTERM else "interrupted"
 
 
 def terminate_pool(pool: Any) -> None:

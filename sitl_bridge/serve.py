@@ -16,6 +16,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from sitl_bridge.mavlink.codec import PLANNER_SYSID, TlogWriter, wait_readable
+from sitl_bridge.mavlink.signing import Signing
 from sitl_bridge.mavlink.vehicle import VehicleServer
 from sitl_bridge.scenario import Scenario
 from sitl_bridge.world.referee import Pass
@@ -44,14 +45,23 @@ def serve(
     stop: threading.Event | None = None,
     max_time_s: float | None = None,
     allow_sysids: Sequence[int] = (),
+    signing_key: bytes | None = None,
 ) -> ServeResult:
     """Serve until ``stop`` is set, ``max_time_s`` of simulated time, or KeyboardInterrupt
-    (Ctrl-C: the result says ``interrupted``; the sockets are closed and the .tlog complete)."""
+    (Ctrl-C: the result says ``interrupted``; the sockets are closed and the .tlog complete).
+    ``signing_key``: MAVLink 2 signing (every frame out signed; only correctly signed, fresh
+    frames acted on, whatever their sysid)."""
     world = World(scenario, backend)
     writer = TlogWriter(tlog) if tlog is not None else None
     try:
         server = VehicleServer(
-            world, gcs, writer, base_port, bind_host, (PLANNER_SYSID, *allow_sysids)
+            world,
+            gcs,
+            writer,
+            base_port,
+            bind_host,
+            (PLANNER_SYSID, *allow_sysids),
+            None if signing_key is None else Signing(signing_key),
         )
     except BaseException:
         if writer is not None:
@@ -63,11 +73,14 @@ def serve(
                  f"(connect with udpout:{host}:{port})")  # fmt: skip
     for ep, url in zip(server.gcs, gcs, strict=True):
         announce(f"ground stations: {url} (from udp {ep.address[0]}:{ep.address[1]})")
-    if bind_host not in ("127.0.0.1", "localhost", "::1"):
+    if bind_host not in ("127.0.0.1", "localhost", "::1") and signing_key is None:
         announce(f"warning: the vehicles listen on {bind_host}, beyond this machine, without "
                  "message signing: anyone who can reach it and use an allowed sysid can command "
                  "them")  # fmt: skip
-    announce(f"commands accepted from sysids {sorted(server.allowed_sysids)}")
+    if signing_key is None:
+        announce(f"commands accepted from sysids {sorted(server.allowed_sysids)}")
+    else:
+        announce("message signing on: only correctly signed commands are obeyed")
     announce(f"serving {len(server.endpoints)} vehicles ({world.name}, {realtime:g}x real time); "
              "Ctrl-C ends")  # fmt: skip
     dt = scenario.planner.control_period_s
@@ -115,4 +128,12 @@ def describe(result: ServeResult) -> str:
         )
     if result.faults:
         lines.append("faults: " + ", ".join(f"{v}@{t:.1f}s" for v, t in result.faults))
+    st = result.stats
+    line = f"link: {st.get('commands', 0)} commands handled"
+    if "signing_accepted" in st:
+        line += (f"; refused {st['signing_unsigned']} unsigned, {st['signing_bad_signature']} "
+                 f"wrongly signed and {st['signing_replayed']} replayed frames")  # fmt: skip
+    else:
+        line += f"; ignored {st.get('rejected', 0)} from sysids not allowed"
+    lines.append(line)
     return "\n".join(lines)

@@ -149,16 +149,21 @@ def test_a_ground_station_sees_and_steers_the_fleet(tmp_path):
     assert "served" in out
 
 
-def test_serve_and_plan_as_two_processes_engage_the_targets(tmp_path):
+@pytest.mark.parametrize("signed", [False, True], ids=["unsigned", "signed"])
+def test_serve_and_plan_as_two_processes_engage_the_targets(tmp_path, signed):
     path = tmp_path / "pair.yaml"
     path.write_text(PAIR)
+    key = tmp_path / "key"
+    key.write_text(os.urandom(32).hex() + "\n")
+    os.chmod(key, 0o600)
+    signing = ["--signing-key", str(key)] if signed else []
     proc, endpoints = start_serve(path, "--realtime", "5", "--gcs",
-                                  f"udpout:127.0.0.1:{free_port()}")  # fmt: skip
+                                  f"udpout:127.0.0.1:{free_port()}", *signing)  # fmt: skip
     try:
         args = [a for v in sorted(endpoints) for a in ("--connect", endpoints[v])]
         planner = subprocess.run(
             [sys.executable, "-m", "sitl_bridge.cli", "plan", str(path), *args, "--realtime",
-             "5"], capture_output=True, text=True, timeout=120, env={**os.environ},
+             "5", *signing], capture_output=True, text=True, timeout=120, env={**os.environ},
         )  # fmt: skip
     finally:
         code, out, _ = stop(proc)
@@ -170,3 +175,61 @@ def test_serve_and_plan_as_two_processes_engage_the_targets(tmp_path):
     assert m, out  # and the ground truth on the vehicles' side
     assert float(m.group(1)) <= 0.5 and float(m.group(2)) <= 50.0
     assert code == 130
+    handled = re.search(r"link: (\d+) commands handled", out)
+    assert handled and int(handled.group(1)) > 50, out  # the planner's commands were obeyed
+    if signed:
+        assert "refused 0 unsigned, 0 wrongly signed and 0 replayed frames" in out, out
+
+
+def test_sigterm_and_ctrl_c_end_serve_and_plan_cleanly(tmp_path):
+    """SIGTERM ends ``plan`` mid-flight and ``serve`` (143; Ctrl-C gives 130) within a guard
+    of 10 s (printed: the issue asks for a second), with one line on stderr, and the .tlog
+    complete: every frame whole, the file renamed into place, no temporary file left."""
+    from sitl_bridge.mavlink.codec import frames_of
+
+    path = tmp_path / "pair.yaml"
+    path.write_text(PAIR)
+    tlog = tmp_path / "serve.tlog"
+    proc, endpoints = start_serve(path, "--realtime", "5", "--tlog", str(tlog), "--gcs",
+                                  f"udpout:127.0.0.1:{free_port()}")  # fmt: skip
+    try:
+        args = [a for v in sorted(endpoints) for a in ("--connect", endpoints[v])]
+        planner = subprocess.Popen(
+            [sys.executable, "-m", "sitl_bridge.cli", "plan", str(path), *args, "--realtime",
+             "5"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        assert planner.stdout is not None
+        for line in planner.stdout:
+            if line.startswith("planning for"):
+                break
+        time.sleep(1.0)  # commanding
+        t0 = time.monotonic()
+        planner.send_signal(signal.SIGTERM)
+        _, err = planner.communicate(timeout=30)
+        took = time.monotonic() - t0
+        print(f"plan ended {took:.2f} s after SIGTERM")
+        assert planner.returncode == 143 and took < 10, err
+        assert err.strip() == "stopped by SIGTERM; sockets closed", err
+    finally:
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=30)
+        took = time.monotonic() - t0
+    print(f"serve ended {took:.2f} s after SIGTERM")
+    assert proc.returncode == 143 and took < 10, err
+    assert err.strip() == "stopped by SIGTERM; sockets closed", err
+    assert "served" in out
+    data = tlog.read_bytes()
+    frames, n = [], 0
+    while n < len(data):  # 8-byte stamp, then one frame
+        got, _ = frames_of(data[n + 8 : n + 8 + 280])
+        assert got, f"a broken frame at byte {n}"
+        frames.append(got[0])
+        n += 8 + len(got[0])
+    assert n == len(data) and len(frames) > 100
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pair.yaml", "serve.tlog"]
+
+    proc, _ = start_serve(path, "--realtime", "5")
+    time.sleep(0.5)
+    code, _, took = stop(proc)  # Ctrl-C
+    assert code == 130 and took < 10

@@ -5,11 +5,11 @@ pymavlink itself."""
 from __future__ import annotations
 
 import math
-import socket
 import time
 
 import numpy as np
 import pytest
+from mav_client import Client
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from scenario_texts import PAIR
 
@@ -21,58 +21,6 @@ from sitl_bridge.mavlink.vehicle import VehicleServer
 from sitl_bridge.scenario import parse_scenario
 from sitl_bridge.world.base import VehicleInit, check_backend
 from sitl_bridge.world.world import World
-
-
-class Client:
-    """A ground station on its own socket: pymavlink encodes and parses, UDP carries."""
-
-    def __init__(self, server: VehicleServer, vehicle: int, sysid: int = 255):
-        self.server = server
-        self.to = server.address(vehicle)
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(2.0)
-        self.mav = mavlink.MAVLink(None, sysid, 190)
-
-    def send(self, msg) -> None:
-        self.sock.sendto(msg.pack(self.mav), self.to)
-
-    def exchange(self, msg) -> list:
-        """Send, let the vehicle side act, and return what came back."""
-        self.send(msg)
-        deadline = time.monotonic() + 2.0
-        while (
-            self.server.stats()["datagrams_received"] == self._seen and time.monotonic() < deadline
-        ):
-            self.server.poll()
-        return self.read()
-
-    def read(self) -> list:
-        out = []
-        self.sock.settimeout(0.2)
-        try:
-            while True:
-                data = self.sock.recv(65535)
-                out += parse_datagram(data)[0]
-        except TimeoutError:
-            pass
-        return out
-
-    @property
-    def _seen(self) -> int:
-        return self._rx
-
-    def command(self, cmd: int, *p: float, as_int: bool = True, target: int = 1, frame: int = 3):
-        p = (*p, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)[:7]
-        if as_int:
-            msg = self.mav.command_int_encode(target, 1, frame, cmd, 0, 0, p[0], p[1], p[2],
-                                              p[3], int(p[4]), int(p[5]), p[6])  # fmt: skip
-        else:
-            msg = self.mav.command_long_encode(target, 1, cmd, 0, *p)
-        self._rx = self.server.stats()["datagrams_received"]
-        replies = self.exchange(msg)
-        acks = [m for m in replies if m.get_type() == "COMMAND_ACK" and m.command == cmd]
-        return acks[0].result if acks else None, replies
 
 
 @pytest.fixture

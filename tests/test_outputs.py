@@ -199,14 +199,24 @@ def _children(pid: int) -> list[str]:
         return []
 
 
-@pytest.mark.parametrize("command", ["run", "batch"])
-def test_ctrl_c_ends_with_one_line_and_status_130(tmp_path, command):
+@pytest.mark.parametrize(
+    ("command", "how"),
+    [("run", "SIGINT"), ("batch", "SIGINT"), ("run", "SIGTERM"), ("batch", "SIGTERM")],
+)
+def test_a_signal_ends_run_and_batch_with_one_line_and_no_half_written_file(
+    tmp_path, tiny, command, how
+):
+    """Ctrl-C (SIGINT to the whole process group, as a terminal sends it) gives status 130,
+    SIGTERM to the command alone (as ``kill`` or a service manager sends it) 143: one line on
+    stderr, no traceback, workers gone, and nothing half-written (a run writes nothing; a batch
+    keeps the complete rows and JSON of the runs that ended, and no temporary file)."""
     path = tmp_path / "far.yaml"
-    path.write_text(FAR)
+    path.write_text(FAR.replace("name: tiny", "name: far"))
     out = tmp_path / "out"
     argv = [command, str(path), "--workers", "2", "--out", str(out)]
     if command == "batch":
-        argv += ["--seeds", "0:4"]
+        argv = [command, str(tiny), str(path), "--seeds", "0:3", "--workers", "2", "--out",
+                str(out), "--no-plot"]  # fmt: skip
     proc = subprocess.Popen(
         [sys.executable, "-m", "sitl_bridge.cli", *argv], cwd=ROOT, text=True,
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
@@ -214,19 +224,38 @@ def test_ctrl_c_ends_with_one_line_and_status_130(tmp_path, command):
     deadline = time.monotonic() + 60
     while len(_children(proc.pid)) < 2 and time.monotonic() < deadline:  # the pool is up
         time.sleep(0.1)
+    if command == "batch":  # the quick runs end first: their rows must survive
+        csv_path = out / "batch.csv"
+        while time.monotonic() < deadline and (
+            not csv_path.exists() or len(csv_path.read_text().splitlines()) < 4
+        ):
+            time.sleep(0.1)
     time.sleep(1.0)  # flying
     assert proc.poll() is None, proc.communicate()
+    workers = _children(proc.pid)
     t0 = time.monotonic()
-    os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole process group
+    if how == "SIGINT":
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        os.kill(proc.pid, signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
-    assert time.monotonic() - t0 < 10
-    assert proc.returncode == 130, err
+    took = time.monotonic() - t0
+    print(f"{command} {how}: ended in {took:.2f} s")
+    assert took < 10  # a guard against hangs (the issue asks for a second; printed above)
+    assert proc.returncode == (130 if how == "SIGINT" else 143), err
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
-    assert err.startswith("interrupted")
+    assert err.startswith("interrupted" if how == "SIGINT" else "stopped by SIGTERM")
+    time.sleep(0.5)
+    assert not [w for w in workers if Path(f"/proc/{w}").exists()]  # no worker left behind
     if command == "run":
         assert not out.exists()
-    else:  # the rows of runs that ended are kept (none here, but a valid file)
-        assert next(csv.reader((out / "batch.csv").open()))[0] == "scenario"
+        return
+    assert not [p for p in out.rglob("*") if p.name.startswith(".")]  # no temporary file
+    rows = list(csv.DictReader((out / "batch.csv").open()))
+    assert {(r["scenario"], r["seed"]) for r in rows} == {("tiny", str(s)) for s in range(3)}
+    assert all(not r["error"] and r["all_engaged"] == "True" for r in rows)
+    for r in rows:  # each finished run's JSON is whole
+        json.loads((out / batch_mod.run_file("tiny", int(r["seed"]), "kinematic")).read_text())
 
 
 # ------------------------------------------------------------------ command-line input
@@ -312,7 +341,7 @@ def test_an_interrupt_a_solver_reports_as_its_error_still_ends_the_batch(tmp_pat
 
     old = signal.getsignal(signal.SIGINT)
     try:
-        safety.watch_sigint()
+        safety.watch_signals()
         with pytest.MonkeyPatch.context() as mp:
             mp.setattr(batch_mod, "run", swallowing_run)
             with pytest.raises(KeyboardInterrupt):

@@ -5,8 +5,9 @@ message, which at 30-40 messages a second per vehicle in a lockstep run hundreds
 than real time costs more than the simulation. Here the same wire format (MAVLink 2 frames,
 trailing-zero truncation, CRC-16/MCRF4XX with the dialect's CRC extra) is written and read with
 one ``struct`` call, from the message definitions of pymavlink's ArduPilot dialect itself; the
-tests check every message both ways against pymavlink. Only messages without array fields, and
-only unsigned frames, take this path; everything else goes through pymavlink."""
+tests check every message both ways against pymavlink. Only messages without array fields take
+this path; everything else goes through pymavlink. Frames are built unsigned; a signed frame is
+decoded with its signature left to :mod:`sitl_bridge.mavlink.signing` to check."""
 
 from __future__ import annotations
 
@@ -88,12 +89,13 @@ def pack(mav: Any, msgid: int, *values: float) -> bytes:
 
 
 def decode(frame: bytes) -> tuple[int, int, int, tuple[Any, ...]] | None:
-    """``(msgid, sysid, compid, fields in wire order)`` of one unsigned MAVLink 2 frame whose
-    message is on the fast path and whose CRC is right; None otherwise (pymavlink's turn)."""
-    if len(frame) < 12 or frame[0] != 0xFD or frame[2] & 0x01:
+    """``(msgid, sysid, compid, fields in wire order)`` of one MAVLink 2 frame whose message is
+    on the fast path and whose CRC is right; None otherwise (pymavlink's turn). A signature is
+    not checked here."""
+    if len(frame) < 12 or frame[0] != 0xFD:
         return None
     plen = frame[1]
-    if len(frame) != 12 + plen:
+    if len(frame) != 12 + plen + (13 if frame[2] & 0x01 else 0):
         return None
     msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16)
     d = _DEFS.get(msgid) or _definition(msgid)

@@ -41,6 +41,7 @@ from sitl_bridge.mavlink.codec import (
     split_frames,
 )
 from sitl_bridge.mavlink.impair import Impairment
+from sitl_bridge.mavlink.signing import Signing
 
 CMD_HEADING = 43002
 CMD_SPEED = 43000
@@ -108,11 +109,14 @@ class GroundStation:
         refresh_s: float = 1.0,
         bind_host: str = "127.0.0.1",
         shared_clock: bool = False,
+        signing: Signing | None = None,
     ) -> None:
         """``shared_clock``: the vehicles' ``time_boot_ms`` is this side's clock (one process,
         simulated time): telemetry is aged from its own stamp, so link delay is carried forward
-        too; otherwise from its receipt."""
+        too; otherwise from its receipt. ``signing``: commands and heartbeats are signed, and
+        only correctly signed, fresh telemetry is believed."""
         self.shared_clock = shared_clock
+        self.signing = signing
         self.frame = frame
         self.origin_alt_m = origin_alt_m
         self.types = dict(vehicles)
@@ -157,7 +161,8 @@ class GroundStation:
                 self._datagram(data, ep, addr, now_s)
 
     def _datagram(self, data: bytes, ep: Endpoint, addr: Address, now_s: float) -> None:
-        for frame in split_frames(data):
+        frames = split_frames(data) if self.signing is None else self.signing.accepted_frames(data)
+        for frame in frames:
             got = fast.decode(frame)
             if got is None:
                 if frame[:1] == b"\xfd" and len(frame) >= 10:
@@ -239,6 +244,8 @@ class GroundStation:
         data = self.mav.heartbeat_encode(
             mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE
         ).pack(self.mav)
+        if self.signing is not None:
+            data = self.signing.sign(data)
         sent: set[tuple[int, Address]] = set()
         for ep in self.endpoints:
             for to in ep.destinations():
@@ -271,7 +278,10 @@ class GroundStation:
                 if self._due(v, cmd, value, band, now_s):
                     msgs.append(self._encode(sp.vehicle, cmd, value, speed, vt))
             if msgs:
-                v.endpoint.send(b"".join(msgs), v.address)
+                data = b"".join(msgs)
+                if self.signing is not None:
+                    data = self.signing.sign(data)
+                v.endpoint.send(data, v.address)
                 self.stats.commands_sent += len(msgs)
 
     def _due(self, v: _View, cmd: int, value: float, band: float, now: float) -> bool:

@@ -19,6 +19,7 @@ from sitl_bridge.frames import FlatEarth
 from sitl_bridge.mavlink.codec import PLANNER_SYSID, TlogWriter, wait_readable
 from sitl_bridge.mavlink.ground import GroundStation
 from sitl_bridge.mavlink.impair import Impairment, ImpairSpec
+from sitl_bridge.mavlink.signing import Signing
 from sitl_bridge.mavlink.vehicle import VehicleServer
 from sitl_bridge.world.world import World
 
@@ -43,15 +44,23 @@ class MavlinkLink:
         impair: ImpairSpec | str | None = None,
         outages: dict[int, tuple[float, float]] | None = None,
         allow_sysids: Sequence[int] = (PLANNER_SYSID,),
+        signing_key: bytes | None = None,
     ) -> None:
         """``outages``: vehicle -> (from, until) simulated seconds during which its link is cut
-        both ways (fault injection; the aircraft flies on)."""
+        both ways (fault injection; the aircraft flies on). ``signing_key``: both sides sign
+        what they send and act only on correctly signed, fresh frames (each side with its own
+        signing state, as two machines would)."""
         self.world = world
         self.lockstep = lockstep
         self._tlog = TlogWriter(tlog) if tlog is not None else None
         try:
             self.vehicles = VehicleServer(
-                world, gcs, self._tlog, base_port, allow_sysids=(PLANNER_SYSID, *allow_sysids)
+                world,
+                gcs,
+                self._tlog,
+                base_port,
+                allow_sysids=(PLANNER_SYSID, *allow_sysids),
+                signing=None if signing_key is None else Signing(signing_key),
             )
             self.vehicles.outages = dict(outages or {})
             sc = world.scenario
@@ -62,6 +71,7 @@ class MavlinkLink:
                 [self.vehicles.address(v) for v in self.vehicles.systems],
                 heartbeat_timeout_s=heartbeat_timeout_s,
                 shared_clock=True,
+                signing=None if signing_key is None else Signing(signing_key),
             )
             spec = ImpairSpec.parse(impair) if isinstance(impair, str) else impair
             self.impair = spec if spec is not None and spec.active else None
@@ -136,6 +146,8 @@ class MavlinkLink:
 
     def stats(self) -> dict[str, Any]:
         out = {f"ground_{k}": v for k, v in vars(self.ground.stats).items()}
+        if (signing := self.ground.signing) is not None:
+            out.update({f"ground_signing_{k}": v for k, v in vars(signing.stats).items()})
         out.update({f"vehicles_{k}": v for k, v in self.vehicles.stats().items()})
         if self._tlog is not None:
             out["tlog_frames"] = self._tlog.frames

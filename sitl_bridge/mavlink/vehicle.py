@@ -56,6 +56,7 @@ from sitl_bridge.mavlink.codec import (
     parse_datagram,
 )
 from sitl_bridge.mavlink.impair import Impairment
+from sitl_bridge.mavlink.signing import Signing
 from sitl_bridge.world.base import VehicleTruth
 from sitl_bridge.world.world import World
 
@@ -464,8 +465,13 @@ class VehicleServer:
         base_port: int = 0,
         bind_host: str = "127.0.0.1",
         allow_sysids: Sequence[int] = (PLANNER_SYSID,),
+        signing: Signing | None = None,
     ) -> None:
+        """``signing``: every frame sent is signed, and only correctly signed, fresh frames
+        received are acted on (the key, not the sysid, says who may command); without it,
+        commands are taken only from ``allow_sysids``."""
         self.world = world
+        self.signing = signing
         sc = world.scenario
         self.frame = FlatEarth(sc.origin.lat_deg, sc.origin.lon_deg)
         self.tlog = tlog
@@ -520,6 +526,8 @@ class VehicleServer:
                 out[k] = out.get(k, 0) + v
         out["datagrams_sent"] = sum(sum(e.tx.values()) for e in self.all_endpoints())
         out["datagrams_received"] = sum(sum(e.rx.values()) for e in self.all_endpoints())
+        if self.signing is not None:
+            out.update({f"signing_{k}": v for k, v in vars(self.signing.stats).items()})
         return out
 
     # ------------------------------------------------------------------ out
@@ -529,6 +537,8 @@ class VehicleServer:
             return
         mav = self.systems[vid].mav
         data = b"".join(m if isinstance(m, bytes) else m.pack(mav) for m in msgs)
+        if self.signing is not None:
+            data = self.signing.sign(data)
         for ep, to in endpoints:
             ep.send(data, to)
         if self.tlog is not None:
@@ -583,6 +593,8 @@ class VehicleServer:
     def _datagram(self, data: bytes, addr: Address, ep: Endpoint, truth: dict, only: int | None):
         if self.tlog is not None:
             self.tlog.write(self.world.time_s, data)
+        if self.signing is not None:
+            data = b"".join(self.signing.accepted_frames(data, ep.address))
         msgs, bad = _messages(data)
         if bad:
             self.bad_datagrams += 1
@@ -605,7 +617,8 @@ class VehicleServer:
                     sysm.stats.ignored += 1
                     continue
                 src = msg.get_srcSystem()
-                if _commanding(msg) and src not in self.allowed_sysids:
+                if (self.signing is None and _commanding(msg)
+                        and src not in self.allowed_sysids):  # fmt: skip
                     sysm.stats.rejected += 1
                     self._warn_stranger(vid, src, ep, addr)
                     continue
