@@ -129,4 +129,11 @@ def describe(result: PlanResult) -> str:
     )
     for j, reason in result.unengaged:
         lines.append(f"target {j} not engaged: {reason}")
+    st = result.stats
+    line = (f"link: {st['commands_sent']} commands sent, {st['acks_accepted']} accepted, "
+            f"{st['retries']} retries")  # fmt: skip
+    if "signing_accepted" in st:
+        line += (f"; refused {st['signing_unsigned']} unsigned, {st['signing_bad_signature']} "
+                 f"wrongly signed and {st['signing_replayed']} replayed frames")  # fmt: skip
+    lines.append(line)
     return "\n".join(lines)

@@ -177,8 +177,9 @@ def test_serve_and_plan_as_two_processes_engage_the_targets(tmp_path, signed):
     assert code == 130
     handled = re.search(r"link: (\d+) commands handled", out)
     assert handled and int(handled.group(1)) > 50, out  # the planner's commands were obeyed
-    if signed:
+    if signed:  # on both sides
         assert "refused 0 unsigned, 0 wrongly signed and 0 replayed frames" in out, out
+        assert "refused 0 unsigned, 0 wrongly signed and 0 replayed" in planner.stdout
 
 
 def test_sigterm_and_ctrl_c_end_serve_and_plan_cleanly(tmp_path):
