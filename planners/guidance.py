@@ -100,10 +100,16 @@ def terminal_homing(
     speed lost in a turn) does not show in the miss. None (follow the plan) outside that
     window, or when the target is more than ``config.terminal_max_error_deg`` off the nose
     (a pass that would need a turn is the plan's to fly). The speed stays the plan's: the
-    speed lag is too slow to matter in the last seconds."""
-    if not 0.0 < time_to_go_s <= config.terminal_s:
+    speed lag is too slow to matter in the last seconds.
+
+    A vehicle running late (the airframe slower than its model) is still short of the target
+    when the group's time comes: its time to go is then the range over its speed, so homing
+    goes on to the pass instead of ending at the group's time."""
+    dx, dy = point[0] - state.x_m, point[1] - state.y_m
+    time_to_go_s = max(time_to_go_s, math.hypot(dx, dy) / max(state.speed_mps, 1.0))
+    if not time_to_go_s <= config.terminal_s:
         return None
-    bearing = math.atan2(point[1] - state.y_m, point[0] - state.x_m)
+    bearing = math.atan2(dy, dx)
     err = wrap_pi(bearing - state.theta_rad)
     if abs(err) > math.radians(config.terminal_max_error_deg):
         return None
