@@ -54,7 +54,7 @@ class StrategyConfig:
     max_time_s: float = 3600.0  # the run's guard (used by the runner)
     control_period_s: float = 0.05  # how long each setpoint is held (0: continuously updated)
     final_approach_s: float = 2.0  # no re-solve closer to the arrival than this
-    terminal_s: float = 2.0  # home on the target (course to it) in the last seconds
+    terminal_s: float = 4.0  # home on the target (course to it) in the last seconds
     terminal_max_error_deg: float = 30.0  # ... when the target is this close to the nose
     replan_miss_m: float = 1.0  # re-solve only when the plan, from the current state, misses more
     attempt_grace_s: float = 20.0  # an attempt fails if a member has not arrived this long after

@@ -355,3 +355,24 @@ def test_an_attempt_open_when_the_run_ends_is_recorded_as_failed():
     open_at_end = [a for a in result.attempts if a.reason.startswith("the run ended")]
     assert open_at_end and not any(a.engaged for a in open_at_end)
     assert {j for j, _ in result.unengaged} == {1, 2}
+
+
+def test_terminal_homing_goes_on_for_a_vehicle_running_late():
+    """The group's time has come but the vehicle (slower than its model) is 100 m short with
+    the target 10 degrees off its nose: it keeps homing to its pass (it used to stop at the
+    group's time and fly the plan's last heading past the target). Far off, or with the target
+    behind, it does not."""
+    import math as m
+
+    from planners import guidance
+    from planners.model import TYPE1, State
+    from planners.strategy import StrategyConfig
+
+    cfg = StrategyConfig()
+    st = State(0.0, 0.0, 0.0, 135.0)
+    ahead = (100.0 * m.cos(m.radians(10)), 100.0 * m.sin(m.radians(10)))
+    heading = guidance.terminal_homing(st, TYPE1, ahead, -0.3, cfg)
+    assert heading is not None and heading > 0.0  # turning towards it (left, +theta)
+    assert guidance.terminal_homing(st, TYPE1, (5000.0, 100.0), -0.3, cfg) is None
+    assert guidance.terminal_homing(st, TYPE1, (-100.0, 0.0), -0.3, cfg) is None
+    assert guidance.terminal_homing(st, TYPE1, ahead, cfg.terminal_s + 0.5, cfg) is None
