@@ -5,6 +5,7 @@ of parallel work; inside a run the per-vehicle solves use plain ``map``."""
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -182,29 +183,129 @@ def _local(jobs: Sequence[tuple], workers: int) -> Iterator[tuple[BatchRow, dict
     pool.shutdown(wait=True)
 
 
-def _ray_init(address: str | None):
-    try:
-        import ray
-    except ImportError:
-        raise RayError(
-            "Ray is not installed: pip install 'sitl-bridge[ray]' (or pip install ray)"
-        ) from None
-    try:
-        ray.init(address=address or None, ignore_reinit_error=True, log_to_driver=False)
-    except Exception as exc:
-        raise RayError(f"cannot start or reach the Ray cluster: {_one_line(exc)}") from None
-    return ray
+RAY_CONNECT_TIMEOUT_S = 5.0  # to reach a cluster's address before handing it to Ray
 
 
-def _ray(ray, jobs: Sequence[tuple]):
-    remote = ray.remote(run_one)
-    pending = {remote.remote(j): j for j in jobs}
-    while pending:
+def ray_address(text: str) -> tuple[str, int] | None:
+    """``HOST:PORT`` (or ``ray://HOST:PORT``) of ``--ray ADDRESS`` as (host, port); None for
+    ``auto`` (the cluster ``ray start`` made on this machine); ValueError otherwise."""
+    if text == "auto":
+        return None
+    rest = text.removeprefix("ray://")
+    host, sep, port = rest.rpartition(":")
+    host = host.strip("[]")
+    if not sep or not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+        shown = text if len(text) <= 60 else text[:50] + "..."
+        raise ValueError(f"expected HOST:PORT, ray://HOST:PORT or auto, got {shown!r}")
+    return host, int(port)
+
+
+def _reachable(host: str, port: int, timeout_s: float) -> None:
+    """Something listens at host:port (:class:`RayError` saying what when not): Ray itself
+    retries an address where nothing listens for minutes."""
+    import socket
+
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            pass
+    except TimeoutError:
+        raise RayError(f"nothing answered at {host}:{port} within {timeout_s:g} s") from None
+    except OSError as exc:
+        why = exc.strerror or str(exc) or type(exc).__name__
+        raise RayError(f"no Ray cluster at {host}:{port}: {why}") from None
+
+
+def stage_packages(into: str | Path) -> list[str]:
+    """Copies of the ``sitl_bridge`` and ``planners`` packages under ``into``, laid out as a
+    wheel installs them (the identified configurations as ``sitl_bridge/aircraft/``), for a
+    Ray runtime environment's ``py_modules``: nodes import the package from there and need
+    no checkout. Returns the two directories."""
+    import shutil
+
+    import planners
+    import sitl_bridge
+    from sitl_bridge.airframes import AIRCRAFT_DIR
+
+    into = Path(into)
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".*")
+    out = []
+    for module in (sitl_bridge, planners):
+        src = Path(module.__file__).resolve().parent
+        dst = into / src.name
+        shutil.copytree(src, dst, ignore=ignore)
+        out.append(str(dst))
+    aircraft = into / "sitl_bridge" / "aircraft"
+    if not aircraft.is_dir():  # a checkout or an editable install: aircraft/ at its top level
+        shutil.copytree(AIRCRAFT_DIR, aircraft, ignore=ignore)
+    return out
+
+
+class _RaySession:
+    """``ray.init`` and, whatever happens after it (an error, Ctrl-C), ``ray.shutdown``.
+
+    Without an address: a local cluster of ``num_cpus`` CPUs (never another cluster found on
+    the machine), no dashboard. With one: that cluster, joined with a runtime environment whose
+    ``py_modules`` carry this package (:func:`stage_packages`)."""
+
+    def __init__(self, address: str | None, num_cpus: int) -> None:
+        self.address = address
+        self.num_cpus = num_cpus
+        self.ray = None
+
+    def __enter__(self):
+        import logging
+        import tempfile
+
+        try:
+            import ray
+        except ImportError:
+            raise RayError(
+                "Ray is not installed: pip install 'sitl-bridge[ray]' (or pip install ray)"
+            ) from None
+        quiet = {"log_to_driver": False, "logging_level": logging.WARNING}
+        where = ray_address(self.address) if self.address else None
+        if where is not None:
+            _reachable(*where, RAY_CONNECT_TIMEOUT_S)
+        try:
+            if not self.address:
+                ray.init(address="local", num_cpus=self.num_cpus, include_dashboard=False, **quiet)
+            else:
+                with tempfile.TemporaryDirectory(prefix="sitl-bridge-ray-") as tmp:
+                    env = {"py_modules": stage_packages(tmp)}
+                    ray.init(address=self.address, runtime_env=env, **quiet)  # uploads them
+        except Exception as exc:
+            if ray.is_initialized():
+                ray.shutdown()
+            raise RayError(f"cannot start or reach the Ray cluster: {_one_line(exc)}") from None
+        except BaseException:  # Ctrl-C while it starts
+            ray.shutdown()
+            raise
+        self.ray = ray
+        return ray
+
+    def __exit__(self, *exc_info) -> None:
+        if self.ray is not None:
+            self.ray.shutdown()
+
+
+def _ray(ray, jobs: Sequence[tuple]) -> Iterator[tuple[BatchRow, dict | None]]:
+    remote = ray.remote(num_cpus=1, max_retries=0)(run_one)
+    window = 4 * max(1, int(ray.cluster_resources().get("CPU", 1)))
+    todo = iter(jobs)
+    pending: dict = {}
+    while True:
+        while len(pending) < window:  # as the pool: not every job in the object store at once
+            job = next(todo, None)
+            if job is None:
+                break
+            pending[remote.remote(job)] = job
+        if not pending:
+            break
         done, _ = ray.wait(list(pending), num_returns=1)
         job = pending.pop(done[0])
         try:
             yield ray.get(done[0])
-        except Exception as exc:  # the task's worker died
+        except Exception as exc:  # the task's worker died, or its result could not travel back
             yield failed_row(job[0], job[1], exc, None, job[2] if len(job) > 2 else None), None
 
 
@@ -254,27 +355,29 @@ def run_batch(
     old = read_rows(csv_path) if resume else []
     kept = {_key(r): r for r in old if not r["error"] and _parses(r)}
     todo = [j for j in jobs if (j[0].name, j[0].seed, j[1]) not in kept]
-    ray = _ray_init(ray_address) if use_ray and todo else None
-    (out / "runs").mkdir(parents=True, exist_ok=True)
-    fresh = not resume or not csv_path.exists()
     rows: dict[tuple[str, int, str], BatchRow] = {}
-    with csv_path.open("w" if fresh else "a", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=BATCH_COLUMNS, lineterminator="\n")
-        if fresh:
-            w.writeheader()
-            f.flush()
-        results = _ray(ray, todo) if ray is not None else _local(todo, n) if todo else iter(())
-        for row, summ in results:
-            if summ is not None:
-                try:
-                    _write_atomic(out / run_file(*row.key), json.dumps(summ, indent=2))
-                except OSError as exc:
-                    row = replace(row, error=f"cannot write {run_file(*row.key)}: {_one_line(exc)}")
-            rows[row.key] = row
-            w.writerow(_csv_row(row))
-            f.flush()
-            if on_done is not None:
-                on_done(row)
+    with contextlib.ExitStack() as stack:  # Ray (when asked for) is shut down however it ends
+        ray = stack.enter_context(_RaySession(ray_address, n)) if use_ray and todo else None
+        (out / "runs").mkdir(parents=True, exist_ok=True)
+        fresh = not resume or not csv_path.exists()
+        with csv_path.open("w" if fresh else "a", newline="", encoding="utf-8") as f:
+            w = csv.DictWriter(f, fieldnames=BATCH_COLUMNS, lineterminator="\n")
+            if fresh:
+                w.writeheader()
+                f.flush()
+            results = _ray(ray, todo) if ray is not None else _local(todo, n) if todo else iter(())
+            for row, summ in results:
+                if summ is not None:
+                    try:
+                        _write_atomic(out / run_file(*row.key), json.dumps(summ, indent=2))
+                    except OSError as exc:
+                        why = f"cannot write {run_file(*row.key)}: {_one_line(exc)}"
+                        row = replace(row, error=why)
+                rows[row.key] = row
+                w.writerow(_csv_row(row))
+                f.flush()
+                if on_done is not None:
+                    on_done(row)
     keys = {(j[0].name, j[0].seed, j[1]) for j in jobs}
     final = [r for r in old if _key(r) not in keys]  # other batches' rows first, as they were
     result = []

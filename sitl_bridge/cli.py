@@ -388,6 +388,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
         ResumeError,
         describe,
         parse_seeds,
+        ray_address,
         run_batch,
         run_file,
     )
@@ -407,6 +408,11 @@ def cmd_batch(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     if args.workers is not None and not 1 <= args.workers <= max_workers():
         raise UsageError(f"--workers: must be 1..{max_workers()} (4 per core), got {args.workers}")
+    if args.ray:
+        try:
+            ray_address(args.ray)
+        except ValueError as exc:
+            raise UsageError(f"--ray: {exc}") from None
     if len(args.scenarios) * (len(seeds) if seeds is not None else 1) > MAX_RUNS:
         raise UsageError(f"--seeds: at most {MAX_RUNS} runs in a batch (scenarios x seeds), got "
                          f"{len(args.scenarios)} x {len(seeds or ())}")  # fmt: skip

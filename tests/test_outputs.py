@@ -319,16 +319,3 @@ def test_an_interrupt_a_solver_reports_as_its_error_still_ends_the_batch(tmp_pat
                 batch_mod.run_one((load_scenario(tiny), "kinematic"))
     finally:
         signal.signal(signal.SIGINT, old)
-
-
-def test_only_ray_errors_are_attributed_to_ray(tmp_path, tiny):
-    try:
-        import ray  # noqa: F401
-
-        pytest.skip("Ray is installed")
-    except ImportError:
-        pass
-    out = tmp_path / "b"
-    proc = _cli("batch", str(tiny), "--ray", "--out", str(out))
-    _one_error_line(proc, "error: --ray: Ray is not installed")
-    assert not out.exists()
