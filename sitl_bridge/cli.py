@@ -727,7 +727,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     batch.add_argument(
         "--ray", nargs="?", const="", metavar="ADDRESS",
-        help="run on Ray (a local cluster, or the one at ADDRESS); needs the 'ray' extra",
+        help="run on Ray: alone, a local cluster of --workers CPUs for this batch; ADDRESS "
+        "(HOST:PORT, auto or ray://HOST:PORT): that cluster, to which the batch carries the "
+        "package (a runtime environment), so nodes need no checkout; needs the 'ray' extra",
     )  # fmt: skip
     batch.add_argument("--out", default="runs/batch", help="output directory")
     _add_link_options(batch)
