@@ -10,6 +10,8 @@ import csv
 import io
 import json
 import os
+import signal
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -266,6 +268,9 @@ class _RaySession:
         where = ray_address(self.address) if self.address else None
         if where is not None:
             _reachable(*where, RAY_CONNECT_TIMEOUT_S)
+        # ray.init replaces the SIGTERM handler (with sys.exit): a handler the command set stays
+        main = threading.current_thread() is threading.main_thread()
+        term = signal.getsignal(signal.SIGTERM) if main else None
         try:
             if not self.address:
                 ray.init(address="local", num_cpus=self.num_cpus, include_dashboard=False, **quiet)
@@ -280,6 +285,9 @@ class _RaySession:
         except BaseException:  # Ctrl-C while it starts
             ray.shutdown()
             raise
+        finally:
+            if callable(term):
+                signal.signal(signal.SIGTERM, term)
         self.ray = ray
         return ray
 
