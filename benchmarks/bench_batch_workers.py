@@ -58,9 +58,10 @@ def busy_s() -> float:
     return (user + nice + system + irq + softirq + steal) / os.sysconf("SC_CLK_TCK")
 
 
-def batch(paths: list[str], mode: list[str], out: Path) -> tuple[float, float, list[dict]]:
-    """The command's wall time, the CPU seconds the rest of the machine took meanwhile (other
-    users of a shared machine; Ray's own daemons count as ours only when reaped), its rows."""
+def batch(paths: list[str], mode: list[str], out: Path) -> tuple[float, float, float, list]:
+    """The command's wall time, its own CPU seconds and the CPU seconds the rest of the machine
+    took meanwhile (other users of a shared machine; Ray's workers count as the command's only
+    when reaped), and its rows."""
     argv = [sys.executable, "-m", "sitl_bridge.cli", "batch", *paths, "--backend", "jsbsim",
             "--link", "mavlink", "--no-plot", "--out", str(out), *mode]  # fmt: skip
     ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -73,7 +74,7 @@ def batch(paths: list[str], mode: list[str], out: Path) -> tuple[float, float, l
         raise SystemExit(f"error: {' '.join(mode)}: exit {proc.returncode}: {proc.stderr}")
     with (out / "batch.csv").open(newline="") as f:
         rows = [{k: v for k, v in r.items() if k not in TIMING} for r in csv.DictReader(f)]
-    return wall, max(0.0, busy - ours), rows
+    return wall, ours, max(0.0, busy - ours), rows
 
 
 def main() -> None:
@@ -92,11 +93,13 @@ def main() -> None:
         for r in range(args.rounds):
             order = list(MODES) if r % 2 == 0 else list(reversed(MODES))
             for mode in order:
-                wall, other, got = batch(paths, MODES[mode], Path(tmp) / f"r{r}-{mode[0]}")
+                out = Path(tmp) / f"r{r}-{mode[0]}"
+                wall, ours, other, got = batch(paths, MODES[mode], out)
                 walls[mode].append(wall)
                 others[mode].append(other / wall)
-                print(f"round {r + 1}: {mode:13s} {wall:6.1f} s  (the rest of the machine: "
-                      f"{other / wall:.2f} cores)", flush=True)  # fmt: skip
+                print(f"round {r + 1}: {mode:13s} {wall:6.1f} s  (cores: its own "
+                      f"{ours / wall:.2f}, the rest of the machine {other / wall:.2f})",
+                      flush=True)  # fmt: skip
                 first = rows.setdefault("first", got)
                 same = same and got == first
     load1 = os.getloadavg()
