@@ -384,6 +384,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
         ResumeError,
         describe,
         parse_seeds,
+        ray_address,
         run_batch,
         run_file,
     )
@@ -404,6 +405,11 @@ def cmd_batch(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     if args.workers is not None and not 1 <= args.workers <= max_workers():
         raise UsageError(f"--workers: must be 1..{max_workers()} (4 per core), got {args.workers}")
+    if args.ray:
+        try:
+            ray_address(args.ray)
+        except ValueError as exc:
+            raise UsageError(f"--ray: {exc}") from None
     if len(args.scenarios) * (len(seeds) if seeds is not None else 1) > MAX_RUNS:
         raise UsageError(f"--seeds: at most {MAX_RUNS} runs in a batch (scenarios x seeds), got "
                          f"{len(args.scenarios)} x {len(seeds or ())}")  # fmt: skip
@@ -743,7 +749,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     batch.add_argument(
         "--ray", nargs="?", const="", metavar="ADDRESS",
-        help="run on Ray (a local cluster, or the one at ADDRESS); needs the 'ray' extra",
+        help="run on Ray: alone, a local cluster of --workers CPUs for this batch; ADDRESS "
+        "(HOST:PORT, auto or ray://HOST:PORT): that cluster, to which the batch carries the "
+        "package (a runtime environment), so nodes need no checkout; needs the 'ray' extra",
     )  # fmt: skip
     batch.add_argument("--out", default="runs/batch", help="output directory")
     _add_link_options(batch)
