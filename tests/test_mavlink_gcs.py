@@ -49,11 +49,12 @@ def start_serve(path: Path, *extra: str) -> tuple[subprocess.Popen, dict[int, st
     raise AssertionError(f"serve did not start: {proc.stderr.read() if proc.stderr else ''}")
 
 
-def stop(proc: subprocess.Popen) -> tuple[int, str]:
-    proc.send_signal(signal.SIGINT)
+def stop(proc: subprocess.Popen, sig: int = signal.SIGINT) -> tuple[int, str, float, str]:
+    """Signal ``proc`` (Ctrl-C by default); its status, stdout, seconds to end, stderr."""
+    proc.send_signal(sig)
     t0 = time.monotonic()
-    out, _ = proc.communicate(timeout=10)
-    return proc.returncode, out, time.monotonic() - t0
+    out, err = proc.communicate(timeout=30)
+    return proc.returncode, out, time.monotonic() - t0, err
 
 
 def course_deg(m) -> float:
@@ -144,7 +145,7 @@ def test_a_ground_station_sees_and_steers_the_fleet(tmp_path):
         assert far < 3500.0  # round where it was (radius 1500 m)
     finally:
         conn.close()
-        code, out, took = stop(proc)
+        code, out, took, _ = stop(proc)
     assert code == 130 and took < 2.0, (code, took, out)
     assert "served" in out
 
@@ -166,7 +167,7 @@ def test_serve_and_plan_as_two_processes_engage_the_targets(tmp_path, signed):
              "5", *signing], capture_output=True, text=True, timeout=120, env={**os.environ},
         )  # fmt: skip
     finally:
-        code, out, _ = stop(proc)
+        code, out, _, _ = stop(proc)
     print(planner.stdout, out)
     assert planner.returncode == 0, planner.stderr
     assert "engaged: 1" in planner.stdout  # the planner's view
@@ -204,20 +205,14 @@ def test_sigterm_and_ctrl_c_end_serve_and_plan_cleanly(tmp_path):
             if line.startswith("planning for"):
                 break
         time.sleep(1.0)  # commanding
-        t0 = time.monotonic()
-        planner.send_signal(signal.SIGTERM)
-        _, err = planner.communicate(timeout=30)
-        took = time.monotonic() - t0
+        code, _, took, err = stop(planner, signal.SIGTERM)
         print(f"plan ended {took:.2f} s after SIGTERM")
-        assert planner.returncode == 143 and took < 10, err
+        assert code == 143 and took < 10, err
         assert err.strip() == "stopped by SIGTERM; sockets closed", err
     finally:
-        t0 = time.monotonic()
-        proc.send_signal(signal.SIGTERM)
-        out, err = proc.communicate(timeout=30)
-        took = time.monotonic() - t0
+        code, out, took, err = stop(proc, signal.SIGTERM)
     print(f"serve ended {took:.2f} s after SIGTERM")
-    assert proc.returncode == 143 and took < 10, err
+    assert code == 143 and took < 10, err
     assert err.strip() == "stopped by SIGTERM; sockets closed", err
     assert "served" in out
     data = tlog.read_bytes()
@@ -232,5 +227,5 @@ def test_sigterm_and_ctrl_c_end_serve_and_plan_cleanly(tmp_path):
 
     proc, _ = start_serve(path, "--realtime", "5")
     time.sleep(0.5)
-    code, _, took = stop(proc)  # Ctrl-C
+    code, _, took, _ = stop(proc)  # Ctrl-C
     assert code == 130 and took < 10

@@ -19,11 +19,11 @@ from pymavlink.generator.mavcrc import x25crc
 
 from sitl_bridge.mavlink.codec import mavlink
 
-try:  # what pymavlink itself uses when it is there
-    from fastcrc.crc16 import mcrf4xx as _mcrf4xx
+try:  # what pymavlink itself uses when it is there: MAVLink's CRC-16/MCRF4XX
+    from fastcrc.crc16 import mcrf4xx
 except ImportError:  # pragma: no cover
 
-    def _mcrf4xx(data: bytes, crc: int = 0xFFFF) -> int:
+    def mcrf4xx(data: bytes, crc: int = 0xFFFF) -> int:
         c = x25crc()
         c.crc = crc
         c.accumulate(data)
@@ -84,7 +84,7 @@ def pack(mav: Any, msgid: int, *values: float) -> bytes:
         "<BBBBBBBHB", 0xFD, len(payload), 0, 0, seq, mav.srcSystem, mav.srcComponent,
         msgid & 0xFFFF, msgid >> 16,
     )  # fmt: skip
-    crc = _mcrf4xx(head[1:] + payload + d.crc_extra)
+    crc = mcrf4xx(head[1:] + payload + d.crc_extra)
     return head + payload + struct.pack("<H", crc)
 
 
@@ -102,7 +102,7 @@ def decode(frame: bytes) -> tuple[int, int, int, tuple[Any, ...]] | None:
     if d is None:
         return None
     end = 10 + plen
-    crc = _mcrf4xx(frame[1:end] + d.crc_extra)
+    crc = mcrf4xx(frame[1:end] + d.crc_extra)
     if crc != frame[end] | (frame[end + 1] << 8):
         return None
     payload = frame[10:end]

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sitl_bridge.mavlink.codec import frames_of, mavlink
+from sitl_bridge.mavlink.fast import mcrf4xx
 
 SIGNING_EPOCH_S = 1_420_070_400  # 2015-01-01T00:00:00Z
 NEW_STREAM_WINDOW = 6_000_000  # one minute, in 10 microsecond units
@@ -94,18 +95,6 @@ def _crc_extra(msgid: int) -> bytes | None:
     return extra
 
 
-try:
-    from fastcrc.crc16 import mcrf4xx as _mcrf4xx
-except ImportError:  # pragma: no cover
-    from pymavlink.generator.mavcrc import x25crc
-
-    def _mcrf4xx(data: bytes, crc: int = 0xFFFF) -> int:
-        c = x25crc()
-        c.crc = crc
-        c.accumulate(data)
-        return c.crc
-
-
 @dataclass
 class SigningStats:
     signed: int = 0  # frames this side signed
@@ -148,7 +137,7 @@ class Signing:
             return frame
         end = 10 + frame[1]
         head = bytes((0xFD, frame[1], frame[2] | SIGNED)) + frame[3:end]
-        crc = _mcrf4xx(head[1:] + extra)
+        crc = mcrf4xx(head[1:] + extra)
         body = head + struct.pack("<H", crc) + struct.pack("<BQ", self.link_id,
                                                            self._next_timestamp())[:7]  # fmt: skip
         self.stats.signed += 1
