@@ -1,17 +1,21 @@
 """Newton's method on the KKT system of the default formulation's NLP (:mod:`planners.nlp`),
-vectorised over many instances: the fast path of Problems 2 and 3 once an extremal family has
-given a start near the answer.
+for many instances: the fast path of Problems 2 and 3 once an extremal family (or the previous
+plan) has given a start near the answer.
 
-The CasADi functions (gradient, constraints, Jacobian, Hessian of the Lagrangian) are the IPOPT
-solver's own expressions, evaluated for all instances in one ``map`` call per iteration. The
-bounds are handled by an active set: the heading change at +-(w_max x duration) (full turn rate)
-and the speed command at v_min or v_max; a step that meets an inactive bound stops there and
-makes it active, and at a stationary point an active bound whose multiplier has the wrong sign
-is released. An answer is reported ``ok`` only when it satisfies the NLP's optimality
-conditions: stationarity and feasibility to tight tolerances, every active bound's multiplier of
-the right sign, and a positive semi-definite Hessian of the Lagrangian on the null space of the
-active constraints. A proximal (Levenberg) term, shrinking at every step, keeps the first steps
-from a rough start short.
+The CasADi expressions (gradient, constraints, Jacobian, Hessians) are the IPOPT solver's own,
+evaluated by one call of a compiled-once Function into preallocated buffers (about 25 us; a
+plain ``Function.__call__`` with its conversions cost 150 us, and the Newton iteration was
+bound by it). The bounds are handled by an active set: the heading change at +-(w_max x
+duration) (full turn rate), the speed command at v_min or v_max, a duration at its lower bound;
+Newton steps move in the space that keeps the active bounds (the reduced KKT system, at most
+3n + 3 unknowns), a step that meets an inactive bound stops there and makes it active, and at a
+stationary point an active bound whose multiplier has the wrong sign is released. An answer is
+reported ``ok`` only when it satisfies the NLP's optimality conditions: stationarity and
+feasibility to tight tolerances, every active bound's multiplier of the right sign, and a
+positive semi-definite Hessian of the Lagrangian on the null space of the active constraints.
+A proximal (Levenberg) term, shrinking at every step, keeps the first steps from a rough start
+short. Any number of pieces n works (a warm replan of a plan with pieces already flown has
+fewer than ``N_PIECES``).
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ import functools
 import casadi as ca
 import numpy as np
 
-from planners.nlp import N_PIECES, _default_expressions
+from planners.nlp import N_PARAMS, N_PIECES, _default_expressions
 
 N_Z = 3 * N_PIECES
 NEWTON_ITERS = 25
@@ -32,247 +36,264 @@ SIGN_TOL = 1e-4  # multipliers of active bounds may be this far on the wrong sid
 RHO0 = 0.3  # proximal term on the first step, shrinking each step (Levenberg)
 RHO_DECAY = 0.3
 MIN_S = 1e-4  # the shortest piece (0.01 s): a piece that would be shorter is held there
+MAX_RELEASES = 4
 
 
 @functools.cache
-def _kkt_function(problem: int = 2) -> ca.Function:
-    """(z, P, lambda) -> objective gradient, constraints, their Jacobian and the Hessian of the
-    Lagrangian of the default NLP of ``problem`` (the IPOPT solver's own expressions)."""
-    z, P, f, g, _ = _default_expressions(problem)
-    c = ca.vertcat(*g)
-    lam = ca.SX.sym("lam", c.shape[0])
-    hess = ca.hessian(f + ca.dot(lam, c), z)[0]
-    return ca.Function(
-        f"p{problem}_kkt", [z, P, lam], [ca.gradient(f, z), c, ca.jacobian(c, z), hess, f]
-    )
+def _kkt_function(problem: int = 2, n: int = N_PIECES) -> _Evaluator:
+    """The KKT parts of the default NLP of ``problem`` with ``n`` pieces (built once)."""
+    return _Evaluator(problem, n)
 
 
-@functools.cache
-def _kkt_mapped(problem: int, n: int) -> ca.Function:
-    return _kkt_function(problem).map(n)
+class _Evaluator:
+    """z, P -> objective gradient, constraints, their Jacobian, the Hessians of the objective
+    and of each constraint, and the objective of the default NLP (the IPOPT solver's own
+    expressions), in one CasADi call into preallocated buffers (the call costs about 25 us; the
+    usual ``Function.__call__`` with its conversions about 150 us). The Hessians are kept apart
+    so that the Hessian of the Lagrangian for any multipliers is a sum in numpy, without
+    another call. Not thread-safe (one buffer per process)."""
 
+    def __init__(self, problem: int, n: int) -> None:
+        z, P, f, g, _ = _default_expressions(problem, n)
+        c = ca.vertcat(*g)
+        self.n, self.nz, self.nc = n, 3 * n, c.shape[0]
+        parts = [ca.gradient(f, z), c, ca.vec(ca.densify(ca.jacobian(c, z)))]
+        parts.append(ca.vec(ca.densify(ca.hessian(f, z)[0])))
+        parts += [ca.vec(ca.densify(ca.hessian(c[i], z)[0])) for i in range(self.nc)]
+        out = ca.vertcat(*parts, f)
+        self.function = ca.Function(f"p{problem}_kkt{n}", [z, P], [out])
+        self._z = np.zeros(self.nz)
+        self._p = np.zeros(N_PARAMS)
+        self._res = np.zeros(out.shape[0])
+        self._buf, self._trigger = self.function.buffer()
+        self._buf.set_arg(0, memoryview(self._z))
+        self._buf.set_arg(1, memoryview(self._p))
+        self._buf.set_res(0, memoryview(self._res))
 
-def _evaluate(problem: int, Z: np.ndarray, Pm: np.ndarray, lam: np.ndarray):
-    """All KKT parts for K problems at once: arrays with K first."""
-    k = Z.shape[0]
-    fn = _kkt_function(problem) if k == 1 else _kkt_mapped(problem, k)
-    gf, c, jac, hess, f = fn(Z.T, Pm.T, lam.T)
-    gf = np.asarray(gf).T
-    c = np.asarray(c).T
-    jac = np.asarray(jac).reshape(-1, N_Z, k, order="F").transpose(2, 0, 1)
-    hess = np.asarray(hess).reshape(N_Z, N_Z, k, order="F").transpose(2, 0, 1)
-    return gf, c, jac, hess, np.asarray(f).ravel()
-
-
-def _linear_rows(rate_act: np.ndarray, q_act: np.ndarray, Z: np.ndarray, s_act: np.ndarray):
-    """Active bounds as linear equality rows A z = b (inactive rows masked): rate rows
-    d_j - rate_act_j s_j = 0, speed rows q_j = q_act_j."""
-    k, n = Z.shape[0], N_PIECES
-    A = np.zeros((k, 3 * n, N_Z))
-    b = np.zeros((k, 3 * n))
-    for j in range(n):
-        A[:, j, j] = 1.0
-        A[:, j, 2 * n + j] = -rate_act[:, j]
-        A[:, n + j, n + j] = 1.0
-        b[:, n + j] = np.clip(q_act[:, j], 0.0, 1.0)
-        A[:, 2 * n + j, 2 * n + j] = 1.0
-        b[:, 2 * n + j] = MIN_S
-    mask = np.concatenate([rate_act != 0, q_act >= 0, s_act], axis=1)
-    return A * mask[..., None], b * mask, mask
+    def __call__(self, z: np.ndarray, p: np.ndarray):
+        """(gf, c, J (nc x nz), [H_f, H_c1, ...], f) at z for parameters p (fresh arrays), or
+        None where any of them is not finite."""
+        nz, nc = self.nz, self.nc
+        self._z[:] = z
+        self._p[:] = p
+        self._trigger()
+        r = self._res.copy()
+        if not np.isfinite(r).all():
+            return None
+        gf, c = r[:nz], r[nz : nz + nc]
+        k = nz + nc
+        jac = r[k : k + nc * nz].reshape(nz, nc).T
+        k += nc * nz
+        hess = r[k : k + (nc + 1) * nz * nz].reshape(nc + 1, nz, nz)
+        return gf, c, jac, hess, float(r[-1])
 
 
 def newton_kkt(
     Z0: np.ndarray, Pm: np.ndarray, rate_act: np.ndarray, q_act: np.ndarray, problem: int = 2
 ):
-    """Vectorised Newton iteration on the KKT system of the default NLP of ``problem`` (2 or 3)
-    for K instances (rows), with an active set of bounds (``rate_act`` -1/0/+1 per piece: the
-    heading change at -s, free, +s; ``q_act`` -1 free, 0 or 1 the speed command at v_min or v_max),
-    updated as bounds are hit or their multipliers come out with the wrong sign. Returns
-    (z, objective, ok) with ok where every first- and second-order condition holds."""
-    k, n = Z0.shape[0], N_PIECES
-    nc = 3 if problem == 2 else 2
-    Z = Z0.copy()
-    rate_act, q_act = rate_act.astype(float).copy(), q_act.astype(float).copy()
-    lam = np.zeros((k, nc))
-    done = np.zeros(k, dtype=bool)
-    dead = np.zeros(k, dtype=bool)
-    releases = np.zeros(k, dtype=int)
-    m = N_Z + nc + 3 * n
-    s_act = np.zeros((k, n), dtype=bool)
-    eye = np.eye(m)
-    nu = np.zeros((k, 3 * n))
+    """Newton iteration on the KKT system of the default NLP of ``problem`` (2 or 3) for K
+    instances (rows of ``Z0``, each with ``n`` pieces: 3n columns), with an active set of
+    bounds (``rate_act`` -1/0/+1 per piece: the heading change at -s, free, +s; ``q_act`` -1
+    free, 0 or 1 the speed command at v_min or v_max), updated as bounds are hit or their
+    multipliers come out with the wrong sign. Returns (z, objective, ok) with ok where every
+    first- and second-order condition holds."""
+    k, nz = Z0.shape
+    ev = _kkt_function(problem, nz // 3)
+    Z = np.array(Z0, dtype=float)
     f = np.full(k, np.inf)
-    hess = np.zeros((k, N_Z, N_Z))
-    jac = np.zeros((k, nc, N_Z))
-    first = True
-    for it in range(NEWTON_ITERS):
-        live = np.flatnonzero(~done & ~dead)
-        if live.size == 0:
-            break
-        gf, c, jac_l, hess_l, f_l = _evaluate(problem, Z[live], Pm[live], lam[live])
-        A, b, mask = _linear_rows(rate_act[live], q_act[live], Z[live], s_act[live])
-        if first:  # least-squares multipliers at the start, so the first Hessian is sensible
-            first = False
-            G = np.concatenate([jac_l, A], axis=1)  # (k, nc + 2n, N_Z)
-            mult = np.stack(
-                [np.linalg.lstsq(Gk.T, -g, rcond=None)[0] for Gk, g in zip(G, gf, strict=True)]
-            )
-            lam[live], nu[live] = mult[:, :nc], mult[:, nc:] * mask
-            gf, c, jac_l, hess_l, f_l = _evaluate(problem, Z[live], Pm[live], lam[live])
-        jac[live], hess[live], f[live] = jac_l, hess_l, f_l
-        K = np.zeros((live.size, m, m))
-        K[:, :N_Z, :N_Z] = hess_l + max(RHO0 * RHO_DECAY**it, 1e-9) * np.eye(N_Z)
-        K[:, N_Z : N_Z + nc, :N_Z] = jac_l
-        K[:, :N_Z, N_Z : N_Z + nc] = jac_l.transpose(0, 2, 1)
-        K[:, N_Z + nc :, :N_Z] = A
-        K[:, :N_Z, N_Z + nc :] = A.transpose(0, 2, 1)
-        off = ~mask
-        K[:, N_Z + nc :, :] *= mask[..., None]
-        K[:, :, N_Z + nc :] *= mask[:, None, :]
-        K[:, N_Z + nc :, N_Z + nc :] += off[:, :, None] * eye[N_Z + nc :, N_Z + nc :]
-        Zl = Z[live]
-        rhs = -np.concatenate([gf, c, (np.einsum("kij,kj->ki", A, Zl) - b) * mask], axis=1)
-        # stationarity and feasibility at the current point, with the current multipliers
-        stat = gf + np.einsum("kij,ki->kj", jac_l, lam[live])
-        stat += np.einsum("kij,ki->kj", A, nu[live] * mask)
-        conv = (np.abs(stat).max(axis=1) < STAT_TOL) & (np.abs(c).max(axis=1) < FEAS_TOL)
-        conv &= np.abs(rhs[:, N_Z + nc :]).max(axis=1) < FEAS_TOL
-        try:
-            sol = np.linalg.solve(K, rhs[..., None])[..., 0]
-        except np.linalg.LinAlgError:
-            sol = np.stack(
-                [np.linalg.lstsq(Kk, r, rcond=None)[0] for Kk, r in zip(K, rhs, strict=True)]
-            )
-        dz = sol[:, :N_Z]
-        new_lam, new_nu = sol[:, N_Z : N_Z + nc], sol[:, N_Z + nc :] * mask
-        for a, i in enumerate(live):
-            if conv[a]:
-                wrong = _wrong_signs(nu[i], rate_act[i], q_act[i], s_act[i])
-                if wrong is None:
-                    done[i] = True
-                    continue
-                if releases[i] >= 4:
-                    dead[i] = True
-                    continue
-                releases[i] += 1
-                if wrong < n:
-                    rate_act[i, wrong] = 0.0
-                elif wrong < 2 * n:
-                    q_act[i, wrong - n] = -1.0
-                else:
-                    s_act[i, wrong - 2 * n] = False
-                continue
-            if not np.all(np.isfinite(dz[a])):
-                dead[i] = True
-                continue
-            alpha, block = _step_length(Zl[a], dz[a], rate_act[i], q_act[i], s_act[i])
-            alpha = min(alpha, 0.5 / max(np.abs(dz[a]).max(), 1e-300))  # damp long steps
-            if alpha < 1e-12 and block is None:
-                dead[i] = True
-                continue
-            z = Zl[a] + alpha * dz[a]
-            lam[i] += alpha * (new_lam[a] - lam[i])
-            nu[i] += alpha * (new_nu[a] - nu[i])
-            if block is not None:  # the bound that stopped the step becomes active
-                kind, j, val = block
-                if kind == "q":
-                    q_act[i, j] = val
-                elif kind == "rate":
-                    rate_act[i, j] = val
-                else:  # a piece shrinks to MIN_S: its duration's lower bound is active
-                    s_act[i, j] = True
-            d, q = z[:n], z[n : 2 * n]
-            for j in range(n):
-                if rate_act[i, j] != 0:
-                    d[j] = rate_act[i, j] * z[2 * n + j]
-                if q_act[i, j] >= 0:
-                    q[j] = q_act[i, j]
-                if s_act[i, j]:
-                    z[2 * n + j] = MIN_S
-                    if rate_act[i, j] != 0:
-                        d[j] = rate_act[i, j] * MIN_S
-            Z[i] = z
-    ok = done & _second_order_ok(hess, jac, rate_act, q_act, s_act)
+    ok = np.zeros(k, dtype=bool)
+    for i in range(k):
+        Z[i], f[i], ok[i] = _newton_one(ev, Z[i], Pm[i], rate_act[i], q_act[i])
     return Z, f, ok
 
 
-def _step_length(z, dz, rate_act, q_act, s_act):
+def _free_basis(n: int, rate_act, q_act, s_act) -> np.ndarray:
+    """Columns spanning the moves that keep the active bounds: z = z_active + E y. A piece's
+    heading change at its bound moves with its duration (d = rate_act s); a speed command at a
+    bound and a duration at its lower bound are fixed."""
+    cols = []
+    for j in range(n):
+        if not s_act[j]:
+            if rate_act[j] != 0:
+                e = np.zeros(3 * n)
+                e[j], e[2 * n + j] = rate_act[j], 1.0
+                cols.append(e)
+            else:
+                cols.append(_unit(3 * n, j))
+                cols.append(_unit(3 * n, 2 * n + j))
+        elif rate_act[j] == 0:
+            cols.append(_unit(3 * n, j))
+        if q_act[j] < 0:
+            cols.append(_unit(3 * n, n + j))
+    return np.array(cols).T if cols else np.zeros((3 * n, 0))
+
+
+def _unit(size: int, j: int) -> np.ndarray:
+    e = np.zeros(size)
+    e[j] = 1.0
+    return e
+
+
+def _project(z: np.ndarray, n: int, rate_act, q_act, s_act) -> None:
+    """Put z exactly on its active bounds (in place)."""
+    for j in range(n):
+        if s_act[j]:
+            z[2 * n + j] = MIN_S
+        if rate_act[j] != 0:
+            z[j] = rate_act[j] * z[2 * n + j]
+        if q_act[j] >= 0:
+            z[n + j] = q_act[j]
+
+
+def _newton_one(ev: _Evaluator, z0, p, rate0, q0):
+    """One instance: Newton in the space of the moves that keep the active bounds (the
+    reduced KKT system, at most 3n + 3 unknowns), the bounds' multipliers recovered from
+    stationarity. Returns (z, objective, ok)."""
+    n, nc = ev.n, ev.nc
+    z = np.array(z0, dtype=float)
+    rate_act = [float(r) for r in rate0]
+    q_act = [float(q) for q in q0]
+    s_act = [False] * n
+    _project(z, n, rate_act, q_act, s_act)
+    parts = ev(z, p)
+    if parts is None:
+        return z, np.inf, False
+    gf, c, jac, hs, fval = parts
+    basis = None
+    lam = None
+    releases = 0
+    for it in range(NEWTON_ITERS):
+        if basis is None:
+            basis = _free_basis(n, rate_act, q_act, s_act)
+        jr = jac @ basis
+        gr = basis.T @ gf
+        if lam is None:  # least-squares multipliers at the start, so the first Hessian is sensible
+            lam = np.linalg.lstsq(jr.T, -gr, rcond=None)[0] if basis.shape[1] else np.zeros(nc)
+        stat = gf + jac.T @ lam
+        if np.abs(basis.T @ stat).max(initial=0.0) < STAT_TOL and np.abs(c).max() < FEAS_TOL:
+            wrong = _wrong_sign(stat, n, rate_act, q_act, s_act)
+            if wrong is None:
+                return z, fval, _second_order(hs, lam, jr, basis)
+            if releases >= MAX_RELEASES:
+                return z, fval, False
+            releases += 1
+            kind, j = wrong
+            if kind == 0:
+                rate_act[j] = 0.0
+            elif kind == 1:
+                q_act[j] = -1.0
+            else:
+                s_act[j] = False
+            basis = None
+            continue
+        m = basis.shape[1]
+        hess = hs[0] + np.tensordot(lam, hs[1:], 1)
+        kkt = np.zeros((m + nc, m + nc))
+        kkt[:m, :m] = basis.T @ hess @ basis
+        kkt[:m, :m] += max(RHO0 * RHO_DECAY**it, 1e-9) * (basis.T @ basis)
+        kkt[m:, :m] = jr
+        kkt[:m, m:] = jr.T
+        rhs = -np.concatenate([gr, c])
+        try:
+            sol = np.linalg.solve(kkt, rhs)
+        except np.linalg.LinAlgError:
+            sol = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
+        dz = basis @ sol[:m]
+        if not np.all(np.isfinite(sol)):
+            return z, fval, False
+        alpha, block = _step_length(z, dz, n, rate_act, q_act, s_act)
+        alpha = min(alpha, 0.5 / max(np.abs(dz).max(initial=0.0), 1e-300))  # damp long steps
+        if alpha < 1e-12 and block is None:
+            return z, fval, False
+        lam = lam + alpha * (sol[m:] - lam)
+        if block is not None:  # the bound that stopped the step becomes active
+            kind, j, val = block
+            if kind == "q":
+                q_act[j] = val
+            elif kind == "rate":
+                rate_act[j] = val
+            else:  # a piece shrinks to MIN_S: its duration's lower bound is active
+                s_act[j] = True
+            basis = None
+        if alpha > 0.0 or block is not None:
+            z = z + alpha * dz
+            _project(z, n, rate_act, q_act, s_act)
+            parts = ev(z, p)
+            if parts is None:
+                return z, np.inf, False
+            gf, c, jac, hs, fval = parts
+    return z, fval, False
+
+
+def _step_length(z, dz, n, rate_act, q_act, s_act):
     """Largest step in [0, 1] keeping the inactive bounds, and the bound that blocks it:
     ('q', piece, 0 or 1), ('rate', piece, -1 or +1) or ('s', piece, 0)."""
-    n = N_PIECES
-    d, q, s = z[:n], z[n : 2 * n], z[2 * n :]
-    dd, dq, ds = dz[:n], dz[n : 2 * n], dz[2 * n :]
     alpha, block = 1.0, None
+    zl, dl = z.tolist(), dz.tolist()
     for j in range(n):
+        d, q, s = zl[j], zl[n + j], zl[2 * n + j]
+        dd, dq, ds = dl[j], dl[n + j], dl[2 * n + j]
         if q_act[j] < 0:
             for bound, sign in ((0.0, -1.0), (1.0, 1.0)):
-                if sign * dq[j] > 0:
-                    a = (bound - q[j]) / dq[j]
+                if sign * dq > 0:
+                    a = (bound - q) / dq
                     if a < alpha:
                         alpha, block = max(a, 0.0), ("q", j, bound)
         if rate_act[j] == 0:
             for sign in (1.0, -1.0):  # sign * d <= s
-                rate = sign * dd[j] - ds[j]
+                rate = sign * dd - ds
                 if rate > 0:
-                    a = (s[j] - sign * d[j]) / rate
+                    a = (s - sign * d) / rate
                     if a < alpha:
                         alpha, block = max(a, 0.0), ("rate", j, sign)
-        if ds[j] < 0 and not s_act[j]:
-            a = (s[j] - MIN_S) / -ds[j]
+        if ds < 0 and not s_act[j]:
+            a = (s - MIN_S) / -ds
             if a < alpha:
                 alpha, block = max(a, 0.0), ("s", j, 0.0)
     return alpha, block
 
 
-def _wrong_signs(
-    nu: np.ndarray, rate_act: np.ndarray, q_act: np.ndarray, s_act: np.ndarray
-) -> int | None:
-    """Index of the active bound whose multiplier is most on the wrong side, or None.
+def _wrong_sign(stat: np.ndarray, n: int, rate_act, q_act, s_act) -> tuple[int, int] | None:
+    """The active bound whose multiplier is most on the wrong side, as (kind, piece) with kind
+    0 rate, 1 speed, 2 duration; or None. ``stat`` is the gradient of f + lam c; the bounds'
+    multipliers nu make it vanish: with the rows d - rate_act s = 0, q = q_act and s = MIN_S,
+    the inequality (3) |d| <= s needs nu * rate_act >= 0, the speed bounds nu <= 0 at v_min
+    (q = 0) and nu >= 0 at v_max (q = 1), a duration at its lower bound nu <= 0."""
+    worst, at = SIGN_TOL, None
+    sl = stat.tolist()
+    for j in range(n):
+        sd, sq, ss = sl[j], sl[n + j], sl[2 * n + j]
+        nu_rate = -sd
+        if rate_act[j] != 0 and -nu_rate * rate_act[j] > worst:
+            worst, at = -nu_rate * rate_act[j], (0, j)
+        if q_act[j] >= 0:
+            v = sq * (2.0 * q_act[j] - 1.0)  # -nu (2 q_act - 1) with nu = -sq
+            if v > worst:
+                worst, at = v, (1, j)
+        if s_act[j]:
+            nu_s = rate_act[j] * nu_rate - ss
+            if nu_s > worst:
+                worst, at = nu_s, (2, j)
+    return at
 
-    With the rows d - rate_act s = 0 and q = q_act and the Lagrangian f + lam c + nu (A z - b),
-    the inequality (3) |d| <= s needs nu * rate_act >= 0, and the speed bounds need nu <= 0 at
-    v_min (q = 0) and nu >= 0 at v_max (q = 1); a duration at its lower bound needs nu <= 0."""
-    n = N_PIECES
-    viol = np.zeros(3 * n)
-    viol[:n] = np.where(rate_act != 0, -nu[:n] * rate_act, 0.0)
-    viol[n : 2 * n] = np.where(q_act >= 0, -nu[n : 2 * n] * (2.0 * q_act - 1.0), 0.0)
-    viol[2 * n :] = np.where(s_act, nu[2 * n :], 0.0)
-    worst = int(np.argmax(viol))
-    return worst if viol[worst] > SIGN_TOL else None
 
-
-def _second_order_ok(hess, jac, rate_act, q_act, s_act) -> np.ndarray:
-    """The Hessian of the Lagrangian is positive semi-definite on the null space of the active
-    constraints (the second-order necessary condition; flat directions are pieces that can
-    trade time with identical controls)."""
-    k, n = hess.shape[0], N_PIECES
-    out = np.zeros(k, dtype=bool)
-    for i in range(k):
-        rows = [jac[i]]
-        for j in range(n):
-            if rate_act[i, j] != 0:
-                r = np.zeros(N_Z)
-                r[j], r[2 * n + j] = 1.0, -rate_act[i, j]
-                rows.append(r[None])
-            if q_act[i, j] >= 0:
-                r = np.zeros(N_Z)
-                r[n + j] = 1.0
-                rows.append(r[None])
-            if s_act[i, j]:
-                r = np.zeros(N_Z)
-                r[2 * n + j] = 1.0
-                rows.append(r[None])
-        C = np.concatenate(rows)
-        _, sv, vt = np.linalg.svd(C)
-        rank = int(np.sum(sv > 1e-10 * max(sv.max(), 1.0)))
-        null = vt[rank:].T
-        if null.shape[1] == 0:
-            out[i] = True
-            continue
-        red = null.T @ hess[i] @ null
-        scale = max(1.0, np.abs(red).max())
-        out[i] = np.linalg.eigvalsh(0.5 * (red + red.T)).min() >= -1e-7 * scale
-    return out
+def _second_order(hs, lam, jr, basis) -> bool:
+    """The Hessian of the Lagrangian is positive semi-definite on the moves that keep the
+    constraints and the active bounds (the second-order necessary condition; flat directions
+    are pieces that can trade time with identical controls)."""
+    if basis.shape[1] == 0:
+        return True
+    hess = hs[0] + np.tensordot(lam, hs[1:], 1)
+    _, sv, vt = np.linalg.svd(jr)
+    rank = int(np.sum(sv > 1e-10 * max(sv.max(initial=0.0), 1.0)))
+    null = vt[rank:].T
+    if null.shape[1] == 0:
+        return True
+    # orthonormal coordinates of the moves themselves, so the tolerance is in z's metric
+    q, _ = np.linalg.qr(basis @ null)
+    red = q.T @ hess @ q
+    scale = max(1.0, np.abs(red).max())
+    return bool(np.linalg.eigvalsh(0.5 * (red + red.T)).min() >= -1e-7 * scale)
 
 
 def _split_to_n(pieces: list[tuple[float, float, float]]) -> list[tuple[float, float, float]]:
