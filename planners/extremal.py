@@ -145,72 +145,75 @@ def prefixed_time(x0, y0, th0, v0, tx, ty, av, vmin, vmax, w, turn, tau0, radius
     return total, tau1, tau2
 
 
+def _both_sides(arrays):
+    """Each array twice over, for a left (+1) then a right (-1) turn: (arrays, turn)."""
+    n = arrays[0].size
+    return [np.concatenate([a, a]) for a in arrays], np.repeat([1.0, -1.0], n)
+
+
+def _pick_side(n: int, t_fin, valid, *rest):
+    """Per pair, the faster of its two sides (the left on a tie, as the loop over sides did)."""
+    better = np.isfinite(t_fin[n:]) & (t_fin[n:] < t_fin[:n])
+    both_inf = ~np.isfinite(t_fin[:n]) & ~np.isfinite(t_fin[n:])
+    pick = [np.where(better, a[n:], a[:n]) for a in (t_fin, valid, *rest)]
+    pick[1] = pick[1] & ~both_inf
+    return pick[:2] + [np.where(both_inf, 0.0, a) for a in pick[2:]]
+
+
 def extremal_min_time(
     x0, y0, th0, v0, tx, ty, vt: VehicleType, radius=0.0, circ=1.0, n_grid: int = 16
 ) -> ClosedForm:
-    """The best extremal over both turn sides for arrays of pairs (broadcast together). Per
-    side: the plain extremal (no slow prefix); where it fails Pontryagin's check, the best slow
-    prefix on a grid, refined by a parabola. ``valid`` here is existence and Pontryagin only;
-    the callers add the region where the family is the whole story."""
+    """The best extremal over both turn sides for arrays of pairs (broadcast together; both
+    sides in one vectorised pass). Per side: the plain extremal (no slow prefix); where it
+    fails Pontryagin's check, the best slow prefix on a grid, refined by a parabola. ``valid``
+    here is existence and Pontryagin only; the callers add the region where the family is the
+    whole story."""
     x0, y0, th0, v0, tx, ty, radius, circ = np.broadcast_arrays(
         *(np.asarray(a, dtype=float) for a in (x0, y0, th0, v0, tx, ty, radius, circ))
     )
     shape = x0.shape
-    flat = [a.ravel() for a in (x0, y0, th0, v0, tx, ty)]
-    goal = (radius.ravel(), circ.ravel())
+    n = x0.size
+    flat, turn = _both_sides([a.ravel() for a in (x0, y0, th0, v0, tx, ty, radius, circ)])
+    goal = flat[6:]
+    flat = flat[:6]
     av, vmin, vmax, w = vt.alpha_v, vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps
-    n = flat[0].size
-    best = {k: np.full(n, np.inf if k == "t" else 0.0) for k in ("t", "t0", "t1", "t2", "s")}
-    valid = np.zeros(n, dtype=bool)
-    for turn in (1.0, -1.0):
-        zero = np.zeros(n)
-        t_fin, tau1, tau2 = prefixed_time(*flat, av, vmin, vmax, w, turn, zero, *goal)
-        tau0 = zero
-        ok = np.isfinite(t_fin) & pontryagin_ok(zero, tau1, tau2, av, w, 0.0)
-        redo = np.flatnonzero(~ok)
-        if redo.size:
-            sub = [a[redo] for a in flat]
-            g_t, g_t0, g_t1, g_t2, g_ok = _best_prefix(
-                sub, vt, turn, n_grid, goal[0][redo], goal[1][redo]
-            )
-            t_fin, tau0, tau1, tau2 = (a.copy() for a in (t_fin, tau0, tau1, tau2))
-            t_fin[redo], tau0[redo], tau1[redo], tau2[redo] = g_t, g_t0, g_t1, g_t2
-            ok = ok.copy()
-            ok[redo] = g_ok
-        better = np.isfinite(t_fin) & (t_fin < best["t"])
-        for key, val in (("t", t_fin), ("t0", tau0), ("t1", tau1), ("t2", tau2)):
-            best[key] = np.where(better, val, best[key])
-        best["s"] = np.where(better, turn, best["s"])
-        valid = np.where(better, ok, valid)
-    out = {k: v.reshape(shape) for k, v in best.items()}
-    return ClosedForm(
-        out["t"], out["t0"], out["t1"], out["t2"], out["s"], valid.reshape(shape), circ
-    )
+    tau0 = np.zeros(2 * n)
+    t_fin, tau1, tau2 = prefixed_time(*flat, av, vmin, vmax, w, turn, tau0, *goal)
+    ok = np.isfinite(t_fin) & pontryagin_ok(tau0, tau1, tau2, av, w, 0.0)
+    redo = np.flatnonzero(~ok)
+    if redo.size:
+        sub = [a[redo] for a in flat]
+        g_t, g_t0, g_t1, g_t2, g_ok = _best_prefix(
+            sub, vt, turn[redo], n_grid, goal[0][redo], goal[1][redo]
+        )
+        t_fin[redo], tau0[redo], tau1[redo], tau2[redo] = g_t, g_t0, g_t1, g_t2
+        ok[redo] = g_ok
+    t_fin = np.where(np.isfinite(t_fin), t_fin, np.inf)
+    t, valid, t0, t1, t2, side = _pick_side(n, t_fin, ok, tau0, tau1, tau2, turn)
+    out = [a.reshape(shape) for a in (t, t0, t1, t2, side)]
+    return ClosedForm(*out, (valid & np.isfinite(t)).reshape(shape), circ)
 
 
 def plain_extremal(x0, y0, th0, v0, tx, ty, vt: VehicleType, radius=0.0, circ=1.0) -> ClosedForm:
     """The extremal without a slow prefix (full-rate turn and straight, both at v_max), the
-    better turn side, for arrays (broadcast together): four Newton solves in all, no grid.
-    ``valid`` is existence and Pontryagin's check (the prefix would not pay)."""
+    better turn side, for arrays (broadcast together): both sides in one vectorised Newton, no
+    grid. ``valid`` is existence and Pontryagin's check (the prefix would not pay)."""
     x0, y0, th0, v0, tx, ty, radius, circ = np.broadcast_arrays(
         *(np.asarray(a, dtype=float) for a in (x0, y0, th0, v0, tx, ty, radius, circ))
     )
+    shape = x0.shape
+    n = x0.size
+    flat, turn = _both_sides([a.ravel() for a in (x0, y0, th0, v0, tx, ty, radius, circ)])
     av, vmin, vmax, w = vt.alpha_v, vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps
-    zero = np.zeros(x0.shape)
-    best_t, best_1, best_2 = np.full(x0.shape, np.inf), zero.copy(), zero.copy()
-    best_s, valid = zero.copy(), np.zeros(x0.shape, dtype=bool)
-    for turn in (1.0, -1.0):
-        t_fin, tau1, tau2 = prefixed_time(
-            x0, y0, th0, v0, tx, ty, av, vmin, vmax, w, turn, zero, radius, circ
-        )
-        better = np.isfinite(t_fin) & (t_fin < best_t)
-        ok = pontryagin_ok(zero, tau1, tau2, av, w, 0.0)
-        best_t = np.where(better, t_fin, best_t)
-        best_1 = np.where(better, tau1, best_1)
-        best_2 = np.where(better, tau2, best_2)
-        best_s = np.where(better, turn, best_s)
-        valid = np.where(better, ok, valid)
-    return ClosedForm(best_t, zero, best_1, best_2, best_s, valid & np.isfinite(best_t), circ)
+    zero = np.zeros(2 * n)
+    t_fin, tau1, tau2 = prefixed_time(*flat[:6], av, vmin, vmax, w, turn, zero, *flat[6:])
+    ok = pontryagin_ok(zero, tau1, tau2, av, w, 0.0)
+    t, valid, t1, t2, side = _pick_side(n, t_fin, ok, tau1, tau2, turn)
+    z = np.zeros(shape)
+    out = [a.reshape(shape) for a in (t, t1, t2, side)]
+    return ClosedForm(
+        out[0], z, out[1], out[2], out[3], (valid & np.isfinite(t)).reshape(shape), circ
+    )
 
 
 def turning_centres_clear(x0, y0, th0, tx, ty, vt: VehicleType, clearance_m) -> np.ndarray:
@@ -225,16 +228,17 @@ def turning_centres_clear(x0, y0, th0, tx, ty, vt: VehicleType, clearance_m) -> 
     return ok
 
 
-def _best_prefix(flat, vt: VehicleType, turn: float, n_grid: int, radius, circ):
+def _best_prefix(flat, vt: VehicleType, turn, n_grid: int, radius, circ):
     """Grid search (and parabolic refinement) of the slow-prefix length for 1-D pair arrays."""
     x0, y0, th0, v0, tx, ty = flat
     av, vmin, vmax, w = vt.alpha_v, vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps
     ex = (..., None)
     # the prefix never needs to be longer than the whole turn at the tightest radius
+    turn = np.asarray(turn, dtype=float)
     t_slow = cs_turn_time(x0, y0, th0, tx, ty, vmin / w, w, turn, radius, circ)
     t_slow = np.where(np.isnan(t_slow), TWO_PI / w, t_slow)
     grid = t_slow[ex] * np.linspace(0.0, 1.0, n_grid)
-    args = (x0[ex], y0[ex], th0[ex], v0[ex], tx[ex], ty[ex], av, vmin, vmax, w, turn)
+    args = (x0[ex], y0[ex], th0[ex], v0[ex], tx[ex], ty[ex], av, vmin, vmax, w, turn[ex])
     total, _, _ = prefixed_time(*args, grid, radius[ex], circ[ex])
     k = np.argmin(total, axis=-1)
     h = t_slow / (n_grid - 1)

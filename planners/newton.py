@@ -169,6 +169,8 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0):
         gr = basis.T @ gf
         if lam is None:  # least-squares multipliers at the start, so the first Hessian is sensible
             lam = np.linalg.lstsq(jr.T, -gr, rcond=None)[0] if basis.shape[1] else np.zeros(nc)
+        if not np.abs(lam).max(initial=0.0) < 1e12:  # diverging multipliers
+            return z, fval, False
         stat = gf + jac.T @ lam
         if np.abs(basis.T @ stat).max(initial=0.0) < STAT_TOL and np.abs(c).max() < FEAS_TOL:
             wrong = _wrong_sign(stat, n, rate_act, q_act, s_act)

@@ -67,23 +67,31 @@ def closed_form_to_circle(
 
 
 def _onto_circle_pieces(
-    state: State, center: tuple[float, float], radius: float, circ: int, vt: VehicleType
+    state: State,
+    center: tuple[float, float],
+    radius: float,
+    circ: int,
+    vt: VehicleType,
+    toward: tuple[float, float, float, float, float] | None = None,
 ) -> list[tuple[float, float, float]] | None:
     """Start of the turn-onto-the-circle family: Problem 1's extremal toward the centre, cut
-    where a full-rate turn against the circulation ends tangent to the circle."""
+    where a full-rate turn against the circulation ends tangent to the circle. ``toward`` is
+    that extremal (time, tau0, tau1, tau2, turn) if already known."""
     w, vmin, vmax = vt.turn_rate_max_rps, vt.v_min_mps, vt.v_max_mps
     r = vmax / w
-    cf = plain_extremal(
-        state.x_m, state.y_m, state.theta_rad, state.speed_mps, center[0], center[1], vt
-    )
-    if not bool(np.isfinite(cf.time_s)):
+    if toward is None:
+        cf = plain_extremal(
+            state.x_m, state.y_m, state.theta_rad, state.speed_mps, center[0], center[1], vt
+        )
+        toward = tuple(float(a) for a in (cf.time_s, cf.tau0_s, cf.tau1_s, cf.tau2_s, cf.turn))
+    t_total, tau0, tau1, tau2, side = toward
+    if not math.isfinite(t_total):
         return None
-    straight = vmax * float(cf.tau2_s) - math.sqrt((radius + r) ** 2 - r * r)
+    straight = vmax * tau2 - math.sqrt((radius + r) ** 2 - r * r)
     if straight <= 1.0:
         return None
-    turn = float(cf.turn) * w
+    turn = side * w
     arc = math.acos(r / (radius + r)) / w
-    tau0, tau1 = float(cf.tau0_s), float(cf.tau1_s)
     if tau0 > 1e-6:
         return [(turn, vmin, tau0), (turn, vmax, tau1), (0.0, vmax, straight / vmax),
                 (-circ * w, vmax, arc)]  # fmt: skip
@@ -104,8 +112,18 @@ def _onto_circle_batch(
 ) -> dict[tuple[int, int], object]:
     """Newton (all entries at once) from the turn-onto-the-circle starts; verified plans."""
     rows, Z0, Pm = [], [], []
+    toward = {}  # the extremal toward each centre, both circulations' starts use it
+    for vt in dict.fromkeys(vtypes[i] for i, _ in entries):
+        idx = sorted({i for i, _ in entries if vtypes[i] == vt})
+        st = np.array([states[i].as_array() for i in idx])
+        cen = np.array([centers[i] for i in idx], dtype=float)
+        cf = plain_extremal(st[:, 0], st[:, 1], st[:, 2], st[:, 3], cen[:, 0], cen[:, 1], vt)
+        for a, i in enumerate(idx):
+            toward[i] = tuple(
+                float(x[a]) for x in (cf.time_s, cf.tau0_s, cf.tau1_s, cf.tau2_s, cf.turn)
+            )
     for i, c in entries:
-        pieces = _onto_circle_pieces(states[i], centers[i], radii_m[i], c, vtypes[i])
+        pieces = _onto_circle_pieces(states[i], centers[i], radii_m[i], c, vtypes[i], toward[i])
         if pieces is None or min(p[2] for p in pieces) <= 1e-3:
             continue
         rows.append((i, c))
