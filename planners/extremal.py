@@ -145,6 +145,9 @@ def prefixed_time(x0, y0, th0, v0, tx, ty, av, vmin, vmax, w, turn, tau0, radius
     return total, tau1, tau2
 
 
+SMALL_BATCH = 8  # up to this many pairs, the prefix grid is evaluated with the plain extremal
+
+
 def _both_sides(arrays):
     """Each array twice over, for a left (+1) then a right (-1) turn: (arrays, turn)."""
     n = arrays[0].size
@@ -178,14 +181,23 @@ def extremal_min_time(
     flat = flat[:6]
     av, vmin, vmax, w = vt.alpha_v, vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps
     tau0 = np.zeros(2 * n)
-    t_fin, tau1, tau2 = prefixed_time(*flat, av, vmin, vmax, w, turn, tau0, *goal)
+    if n <= SMALL_BATCH:  # the grid at once: its first point is the plain extremal
+        grid = _prefix_grid(flat, vt, turn, n_grid, *goal)
+        t_fin, tau1, tau2 = (a[:, 0].copy() for a in grid[2:])
+    else:
+        t_fin, tau1, tau2 = prefixed_time(*flat, av, vmin, vmax, w, turn, tau0, *goal)
     ok = np.isfinite(t_fin) & pontryagin_ok(tau0, tau1, tau2, av, w, 0.0)
     redo = np.flatnonzero(~ok)
     if redo.size:
         sub = [a[redo] for a in flat]
-        g_t, g_t0, g_t1, g_t2, g_ok = _best_prefix(
-            sub, vt, turn[redo], n_grid, goal[0][redo], goal[1][redo]
-        )
+        if n <= SMALL_BATCH:
+            g_t, g_t0, g_t1, g_t2, g_ok = _refine_prefix(
+                sub, vt, turn[redo], goal[0][redo], goal[1][redo], *(a[redo] for a in grid)
+            )
+        else:
+            g_t, g_t0, g_t1, g_t2, g_ok = _best_prefix(
+                sub, vt, turn[redo], n_grid, goal[0][redo], goal[1][redo]
+            )
         t_fin[redo], tau0[redo], tau1[redo], tau2[redo] = g_t, g_t0, g_t1, g_t2
         ok[redo] = g_ok
     t_fin = np.where(np.isfinite(t_fin), t_fin, np.inf)
@@ -230,6 +242,14 @@ def turning_centres_clear(x0, y0, th0, tx, ty, vt: VehicleType, clearance_m) -> 
 
 def _best_prefix(flat, vt: VehicleType, turn, n_grid: int, radius, circ):
     """Grid search (and parabolic refinement) of the slow-prefix length for 1-D pair arrays."""
+    grid = _prefix_grid(flat, vt, turn, n_grid, radius, circ)
+    return _refine_prefix(flat, vt, turn, radius, circ, *grid)
+
+
+def _prefix_grid(flat, vt: VehicleType, turn, n_grid: int, radius, circ):
+    """The slow-prefix extremal on a grid of prefix lengths from 0 (the plain extremal) to the
+    whole turn at the tightest radius: (t_slow, grid, total, tau1, tau2), the last four with
+    the grid along the last axis."""
     x0, y0, th0, v0, tx, ty = flat
     av, vmin, vmax, w = vt.alpha_v, vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps
     ex = (..., None)
@@ -239,21 +259,36 @@ def _best_prefix(flat, vt: VehicleType, turn, n_grid: int, radius, circ):
     t_slow = np.where(np.isnan(t_slow), TWO_PI / w, t_slow)
     grid = t_slow[ex] * np.linspace(0.0, 1.0, n_grid)
     args = (x0[ex], y0[ex], th0[ex], v0[ex], tx[ex], ty[ex], av, vmin, vmax, w, turn[ex])
-    total, _, _ = prefixed_time(*args, grid, radius[ex], circ[ex])
+    total, tau1, tau2 = prefixed_time(*args, grid, radius[ex], circ[ex])
+    return t_slow, grid, total, tau1, tau2
+
+
+def _refine_prefix(flat, vt: VehicleType, turn, radius, circ, t_slow, grid, total, g1, g2):
+    """The best grid point, refined by a parabola through it and its neighbours (kept only
+    where that is faster), and Pontryagin's check of the result."""
+    x0, y0, th0, v0, tx, ty = flat
+    av, vmin, vmax, w = vt.alpha_v, vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps
+    ex = (..., None)
+    n_grid = grid.shape[-1]
     k = np.argmin(total, axis=-1)
     h = t_slow / (n_grid - 1)
     km, kp = np.clip(k - 1, 0, n_grid - 1), np.clip(k + 1, 0, n_grid - 1)
-    fm = np.take_along_axis(total, km[ex], -1)[..., 0]
-    f0 = np.take_along_axis(total, k[ex], -1)[..., 0]
-    fp = np.take_along_axis(total, kp[ex], -1)[..., 0]
+
+    def at(a, idx):
+        return np.take_along_axis(a, idx[ex], -1)[..., 0]
+
+    fm, f0, fp = at(total, km), at(total, k), at(total, kp)
     interior = (k > 0) & (k < n_grid - 1) & np.isfinite(fm) & np.isfinite(fp)
     with np.errstate(invalid="ignore", divide="ignore"):
         curv = fm - 2.0 * f0 + fp
         shift = np.where(interior & (curv > 0), 0.5 * (fm - fp) / curv, 0.0)
     tau0 = np.clip((k + np.clip(shift, -1.0, 1.0)) * h, 0.0, None)
-    plain = (x0, y0, th0, v0, tx, ty, av, vmin, vmax, w, turn)
-    t_ref, _, _ = prefixed_time(*plain, tau0, radius, circ)
-    tau0 = np.where(t_ref <= f0, tau0, k * h)  # keep the grid point unless refinement helped
-    t_fin, tau1, tau2 = prefixed_time(*plain, tau0, radius, circ)
+    plain = (x0, y0, th0, v0, tx, ty, av, vmin, vmax, w, np.asarray(turn, dtype=float))
+    t_ref, r1, r2 = prefixed_time(*plain, tau0, radius, circ)
+    use = t_ref <= f0  # keep the grid point unless refinement helped
+    tau0 = np.where(use, tau0, at(grid, k))
+    t_fin = np.where(use, t_ref, f0)
+    tau1 = np.where(use, r1, at(g1, k))
+    tau2 = np.where(use, r2, at(g2, k))
     ok = np.isfinite(t_fin) & pontryagin_ok(tau0, tau1, tau2, av, w, h)
     return t_fin, tau0, tau1, tau2, ok
