@@ -7,6 +7,8 @@
    median and max wall time, and for ``paper`` the ratio of its time to the default's. For
    Problems 2 and 3 also ``nlp-only``: the default formulation without its fast path (the NLP
    alone, as before issue 9), with the fast answer's energy (2) or time (3) over the NLP's.
+   Problem 2 (default and nlp-only) is handed the pair's Problem 1 answer, as a decision hands
+   it over from the time matrix; ``default+p1`` times the same call solving Problem 1 itself.
 2. Step (i) of a decision: all 150 Problem-1 pairs of 10 vehicles x 15 targets, on one core
    (plain map) and on both (a process pool), median of repeated runs (target: 0.19 s, the
    paper's whole-decision figure; goal 0.019 s).
@@ -64,17 +66,27 @@ def bench_problems(pairs) -> None:
         forms = list(cptd.FORMULATIONS)
         if problem in (2, 3):
             forms.insert(1, "nlp-only")  # the default formulation without its fast path
+        if problem == 2:
+            forms.insert(1, "default+p1")  # the fast path solving Problem 1 itself
         for form in forms:
             sols, walls = [], []
             for (s, t, vt), p1 in zip(pairs, default_p1, strict=True):
                 fast = form != "nlp-only"
-                f_arg = "default" if form == "nlp-only" else form
+                f_arg = "default" if form in ("nlp-only", "default+p1") else form
+                if form == "default+p1":
+                    sol, w = timed(cptd.solve_problem2, s, t, vt, 1.1 * p1.time_s)
+                    sols.append(sol)
+                    walls.append(w)
+                    continue
                 if problem == 1:
                     sol, w = timed(cptd.solve_problem1, s, t, vt, form)
                 elif problem == 2:
+                    # given the Problem 1 answer, as a decision has it from the time matrix
+                    # (and a replan needs none: it starts from its previous plan)
                     sol, w = timed(
-                        cptd.solve_problem2, s, t, vt, 1.1 * p1.time_s, f_arg, use_fast=fast
-                    )
+                        cptd.solve_problem2, s, t, vt, 1.1 * p1.time_s, f_arg, use_fast=fast,
+                        min_time=p1 if f_arg == "default" else None,
+                    )  # fmt: skip
                 else:
                     sol, w = timed(
                         cptd.solve_problem3, s, t, 1500.0, vt, 0, f_arg, use_closed_form=fast

@@ -71,8 +71,8 @@ class _Evaluator:
         self._buf.set_res(0, memoryview(self._res))
 
     def __call__(self, z: np.ndarray, p: np.ndarray):
-        """(gf, c, J (nc x nz), [H_f, H_c1, ...], f) at z for parameters p (fresh arrays), or
-        None where any of them is not finite."""
+        """(gf, c, J (nc x nz), [H_f, H_c1, ...] (each flattened), f) at z for parameters p
+        (fresh arrays), or None where any of them is not finite."""
         nz, nc = self.nz, self.nc
         self._z[:] = z
         self._p[:] = p
@@ -84,26 +84,33 @@ class _Evaluator:
         k = nz + nc
         jac = r[k : k + nc * nz].reshape(nz, nc).T
         k += nc * nz
-        hess = r[k : k + (nc + 1) * nz * nz].reshape(nc + 1, nz, nz)
+        hess = r[k : k + (nc + 1) * nz * nz].reshape(nc + 1, nz * nz)
         return gf, c, jac, hess, float(r[-1])
 
 
 def newton_kkt(
-    Z0: np.ndarray, Pm: np.ndarray, rate_act: np.ndarray, q_act: np.ndarray, problem: int = 2
+    Z0: np.ndarray,
+    Pm: np.ndarray,
+    rate_act: np.ndarray,
+    q_act: np.ndarray,
+    problem: int = 2,
+    rho0: float | None = None,
 ):
     """Newton iteration on the KKT system of the default NLP of ``problem`` (2 or 3) for K
     instances (rows of ``Z0``, each with ``n`` pieces: 3n columns), with an active set of
     bounds (``rate_act`` -1/0/+1 per piece: the heading change at -s, free, +s; ``q_act`` -1
     free, 0 or 1 the speed command at v_min or v_max), updated as bounds are hit or their
     multipliers come out with the wrong sign. Returns (z, objective, ok) with ok where every
-    first- and second-order condition holds."""
+    first- and second-order condition holds. ``rho0`` is the first step's proximal term
+    (default ``RHO0``; a warm start near the answer needs less)."""
     k, nz = Z0.shape
+    rho0 = RHO0 if rho0 is None else rho0
     ev = _kkt_function(problem, nz // 3)
     Z = np.array(Z0, dtype=float)
     f = np.full(k, np.inf)
     ok = np.zeros(k, dtype=bool)
     for i in range(k):
-        Z[i], f[i], ok[i] = _newton_one(ev, Z[i], Pm[i], rate_act[i], q_act[i])
+        Z[i], f[i], ok[i] = _newton_one(ev, Z[i], Pm[i], rate_act[i], q_act[i], rho0)
     return Z, f, ok
 
 
@@ -145,7 +152,7 @@ def _project(z: np.ndarray, n: int, rate_act, q_act, s_act) -> None:
             z[n + j] = q_act[j]
 
 
-def _newton_one(ev: _Evaluator, z0, p, rate0, q0):
+def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
     """One instance: Newton in the space of the moves that keep the active bounds (the
     reduced KKT system, at most 3n + 3 unknowns), the bounds' multipliers recovered from
     stationarity. Returns (z, objective, ok)."""
@@ -189,10 +196,10 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0):
             basis = None
             continue
         m = basis.shape[1]
-        hess = hs[0] + np.tensordot(lam, hs[1:], 1)
+        hess = (hs[0] + lam @ hs[1:]).reshape(n * 3, n * 3)
         kkt = np.zeros((m + nc, m + nc))
         kkt[:m, :m] = basis.T @ hess @ basis
-        kkt[:m, :m] += max(RHO0 * RHO_DECAY**it, 1e-9) * (basis.T @ basis)
+        kkt[:m, :m] += max(rho0 * RHO_DECAY**it, 1e-9) * (basis.T @ basis)
         kkt[m:, :m] = jr
         kkt[:m, m:] = jr.T
         rhs = -np.concatenate([gr, c])
@@ -285,7 +292,8 @@ def _second_order(hs, lam, jr, basis) -> bool:
     are pieces that can trade time with identical controls)."""
     if basis.shape[1] == 0:
         return True
-    hess = hs[0] + np.tensordot(lam, hs[1:], 1)
+    nz = basis.shape[0]
+    hess = (hs[0] + lam @ hs[1:]).reshape(nz, nz)
     _, sv, vt = np.linalg.svd(jr)
     rank = int(np.sum(sv > 1e-10 * max(sv.max(initial=0.0), 1.0)))
     null = vt[rank:].T
@@ -314,7 +322,7 @@ def _split_to_n(pieces: list[tuple[float, float, float]]) -> list[tuple[float, f
 
 
 def _active_from(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    n = N_PIECES
+    n = len(z) // 3
     d, q, s = z[:n], z[n : 2 * n], z[2 * n :]
     rate = np.where(np.abs(d) >= s * (1 - 1e-9), np.sign(d), 0.0)
     qa = np.where(q <= 1e-12, 0.0, np.where(q >= 1 - 1e-12, 1.0, -1.0))

@@ -169,14 +169,16 @@ def _constraint_bounds(problem: int, n: int = N_PIECES) -> tuple[np.ndarray, np.
     return lbg, ubg
 
 
-def _pieces_to_z(pieces: list[tuple[float, float, float]], vt: VehicleType) -> np.ndarray:
-    """(omega, v_bar, tau) pieces to the scaled decision vector, padded to N_PIECES."""
+def _pieces_to_z(
+    pieces: list[tuple[float, float, float]], vt: VehicleType, n: int = N_PIECES
+) -> np.ndarray:
+    """(omega, v_bar, tau) pieces to the scaled decision vector, padded to ``n`` pieces."""
     pieces = [p for p in pieces if p[2] > 1e-9] or [(0.0, vt.v_max_mps, 1.0)]
-    while len(pieces) < N_PIECES:
+    while len(pieces) < n:
         om, vb, _ = pieces[-1]
         pieces.append((om, vb, 0.0))
-    if len(pieces) > N_PIECES:
-        raise ValueError(f"a warm start has {len(pieces)} pieces, more than {N_PIECES}")
+    if len(pieces) > n:
+        raise ValueError(f"a warm start has {len(pieces)} pieces, more than {n}")
     w, dv = vt.turn_rate_max_rps, vt.v_max_mps - vt.v_min_mps
     s = [tau / T_SCALE_S for _, _, tau in pieces]
     d = [float(np.clip(om / w, -1.0, 1.0)) * sk for (om, _, _), sk in zip(pieces, s, strict=True)]
@@ -186,7 +188,7 @@ def _pieces_to_z(pieces: list[tuple[float, float, float]], vt: VehicleType) -> n
 
 def _z_to_plan(z: np.ndarray, vt: VehicleType, t0_s: float) -> RatePlan:
     """Decision vector to a plan, with exactly the rates the NLP's model used."""
-    n = N_PIECES
+    n = len(z) // 3
     w, dv = vt.turn_rate_max_rps, vt.v_max_mps - vt.v_min_mps
     d, q, s = z[:n], z[n : 2 * n], np.maximum(z[2 * n :], 0.0)
     tau = s * T_SCALE_S

@@ -47,6 +47,8 @@ from planners.nlp import (
 from planners.paper import _solve_paper
 from planners.problem1 import solve_problem1
 
+WARM_RHO0 = 0.3  # Newton's first proximal term from a warm start
+WARM_MIN_PIECE_S = 0.05  # a warm start's pieces shorter than this are dropped (nearly flown)
 # the default NLP's typical tapered turn: rate fractions and durations after the full-rate part
 TAPER = ((0.55, 1.5), (0.19, 3.1))
 
@@ -189,19 +191,20 @@ def _slow_pieces(
 
 
 def _newton_batch(
-    entries: list[tuple[int, np.ndarray]], params: list[np.ndarray]
+    entries: list[tuple[int, np.ndarray]], params: list[np.ndarray], rho0: float | None = None
 ) -> dict[int, list[tuple[float, np.ndarray]]]:
     """Newton from each (task index, start); verified answers per task as (objective, z)."""
-    if not entries:
-        return {}
-    Z0 = np.stack([z for _, z in entries])
-    Pm = np.stack([params[i] for i, _ in entries])
-    acts = [_active_from(z) for z in Z0]
-    Z, f, ok = newton_kkt(Z0, Pm, np.stack([a[0] for a in acts]), np.stack([a[1] for a in acts]))
     out: dict[int, list[tuple[float, np.ndarray]]] = {}
-    for (i, _), z, fi, good in zip(entries, Z, f, ok, strict=True):
-        if good:
-            out.setdefault(i, []).append((float(fi), z))
+    for size in sorted({len(z) for _, z in entries}):  # one batch per number of pieces
+        group = [(i, z) for i, z in entries if len(z) == size]
+        Z0 = np.stack([z for _, z in group])
+        Pm = np.stack([params[i] for i, _ in group])
+        acts = [_active_from(z) for z in Z0]
+        rate, q = np.stack([a[0] for a in acts]), np.stack([a[1] for a in acts])
+        Z, f, ok = newton_kkt(Z0, Pm, rate, q, rho0=rho0)
+        for (i, _), z, fi, good in zip(group, Z, f, ok, strict=True):
+            if good:
+                out.setdefault(i, []).append((float(fi), z))
     return out
 
 
@@ -232,6 +235,7 @@ def solve_problem2_batch(tasks: Sequence[Problem2Task], *, use_fast: bool = True
                 2, "infeasible", "default", None, None, message="time_s must be > 0"
             )
     first: list[tuple[int, np.ndarray]] = []
+    short: list[tuple[int, np.ndarray]] = []  # warm starts (the rest of the previous plan)
     tried_taper = set()
     for i, t in enumerate(tasks):
         if results[i] is not None or not use_fast:
@@ -241,15 +245,31 @@ def solve_problem2_batch(tasks: Sequence[Problem2Task], *, use_fast: bool = True
             # flown, splitting the last one gives Newton identical pieces to wander along)
             rest = _shift_plan(t.warm, t.t0_s, t.time_s)
             if len(rest) == N_PIECES and min(p[2] for p in rest) > 1e-3:
-                first.append((i, _pieces_to_z(rest, t.vtype)))
+                short.append((i, _pieces_to_z(rest, t.vtype)))
+                continue
+            # once pieces are flown, the NLP of the pieces left (splitting one would give
+            # Newton identical pieces to wander along); a piece nearly flown goes with it
+            rest = [p for p in rest if p[2] > WARM_MIN_PIECE_S]
+            if rest and sum(p[2] for p in rest) > 0.5 * t.time_s:
+                scale = t.time_s / sum(p[2] for p in rest)
+                rest = [(om, vb, tau * scale) for om, vb, tau in rest]
+                short.append((i, _pieces_to_z(rest, t.vtype, len(rest))))
                 continue
         z = _taper_start(t, min_times, i)
         if z is not None:
             tried_taper.add(i)
             first.append((i, z))
+    if short:  # the warm starts first: most replans end there
+        _take(tasks, _newton_batch(short, params, WARM_RHO0), results, "newton")
+        for i, _ in short:
+            if results[i] is None:
+                z = _taper_start(tasks[i], min_times, i)
+                if z is not None:
+                    tried_taper.add(i)
+                    first.append((i, z))
     found = _newton_batch(first, params)
     _take(tasks, found, results, "newton")
-    _share(walls, [i for i, _ in first] or [], time.perf_counter() - t_stage)
+    _share(walls, [i for i, _ in first + short], time.perf_counter() - t_stage)
     # infeasible ones and the detour starts
     t_stage = time.perf_counter()
     second: list[tuple[int, np.ndarray]] = []
