@@ -145,7 +145,15 @@ def prefixed_time(x0, y0, th0, v0, tx, ty, av, vmin, vmax, w, turn, tau0, radius
     return total, tau1, tau2
 
 
-SMALL_BATCH = 8  # up to this many pairs, the prefix grid is evaluated with the plain extremal
+def prefix_gain_bound_s(vt: VehicleType) -> float:
+    """An upper bound on the time a slow prefix can save over the plain extremal on the same
+    side, for goals clear of both turning circles (by twice the radius at v_max): the heading
+    changes at the same full rate either way, the tighter turn only moves the straight's
+    start (by at most twice the difference of the turning radii), so four times that
+    difference flown at v_min is generous (measured on 1,200 random pairs 150 m to 40 km
+    away: at most 0.53 s; this bound is 2.6 s for the paper's types)."""
+    w = vt.turn_rate_max_rps
+    return 4.0 * (vt.v_max_mps - vt.v_min_mps) / w / vt.v_min_mps
 
 
 def _both_sides(arrays):
@@ -168,7 +176,8 @@ def extremal_min_time(
 ) -> ClosedForm:
     """The best extremal over both turn sides for arrays of pairs (broadcast together; both
     sides in one vectorised pass). Per side: the plain extremal (no slow prefix); where it
-    fails Pontryagin's check, the best slow prefix on a grid, refined by a parabola. ``valid``
+    fails Pontryagin's check and could still win, the best slow prefix on a grid, refined by a
+    parabola. ``valid``
     here is existence and Pontryagin only; the callers add the region where the family is the
     whole story."""
     x0, y0, th0, v0, tx, ty, radius, circ = np.broadcast_arrays(
@@ -181,23 +190,21 @@ def extremal_min_time(
     flat = flat[:6]
     av, vmin, vmax, w = vt.alpha_v, vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps
     tau0 = np.zeros(2 * n)
-    if n <= SMALL_BATCH:  # the grid at once: its first point is the plain extremal
-        grid = _prefix_grid(flat, vt, turn, n_grid, *goal)
-        t_fin, tau1, tau2 = (a[:, 0].copy() for a in grid[2:])
-    else:
-        t_fin, tau1, tau2 = prefixed_time(*flat, av, vmin, vmax, w, turn, tau0, *goal)
+    t_fin, tau1, tau2 = prefixed_time(*flat, av, vmin, vmax, w, turn, tau0, *goal)
     ok = np.isfinite(t_fin) & pontryagin_ok(tau0, tau1, tau2, av, w, 0.0)
-    redo = np.flatnonzero(~ok)
+    # a side slower than the other side's settled time by more than a slow prefix can ever
+    # gain cannot win and needs no prefix search (only clear of the turning circles: nearer,
+    # the tighter turn can gain much more)
+    settled = np.where(ok, t_fin, np.inf)
+    hopeless = t_fin >= np.concatenate([settled[n:], settled[:n]]) + prefix_gain_bound_s(vt)
+    r_max = vmax / w
+    hopeless &= turning_centres_clear(*flat[:3], *flat[4:6], vt, goal[0] + 2.0 * r_max)
+    redo = np.flatnonzero(~ok & ~hopeless)
     if redo.size:
         sub = [a[redo] for a in flat]
-        if n <= SMALL_BATCH:
-            g_t, g_t0, g_t1, g_t2, g_ok = _refine_prefix(
-                sub, vt, turn[redo], goal[0][redo], goal[1][redo], *(a[redo] for a in grid)
-            )
-        else:
-            g_t, g_t0, g_t1, g_t2, g_ok = _best_prefix(
-                sub, vt, turn[redo], n_grid, goal[0][redo], goal[1][redo]
-            )
+        g_t, g_t0, g_t1, g_t2, g_ok = _best_prefix(
+            sub, vt, turn[redo], n_grid, goal[0][redo], goal[1][redo]
+        )
         t_fin[redo], tau0[redo], tau1[redo], tau2[redo] = g_t, g_t0, g_t1, g_t2
         ok[redo] = g_ok
     t_fin = np.where(np.isfinite(t_fin), t_fin, np.inf)
