@@ -46,36 +46,38 @@ def _kkt_function(problem: int = 2, n: int = N_PIECES) -> _Evaluator:
 
 
 class _Evaluator:
-    """z, P -> objective gradient, constraints, their Jacobian, the Hessians of the objective
-    and of each constraint, and the objective of the default NLP (the IPOPT solver's own
-    expressions), in one CasADi call into preallocated buffers (the call costs about 25 us; the
-    usual ``Function.__call__`` with its conversions about 150 us). The Hessians are kept apart
-    so that the Hessian of the Lagrangian for any multipliers is a sum in numpy, without
-    another call. Not thread-safe (one buffer per process)."""
+    """z, P, lambda -> objective gradient, constraints, their Jacobian, the Hessian of the
+    Lagrangian f + lambda c and the objective of the default NLP (the IPOPT solver's own
+    expressions), in one CasADi call into preallocated buffers (about 25 us; the usual
+    ``Function.__call__`` with its conversions about 150 us). Not thread-safe (one buffer per
+    process)."""
 
     def __init__(self, problem: int, n: int) -> None:
         z, P, f, g, _ = _default_expressions(problem, n)
         c = ca.vertcat(*g)
         self.n, self.nz, self.nc = n, 3 * n, c.shape[0]
+        lam = ca.SX.sym("lam", self.nc)
+        hess = ca.hessian(f + ca.dot(lam, c), z)[0]
         parts = [ca.gradient(f, z), c, ca.vec(ca.densify(ca.jacobian(c, z)))]
-        parts.append(ca.vec(ca.densify(ca.hessian(f, z)[0])))
-        parts += [ca.vec(ca.densify(ca.hessian(c[i], z)[0])) for i in range(self.nc)]
-        out = ca.vertcat(*parts, f)
-        self.function = ca.Function(f"p{problem}_kkt{n}", [z, P], [out])
+        out = ca.vertcat(*parts, ca.vec(ca.densify(hess)), f)
+        self.function = ca.Function(f"p{problem}_kkt{n}", [z, P, lam], [out])
         self._z = np.zeros(self.nz)
         self._p = np.zeros(N_PARAMS)
+        self._lam = np.zeros(self.nc)
         self._res = np.zeros(out.shape[0])
         self._buf, self._trigger = self.function.buffer()
         self._buf.set_arg(0, memoryview(self._z))
         self._buf.set_arg(1, memoryview(self._p))
+        self._buf.set_arg(2, memoryview(self._lam))
         self._buf.set_res(0, memoryview(self._res))
 
-    def __call__(self, z: np.ndarray, p: np.ndarray):
-        """(gf, c, J (nc x nz), [H_f, H_c1, ...] (each flattened), f) at z for parameters p
-        (fresh arrays), or None where any of them is not finite."""
+    def __call__(self, z: np.ndarray, p: np.ndarray, lam: np.ndarray):
+        """(gf, c, J (nc x nz), Hessian of the Lagrangian, f) at z for parameters p and
+        multipliers lam (fresh arrays), or None where any of them is not finite."""
         nz, nc = self.nz, self.nc
         self._z[:] = z
         self._p[:] = p
+        self._lam[:] = lam
         self._trigger()
         r = self._res.copy()
         if not np.isfinite(r).all():
@@ -84,8 +86,7 @@ class _Evaluator:
         k = nz + nc
         jac = r[k : k + nc * nz].reshape(nz, nc).T
         k += nc * nz
-        hess = r[k : k + (nc + 1) * nz * nz].reshape(nc + 1, nz * nz)
-        return gf, c, jac, hess, float(r[-1])
+        return gf, c, jac, r[k : k + nz * nz].reshape(nz, nz), float(r[-1])
 
 
 def newton_kkt(
@@ -162,27 +163,31 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
     q_act = [float(q) for q in q0]
     s_act = [False] * n
     _project(z, n, rate_act, q_act, s_act)
-    parts = ev(z, p)
+    lam = np.zeros(nc)
+    parts = ev(z, p, lam)
     if parts is None:
         return z, np.inf, False
-    gf, c, jac, hs, fval = parts
-    basis = None
-    lam = None
+    gf, c, jac, hess, fval = parts
+    basis = _free_basis(n, rate_act, q_act, s_act)
+    if basis.shape[1]:  # least-squares multipliers at the start, so the first Hessian is sensible
+        lam = np.linalg.lstsq((jac @ basis).T, -(basis.T @ gf), rcond=None)[0]
+        parts = ev(z, p, lam)
+        if parts is None:
+            return z, np.inf, False
+        gf, c, jac, hess, fval = parts
     releases = 0
     for it in range(NEWTON_ITERS):
         if basis is None:
             basis = _free_basis(n, rate_act, q_act, s_act)
         jr = jac @ basis
         gr = basis.T @ gf
-        if lam is None:  # least-squares multipliers at the start, so the first Hessian is sensible
-            lam = np.linalg.lstsq(jr.T, -gr, rcond=None)[0] if basis.shape[1] else np.zeros(nc)
         if not np.abs(lam).max(initial=0.0) < 1e12:  # diverging multipliers
             return z, fval, False
         stat = gf + jac.T @ lam
         if np.abs(basis.T @ stat).max(initial=0.0) < STAT_TOL and np.abs(c).max() < FEAS_TOL:
             wrong = _wrong_sign(stat, n, rate_act, q_act, s_act)
             if wrong is None:
-                return z, fval, _second_order(hs, lam, jr, basis)
+                return z, fval, _second_order(hess, jr, basis)
             if releases >= MAX_RELEASES:
                 return z, fval, False
             releases += 1
@@ -196,7 +201,6 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
             basis = None
             continue
         m = basis.shape[1]
-        hess = (hs[0] + lam @ hs[1:]).reshape(n * 3, n * 3)
         kkt = np.zeros((m + nc, m + nc))
         kkt[:m, :m] = basis.T @ hess @ basis
         kkt[:m, :m] += max(rho0 * RHO_DECAY**it, 1e-9) * (basis.T @ basis)
@@ -227,10 +231,10 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
         if alpha > 0.0 or block is not None:
             z = z + alpha * dz
             _project(z, n, rate_act, q_act, s_act)
-            parts = ev(z, p)
+            parts = ev(z, p, lam)
             if parts is None:
                 return z, np.inf, False
-            gf, c, jac, hs, fval = parts
+            gf, c, jac, hess, fval = parts
     return z, fval, False
 
 
@@ -286,14 +290,12 @@ def _wrong_sign(stat: np.ndarray, n: int, rate_act, q_act, s_act) -> tuple[int, 
     return at
 
 
-def _second_order(hs, lam, jr, basis) -> bool:
+def _second_order(hess, jr, basis) -> bool:
     """The Hessian of the Lagrangian is positive semi-definite on the moves that keep the
     constraints and the active bounds (the second-order necessary condition; flat directions
     are pieces that can trade time with identical controls)."""
     if basis.shape[1] == 0:
         return True
-    nz = basis.shape[0]
-    hess = (hs[0] + lam @ hs[1:]).reshape(nz, nz)
     _, sv, vt = np.linalg.svd(jr)
     rank = int(np.sum(sv > 1e-10 * max(sv.max(initial=0.0), 1.0)))
     null = vt[rank:].T
