@@ -40,10 +40,11 @@ from planners.problem3 import closed_form_to_circle, solve_problem3, solve_probl
 
 def _default_nlp(problem: int, n: int = N_PIECES):
     """The default formulation's IPOPT solver for ``problem`` (built once); building it also
-    builds the CasADi functions of Problem 2's Newton path, so that warming the solvers before
-    a run warms both."""
+    builds the CasADi functions of the Newton paths (Problem 2's for every number of pieces a
+    warm replan may have left), so that warming the solvers before a run warms both."""
     if problem in (2, 3) and n == N_PIECES:
-        _kkt_function(problem)
+        for pieces in range(1, N_PIECES + 1) if problem == 2 else (N_PIECES,):
+            _kkt_function(problem, pieces)
     return _nlp_solver(problem, n)
 
 
