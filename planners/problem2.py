@@ -10,14 +10,16 @@ reached by flying slower, turning less hard, or, when v_min is still too fast, b
 the path (an S-turn or a loop).
 
 Fast path: those families are written in the default NLP's variables (4 pieces: a full-rate
-turn, two tapering turns, a straight; or the detours) and solved by a vectorised Newton
-iteration on the NLP's own KKT system (all vehicles of a decision, and several starts, in one
-batch: the CasADi functions are evaluated with ``map``), with an active-set update for the
+turn, two tapering turns, a straight; or the detours) and solved by Newton's method on the
+NLP's own KKT system (all vehicles of a decision, and several starts, in one batch; one
+buffered CasADi call an iteration, :mod:`planners.newton`), with an active-set update for the
 bounds (full turn rate, speed command at v_min or v_max). A Newton answer is kept only when it
 satisfies the NLP's optimality conditions: stationarity, the multipliers of the active bounds of
 the right sign, a positive semi-definite reduced Hessian, and the exact end state at the target
 at T; otherwise the NLP (IPOPT) is solved from the starts, as before. A replan starts from the
-previous plan (warm): one or two Newton steps when the state has only drifted.
+previous plan (warm): Newton on the NLP of the pieces still to fly (fewer than four once some
+are flown), about ten iterations when the state has only drifted; the cold starts only if that
+does not verify.
 """
 
 from __future__ import annotations
