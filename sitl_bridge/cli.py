@@ -346,14 +346,22 @@ def cmd_plan(args: argparse.Namespace) -> int:
     _check_factor(args.realtime)
     _check_urls("--connect", args.connect)
     _check_airframes(scenario, args.backend)
+    from sitl_bridge.safety import sigints
+
     key = _signing_key(args)
     _stop_on_signals()
+    interrupts = sigints()
     try:
-        result = plan.plan(
-            scenario, args.connect, args.backend, args.realtime,
-            discover_timeout_s=args.discover_timeout_s,
-            announce=lambda line: print(line, flush=True), signing_key=key,
-        )  # fmt: skip
+        try:
+            result = plan.plan(
+                scenario, args.connect, args.backend, args.realtime,
+                discover_timeout_s=args.discover_timeout_s,
+                announce=lambda line: print(line, flush=True), signing_key=key,
+            )  # fmt: skip
+        except RuntimeError:
+            if sigints() == interrupts:
+                raise
+            raise KeyboardInterrupt from None  # a signal a solver reported as its own error
     except plan.DiscoveryError as exc:
         raise UsageError(str(exc)) from None
     except OSError as exc:

@@ -106,9 +106,14 @@ def serve(
         if writer is not None:
             writer.abort()  # complete or absent
         raise
-    server.close()
-    if writer is not None:
-        writer.close()
+    try:
+        server.close()
+        if writer is not None:
+            writer.close()
+    except BaseException:  # a second Ctrl-C or SIGTERM while closing: no half-written .tlog
+        if writer is not None:
+            writer.abort()
+        raise
     ref = world.referee
     return ServeResult(
         world.time_s, tuple(ref.untasked()), tuple(ref.passes),

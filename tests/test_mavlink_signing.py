@@ -244,3 +244,59 @@ def test_a_key_others_can_read_is_warned_about(tmp_path):
     assert p.returncode == 0, p.stderr
     assert "readable by other users" in p.stderr
     assert (tmp_path / "out" / "summary.json").exists()
+
+
+def test_a_signed_command_replayed_to_another_endpoint_is_still_a_replay():
+    """Found in review: freshness was judged per receiving socket, so a captured command sent
+    again to the ground-station endpoint (which routes by target sysid) was obeyed there. It
+    is judged per vehicle now. Nor do a vehicle's own signed frames, sent back to it, make the
+    sender a peer (they did: a way to point telemetry at any address without the key)."""
+    import socket
+
+    world = World(parse_scenario(PAIR, "pair"), "kinematic")
+    server = VehicleServer(world, gcs=["udpin:127.0.0.1:0"], signing=Signing(KEY))
+    try:
+        sysm = server.systems[1]
+        owner = _signed_client(server, KEY)
+        captured = owner.mav.command_int_encode(
+            1, 1, 3, 43002, 0, 0, 0, 200.0, 20.0, 0, 0, 0, 0
+        ).pack(owner.mav)
+        owner._rx = server.stats()["datagrams_received"]
+        owner.sock.sendto(captured, owner.to)
+        owner.exchange(owner.mav.heartbeat_encode(6, 8, 0, 0, 4))
+        assert sysm.heading_deg == 200.0
+        assert owner.command(43002, 0, 50.0, 20.0)[0] == mavlink.MAV_RESULT_ACCEPTED
+        attacker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        attacker.bind(("127.0.0.1", 0))
+        attacker.settimeout(0.5)
+        try:
+            before = server.stats()["signing_replayed"]
+            for to in (server.gcs[0].address, server.address(2), owner.to):
+                attacker.sendto(captured, to)
+            deadline = time.monotonic() + 2.0
+            while server.stats()["signing_replayed"] < before + 2 and time.monotonic() < deadline:
+                server.poll()
+            assert sysm.heading_deg == 50.0  # not turned back to 200
+            assert server.stats()["signing_replayed"] == before + 2  # vehicle 2: not its own
+            # vehicle 2's own signed heartbeat, sent back from strangers' ports
+            world.advance(1.0)
+            server.publish()
+            own = next(f for d in _raw(owner) for f in split_frames(d)
+                       if f[7] == 0 and f[5] == 1)  # fmt: skip
+            peers = dict(server.endpoints[2].peers)
+            attacker.sendto(own, server.address(2))
+            time.sleep(0.1)
+            server.poll()
+            assert server.endpoints[2].peers == peers
+        finally:
+            attacker.close()
+    finally:
+        server.close()
+
+
+def test_a_timestamp_a_day_ahead_is_never_adopted():
+    """A key holder with a wrong clock must not push this side's 48-bit timestamp to wrap."""
+    rx = Signing(KEY)
+    ahead = _pymavlink_signer(KEY, timestamp=wall_timestamp() + 2 * 8_640_000_000)
+    assert not rx.check(ahead.heartbeat_encode(6, 8, 0, 0, 4).pack(ahead))
+    assert rx.timestamp < wall_timestamp() + 100_000

@@ -340,6 +340,7 @@ def test_an_interrupt_a_solver_reports_as_its_error_still_ends_the_batch(tmp_pat
         raise AssertionError("no SIGINT")
 
     old = signal.getsignal(signal.SIGINT)
+    old_term = signal.getsignal(signal.SIGTERM)
     try:
         safety.watch_signals()
         with pytest.MonkeyPatch.context() as mp:
@@ -348,3 +349,4 @@ def test_an_interrupt_a_solver_reports_as_its_error_still_ends_the_batch(tmp_pat
                 batch_mod.run_one((load_scenario(tiny), "kinematic"))
     finally:
         signal.signal(signal.SIGINT, old)
+        signal.signal(signal.SIGTERM, old_term)

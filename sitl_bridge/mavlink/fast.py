@@ -92,7 +92,7 @@ def decode(frame: bytes) -> tuple[int, int, int, tuple[Any, ...]] | None:
     """``(msgid, sysid, compid, fields in wire order)`` of one MAVLink 2 frame whose message is
     on the fast path and whose CRC is right; None otherwise (pymavlink's turn). A signature is
     not checked here."""
-    if len(frame) < 12 or frame[0] != 0xFD:
+    if len(frame) < 12 or frame[0] != 0xFD or frame[2] & ~0x01:  # an unknown incompat flag
         return None
     plen = frame[1]
     if len(frame) != 12 + plen + (13 if frame[2] & 0x01 else 0):

@@ -6,14 +6,18 @@ of SHA-256(secret key + the frame up to and including the timestamp) (MAVLink's 
 specification, as pymavlink and ArduPilot implement it).
 
 A :class:`Signing` is one side's state: it signs what the side sends and checks what it
-receives. The timestamp it signs with is the wall clock, but always at least one more than the
-last one used (or the newest one accepted), so every stream is strictly increasing. A received
-frame is accepted only when its signature is right and its timestamp is newer than the last one
-accepted from the same stream (link id, sysid, compid): a replayed, duplicated or reordered
-frame is refused. Streams are kept apart by the receiving endpoint too (``scope``), as each
-vehicle of a swarm is its own system: one heartbeat sent to every vehicle is fresh at each. A
-stream not seen before is accepted only if its timestamp is at most one
-minute behind this side's own, so a capture from an earlier session replays nothing.
+receives, in two steps. :meth:`Signing.verify` checks the signature (stateless);
+:meth:`Signing.fresh` then checks the timestamp against the last one accepted from the same
+stream (link id, sysid, compid) *by the same receiver* (``scope``): the vehicle that would act
+on the frame, so that a frame replayed to another of its endpoints (a ground-station port) is
+still a replay, while one heartbeat sent to every vehicle is fresh at each. A stream not seen
+before is accepted only if its timestamp is at most one minute behind this side's own, and no
+timestamp more than a day ahead of the wall clock is ever accepted (a 48-bit stamp adopted
+from a wrong clock would wrap this side's own). So a capture replays nothing once it is a
+minute old; within a minute of a restart (the stream table is not kept on disk) it could.
+
+The timestamp this side signs with is the wall clock, but always at least one more than the
+last one used (or the newest one accepted), so every stream is strictly increasing.
 
 Unlike pymavlink (which records a stream's timestamp before it checks the signature), a frame
 with a wrong signature changes nothing here, so forged frames cannot block a stream."""
@@ -34,6 +38,7 @@ from sitl_bridge.mavlink.fast import mcrf4xx
 
 SIGNING_EPOCH_S = 1_420_070_400  # 2015-01-01T00:00:00Z
 NEW_STREAM_WINDOW = 6_000_000  # one minute, in 10 microsecond units
+MAX_AHEAD = 8_640_000_000  # a day: no timestamp further ahead of the wall clock is accepted
 KEY_FILE_MAX_BYTES = 4096
 SIGNED = 0x01  # incompat_flags bit
 _MAX_STREAMS = 4096  # accepted (correctly signed) streams remembered
@@ -151,41 +156,63 @@ class Signing:
         return b"".join(self.sign_frame(f) for f in frames)
 
     # ------------------------------------------------------------------ in
-    def check(self, frame: bytes, scope: object = None) -> bool:
-        """Whether one received frame is correctly signed and fresh (counted either way);
-        ``scope``: the receiver (an endpoint's address), whose streams are its own."""
+    def verify(self, frame: bytes) -> tuple[int, int, int, int] | None:
+        """``(link_id, sysid, compid, timestamp)`` of a correctly signed frame, None (counted)
+        for an unsigned or wrongly signed one. Changes no state: freshness is :meth:`fresh`'s."""
         st = self.stats
         if len(frame) < 25 or frame[0] != 0xFD or not frame[2] & SIGNED:
             st.unsigned += 1
-            return False
+            return None
         if len(frame) != 25 + frame[1]:
             st.bad_signature += 1
-            return False
+            return None
         expected = hashlib.sha256(self.key + frame[:-6]).digest()[:6]
         if not hmac.compare_digest(expected, frame[-6:]):
             st.bad_signature += 1
-            return False
-        link_id = frame[-13]
-        stamp = int.from_bytes(frame[-12:-6], "little")
-        stream = (scope, link_id, frame[5], frame[6])
+            return None
+        return frame[-13], frame[5], frame[6], int.from_bytes(frame[-12:-6], "little")
+
+    def fresh(self, signed: tuple[int, int, int, int], scope: object = None) -> bool:
+        """Whether a verified frame (:meth:`verify`'s answer) is fresh at receiver ``scope``,
+        and if so, remember it (counted either way)."""
+        link_id, sysid, compid, stamp = signed
+        stream = (scope, link_id, sysid, compid)
         last = self.streams.get(stream)
-        own = max(self.timestamp, wall_timestamp(self.clock()))
-        if (last is not None and stamp <= last) or (
-            last is None and stamp + NEW_STREAM_WINDOW < own
+        wall = wall_timestamp(self.clock())
+        own = max(self.timestamp, wall)
+        if (
+            (last is not None and stamp <= last)
+            or (last is None and stamp + NEW_STREAM_WINDOW < own)
+            or stamp > wall + MAX_AHEAD
         ):
-            st.replayed += 1
+            self.stats.replayed += 1
             return False
         if last is None and len(self.streams) >= _MAX_STREAMS:
-            self.streams.pop(next(iter(self.streams)))
+            self.streams.pop(next(iter(self.streams)))  # the least recently heard
+        self.streams.pop(stream, None)
         self.streams[stream] = stamp
         self.timestamp = max(self.timestamp, stamp)
-        st.accepted += 1
+        self.stats.accepted += 1
         return True
 
-    def accepted_frames(self, data: bytes, scope: object = None) -> list[bytes]:
-        """The frames of a datagram that pass :meth:`check` (a datagram that is not cleanly
-        framed counts as one frame with a bad signature for what does not parse)."""
+    def check(self, frame: bytes, scope: object = None) -> bool:
+        """:meth:`verify` and :meth:`fresh` in one (for a receiver that is one system)."""
+        signed = self.verify(frame)
+        return signed is not None and self.fresh(signed, scope)
+
+    def verified_frames(self, data: bytes) -> list[tuple[bytes, tuple[int, int, int, int]]]:
+        """The correctly signed frames of a datagram with :meth:`verify`'s answer (a datagram
+        that is not cleanly framed counts as one frame with a bad signature for the rest)."""
         frames, whole = frames_of(data)
         if not whole:
             self.stats.bad_signature += 1
-        return [f for f in frames if self.check(f, scope)]
+        out = []
+        for f in frames:
+            signed = self.verify(f)
+            if signed is not None:
+                out.append((f, signed))
+        return out
+
+    def accepted_frames(self, data: bytes, scope: object = None) -> list[bytes]:
+        """The frames of a datagram that are correctly signed and fresh at ``scope``."""
+        return [f for f, signed in self.verified_frames(data) if self.fresh(signed, scope)]

@@ -593,39 +593,60 @@ class VehicleServer:
     def _datagram(self, data: bytes, addr: Address, ep: Endpoint, truth: dict, only: int | None):
         if self.tlog is not None:
             self.tlog.write(self.world.time_s, data)
-        if self.signing is not None:
-            data = b"".join(self.signing.accepted_frames(data, ep.address))
-        msgs, bad = _messages(data)
-        if bad:
-            self.bad_datagrams += 1
-        for msg in msgs:
-            target = getattr(msg, "target_system", None)
-            if target is None:  # HEARTBEAT and other broadcasts
-                if msg.get_type() == "HEARTBEAT":  # a ground station announces itself
-                    ep.add_peer(addr, keep=msg.get_srcSystem() in self.allowed_sysids)
+        if self.signing is None:
+            msgs, bad = _messages(data)
+            if bad:
+                self.bad_datagrams += 1
+            for msg in msgs:
+                self._message(msg, addr, ep, truth, only, None)
+            return
+        for frame, signed in self.signing.verified_frames(data):
+            if signed[1] in self.systems and signed[2] == 1:  # our own frames sent back to us
+                self.signing.stats.replayed += 1
                 continue
-            if only is not None:
-                targets = [only] if target in (0, only) else []
-            else:
-                targets = list(self.systems) if target == 0 else [target]
-            comp = getattr(msg, "target_component", 0)
-            for vid in targets:
-                sysm = self.systems.get(vid)
-                if sysm is None or self.world.lost(vid) or self._cut(vid, self.world.time_s):
+            msgs, bad = _messages(frame)
+            self.bad_datagrams += bool(bad)
+            for msg in msgs:
+                self._message(msg, addr, ep, truth, only, signed)
+
+    def _message(self, msg: Any, addr: Address, ep: Endpoint, truth: dict, only: int | None,
+                 signed: tuple[int, int, int, int] | None) -> None:  # fmt: skip
+        """One message that arrived at ``ep`` (a vehicle's own endpoint: ``only`` is that
+        vehicle). ``signed``: its verified signature (signing on), whose freshness is judged
+        by the vehicle that would act on it, so that a frame replayed to another endpoint is
+        still a replay."""
+        signing = self.signing
+        target = getattr(msg, "target_system", None)
+        if target is None:  # HEARTBEAT and other broadcasts
+            if msg.get_type() == "HEARTBEAT":  # a ground station announces itself
+                if signed is None:
+                    ep.add_peer(addr, keep=msg.get_srcSystem() in self.allowed_sysids)
+                elif signing is not None and signing.fresh(signed, ("endpoint", ep.address)):
+                    ep.add_peer(addr, keep=True)  # the key, not the sysid, is the trust
+            return
+        if only is not None:
+            targets = [only] if target in (0, only) else []
+        else:
+            targets = list(self.systems) if target == 0 else [target]
+        comp = getattr(msg, "target_component", 0)
+        for vid in targets:
+            sysm = self.systems.get(vid)
+            if sysm is None or self.world.lost(vid) or self._cut(vid, self.world.time_s):
+                continue
+            if comp not in (0, 1):
+                sysm.stats.ignored += 1
+                continue
+            if signed is not None and signing is not None:
+                if not signing.fresh(signed, vid):
                     continue
-                if comp not in (0, 1):
-                    sysm.stats.ignored += 1
-                    continue
-                src = msg.get_srcSystem()
-                if (self.signing is None and _commanding(msg)
-                        and src not in self.allowed_sysids):  # fmt: skip
-                    sysm.stats.rejected += 1
-                    self._warn_stranger(vid, src, ep, addr)
-                    continue
-                replies = sysm.handle(msg, truth[vid])
-                self._send(vid, replies, [(ep, addr)])
-            if only is not None and not targets:
-                self.systems[only].stats.ignored += 1
+            elif _commanding(msg) and msg.get_srcSystem() not in self.allowed_sysids:
+                sysm.stats.rejected += 1
+                self._warn_stranger(vid, msg.get_srcSystem(), ep, addr)
+                continue
+            replies = sysm.handle(msg, truth[vid])
+            self._send(vid, replies, [(ep, addr)])
+        if only is not None and not targets:
+            self.systems[only].stats.ignored += 1
 
     def _warn_stranger(self, vid: int, src: int, ep: Endpoint, addr: Address) -> None:
         """A STATUSTEXT warning, once a vehicle and stranger, to the stranger and to every
