@@ -23,6 +23,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from planners import cptd, guidance
 from planners.allocation import MapFn, TargetNow, VehicleNow, allocate, min_time_matrix
@@ -134,26 +135,29 @@ class AttemptRecord:
     reason: str = ""
 
     @classmethod
-    def judged(
-        cls,
-        target: int,
-        vehicles: tuple[int, ...],
-        assigned_at_s: float,
-        planned_arrival_s: float,
-        arrivals_s: dict[int, float],
-        miss_m: dict[int, float],
-        engaged: bool,
-        reason: str,
-    ) -> AttemptRecord:
-        """The record of an attempt from its arrivals and misses by vehicle (the spread when
-        every member arrived)."""
+    def judged(cls, att: OpenAttempt, engaged: bool, reason: str) -> AttemptRecord:
+        """The record of an attempt, closed, from its arrivals and misses by vehicle (the spread
+        when every member arrived): the strategy's view and the referee's alike."""
+        arrivals = att.arrivals
         spread = None
-        if len(arrivals_s) == len(vehicles):
-            spread = max(arrivals_s.values()) - min(arrivals_s.values())
+        if len(arrivals) == len(att.members):
+            spread = max(arrivals.values()) - min(arrivals.values())
         return cls(
-            target, vehicles, assigned_at_s, planned_arrival_s, tuple(sorted(arrivals_s.items())),
-            tuple(sorted(miss_m.items())), spread, engaged, reason,
+            att.target, att.members, att.assigned_at_s, att.planned_arrival_s,
+            tuple(sorted(arrivals.items())), tuple(sorted(att.misses.items())), spread, engaged,
+            reason,
         )  # fmt: skip
+
+
+class OpenAttempt(Protocol):
+    """What :meth:`AttemptRecord.judged` reads of an attempt still open."""
+
+    target: int
+    members: tuple[int, ...]
+    assigned_at_s: float
+    planned_arrival_s: float
+    arrivals: dict[int, float]
+    misses: dict[int, float]
 
 
 @dataclass(frozen=True)
@@ -407,18 +411,7 @@ class Strategy:
                 self._close(att, t, False, f"the group's time slipped by {slip:.1f} s")
 
     def _close(self, att: _Attempt, t: float, engaged: bool, reason: str) -> None:
-        self.records.append(
-            AttemptRecord.judged(
-                att.target,
-                att.members,
-                att.assigned_at_s,
-                att.planned_arrival_s,
-                att.arrivals,
-                att.misses,
-                engaged,
-                reason,
-            )
-        )
+        self.records.append(AttemptRecord.judged(att, engaged, reason))
         del self._attempts[att.target]
         if engaged:
             self._engaged[att.target] = max(att.arrivals.values())

@@ -142,6 +142,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         check_output_dir,
         max_workers,
         sigints,
+        signals_through_solvers,
         stopped_by,
         stopped_status,
         watch_signals,
@@ -178,17 +179,15 @@ def cmd_run(args: argparse.Namespace) -> int:
         progress.update(t)
 
     try:
-        try:
-            with worker_pool(_workers(args.workers, scenario)) as (map_fn, n):
-                result = run(
-                    scenario, args.backend, map_fn, n, progress=step, link=link,
-                    link_options=options, realtime=args.realtime, latency_s=args.latency_s,
-                    charge_compute=args.charge_compute,
-                )  # fmt: skip
-        except RuntimeError:
-            if sigints() == interrupts:
-                raise
-            raise KeyboardInterrupt from None  # Ctrl-C, reported by a solver as its error
+        with (
+            signals_through_solvers(),
+            worker_pool(_workers(args.workers, scenario)) as (map_fn, n),
+        ):
+            result = run(
+                scenario, args.backend, map_fn, n, progress=step, link=link,
+                link_options=options, realtime=args.realtime, latency_s=args.latency_s,
+                charge_compute=args.charge_compute,
+            )  # fmt: skip
     except OSError as exc:  # a socket that cannot be bound, a --tlog that cannot be written
         progress.close()
         raise UsageError(f"{exc.filename or 'link'}: {exc.strerror or exc}") from None
@@ -282,13 +281,6 @@ def _load(path: str, seed: int | None = None) -> Scenario:
         raise UsageError(str(exc)) from None
 
 
-def _stop_on_signals() -> None:
-    """SIGINT and SIGTERM end the command as Ctrl-C does (exit status 130 or 143)."""
-    from sitl_bridge.safety import watch_signals
-
-    watch_signals()
-
-
 def _stopped() -> int:
     from sitl_bridge.safety import stopped_by, stopped_status
 
@@ -323,8 +315,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
     gcs = list(args.gcs) if args.gcs is not None else [DEFAULT_GCS]
     _check_urls("--gcs", gcs)
     _check_airframes(scenario, args.backend)
+    from sitl_bridge.safety import watch_signals
+
     key = _signing_key(args)
-    _stop_on_signals()
+    watch_signals()  # SIGINT and SIGTERM end it as Ctrl-C does (exit status 130 or 143)
     try:
         result = serve.serve(
             scenario, args.backend, args.realtime, gcs, args.base_port, args.bind, args.tlog,
@@ -346,22 +340,17 @@ def cmd_plan(args: argparse.Namespace) -> int:
     _check_factor(args.realtime)
     _check_urls("--connect", args.connect)
     _check_airframes(scenario, args.backend)
-    from sitl_bridge.safety import sigints
+    from sitl_bridge.safety import signals_through_solvers, watch_signals
 
     key = _signing_key(args)
-    _stop_on_signals()
-    interrupts = sigints()
+    watch_signals()
     try:
-        try:
+        with signals_through_solvers():
             result = plan.plan(
                 scenario, args.connect, args.backend, args.realtime,
                 discover_timeout_s=args.discover_timeout_s,
                 announce=lambda line: print(line, flush=True), signing_key=key,
             )  # fmt: skip
-        except RuntimeError:
-            if sigints() == interrupts:
-                raise
-            raise KeyboardInterrupt from None  # a signal a solver reported as its own error
     except plan.DiscoveryError as exc:
         raise UsageError(str(exc)) from None
     except OSError as exc:

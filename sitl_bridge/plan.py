@@ -20,7 +20,7 @@ from sitl_bridge.airframes import planning_types
 from sitl_bridge.frames import FlatEarth
 from sitl_bridge.mavlink.codec import wait_readable
 from sitl_bridge.mavlink.ground import GroundStation
-from sitl_bridge.mavlink.signing import Signing
+from sitl_bridge.mavlink.signing import Signing, describe_refusals
 from sitl_bridge.scenario import Scenario
 
 
@@ -102,15 +102,8 @@ def plan(
     return PlanResult(
         tuple(sorted(strategy.records, key=lambda a: (a.assigned_at_s, a.target))),
         tuple(sorted(strategy.engaged_targets)), tuple(sorted(strategy.unengageable.items())),
-        t, max((d.compute_s for d in strategy.decisions), default=0.0), _stats(ground),
+        t, max((d.compute_s for d in strategy.decisions), default=0.0), ground.counts(),
     )  # fmt: skip
-
-
-def _stats(ground: GroundStation) -> dict[str, int]:
-    out = dict(vars(ground.stats))
-    if ground.signing is not None:
-        out.update({f"signing_{k}": v for k, v in vars(ground.signing.stats).items()})
-    return out
 
 
 def describe(result: PlanResult) -> str:
@@ -133,7 +126,6 @@ def describe(result: PlanResult) -> str:
     line = (f"link: {st['commands_sent']} commands sent, {st['acks_accepted']} accepted, "
             f"{st['retries']} retries")  # fmt: skip
     if "signing_accepted" in st:
-        line += (f"; refused {st['signing_unsigned']} unsigned, {st['signing_bad_signature']} "
-                 f"wrongly signed and {st['signing_replayed']} replayed frames")  # fmt: skip
+        line += "; " + describe_refusals(st)
     lines.append(line)
     return "\n".join(lines)

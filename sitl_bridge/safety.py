@@ -18,7 +18,7 @@ import os
 import signal
 import stat
 import threading
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -231,6 +231,20 @@ def watch_signals() -> None:
 def sigints() -> int:
     """How many SIGINTs and SIGTERMs :func:`watch_signals`' handler has seen in this process."""
     return _sigints
+
+
+@contextlib.contextmanager
+def signals_through_solvers() -> Iterator[None]:
+    """A ``RuntimeError`` raised in the block after a SIGINT or SIGTERM came (CasADi reports an
+    interrupted solve as its own error) becomes the :class:`KeyboardInterrupt` it was; any
+    other ``RuntimeError`` passes as it is."""
+    before = _sigints
+    try:
+        yield
+    except RuntimeError:
+        if _sigints == before:
+            raise
+        raise KeyboardInterrupt from None
 
 
 def stopped_status() -> int:

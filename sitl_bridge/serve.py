@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from sitl_bridge.mavlink.codec import PLANNER_SYSID, TlogWriter, wait_readable
-from sitl_bridge.mavlink.signing import Signing
+from sitl_bridge.mavlink.signing import Signing, describe_refusals
 from sitl_bridge.mavlink.vehicle import VehicleServer
 from sitl_bridge.scenario import Scenario
 from sitl_bridge.world.referee import Pass
@@ -88,31 +88,27 @@ def serve(
     endpoints = server.all_endpoints()
     interrupted = False
     try:
-        while not (stop is not None and stop.is_set()):
-            if max_time_s is not None and world.time_s >= max_time_s - 1e-9:
-                break
-            world.begin_step()
-            server.publish()
-            due = wall0 + (world.time_s + dt) / realtime
-            while (left := due - time.monotonic()) > 0:
-                wait_readable(endpoints, min(left, 0.05))
+        try:
+            while not (stop is not None and stop.is_set()):
+                if max_time_s is not None and world.time_s >= max_time_s - 1e-9:
+                    break
+                world.begin_step()
+                server.publish()
+                due = wall0 + (world.time_s + dt) / realtime
+                while (left := due - time.monotonic()) > 0:
+                    wait_readable(endpoints, min(left, 0.05))
+                    server.poll()
                 server.poll()
-            server.poll()
-            world.advance(dt)
-    except KeyboardInterrupt:
-        interrupted = True
-    except BaseException:
-        server.close()
-        if writer is not None:
-            writer.abort()  # complete or absent
-        raise
-    try:
+                world.advance(dt)
+        except KeyboardInterrupt:
+            interrupted = True
         server.close()
         if writer is not None:
             writer.close()
-    except BaseException:  # a second Ctrl-C or SIGTERM while closing: no half-written .tlog
+    except BaseException:  # an error, or a (second) signal while closing: no half .tlog
+        server.close()
         if writer is not None:
-            writer.abort()
+            writer.abort()  # complete or absent
         raise
     ref = world.referee
     return ServeResult(
@@ -136,8 +132,7 @@ def describe(result: ServeResult) -> str:
     st = result.stats
     line = f"link: {st.get('commands', 0)} commands handled"
     if "signing_accepted" in st:
-        line += (f"; refused {st['signing_unsigned']} unsigned, {st['signing_bad_signature']} "
-                 f"wrongly signed and {st['signing_replayed']} replayed frames")  # fmt: skip
+        line += "; " + describe_refusals(st)
     else:
         line += f"; ignored {st.get('rejected', 0)} from sysids not allowed"
     lines.append(line)

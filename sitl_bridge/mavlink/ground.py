@@ -211,6 +211,13 @@ class GroundStation:
             if cmd is not None:  # (an ACK does not say which value: a late one for an older
                 cmd.acked = True  # value passes for the newest, which the refresh re-sends)
 
+    def counts(self) -> dict[str, int]:
+        """This side's counters (and the signing ones, when signing is on)."""
+        out = dict(vars(self.stats))
+        if self.signing is not None:
+            out.update(self.signing.stats.counts())
+        return out
+
     # ------------------------------------------------------------------ the planners' view
     def alive(self, vehicle: int, now_s: float) -> bool:
         v = self.views.get(vehicle)

@@ -145,9 +145,7 @@ class MavlinkLink:
             self.vehicles.poll([])  # what the impaired link hands on now
 
     def stats(self) -> dict[str, Any]:
-        out = {f"ground_{k}": v for k, v in vars(self.ground.stats).items()}
-        if (signing := self.ground.signing) is not None:
-            out.update({f"ground_signing_{k}": v for k, v in vars(signing.stats).items()})
+        out = {f"ground_{k}": v for k, v in self.ground.counts().items()}
         out.update({f"vehicles_{k}": v for k, v in self.vehicles.stats().items()})
         if self._tlog is not None:
             out["tlog_frames"] = self._tlog.frames

@@ -29,7 +29,7 @@ import hmac
 import os
 import struct
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -107,6 +107,16 @@ class SigningStats:
     unsigned: int = 0  # received frames without a signature (MAVLink 1 included)
     bad_signature: int = 0
     replayed: int = 0  # right signature, but not newer than the stream's last
+
+    def counts(self) -> dict[str, int]:
+        """The counters as ``signing_<name>`` (how a side's stats report them)."""
+        return {f"signing_{k}": v for k, v in vars(self).items()}
+
+
+def describe_refusals(stats: Mapping[str, int]) -> str:
+    """What a side refused, from its stats (:meth:`SigningStats.counts`' keys)."""
+    return (f"refused {stats['signing_unsigned']} unsigned, {stats['signing_bad_signature']} "
+            f"wrongly signed and {stats['signing_replayed']} replayed frames")  # fmt: skip
 
 
 class Signing:

@@ -527,7 +527,7 @@ class VehicleServer:
         out["datagrams_sent"] = sum(sum(e.tx.values()) for e in self.all_endpoints())
         out["datagrams_received"] = sum(sum(e.rx.values()) for e in self.all_endpoints())
         if self.signing is not None:
-            out.update({f"signing_{k}": v for k, v in vars(self.signing.stats).items()})
+            out.update(self.signing.stats.counts())
         return out
 
     # ------------------------------------------------------------------ out

@@ -194,18 +194,7 @@ class Referee:
             self._close(att, time_s, False, "the run ended before every member arrived")
 
     def _close(self, att: _Open, t: float, engaged: bool, reason: str) -> None:
-        self.judgements.append(
-            Judgement.judged(
-                att.target,
-                att.members,
-                att.assigned_at_s,
-                att.planned_arrival_s,
-                att.arrivals,
-                att.misses,
-                engaged,
-                reason,
-            )
-        )
+        self.judgements.append(Judgement.judged(att, engaged, reason))
         del self._open[att.target]
         if engaged:
             self.engaged.setdefault(att.target, max(att.arrivals.values()))
