@@ -28,7 +28,7 @@ import numpy as np
 from planners.nlp import N_PARAMS, N_PIECES, _default_expressions
 
 N_Z = 3 * N_PIECES
-NEWTON_ITERS = 25
+NEWTON_ITERS = 40
 STAT_TOL = 1e-7  # stationarity of the Lagrangian (objective in units of 100 s)
 FEAS_TOL = 1e-7  # terminal residuals in km (0.1 mm) and duration in units of 100 s
 SIGN_TOL = 1e-4  # multipliers of active bounds may be this far on the wrong side (objective
@@ -36,7 +36,8 @@ SIGN_TOL = 1e-4  # multipliers of active bounds may be this far on the wrong sid
 RHO0 = 0.3  # proximal term on the first step, shrinking each step (Levenberg)
 RHO_DECAY = 0.3
 MIN_S = 1e-4  # the shortest piece (0.01 s): a piece that would be shorter is held there
-MAX_RELEASES = 4
+MAX_RELEASES = 6
+RELEASE_SINCE = 2
 
 
 @functools.cache
@@ -175,8 +176,9 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
         if parts is None:
             return z, np.inf, False
         gf, c, jac, hess, fval = parts
-    releases = 0
-    for it in range(NEWTON_ITERS):
+    releases, since = 0, 0  # iterations since the start or the last release
+    for _it in range(NEWTON_ITERS):
+        since += 1
         if basis is None:
             basis = _free_basis(n, rate_act, q_act, s_act)
         jr = jac @ basis
@@ -198,12 +200,12 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
                 q_act[j] = -1.0
             else:
                 s_act[j] = False
-            basis = None
+            basis, since = None, RELEASE_SINCE  # a release: shorter steps again
             continue
         m = basis.shape[1]
         kkt = np.zeros((m + nc, m + nc))
         kkt[:m, :m] = basis.T @ hess @ basis
-        kkt[:m, :m] += max(rho0 * RHO_DECAY**it, 1e-9) * (basis.T @ basis)
+        kkt[:m, :m] += max(rho0 * RHO_DECAY ** (since - 1), 1e-9) * (basis.T @ basis)
         kkt[m:, :m] = jr
         kkt[:m, m:] = jr.T
         rhs = -np.concatenate([gr, c])

@@ -32,10 +32,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from planners.extremal import cs_turn_time, turn_then_straight
-from planners.model import RatePlan, State, VehicleType, propagate_piece
-from planners.newton import _active_from, _split_to_n, newton_kkt
+from planners.model import TWO_PI, RatePlan, State, VehicleType, propagate_piece
+from planners.newton import _active_from, _kkt_function, _split_to_n, newton_kkt
 from planners.nlp import (
     N_PIECES,
+    T_SCALE_S,
     Solution,
     _check_end,
     _check_formulation,
@@ -72,12 +73,16 @@ class Problem2Task:
 
 
 def _taper_pieces(
-    state: State, target: tuple[float, float], vt: VehicleType, T: float, p1: RatePlan
+    pieces: list[tuple[float, float, float]],
+    state: State,
+    vt: VehicleType,
+    T: float,
+    bang: bool = False,
 ) -> list[tuple[float, float, float]] | None:
-    """The slow-down family's start: a constant-speed turn-then-straight that takes T
-    (:func:`_slow_pieces`) reshaped as the NLP's answers look: a full-rate turn, two tapering
-    turns, a straight."""
-    pieces = _slow_pieces(state, target, vt, T, p1)
+    """The slow-down family's start: the constant-speed turn-then-straight ``pieces`` that take
+    T (:func:`_slow_pieces`) reshaped as the NLP's answers look: a full-rate turn, two tapering
+    turns, a straight; with ``bang``, the speed commands bang to the cruise speed first
+    (:func:`_bang_to_cruise`). None where slowing down is not enough."""
     if len(pieces) != 2:
         return None
     (om, vb, t_turn), _straight = pieces
@@ -94,16 +99,48 @@ def _taper_pieces(
         return None
     out = [(turn * r * w, vb, first)]
     out += [(turn * r * f * w, vb, d) for f, d in TAPER]
-    return [*out, (0.0, vb, rest)]
+    out.append((0.0, vb, rest))
+    return _bang_to_cruise(out, state.speed_mps, vb, vt) if bang else out
+
+
+def _bang_to_cruise(
+    pieces: list[tuple[float, float, float]], v0: float, cruise: float, vt: VehicleType
+) -> list[tuple[float, float, float]]:
+    """The speed commands of ``pieces`` reshaped as the NLP's answers have them: the command
+    bangs (v_max to speed up, v_min to slow down) until the lagged speed reaches the cruise
+    speed, which is then held. Each piece gets the constant command that ends it on that
+    speed profile. A second start where the first (one cruise command) fails: measured on the
+    50 seeded pairs at 1.02 and 1.1 x the minimum time, it settled 10 of the 15 cases the first
+    left to the NLP."""
+    a = vt.alpha_v
+    bound = vt.v_max_mps if cruise > v0 else vt.v_min_mps
+    if abs(cruise - v0) < 1e-9 or abs(bound - cruise) < 1e-9:
+        return pieces
+    t_bang = math.log((bound - v0) / (bound - cruise)) / a
+    out, t, v = [], 0.0, v0
+    for om, _vb, tau in pieces:
+        t += tau
+        goal = bound + (v0 - bound) * math.exp(-a * t) if t < t_bang else cruise
+        decay = math.exp(-a * tau)
+        vb = (goal - v * decay) / (1.0 - decay) if decay < 1.0 else cruise
+        vb = min(max(vb, vt.v_min_mps), vt.v_max_mps)
+        out.append((om, vb, tau))
+        v = vb + (v - vb) * decay
+    return out
 
 
 def _problem2_starts(
-    state: State, target: tuple[float, float], vt: VehicleType, T: float, p1: RatePlan
+    state: State,
+    target: tuple[float, float],
+    vt: VehicleType,
+    T: float,
+    p1: RatePlan,
+    slow: list[tuple[float, float, float]] | None = None,
 ) -> list[np.ndarray]:
     """Starts for the fixed-time problem, tried in order (measured on 80 random cases at 1.05,
     1.1, 1.3 and 1.6 times the minimum time: the first solved 70-97 %, all four together every
     case): the constant-speed path that takes T, the minimum-time plan stretched to T, the
-    same at v_min, and an S-turn detour."""
+    same at v_min, and an S-turn detour. ``slow``: the first, if already known."""
     w, vmin = vt.turn_rate_max_rps, vt.v_min_mps
     stretched = _shift_plan(p1, p1.t0_s, T)
     first_turn = next((om for om in p1.omega_rps if abs(om) > 1e-9), w)
@@ -116,7 +153,7 @@ def _problem2_starts(
     )
     straight = max(p1.duration_s - turning, 0.0)
     return [
-        _pieces_to_z(_slow_pieces(state, target, vt, T, p1), vt),
+        _pieces_to_z(slow or _slow_pieces(state, target, vt, T, p1), vt),
         _pieces_to_z(stretched, vt),
         _pieces_to_z([(om, vmin, tau) for om, _, tau in stretched], vt),
         _pieces_to_z(
@@ -189,25 +226,129 @@ def _slow_pieces(
     return [(turn * w, vmin, loop), (turn * w, vmin, float(a1[0])), (0.0, vmin, float(a2[0]))]
 
 
+def _arc_starts(task: Problem2Task, p1: RatePlan) -> list[tuple[float, np.ndarray]]:
+    """Starts for the long group times, where even v_min is too fast and the path must be
+    lengthened: at v_min, a full-rate turn toward the target stopped short of it or carried on
+    past it by the half-angle phi of the circular arc (chord D, length L = v_min T_rest, phi /
+    sin phi = L / D) that then leads to the target, or that arc from the start itself. The
+    arc's rates (a + b m over its three pieces, m = -1, 0, 1) are then solved for the exact end
+    point by Newton on (a, b) with the NLP's own constraint Jacobian. The NLP's optimum there is
+    often a gentle arc whose energy is a small fraction of the loop that the other starts lead
+    to (measured on the 50 seeded pairs at 2 x the minimum time: IPOPT found loops of energy
+    30-230 where arcs of 0.2-3 exist). Each start is feasible (it ends at the target at T), so
+    its objective bounds the optimum: (objective, z) pairs, lowest first."""
+    st, vt, T = task.state, task.vtype, task.time_s
+    w, vmin = vt.turn_rate_max_rps, vt.v_min_mps
+    # the minimum-time plan's first turn: its side and its duration (leading empty pieces and
+    # a slow part of the turn included)
+    sign, t_align = 1.0, 0.0
+    for om, tau in zip(p1.omega_rps, p1.tau_s, strict=True):
+        if abs(om) < 1e-9 or (t_align > 0.0 and math.copysign(1.0, om) != sign):
+            break
+        sign, t_align = math.copysign(1.0, om), t_align + tau
+    params = _params(st, task.target, vt, T)
+    out = []
+    # turning toward the target's side, or the long way round (a wide arc can beat the loop)
+    for turn, t_al, sides in ((sign, t_align, (-1.0, 1.0)), (-sign, TWO_PI / w - t_align, (-1.0,))):
+        for side in sides:  # stop short of the target's bearing, or carry on past it
+            # the chord and the arc's half-angle after the turn (two passes: phi moves the turn)
+            t_turn, phi, chord = t_al, 0.0, 0.0
+            for _ in range(2):
+                x, y, _, _ = propagate_piece(
+                    st.x_m, st.y_m, st.theta_rad, st.speed_mps, turn * w, vmin, t_turn,
+                    vt.alpha_v,
+                )  # fmt: skip
+                chord = math.hypot(task.target[0] - x, task.target[1] - y)
+                ratio = vmin * (T - t_turn) / max(chord, 1.0)
+                if ratio <= 1.0:
+                    break
+                phi = _half_angle(ratio)
+                t_turn = min(max(t_al + side * phi / w, 0.0), 0.5 * T)
+            if chord < 1.0 or phi <= 0.0:
+                continue
+            a0 = -side * turn * vmin * 2.0 * math.sin(phi) / (chord * w)
+            # with hardly any turn, the arc alone, and the arc after an empty turn piece (each
+            # settled cases the other did not)
+            for with_turn in (True, False) if t_turn < MIN_TURN_S else (True,):
+                found = _solve_arc(params, vt, turn, t_turn, T, a0, with_turn)
+                if found is not None:
+                    out.append(found)
+    return sorted(out, key=lambda fz: fz[0])
+
+
+def _half_angle(ratio: float) -> float:
+    """phi in (0, pi) with phi / sin(phi) = ratio (> 1): the half-angle of a circular arc
+    ``ratio`` times as long as its chord."""
+    phi = min(math.sqrt(6.0 * (ratio - 1.0)), 3.0)  # phi / sin phi ~ 1 + phi^2 / 6
+    for _ in range(30):
+        f = phi / math.sin(phi) - ratio
+        fp = (math.sin(phi) - phi * math.cos(phi)) / math.sin(phi) ** 2
+        phi = min(max(phi - f / fp, 1e-6), math.pi - 1e-6)
+        if abs(f) < 1e-12:
+            break
+    return phi
+
+
+def _solve_arc(
+    params: np.ndarray,
+    vt: VehicleType,
+    sign: float,
+    t_turn: float,
+    T: float,
+    a0: float,
+    with_turn: bool = True,
+) -> tuple[float, np.ndarray] | None:
+    """The start z and its objective (a full-rate turn for t_turn, then equal arc pieces, all at
+    v_min) whose end point is the target, by Newton on the arc's rates a + b m (m evenly spaced
+    in [-1, 1]); None if it does not converge or needs a rate beyond the limit. ``with_turn``
+    False: all four pieces are the arc (t_turn is then taken as 0)."""
+    ev = _kkt_function(2, N_PIECES)
+    k0 = 1 if with_turn else 0
+    n_arc = N_PIECES - k0
+    m = np.linspace(-1.0, 1.0, n_arc)
+    s_arc = (T - k0 * t_turn) / n_arc / T_SCALE_S
+    z = np.zeros(3 * N_PIECES)
+    z[2 * N_PIECES + k0 :] = s_arc
+    if k0:
+        z[0], z[2 * N_PIECES] = sign * t_turn / T_SCALE_S, t_turn / T_SCALE_S
+    u = np.array([a0, 0.0])
+    lam = np.zeros(ev.nc)
+    for _ in range(ARC_ITERS):
+        rates = u[0] + u[1] * m
+        if np.abs(rates).max() > 1.0:
+            return None
+        z[k0:N_PIECES] = rates * s_arc
+        parts = ev(z, params, lam)
+        if parts is None:
+            return None
+        c, jac = parts[1][:2], parts[2][:2, k0:N_PIECES]
+        if np.abs(c).max() < ARC_TOL_KM:
+            return float(parts[4]), z.copy()
+        ju = np.stack([jac.sum(axis=1) * s_arc, (jac @ m) * s_arc], axis=1)
+        try:
+            du = np.linalg.solve(ju, -c)
+        except np.linalg.LinAlgError:
+            return None
+        u += du * min(1.0, 0.2 / max(np.abs(du).max(), 1e-300))
+    return None
+
+
+MIN_TURN_S = 0.5
+ARC_ITERS = 30
+ARC_TOL_KM = 1e-6  # 1 mm
+
+
 # --------------------------------------------------------------------------- solvers
 
+AT_MIN_TIME_S = 0.01  # a group time this close above the minimum time: the minimum-time plan
+NEAR_MIN_FACTOR = 1.05  # below this times the minimum time, the bang start goes first
 
-def _newton_batch(
-    entries: list[tuple[int, np.ndarray]], params: list[np.ndarray], rho0: float | None = None
-) -> dict[int, list[tuple[float, np.ndarray]]]:
-    """Newton from each (task index, start); verified answers per task as (objective, z)."""
-    out: dict[int, list[tuple[float, np.ndarray]]] = {}
-    for size in sorted({len(z) for _, z in entries}):  # one batch per number of pieces
-        group = [(i, z) for i, z in entries if len(z) == size]
-        Z0 = np.stack([z for _, z in group])
-        Pm = np.stack([params[i] for i, _ in group])
-        acts = [_active_from(z) for z in Z0]
-        rate, q = np.stack([a[0] for a in acts]), np.stack([a[1] for a in acts])
-        Z, f, ok = newton_kkt(Z0, Pm, rate, q, rho0=rho0)
-        for (i, _), z, fi, good in zip(group, Z, f, ok, strict=True):
-            if good:
-                out.setdefault(i, []).append((float(fi), z))
-    return out
+
+def _newton(z0: np.ndarray, params: np.ndarray, rho0: float | None = None):
+    """Newton from one start: (objective, z) if the answer verifies, else None."""
+    rate, q = _active_from(z0)
+    Z, f, ok = newton_kkt(z0[None], params[None], rate[None], q[None], rho0=rho0)
+    return (float(f[0]), Z[0]) if ok[0] else None
 
 
 def _accept(task: Problem2Task, z: np.ndarray) -> RatePlan | None:
@@ -219,115 +360,118 @@ def _accept(task: Problem2Task, z: np.ndarray) -> RatePlan | None:
     return None
 
 
-def solve_problem2_batch(tasks: Sequence[Problem2Task], *, use_fast: bool = True) -> list[Solution]:
-    """Problem 2 (default formulation) for many vehicles at once. Newton from the warm start
-    (a replan) or the slow-down family's start for all of them in one batch; for those left,
-    Newton from the detour starts (S-turn, loop, stretched minimum-time plan) in one batch;
-    for those still left, the NLP. ``wall_s`` of each answer is its share of the batch stages
-    it took part in, plus its own NLP time."""
-    n = len(tasks)
-    results: list[Solution | None] = [None] * n
-    walls = np.zeros(n)
-    params = [_params(t.state, t.target, t.vtype, t.time_s) for t in tasks]
-    min_times: list[Solution | None] = [t.min_time for t in tasks]
-    t_stage = time.perf_counter()
-    for i, t in enumerate(tasks):
-        if not (math.isfinite(t.time_s) and t.time_s > 0.0):
-            results[i] = Solution(
-                2, "infeasible", "default", None, None, message="time_s must be > 0"
-            )
-    first: list[tuple[int, np.ndarray]] = []
-    short: list[tuple[int, np.ndarray]] = []  # warm starts (the rest of the previous plan)
-    tried_taper = set()
-    for i, t in enumerate(tasks):
-        if results[i] is not None or not use_fast:
-            continue
-        if t.warm is not None:
-            # the rest of the previous plan, if it still has all its pieces (once some are
-            # flown, splitting the last one gives Newton identical pieces to wander along)
-            rest = _shift_plan(t.warm, t.t0_s, t.time_s)
-            if len(rest) == N_PIECES and min(p[2] for p in rest) > 1e-3:
-                short.append((i, _pieces_to_z(rest, t.vtype)))
-                continue
-            # once pieces are flown, the NLP of the pieces left (splitting one would give
-            # Newton identical pieces to wander along); a piece nearly flown goes with it
-            rest = [p for p in rest if p[2] > WARM_MIN_PIECE_S]
-            if rest and sum(p[2] for p in rest) > 0.5 * t.time_s:
-                scale = t.time_s / sum(p[2] for p in rest)
-                rest = [(om, vb, tau * scale) for om, vb, tau in rest]
-                short.append((i, _pieces_to_z(rest, t.vtype, len(rest))))
-                continue
-        z = _taper_start(t, min_times, i)
-        if z is not None:
-            tried_taper.add(i)
-            first.append((i, z))
-    if short:  # the warm starts first: most replans end there
-        _take(tasks, _newton_batch(short, params, WARM_RHO0), results, "newton")
-        for i, _ in short:
-            if results[i] is None:
-                z = _taper_start(tasks[i], min_times, i)
-                if z is not None:
-                    tried_taper.add(i)
-                    first.append((i, z))
-    found = _newton_batch(first, params)
-    _take(tasks, found, results, "newton")
-    _share(walls, [i for i, _ in first + short], time.perf_counter() - t_stage)
-    # infeasible ones and the detour starts
-    t_stage = time.perf_counter()
-    second: list[tuple[int, np.ndarray]] = []
-    for i, t in enumerate(tasks):
-        if results[i] is not None:
-            continue
-        mt = _min_time(t, min_times, i)
-        if mt.ok and t.time_s < mt.time_s - 1e-6:
-            results[i] = Solution(
-                2, "infeasible", "default", None, None,
-                message=f"time_s below the minimum time {mt.time_s:.3f} s",
-            )  # fmt: skip
-            continue
-        if use_fast and mt.ok:
-            z = None if i in tried_taper else _taper_start(t, min_times, i)
-            if z is not None:
-                second.append((i, z))
-            for z in _problem2_starts(t.state, t.target, t.vtype, t.time_s, mt.plan):
-                pieces = _split_to_n(list(_pieces_of(z, t)))
-                if len(pieces) == N_PIECES:
-                    second.append((i, _pieces_to_z(pieces, t.vtype)))
-    found = _newton_batch(second, params)
-    _take(tasks, found, results, "newton")
-    _share(walls, [i for i, _ in second], time.perf_counter() - t_stage)
-    for i, t in enumerate(tasks):
-        if results[i] is not None:
-            continue
-        t_nlp = time.perf_counter()
-        mt = _min_time(t, min_times, i)
-        plan, msg = None, ""
-        if t.warm is not None:
-            start_z = [_pieces_to_z(_shift_plan(t.warm, t.t0_s, t.time_s), t.vtype)]
-            plan, _, msg = _solve_default_nlp(
-                2, t.state, t.target, t.vtype, start_z, t.time_s, t0_s=t.t0_s
-            )
-        if plan is None and mt.ok:
-            starts = _problem2_starts(t.state, t.target, t.vtype, t.time_s, mt.plan)
-            plan, _, msg = _solve_default_nlp(
-                2, t.state, t.target, t.vtype, starts, t.time_s, t0_s=t.t0_s, first_success=True
-            )
-        elif not mt.ok:
-            msg = "minimum time unknown: " + mt.message
-        walls[i] += time.perf_counter() - t_nlp
-        if plan is None:
-            results[i] = Solution(2, "failed", "default", None, None, message=msg)
-        else:
-            results[i] = _solution(t, plan, "nlp", msg)
-    return [_rewall(r, w) for r, w in zip(results, walls, strict=True)]
-
-
-def _taper_start(t: Problem2Task, min_times: list, i: int) -> np.ndarray | None:
-    mt = _min_time(t, min_times, i)
-    if not mt.ok or t.time_s < mt.time_s - 1e-6:
+def _warm_z(t: Problem2Task) -> np.ndarray | None:
+    """The rest of the previous plan as a start (fewer pieces once some are flown)."""
+    if t.warm is None:
         return None
-    pieces = _taper_pieces(t.state, t.target, t.vtype, t.time_s, mt.plan)
-    return None if pieces is None else _pieces_to_z(pieces, t.vtype)
+    rest = _shift_plan(t.warm, t.t0_s, t.time_s)
+    if len(rest) == N_PIECES and min(p[2] for p in rest) > 1e-3:
+        return _pieces_to_z(rest, t.vtype)
+    # once pieces are flown, the NLP of the pieces left (splitting one would give Newton
+    # identical pieces to wander along); a piece nearly flown goes with it
+    rest = [p for p in rest if p[2] > WARM_MIN_PIECE_S]
+    if rest and sum(p[2] for p in rest) > 0.5 * t.time_s:
+        scale = t.time_s / sum(p[2] for p in rest)
+        rest = [(om, vb, tau * scale) for om, vb, tau in rest]
+        return _pieces_to_z(rest, t.vtype, len(rest))
+    return None
+
+
+def _cold_starts(t: Problem2Task, mt: Solution, slow: list, arcs: list[tuple[float, np.ndarray]]):
+    """The cold starts of one task, most promising first, made as they are needed (measured on
+    the Problem 2 tasks of examples 1-3 and a 30 x 40 scenario): close to the minimum time the
+    bang-to-cruise taper; where slowing down is enough the taper; where the path must be
+    lengthened the feasible arcs (lowest first); then the other families."""
+    bangs = (True, False) if t.time_s < NEAR_MIN_FACTOR * mt.time_s else (False, True)
+    for bang in bangs:
+        pieces = _taper_pieces(slow, t.state, t.vtype, t.time_s, bang)
+        if pieces is not None:
+            yield _pieces_to_z(pieces, t.vtype)
+    for _, z in arcs:
+        yield z
+    for z in _problem2_starts(t.state, t.target, t.vtype, t.time_s, mt.plan, slow):
+        pieces = _split_to_n(list(_pieces_of(z, t)))
+        if len(pieces) == N_PIECES:
+            yield _pieces_to_z(pieces, t.vtype)
+
+
+def _solve_one(t: Problem2Task, params: np.ndarray, use_fast: bool) -> Solution:
+    """One fixed-time problem: the warm start, then the cold starts in order, each by Newton;
+    the first answer that verifies and is not above a feasible arc start's objective (Newton
+    settled on a worse local optimum, a loop where a gentle arc exists: that one is held) is
+    the answer; otherwise the NLP (IPOPT, the better of its answers from the arcs and from the
+    other starts) or the held answer, whichever has less energy."""
+    if not (math.isfinite(t.time_s) and t.time_s > 0.0):
+        return Solution(2, "infeasible", "default", None, None, message="time_s must be > 0")
+    if use_fast and (z := _warm_z(t)) is not None:
+        found = _newton(z, params, WARM_RHO0)  # most replans end here
+        plan = None if found is None else _accept(t, found[1])
+        if plan is not None:
+            return _solution(t, plan, "newton", "KKT conditions hold")
+    mt = t.min_time if t.min_time is not None else solve_problem1(t.state, t.target, t.vtype)
+    if mt.ok and t.time_s < mt.time_s - 1e-6:
+        return Solution(
+            2, "infeasible", "default", None, None,
+            message=f"time_s below the minimum time {mt.time_s:.3f} s",
+        )  # fmt: skip
+    if not mt.ok:
+        return Solution(2, "failed", "default", None, None,
+                        message="minimum time unknown: " + mt.message)  # fmt: skip
+    if t.time_s - mt.time_s <= AT_MIN_TIME_S:  # the only feasible path is the fastest one
+        plan = RatePlan(t.t0_s, mt.plan.omega_rps, mt.plan.v_bar_mps, mt.plan.tau_s)
+        return _solution(
+            t, plan, "min-time",
+            f"time_s within {AT_MIN_TIME_S} s of the minimum time: the minimum-time plan",
+        )  # fmt: skip
+    slow = _slow_pieces(t.state, t.target, t.vtype, t.time_s, mt.plan)
+    # where even v_min is too fast (no slow-down start), the path must be lengthened: arcs
+    arcs = _arc_starts(t, mt.plan) if use_fast and len(slow) != 2 else []
+    held: tuple[float, RatePlan] | None = None
+    if use_fast:
+        bound = arcs[0][0] if arcs else math.inf
+        for z in _cold_starts(t, mt, slow, arcs):
+            found = _newton(z, params)
+            plan = None if found is None else _accept(t, found[1])
+            if plan is None:
+                continue
+            if found[0] <= bound + 1e-3 * abs(bound) + 1e-9:
+                return _solution(t, plan, "newton", "KKT conditions hold")
+            if held is None or found[0] < held[0]:
+                held = (found[0], plan)
+    plan, msg = None, ""
+    if t.warm is not None:
+        start_z = [_pieces_to_z(_shift_plan(t.warm, t.t0_s, t.time_s), t.vtype)]
+        plan, _, msg = _solve_default_nlp(
+            2, t.state, t.target, t.vtype, start_z, t.time_s, t0_s=t.t0_s
+        )
+    if plan is None:
+        starts = _problem2_starts(t.state, t.target, t.vtype, t.time_s, mt.plan, slow)
+        plan, _, msg = _solve_default_nlp(
+            2, t.state, t.target, t.vtype, starts, t.time_s, t0_s=t.t0_s, first_success=True
+        )
+        if arcs:  # and from the feasible arcs (IPOPT from the others often strays into loops)
+            arc_plan, _, arc_msg = _solve_default_nlp(
+                2, t.state, t.target, t.vtype, [z for _, z in arcs], t.time_s, t0_s=t.t0_s
+            )
+            if arc_plan is not None and (plan is None or _lower(arc_plan, plan, t)):
+                plan, msg = arc_plan, arc_msg
+    if held is not None and (plan is None or _lower(held[1], plan, t)):
+        return _solution(t, held[1], "newton", "KKT conditions hold")
+    if plan is None:
+        return Solution(2, "failed", "default", None, None, message=msg)
+    return _solution(t, plan, "nlp", msg)
+
+
+def solve_problem2_batch(tasks: Sequence[Problem2Task], *, use_fast: bool = True) -> list[Solution]:
+    """Problem 2 (default formulation) for many vehicles, one after the other (each from its
+    warm start, then its cold starts, then the NLP: :func:`_solve_one`); ``wall_s`` of each
+    answer is its own time."""
+    out = []
+    for t in tasks:
+        start = time.perf_counter()
+        sol = _solve_one(t, _params(t.state, t.target, t.vtype, t.time_s), use_fast)
+        out.append(_rewall(sol, time.perf_counter() - start))
+    return out
 
 
 def _pieces_of(z: np.ndarray, t: Problem2Task):
@@ -335,25 +479,11 @@ def _pieces_of(z: np.ndarray, t: Problem2Task):
     return zip(plan.omega_rps, plan.v_bar_mps, plan.tau_s, strict=True)
 
 
-def _min_time(t: Problem2Task, cache: list, i: int) -> Solution:
-    if cache[i] is None:
-        cache[i] = solve_problem1(t.state, t.target, t.vtype, t0_s=t.t0_s)
-    return cache[i]
-
-
-def _take(tasks, found, results, method: str) -> None:
-    for i, cands in found.items():
-        for _f, z in sorted(cands, key=lambda c: c[0]):
-            plan = _accept(tasks[i], z)
-            if plan is not None:
-                results[i] = _solution(tasks[i], plan, method, "KKT conditions hold")
-                break
-
-
-def _share(walls: np.ndarray, idx: list[int], wall_s: float) -> None:
-    if idx:
-        uniq = sorted(set(idx))
-        walls[uniq] += wall_s / len(uniq)
+def _lower(held: RatePlan, plan: RatePlan, t: Problem2Task) -> bool:
+    """Whether plan ``held`` has no more energy than ``plan``."""
+    e_held = plan_energy(held, t.state, t.vtype)
+    e_nlp = plan_energy(plan, t.state, t.vtype)
+    return e_held is not None and e_nlp is not None and e_held <= e_nlp
 
 
 def _solution(t: Problem2Task, plan: RatePlan, method: str, msg: str) -> Solution:
