@@ -38,6 +38,9 @@ RHO_DECAY = 0.3
 MIN_S = 1e-4  # the shortest piece (0.01 s): a piece that would be shorter is held there
 MAX_RELEASES = 6
 RELEASE_SINCE = 2
+CONVEXIFY = False
+INERTIA_TOL = 1e-6
+SADDLE_STEP = 1e-2  # the step off a saddle (z's units: durations in 100 s)
 
 
 @functools.cache
@@ -177,6 +180,7 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
             return z, np.inf, False
         gf, c, jac, hess, fval = parts
     releases, since = 0, 0  # iterations since the start or the last release
+    convexify = CONVEXIFY
     for _it in range(NEWTON_ITERS):
         since += 1
         if basis is None:
@@ -189,7 +193,27 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
         if np.abs(basis.T @ stat).max(initial=0.0) < STAT_TOL and np.abs(c).max() < FEAS_TOL:
             wrong = _wrong_sign(stat, n, rate_act, q_act, s_act)
             if wrong is None:
-                return z, fval, _second_order(hess, jr, basis)
+                down = _descent_direction(hess, jr, basis)
+                if down is None:
+                    return z, fval, True
+                if releases >= MAX_RELEASES:
+                    return z, fval, False
+                # a saddle (measured: arc starts of long group times settle on saddles next to
+                # the optimum): leave it along the Hessian's negative curvature, on the side
+                # of the lower objective, and go on
+                releases += 1
+                best = None
+                for sign in (1.0, -1.0):
+                    zt = z + sign * SADDLE_STEP * down
+                    _project(zt, n, rate_act, q_act, s_act)
+                    parts = ev(zt, p, lam)
+                    if parts is not None and (best is None or parts[4] < best[1][4]):
+                        best = (zt, parts)
+                if best is None:
+                    return z, fval, False
+                z, (gf, c, jac, hess, fval) = best[0], best[1]
+                since, convexify = RELEASE_SINCE, True
+                continue
             if releases >= MAX_RELEASES:
                 return z, fval, False
             releases += 1
@@ -206,6 +230,8 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
         kkt = np.zeros((m + nc, m + nc))
         kkt[:m, :m] = basis.T @ hess @ basis
         kkt[:m, :m] += max(rho0 * RHO_DECAY ** (since - 1), 1e-9) * (basis.T @ basis)
+        if convexify:  # off a saddle: descend, do not fall back into it
+            kkt[:m, :m] += _inertia_shift(kkt[:m, :m], jr) * np.eye(m)
         kkt[m:, :m] = jr
         kkt[:m, m:] = jr.T
         rhs = -np.concatenate([gr, c])
@@ -292,22 +318,41 @@ def _wrong_sign(stat: np.ndarray, n: int, rate_act, q_act, s_act) -> tuple[int, 
     return at
 
 
-def _second_order(hess, jr, basis) -> bool:
-    """The Hessian of the Lagrangian is positive semi-definite on the moves that keep the
-    constraints and the active bounds (the second-order necessary condition; flat directions
-    are pieces that can trade time with identical controls)."""
-    if basis.shape[1] == 0:
-        return True
+def _inertia_shift(hr: np.ndarray, jr: np.ndarray) -> float:
+    """How much to add to the reduced Hessian ``hr`` so that it is positive definite on the null
+    space of the constraints' Jacobian ``jr`` (IPOPT's inertia correction: the Newton step
+    then descends)."""
     _, sv, vt = np.linalg.svd(jr)
     rank = int(np.sum(sv > 1e-10 * max(sv.max(initial=0.0), 1.0)))
     null = vt[rank:].T
     if null.shape[1] == 0:
-        return True
+        return 0.0
+    low = float(np.linalg.eigvalsh(null.T @ hr @ null).min())
+    scale = max(1.0, float(np.abs(hr).max()))
+    return 0.0 if low >= INERTIA_TOL * scale else INERTIA_TOL * scale - low + 1e-3 * abs(low)
+
+
+def _descent_direction(hess, jr, basis) -> np.ndarray | None:
+    """None if the Hessian of the Lagrangian is positive semi-definite on the moves that keep
+    the constraints and the active bounds (the second-order necessary condition; flat
+    directions are pieces that can trade time with identical controls); otherwise the move
+    (in z, max-norm 1) of its most negative curvature."""
+    if basis.shape[1] == 0:
+        return None
+    _, sv, vt = np.linalg.svd(jr)
+    rank = int(np.sum(sv > 1e-10 * max(sv.max(initial=0.0), 1.0)))
+    null = vt[rank:].T
+    if null.shape[1] == 0:
+        return None
     # orthonormal coordinates of the moves themselves, so the tolerance is in z's metric
     q, _ = np.linalg.qr(basis @ null)
     red = q.T @ hess @ q
     scale = max(1.0, np.abs(red).max())
-    return bool(np.linalg.eigvalsh(0.5 * (red + red.T)).min() >= -1e-7 * scale)
+    vals, vecs = np.linalg.eigh(0.5 * (red + red.T))
+    if vals[0] >= -1e-7 * scale:
+        return None
+    move = q @ vecs[:, 0]
+    return move / np.abs(move).max()
 
 
 def _split_to_n(pieces: list[tuple[float, float, float]]) -> list[tuple[float, float, float]]:

@@ -219,7 +219,7 @@ def _slow_pieces(
             loop,
             vt.alpha_v,
         )
-        tot, a1, a2 = ts_times(State(float(x), float(y), float(th), float(v)))
+        tot, a1, a2 = ts_times(State(float(x), float(y), float(th), float(v)), speeds[:1])
         if np.isnan(tot[0]):
             break
         loop = max(0.0, loop + (T - loop - tot[0]))
@@ -342,6 +342,7 @@ ARC_TOL_KM = 1e-6  # 1 mm
 
 AT_MIN_TIME_S = 0.01  # a group time this close above the minimum time: the minimum-time plan
 NEAR_MIN_FACTOR = 1.05  # below this times the minimum time, the bang start goes first
+STRETCH_FIRST_FACTOR = 1.01  # below this, the stretched minimum-time plan goes first
 
 
 def _newton(z0: np.ndarray, params: np.ndarray, rho0: float | None = None):
@@ -378,10 +379,17 @@ def _warm_z(t: Problem2Task) -> np.ndarray | None:
 
 
 def _cold_starts(t: Problem2Task, mt: Solution, slow: list, arcs: list[tuple[float, np.ndarray]]):
-    """The cold starts of one task, most promising first, made as they are needed (measured on
-    the Problem 2 tasks of examples 1-3 and a 30 x 40 scenario): close to the minimum time the
-    bang-to-cruise taper; where slowing down is enough the taper; where the path must be
-    lengthened the feasible arcs (lowest first); then the other families."""
+    """The cold starts of one task, most promising first (measured on the Problem 2 tasks of
+    examples 1-3 and a 30 x 40 scenario): within 1 % of the minimum time the minimum-time plan
+    stretched to T, within 5 % the bang-to-cruise taper; where slowing down is enough the
+    taper; where the path must be lengthened the feasible arcs (lowest first); then the other
+    families. The tapers are made only when they are reached."""
+    others = []
+    for z in _problem2_starts(t.state, t.target, t.vtype, t.time_s, mt.plan, slow):
+        pieces = _split_to_n(list(_pieces_of(z, t)))
+        others.append(_pieces_to_z(pieces, t.vtype) if len(pieces) == N_PIECES else None)
+    if t.time_s < STRETCH_FIRST_FACTOR * mt.time_s and others[1] is not None:
+        yield others.pop(1)
     bangs = (True, False) if t.time_s < NEAR_MIN_FACTOR * mt.time_s else (False, True)
     for bang in bangs:
         pieces = _taper_pieces(slow, t.state, t.vtype, t.time_s, bang)
@@ -389,10 +397,7 @@ def _cold_starts(t: Problem2Task, mt: Solution, slow: list, arcs: list[tuple[flo
             yield _pieces_to_z(pieces, t.vtype)
     for _, z in arcs:
         yield z
-    for z in _problem2_starts(t.state, t.target, t.vtype, t.time_s, mt.plan, slow):
-        pieces = _split_to_n(list(_pieces_of(z, t)))
-        if len(pieces) == N_PIECES:
-            yield _pieces_to_z(pieces, t.vtype)
+    yield from (z for z in others if z is not None)
 
 
 def _solve_one(t: Problem2Task, params: np.ndarray, use_fast: bool) -> Solution:
@@ -449,7 +454,9 @@ def _solve_one(t: Problem2Task, params: np.ndarray, use_fast: bool) -> Solution:
         plan, _, msg = _solve_default_nlp(
             2, t.state, t.target, t.vtype, starts, t.time_s, t0_s=t.t0_s, first_success=True
         )
-        if arcs:  # and from the feasible arcs (IPOPT from the others often strays into loops)
+        # and from the feasible arcs when its answer is above the lowest (IPOPT from the other
+        # starts often strays into loops)
+        if arcs and (plan is None or _objective(plan, t) > arcs[0][0]):
             arc_plan, _, arc_msg = _solve_default_nlp(
                 2, t.state, t.target, t.vtype, [z for _, z in arcs], t.time_s, t0_s=t.t0_s
             )
@@ -477,6 +484,11 @@ def solve_problem2_batch(tasks: Sequence[Problem2Task], *, use_fast: bool = True
 def _pieces_of(z: np.ndarray, t: Problem2Task):
     plan = _z_to_plan(z, t.vtype, 0.0)
     return zip(plan.omega_rps, plan.v_bar_mps, plan.tau_s, strict=True)
+
+
+def _objective(plan: RatePlan, t: Problem2Task) -> float:
+    """A plan's energy in the NLP's objective units (without its tiny regularisation)."""
+    return (plan_energy(plan, t.state, t.vtype) or 0.0) / T_SCALE_S
 
 
 def _lower(held: RatePlan, plan: RatePlan, t: Problem2Task) -> bool:
