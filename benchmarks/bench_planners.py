@@ -9,7 +9,13 @@
    alone, as before issue 9), with the fast answer's energy (2) or time (3) over the NLP's.
    Problem 2 (default and nlp-only) is handed the pair's Problem 1 answer, as a decision hands
    it over from the time matrix; ``default+p1`` times the same call solving Problem 1 itself.
-2. Step (i) of a decision: all 150 Problem-1 pairs of 10 vehicles x 15 targets, on one core
+   The Newton functions are compiled (:mod:`sitl_bridge.compiled`, as ``run`` has them);
+   ``default-vm`` times the default in CasADi's virtual machine instead, with the ratio.
+2. Problem 2 over the same pairs at other group times (1.02 to 2 x the minimum time; past
+   about 1.25 even v_min is too fast and the path must be lengthened): the fast path and the
+   NLP alone, interleaved; how many ended in Newton, median and max wall time, and the energy
+   ratio (fast / NLP; far below 1 where IPOPT settles on a loop and the fast path on an arc).
+3. Step (i) of a decision: all 150 Problem-1 pairs of 10 vehicles x 15 targets, on one core
    (plain map) and on both (a process pool), median of repeated runs (target: 0.19 s, the
    paper's whole-decision figure; goal 0.019 s).
 """
@@ -25,9 +31,12 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from planners import cptd
+from planners import cptd, newton
 from planners.allocation import TargetNow, VehicleNow, min_time_matrix
 from planners.model import TYPE1, TYPE2, State
+from sitl_bridge import compiled as sitl_compiled
+
+compiler = None
 
 
 def random_pairs(n: int, rng: np.random.Generator):
@@ -55,6 +64,8 @@ def bench_problems(pairs) -> None:
     )
     # warm the cached solvers so that build time is not counted
     s0, t0, v0 = pairs[0]
+    for problem in (1, 2, 3):
+        cptd._default_nlp(problem)  # and the Newton functions
     for f in cptd.FORMULATIONS:
         cptd.solve_problem1(s0, t0, v0, f)
         cptd.solve_problem2(s0, t0, v0, 500.0, f)
@@ -66,34 +77,26 @@ def bench_problems(pairs) -> None:
         forms = list(cptd.FORMULATIONS)
         if problem in (2, 3):
             forms.insert(1, "nlp-only")  # the default formulation without its fast path
+            forms.insert(1, "default-vm")  # the fast path, not compiled
         if problem == 2:
             forms.insert(1, "default+p1")  # the fast path solving Problem 1 itself
+        # the forms in turn, three rounds (drift on a shared machine hits all alike); the first
+        # round warms every code path and is not counted
+        timings: dict[str, tuple[list, list]] = {form: ([], []) for form in forms}
+        for rep in range(3):
+            for form in forms:
+                newton.use_compiler(None if form == "default-vm" else compiler)
+                for (s, t, vt), p1 in zip(pairs, default_p1, strict=True):
+                    sol, w = _solve(problem, form, s, t, vt, p1)
+                    if rep == 2:
+                        timings[form][0].append(sol)
+                    if rep:
+                        timings[form][1].append(w)
+        newton.use_compiler(compiler)
         for form in forms:
-            sols, walls = [], []
-            for (s, t, vt), p1 in zip(pairs, default_p1, strict=True):
-                fast = form != "nlp-only"
-                f_arg = "default" if form in ("nlp-only", "default+p1") else form
-                if form == "default+p1":
-                    sol, w = timed(cptd.solve_problem2, s, t, vt, 1.1 * p1.time_s)
-                    sols.append(sol)
-                    walls.append(w)
-                    continue
-                if problem == 1:
-                    sol, w = timed(cptd.solve_problem1, s, t, vt, form)
-                elif problem == 2:
-                    # given the Problem 1 answer, as a decision has it from the time matrix
-                    # (and a replan needs none: it starts from its previous plan)
-                    sol, w = timed(
-                        cptd.solve_problem2, s, t, vt, 1.1 * p1.time_s, f_arg, use_fast=fast,
-                        min_time=p1 if f_arg == "default" else None,
-                    )  # fmt: skip
-                else:
-                    sol, w = timed(
-                        cptd.solve_problem3, s, t, 1500.0, vt, 0, f_arg, use_closed_form=fast
-                    )
-                sols.append(sol)
-                walls.append(w)
+            sols, walls = timings[form]
             per_form[form] = sols
+            per_form[form + "-wall"] = walls
             ok = sum(s.ok for s in sols)
             ratio = ""
             if form == "paper" and problem != 2:
@@ -104,6 +107,14 @@ def bench_problems(pairs) -> None:
                 ]
                 if r:
                     ratio = f"{statistics.median(r):.4f}, {max(r):.4f}"
+            if form == "default-vm":  # the same answers, slower
+                same = all(
+                    (a.energy if problem == 2 else a.time_s) == (b.energy if problem == 2
+                                                                 else b.time_s)
+                    for a, b in zip(sols, per_form["default"], strict=True)
+                )  # fmt: skip
+                r_vm = statistics.median(walls) / statistics.median(per_form["default-wall"])
+                ratio = f"vm/compiled median {r_vm:.2f}, same answers: {same}"
             if form == "nlp-only":  # the fast path's answer against the NLP's, same pairs
                 key = "energy" if problem == 2 else "time_s"
                 r = [
@@ -120,6 +131,50 @@ def bench_problems(pairs) -> None:
         methods = [s.method for s in per_form["default"]]
         counts = ", ".join(f"{m} {methods.count(m)}" for m in sorted(set(methods)))
         print(f"{'':>8} default Problem {problem} methods: {counts}")
+
+
+def bench_group_times(pairs, factors=(1.02, 1.3, 1.6, 2.0)) -> None:
+    print("\n== Problem 2 at other group times (fast path against the NLP alone)")
+    print(
+        f"{'T / min':>8} {'newton':>7} {'median ms':>10} {'max ms':>8} {'NLP median ms':>14} "
+        f"{'energy fast/NLP: median, max, # > 1.01':>40}"
+    )
+    p1s = [cptd.solve_problem1(s, t, vt) for s, t, vt in pairs]
+    for factor in factors:
+        fast, slow = [], []
+        for (s, t, vt), p1 in zip(pairs, p1s, strict=True):
+            T = factor * p1.time_s
+            fast.append(timed(cptd.solve_problem2, s, t, vt, T, min_time=p1))
+            slow.append(timed(cptd.solve_problem2, s, t, vt, T, min_time=p1, use_fast=False))
+        r = [
+            a.energy / b.energy for (a, _), (b, _) in zip(fast, slow, strict=True) if a.ok and b.ok
+        ]
+        newt = sum(a.method == "newton" for a, _ in fast)
+        print(
+            f"{factor:>8.2f} {newt:>4}/{len(fast):<2} "
+            f"{1000 * statistics.median(w for _, w in fast):>10.2f} "
+            f"{1000 * max(w for _, w in fast):>8.1f} "
+            f"{1000 * statistics.median(w for _, w in slow):>14.2f} "
+            f"{statistics.median(r):>20.4f}, {max(r):.4f}, {sum(x > 1.01 for x in r)}"
+        )
+
+
+def _solve(problem: int, form: str, s, t, vt, p1):
+    """One timed solve of ``problem`` by ``form`` (a formulation or a variant of the default)."""
+    fast = form != "nlp-only"
+    f_arg = "default" if form in ("nlp-only", "default+p1", "default-vm") else form
+    if form == "default+p1":
+        return timed(cptd.solve_problem2, s, t, vt, 1.1 * p1.time_s)
+    if problem == 1:
+        return timed(cptd.solve_problem1, s, t, vt, form)
+    if problem == 2:
+        # given the Problem 1 answer, as a decision has it from the time matrix (and a replan
+        # needs none: it starts from its previous plan)
+        return timed(
+            cptd.solve_problem2, s, t, vt, 1.1 * p1.time_s, f_arg, use_fast=fast,
+            min_time=p1 if f_arg == "default" else None,
+        )  # fmt: skip
+    return timed(cptd.solve_problem3, s, t, 1500.0, vt, 0, f_arg, use_closed_form=fast)
 
 
 def fleet(rng: np.random.Generator, n_vehicles: int = 10, n_targets: int = 15):
@@ -188,13 +243,18 @@ def _noop(x):
 
 
 def main() -> None:
+    global compiler
+    compiler = sitl_compiled.compiler()
+    newton.use_compiler(compiler)
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pairs", type=int, default=50)
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--seed", type=int, default=2026)
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
-    bench_problems(random_pairs(args.pairs, rng))
+    pairs = random_pairs(args.pairs, rng)
+    bench_problems(pairs)
+    bench_group_times(pairs)
     bench_matrix(args.repeats, rng)
 
 

@@ -103,6 +103,15 @@ NUMPY_OPS = SimpleNamespace(
     fabs=np.abs,
 )
 
+# the same for Python floats (a plan's end state: numpy's scalar calls cost 20 times more)
+MATH_OPS = SimpleNamespace(
+    sin=math.sin,
+    cos=math.cos,
+    exp=math.exp,
+    where=lambda cond, a, b: a if cond else b,
+    fabs=abs,
+)
+
 _SINC_EPS = 1e-4
 
 
@@ -203,7 +212,10 @@ class RatePlan:
     def final_state(self, start: State, vtype: VehicleType) -> State:
         x, y, th, v = start.x_m, start.y_m, start.theta_rad, start.speed_mps
         for omega, vb, tau in zip(self.omega_rps, self.v_bar_mps, self.tau_s, strict=True):
-            x, y, th, v = propagate_piece(x, y, th, v, omega, vb, tau, vtype.alpha_v)
+            x, y, th, v = propagate_piece(
+                float(x), float(y), float(th), float(v), float(omega), float(vb), float(tau),
+                float(vtype.alpha_v), MATH_OPS,
+            )  # fmt: skip
         return State(float(x), float(y), float(th), float(v))
 
 

@@ -21,6 +21,7 @@ fewer than ``N_PIECES``).
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 
 import casadi as ca
 import numpy as np
@@ -38,23 +39,42 @@ RHO_DECAY = 0.3
 MIN_S = 1e-4  # the shortest piece (0.01 s): a piece that would be shorter is held there
 MAX_RELEASES = 6
 RELEASE_SINCE = 2
-CONVEXIFY = False
-INERTIA_TOL = 1e-6
+INERTIA_TOL = 1e-6  # off a saddle, the reduced Hessian is shifted to at least this
 SADDLE_STEP = 1e-2  # the step off a saddle (z's units: durations in 100 s)
+
+
+Compiler = Callable[[ca.Function], "ca.Function | None"]
+_compiler: Compiler | None = None
+_built: list[_Evaluator] = []
+
+
+def use_compiler(compiler: Compiler | None) -> None:
+    """Evaluate the KKT functions (built already, and from now on) by what ``compiler`` returns
+    for each CasADi Function: the same function, compiled (about 5 us a call against 31 us in
+    CasADi's virtual machine, measured on Problem 2's); where it returns None, or with None,
+    the virtual machine. The compiling itself (a C compiler, files) is the caller's:
+    :mod:`sitl_bridge.compiled`."""
+    global _compiler
+    _compiler = compiler
+    for ev in _built:
+        ev.bind(compiler)
 
 
 @functools.cache
 def _kkt_function(problem: int = 2, n: int = N_PIECES) -> _Evaluator:
     """The KKT parts of the default NLP of ``problem`` with ``n`` pieces (built once)."""
-    return _Evaluator(problem, n)
+    ev = _Evaluator(problem, n)
+    ev.bind(_compiler)
+    _built.append(ev)
+    return ev
 
 
 class _Evaluator:
     """z, P, lambda -> objective gradient, constraints, their Jacobian, the Hessian of the
     Lagrangian f + lambda c and the objective of the default NLP (the IPOPT solver's own
-    expressions), in one CasADi call into preallocated buffers (about 25 us; the usual
-    ``Function.__call__`` with its conversions about 150 us). Not thread-safe (one buffer per
-    process)."""
+    expressions), in one CasADi call into preallocated buffers (about 31 us in CasADi's
+    virtual machine, 5 us compiled; the usual ``Function.__call__`` with its conversions about
+    150 us). Not thread-safe (one buffer per process)."""
 
     def __init__(self, problem: int, n: int) -> None:
         z, P, f, g, _ = _default_expressions(problem, n)
@@ -64,11 +84,19 @@ class _Evaluator:
         hess = ca.hessian(f + ca.dot(lam, c), z)[0]
         parts = [ca.gradient(f, z), c, ca.vec(ca.densify(ca.jacobian(c, z)))]
         out = ca.vertcat(*parts, ca.vec(ca.densify(hess)), f)
-        self.function = ca.Function(f"p{problem}_kkt{n}", [z, P, lam], [out])
+        self.sx_function = ca.Function(f"p{problem}_kkt{n}", [z, P, lam], [out])
+        self.compiled = False
         self._z = np.zeros(self.nz)
         self._p = np.zeros(N_PARAMS)
         self._lam = np.zeros(self.nc)
         self._res = np.zeros(out.shape[0])
+        self.bind(None)
+
+    def bind(self, compiler: Compiler | None) -> None:
+        """Evaluate by the compiled function if ``compiler`` gives one, else by the SX one."""
+        fn = compiler(self.sx_function) if compiler is not None else None
+        self.compiled = fn is not None
+        self.function = fn if fn is not None else self.sx_function
         self._buf, self._trigger = self.function.buffer()
         self._buf.set_arg(0, memoryview(self._z))
         self._buf.set_arg(1, memoryview(self._p))
@@ -180,7 +208,7 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
             return z, np.inf, False
         gf, c, jac, hess, fval = parts
     releases, since = 0, 0  # iterations since the start or the last release
-    convexify = CONVEXIFY
+    convexify = False  # set once Newton leaves a saddle
     for _it in range(NEWTON_ITERS):
         since += 1
         if basis is None:

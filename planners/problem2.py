@@ -197,15 +197,16 @@ def _slow_pieces(
         )
         return np.where(conv, t1 + t2, np.nan), t1, t2
 
-    total, _, _ = ts_times(state)
+    total, t1, _ = ts_times(state)
     if np.all(np.isnan(total)):
         return list(zip(p1.omega_rps, p1.v_bar_mps, p1.tau_s, strict=True))
     if np.nanmax(total) >= T:  # slowing down alone is enough: the speed that takes T
         good = np.isfinite(total)
         order = np.argsort(total[good])
         v_star = float(np.interp(T, total[good][order], speeds[good][order]))
-        _, a1, a2 = ts_times(state, np.array([v_star]))
-        return [(turn * w, v_star, float(a1[0])), (0.0, v_star, float(a2[0]))]
+        # the turn time interpolated too (a start: Newton settles the rest)
+        a1 = float(np.interp(T, total[good][order], t1[good][order]))
+        return [(turn * w, v_star, a1), (0.0, v_star, max(T - a1, 0.0))]
     # orbit first: fixed point on the orbit time
     loop = 0.0
     for _ in range(8):

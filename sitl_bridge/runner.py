@@ -22,6 +22,7 @@ from typing import Any
 from planners import cptd
 from planners.allocation import MapFn, TargetNow
 from planners.strategy import AttemptRecord, Decision, Replan, Strategy, VehicleSetup
+from sitl_bridge import compiled
 from sitl_bridge.airframes import altitude_warnings, planning_types
 from sitl_bridge.link import Link, make_link
 from sitl_bridge.safety import ignore_sigint
@@ -100,7 +101,10 @@ class RunResult:
 
 
 def _warm_solvers() -> None:
-    """Build the CasADi problems once per process, so that decisions do not pay for it."""
+    """Build the CasADi problems once per process (the Newton functions compiled, from the
+    cache after the first time: :mod:`sitl_bridge.compiled`), so that decisions do not pay
+    for it."""
+    compiled.install()
     for problem in (1, 2, 3):
         cptd._default_nlp(problem)
 
