@@ -209,16 +209,18 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
         gf, c, jac, hess, fval = parts
     releases, since = 0, 0  # iterations since the start or the last release
     convexify = False  # set once Newton leaves a saddle
+    bt, btb = basis.T, basis.T @ basis
     for _it in range(NEWTON_ITERS):
         since += 1
         if basis is None:
             basis = _free_basis(n, rate_act, q_act, s_act)
+            bt, btb = basis.T, basis.T @ basis
         jr = jac @ basis
-        gr = basis.T @ gf
+        gr = bt @ gf
         if not np.abs(lam).max(initial=0.0) < 1e12:  # diverging multipliers
             return z, fval, False
         stat = gf + jac.T @ lam
-        if np.abs(basis.T @ stat).max(initial=0.0) < STAT_TOL and np.abs(c).max() < FEAS_TOL:
+        if np.abs(bt @ stat).max(initial=0.0) < STAT_TOL and np.abs(c).max() < FEAS_TOL:
             wrong = _wrong_sign(stat, n, rate_act, q_act, s_act)
             if wrong is None:
                 down = _descent_direction(hess, jr, basis)
@@ -256,20 +258,20 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
             continue
         m = basis.shape[1]
         kkt = np.zeros((m + nc, m + nc))
-        kkt[:m, :m] = basis.T @ hess @ basis
-        kkt[:m, :m] += max(rho0 * RHO_DECAY ** (since - 1), 1e-9) * (basis.T @ basis)
+        hr = bt @ hess @ basis + max(rho0 * RHO_DECAY ** (since - 1), 1e-9) * btb
         if convexify:  # off a saddle: descend, do not fall back into it
-            kkt[:m, :m] += _inertia_shift(kkt[:m, :m], jr) * np.eye(m)
+            hr += _inertia_shift(hr, jr) * np.eye(m)
+        kkt[:m, :m] = hr
         kkt[m:, :m] = jr
         kkt[:m, m:] = jr.T
-        rhs = -np.concatenate([gr, c])
+        rhs = np.concatenate([-gr, -c])
         try:
             sol = np.linalg.solve(kkt, rhs)
         except np.linalg.LinAlgError:
             sol = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
-        dz = basis @ sol[:m]
-        if not np.all(np.isfinite(sol)):
+        if not np.isfinite(sol).all():
             return z, fval, False
+        dz = basis @ sol[:m]
         alpha, block = _step_length(z, dz, n, rate_act, q_act, s_act)
         alpha = min(alpha, 0.5 / max(np.abs(dz).max(initial=0.0), 1e-300))  # damp long steps
         if alpha < 1e-12 and block is None:
