@@ -341,7 +341,9 @@ ARC_TOL_KM = 1e-6  # 1 mm
 
 # --------------------------------------------------------------------------- solvers
 
-AT_MIN_TIME_S = 0.01  # a group time this close above the minimum time: the minimum-time plan
+AT_MIN_TIME_S = 1e-6  # a group time this close to the minimum time: the minimum-time plan
+# (measured: 0.01 s, a member with that little slack flying the fastest plan, cost example3
+# on JSBSim a missed pass and a loop, 341 s against 320 s)
 NEAR_MIN_FACTOR = 1.05  # below this times the minimum time, the bang start goes first
 STRETCH_FIRST_FACTOR = 1.01  # below this, the stretched minimum-time plan goes first
 
@@ -427,7 +429,7 @@ def _solve_one(t: Problem2Task, params: np.ndarray, use_fast: bool) -> Solution:
         plan = RatePlan(t.t0_s, mt.plan.omega_rps, mt.plan.v_bar_mps, mt.plan.tau_s)
         return _solution(
             t, plan, "min-time",
-            f"time_s within {AT_MIN_TIME_S} s of the minimum time: the minimum-time plan",
+            "time_s is the minimum time: the minimum-time plan",
         )  # fmt: skip
     slow = _slow_pieces(t.state, t.target, t.vtype, t.time_s, mt.plan)
     # where even v_min is too fast (no slow-down start), the path must be lengthened: arcs
