@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planners.model import TWO_PI, RatePlan, VehicleType, propagate_piece
+from planners.model import TWO_PI, RatePlan, VehicleType, lag_response, propagate_piece
 
 
 def turn_then_straight(
@@ -60,7 +60,7 @@ def turn_then_straight(
         if np.all(np.abs(step) < 1e-10):
             break
     converged = (np.abs(lateral) < 1e-4) & (along > 0.0)
-    v_end = v_bar + (v1 - v_bar) * np.exp(-alpha_v * tau2)
+    v_end = lag_response(v1, v_bar, alpha_v, tau2)
     return tau1, tau2, converged, v_end
 
 

@@ -21,10 +21,12 @@ import casadi as ca
 import numpy as np
 
 from planners.model import (
+    MATH_OPS,
     CommandPlan,
     RatePlan,
     State,
     VehicleType,
+    lag_response,
     piece_energy,
     propagate_piece,
     wrap_pi,
@@ -280,7 +282,7 @@ def plan_energy(plan: RatePlan | CommandPlan, state: State, vt: VehicleType) -> 
                 v, omega, vb, tau, vt.alpha_v, vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps
             )
         )
-        v = vb + (v - vb) * math.exp(-vt.alpha_v * tau)
+        v = lag_response(v, vb, vt.alpha_v, tau, MATH_OPS)
     return total
 
 

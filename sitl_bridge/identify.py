@@ -45,7 +45,7 @@ import jsbsim
 import numpy as np
 import yaml
 
-from planners.model import BUILTIN_TYPES
+from planners.model import BUILTIN_TYPES, lag_response
 from sitl_bridge.world.autopilot import FT, AutopilotGains, F16Autopilot, ReferenceModel
 from sitl_bridge.world.jsbsim_backend import RATE_HZ, init_f16, new_f16
 
@@ -184,7 +184,9 @@ def fly_speed_step(
 
 def model_heading(track: Track, alpha_theta: float, rate_max_dps: float) -> np.ndarray:
     """Model (1)'s heading (compass deg, unwrapped) from the track's first sample under its
-    constant heading command (fine Euler, 100 Hz)."""
+    constant heading command (fine Euler, 100 Hz). Written out in plain floats on purpose: the
+    fit evaluates it thousands of times, and :func:`planners.model.model1_rates` on numpy
+    scalars costs about 20 times more per step."""
     sub = 10
     h = 1.0 / (SAMPLE_HZ * sub)
     psi = float(track.heading_deg[0])
@@ -202,8 +204,9 @@ def model_heading(track: Track, alpha_theta: float, rate_max_dps: float) -> np.n
 
 
 def model_speed(track: Track, alpha_v: float) -> np.ndarray:
-    v0 = float(track.speed_mps[0])
-    return track.speed_cmd_mps + (v0 - track.speed_cmd_mps) * np.exp(-alpha_v * track.t)
+    """Model (1)'s speed from the track's first sample under its constant speed command (the
+    lag's exact solution, :func:`planners.model.lag_response`)."""
+    return lag_response(float(track.speed_mps[0]), track.speed_cmd_mps, alpha_v, track.t)
 
 
 def _heading_residual(track: Track, alpha_theta: float, rate: float) -> np.ndarray:

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from planners.model import compass_deg_to_theta, theta_to_compass_deg
+from planners.model import compass_deg_to_theta, model1_rates, theta_to_compass_deg
 from planners.records import Setpoint, Telemetry
 from sitl_bridge.world.base import VehicleInit, VehicleTruth
 
@@ -56,12 +56,16 @@ class KinematicBackend:
             self._alt[i] = sp.altitude_m
 
     def _rhs(self, x: np.ndarray) -> np.ndarray:
+        """Model (1) under (2)-(3) for all vehicles (the planners' own right-hand side); a
+        vehicle that is out keeps its heading and speed."""
         err = (self._theta_bar - x[:, 2] + math.pi) % (2 * math.pi) - math.pi
-        rate = np.clip(self._alpha_theta * err, -self._w, self._w)
+        xd, yd, rate, dv = model1_rates(
+            x[:, 2], x[:, 3], err, self._v_bar, self._alpha_theta, self._alpha_v, self._w,
+            self._vmin, self._vmax,
+        )  # fmt: skip
         rate = np.where(self._active, rate, 0.0)
-        vb = np.clip(self._v_bar, self._vmin, self._vmax)
-        dv = np.where(self._active, self._alpha_v * (vb - x[:, 3]), 0.0)
-        return np.column_stack([x[:, 3] * np.cos(x[:, 2]), x[:, 3] * np.sin(x[:, 2]), rate, dv])
+        dv = np.where(self._active, dv, 0.0)
+        return np.column_stack([xd, yd, rate, dv])
 
     def advance(self, dt_s: float) -> np.ndarray:
         if not dt_s > 0:
