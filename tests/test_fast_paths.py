@@ -152,6 +152,55 @@ def test_newton_rejects_a_point_that_is_not_optimal():
     assert not ok0[0]
 
 
+@pytest.mark.parametrize("factor", (2.0, 3.0))
+def test_problem2_long_group_times_lengthen_the_path_by_arcs(factor):
+    """Where even v_min is too fast the path must lengthen: the feasible arc starts settle most
+    cases by Newton, every answer re-simulates onto the target at T, and the energy is far
+    below the NLP's alone, which mostly settles on loops (measured on these 12 pairs: Newton 8
+    and 10 of 12, median energy 0.17 and 0.04 of the NLP's)."""
+    ratios, newton_count = [], 0
+    for state, target, vt in FAR:
+        p1 = cptd.solve_problem1(state, target, vt)
+        T = factor * p1.time_s
+        fast = cptd.solve_problem2(state, target, vt, T, min_time=p1)
+        nlp = cptd.solve_problem2(state, target, vt, T, min_time=p1, use_fast=False)
+        check_problem2_answer(fast, state, target, vt, T)
+        newton_count += fast.method == "newton"
+        if nlp.ok:
+            assert fast.energy <= 1.01 * nlp.energy
+            ratios.append(fast.energy / nlp.energy)
+    assert newton_count >= 7
+    assert np.median(ratios) < 0.5
+
+
+def test_problem2_at_the_minimum_time_is_the_minimum_time_plan():
+    state, target, vt = FAR[1]
+    p1 = cptd.solve_problem1(state, target, vt)
+    sol = cptd.solve_problem2(state, target, vt, p1.time_s, min_time=p1)
+    assert sol.ok and sol.method == "min-time"
+    assert sol.plan.tau_s == p1.plan.tau_s and sol.plan.omega_rps == p1.plan.omega_rps
+    check_problem2_answer(sol, state, target, vt, p1.time_s)
+    # a hair above it is a Problem 2 of its own (Newton from the stretched plan)
+    above = cptd.solve_problem2(state, target, vt, p1.time_s + 0.05, min_time=p1)
+    assert above.ok and above.method in ("newton", "nlp")
+    check_problem2_answer(above, state, target, vt, p1.time_s + 0.05)
+
+
+def test_newton_sees_a_saddle_and_where_it_descends():
+    """The second-order check: no direction on a positive-definite reduced Hessian, the
+    negative-curvature move (max-norm 1) on an indefinite one."""
+    from planners.newton import _descent_direction
+
+    basis = np.eye(3)
+    jr = np.array([[1.0, 0.0, 0.0]])  # one constraint on the first coordinate
+    assert _descent_direction(np.diag([1.0, 2.0, 3.0]), jr, basis) is None
+    # negative curvature on the constrained coordinate does not count
+    assert _descent_direction(np.diag([-5.0, 2.0, 3.0]), jr, basis) is None
+    down = _descent_direction(np.diag([1.0, 2.0, -3.0]), jr, basis)
+    assert down is not None
+    assert np.allclose(np.abs(down), [0.0, 0.0, 1.0])
+
+
 # --------------------------------------------------------------------------- Problem 3
 
 

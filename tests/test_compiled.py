@@ -1,0 +1,88 @@
+"""Compiled planner functions (sitl_bridge.compiled): the C that CasADi writes for the Newton
+KKT functions, built by the machine's compiler, gives the virtual machine's numbers; a compiler
+that fails leaves the virtual machine and one warning; a built library is reused."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from planners import cptd, newton
+from planners.model import TYPE2, State
+from sitl_bridge import compiled
+
+
+def test_compiled_kkt_functions_give_the_virtual_machines_numbers(tmp_path):
+    rng = np.random.default_rng(7)
+    build = compiled.compiler(tmp_path)
+    for problem, n in ((2, 4), (2, 2), (3, 4)):
+        ev = newton._Evaluator(problem, n)
+        fn = build(ev.sx_function)
+        assert fn is not None
+        for _ in range(20):
+            z = rng.uniform(-0.02, 0.02, ev.nz)
+            z[2 * n :] = rng.uniform(0.01, 1.0, n)
+            p = np.array(
+                [
+                    rng.uniform(-9e3, 9e3),
+                    rng.uniform(-9e3, 9e3),
+                    rng.uniform(-3, 3),
+                    rng.uniform(121, 148),
+                    1.0,
+                    0.21,
+                    121.0,
+                    148.0,
+                    0.349,
+                    150.0,
+                    1.0,
+                ]
+            )
+            lam = rng.normal(size=ev.nc)
+            ev.bind(None)
+            vm = ev(z, p, lam)
+            ev.bind(lambda _f, fn=fn: fn)
+            assert ev.compiled
+            c = ev(z, p, lam)
+            for a, b in zip(vm[:4], c[:4], strict=True):
+                np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
+            assert c[4] == pytest.approx(vm[4], rel=1e-12)
+    libs = sorted(tmp_path.glob("*.so"))
+    assert len(libs) == 3
+    stamps = [lib.stat().st_mtime_ns for lib in libs]
+    again = compiled.compiler(tmp_path)
+    ev = newton._Evaluator(2, 4)
+    assert again(ev.sx_function) is not None
+    assert [lib.stat().st_mtime_ns for lib in sorted(tmp_path.glob("*.so"))] == stamps
+
+
+def test_a_failing_compiler_warns_once_and_the_answers_stay(tmp_path):
+    build = compiled.compiler(tmp_path, cc=str(tmp_path / "no-such-cc"))
+    ev = newton._Evaluator(2, 4)
+    with pytest.warns(RuntimeWarning, match="not compiled"):
+        assert build(ev.sx_function) is None
+    assert build(newton._Evaluator(3, 4).sx_function) is None  # no second warning, no retry
+    state = State(0.0, 0.0, 0.4, 130.0)
+    target = (14000.0, -6000.0)
+    p1 = cptd.solve_problem1(state, target, TYPE2)
+    before = cptd.solve_problem2(state, target, TYPE2, 1.3 * p1.time_s, min_time=p1)
+    saved = newton._compiler
+    newton.use_compiler(build)
+    try:
+        after = cptd.solve_problem2(state, target, TYPE2, 1.3 * p1.time_s, min_time=p1)
+    finally:
+        newton.use_compiler(saved)
+    assert after.plan == before.plan and after.method == before.method
+
+
+def test_install_can_be_turned_off():
+    code = (
+        "from sitl_bridge import compiled; from planners import newton; "
+        "print(compiled.install(), newton._kkt_function(2, 4).compiled)"
+    )
+    env = dict(os.environ, SITL_BRIDGE_COMPILE="0")
+    off = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert off.stdout.split() == ["False", "False"], off.stderr
