@@ -7,19 +7,19 @@ say): the heading error to the final straight decays as a pendulum-like extremal
 rate while it is large, then ever more gently; the speed command bangs to a cruise speed that is
 then held (a singular arc), slower than v_max by just what T asks for. So the group's time is
 reached by flying slower, turning less hard, or, when v_min is still too fast, by lengthening
-the path (an S-turn or a loop).
+the path: a wide arc (Euler's elastica: the curvature fading to zero at the end), or an S-turn
+or a loop.
 
-Fast path: those families are written in the default NLP's variables (4 pieces: a full-rate
-turn, two tapering turns, a straight; or the detours) and solved by Newton's method on the
-NLP's own KKT system (all vehicles of a decision, and several starts, in one batch; one
-buffered CasADi call an iteration, :mod:`planners.newton`), with an active-set update for the
-bounds (full turn rate, speed command at v_min or v_max). A Newton answer is kept only when it
-satisfies the NLP's optimality conditions: stationarity, the multipliers of the active bounds of
-the right sign, a positive semi-definite reduced Hessian, and the exact end state at the target
-at T; otherwise the NLP (IPOPT) is solved from the starts, as before. A replan starts from the
-previous plan (warm): Newton on the NLP of the pieces still to fly (fewer than four once some
-are flown), about ten iterations when the state has only drifted; the cold starts only if that
-does not verify.
+Fast path: those families are written in the default NLP's variables (4 pieces) and solved by
+Newton's method on the NLP's own KKT system (:mod:`planners.newton`), one start after the other
+in the order that settles most cases first (:func:`_cold_starts`). A Newton answer is kept only
+when it satisfies the NLP's optimality conditions: stationarity, the multipliers of the active
+bounds of the right sign, a positive semi-definite reduced Hessian, and the exact end state at
+the target at T; and, where the path must lengthen, only when it is not above the objective of
+a feasible arc start (else it is held for the NLP to beat). Otherwise the NLP (IPOPT) is
+solved from the starts. A replan starts from the previous plan (warm): Newton on the NLP of the
+pieces still to fly (fewer than four once some are flown), about ten iterations when the state
+has only drifted; the cold starts only if that does not verify.
 """
 
 from __future__ import annotations
@@ -73,7 +73,7 @@ class Problem2Task:
 
 
 def _taper_pieces(
-    pieces: list[tuple[float, float, float]],
+    pieces: list[tuple[float, float, float]] | None,
     state: State,
     vt: VehicleType,
     T: float,
@@ -83,7 +83,7 @@ def _taper_pieces(
     T (:func:`_slow_pieces`) reshaped as the NLP's answers look: a full-rate turn, two tapering
     turns, a straight; with ``bang``, the speed commands bang to the cruise speed first
     (:func:`_bang_to_cruise`). None where slowing down is not enough."""
-    if len(pieces) != 2:
+    if pieces is None or len(pieces) != 2:
         return None
     (om, vb, t_turn), _straight = pieces
     w = vt.turn_rate_max_rps
@@ -168,10 +168,16 @@ def _problem2_starts(
 
 
 def _slow_pieces(
-    state: State, target: tuple[float, float], vt: VehicleType, T: float, p1: RatePlan
-) -> list[tuple[float, float, float]]:
+    state: State,
+    target: tuple[float, float],
+    vt: VehicleType,
+    T: float,
+    p1: RatePlan,
+    orbit: bool = True,
+) -> list[tuple[float, float, float]] | None:
     """A feasible-looking start for the fixed-time problem: the turn-then-straight path at the
-    constant speed command that takes T; if even v_min is too fast, first orbit at full rate."""
+    constant speed command that takes T; if even v_min is too fast, first orbit at full rate
+    (None instead, without ``orbit``: the orbit costs a fixed-point iteration)."""
     w, vmin, vmax = vt.turn_rate_max_rps, vt.v_min_mps, vt.v_max_mps
     first_turn = next((om for om in p1.omega_rps if abs(om) > 1e-9), 1.0)
     turn = 1.0 if first_turn > 0 else -1.0
@@ -207,6 +213,8 @@ def _slow_pieces(
         # the turn time interpolated too (a start: Newton settles the rest)
         a1 = float(np.interp(T, total[good][order], t1[good][order]))
         return [(turn * w, v_star, a1), (0.0, v_star, max(T - a1, 0.0))]
+    if not orbit:
+        return None
     # orbit first: fixed point on the orbit time
     loop = 0.0
     for _ in range(8):
@@ -387,12 +395,10 @@ def _cold_starts(t: Problem2Task, mt: Solution, slow: list, arcs: list[tuple[flo
     stretched to T, within 5 % the bang-to-cruise taper; where slowing down is enough the
     taper; where the path must be lengthened the feasible arcs (lowest first); then the other
     families. The tapers are made only when they are reached."""
-    others = []
-    for z in _problem2_starts(t.state, t.target, t.vtype, t.time_s, mt.plan, slow):
-        pieces = _split_to_n(list(_pieces_of(z, t)))
-        others.append(_pieces_to_z(pieces, t.vtype) if len(pieces) == N_PIECES else None)
-    if t.time_s < STRETCH_FIRST_FACTOR * mt.time_s and others[1] is not None:
-        yield others.pop(1)
+    stretched = _split_to_n(_shift_plan(mt.plan, mt.plan.t0_s, t.time_s))
+    first = t.time_s < STRETCH_FIRST_FACTOR * mt.time_s and len(stretched) == N_PIECES
+    if first:
+        yield _pieces_to_z(stretched, t.vtype)
     bangs = (True, False) if t.time_s < NEAR_MIN_FACTOR * mt.time_s else (False, True)
     for bang in bangs:
         pieces = _taper_pieces(slow, t.state, t.vtype, t.time_s, bang)
@@ -400,7 +406,10 @@ def _cold_starts(t: Problem2Task, mt: Solution, slow: list, arcs: list[tuple[flo
             yield _pieces_to_z(pieces, t.vtype)
     for _, z in arcs:
         yield z
-    yield from (z for z in others if z is not None)
+    for k, z in enumerate(_problem2_starts(t.state, t.target, t.vtype, t.time_s, mt.plan, slow)):
+        pieces = _split_to_n(list(_pieces_of(z, t)))
+        if len(pieces) == N_PIECES and not (first and k == 1):  # 1: the stretched plan
+            yield _pieces_to_z(pieces, t.vtype)
 
 
 def _solve_one(t: Problem2Task, params: np.ndarray, use_fast: bool) -> Solution:
@@ -431,9 +440,9 @@ def _solve_one(t: Problem2Task, params: np.ndarray, use_fast: bool) -> Solution:
             t, plan, "min-time",
             "time_s is the minimum time: the minimum-time plan",
         )  # fmt: skip
-    slow = _slow_pieces(t.state, t.target, t.vtype, t.time_s, mt.plan)
+    slow = _slow_pieces(t.state, t.target, t.vtype, t.time_s, mt.plan, orbit=False)
     # where even v_min is too fast (no slow-down start), the path must be lengthened: arcs
-    arcs = _arc_starts(t, mt.plan) if use_fast and len(slow) != 2 else []
+    arcs = _arc_starts(t, mt.plan) if use_fast and slow is None else []
     held: tuple[float, RatePlan] | None = None
     if use_fast:
         bound = arcs[0][0] if arcs else math.inf
