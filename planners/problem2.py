@@ -54,6 +54,11 @@ WARM_RHO0 = 0.3  # Newton's first proximal term from a warm start
 WARM_MIN_PIECE_S = 0.05  # a warm start's pieces shorter than this are dropped (nearly flown)
 # the default NLP's typical tapered turn: rate fractions and durations after the full-rate part
 TAPER = ((0.55, 1.5), (0.19, 3.1))
+# close to the minimum time the taper is shorter and every speed command at v_max (measured on
+# the 50 seeded pairs at 0.003-0.03 s above it: Newton from this start verified 39-44 of 45;
+# at 0.1 s above, 19)
+NEAR_MIN_TAPER = tuple((f, 0.46 * d) for f, d in TAPER)
+NEAR_MIN_SLACK_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -78,18 +83,20 @@ def _taper_pieces(
     vt: VehicleType,
     T: float,
     bang: bool = False,
+    taper: tuple[tuple[float, float], ...] = TAPER,
 ) -> list[tuple[float, float, float]] | None:
     """The slow-down family's start: the constant-speed turn-then-straight ``pieces`` that take
     T (:func:`_slow_pieces`) reshaped as the NLP's answers look: a full-rate turn, two tapering
-    turns, a straight; with ``bang``, the speed commands bang to the cruise speed first
-    (:func:`_bang_to_cruise`). None where slowing down is not enough."""
+    turns (``taper``: rate fractions and durations), a straight; with ``bang``, the speed
+    commands bang to the cruise speed first (:func:`_bang_to_cruise`). None where slowing down
+    is not enough."""
     if pieces is None or len(pieces) != 2:
         return None
     (om, vb, t_turn), _straight = pieces
     w = vt.turn_rate_max_rps
     turn = 1.0 if om >= 0 else -1.0
-    taper_turn = sum(f * d for f, d in TAPER)
-    taper_time = sum(d for _, d in TAPER)
+    taper_turn = sum(f * d for f, d in taper)
+    taper_time = sum(d for _, d in taper)
     if t_turn >= 1.0 + taper_turn:
         r, first = 1.0, t_turn - taper_turn
     else:
@@ -98,7 +105,7 @@ def _taper_pieces(
     if rest <= 1.0:
         return None
     out = [(turn * r * w, vb, first)]
-    out += [(turn * r * f * w, vb, d) for f, d in TAPER]
+    out += [(turn * r * f * w, vb, d) for f, d in taper]
     out.append((0.0, vb, rest))
     return _bang_to_cruise(out, state.speed_mps, vb, vt) if bang else out
 
@@ -391,14 +398,26 @@ def _warm_z(t: Problem2Task) -> np.ndarray | None:
 
 def _cold_starts(t: Problem2Task, mt: Solution, slow: list, arcs: list[tuple[float, np.ndarray]]):
     """The cold starts of one task, most promising first (measured on the Problem 2 tasks of
-    examples 1-3 and a 30 x 40 scenario): within 1 % of the minimum time the minimum-time plan
-    stretched to T, within 5 % the bang-to-cruise taper; where slowing down is enough the
-    taper; where the path must be lengthened the feasible arcs (lowest first); then the other
-    families. The tapers are made only when they are reached."""
-    stretched = _split_to_n(_shift_plan(mt.plan, mt.plan.t0_s, t.time_s))
-    first = t.time_s < STRETCH_FIRST_FACTOR * mt.time_s and len(stretched) == N_PIECES
+    examples 1-3 and a 30 x 40 scenario): within 0.05 s of the minimum time a short taper at
+    v_max, within 1 % the minimum-time plan stretched to T, within 5 % the bang-to-cruise
+    taper; where slowing down is enough the taper; where the path must be lengthened the
+    feasible arcs (lowest first); then the other families, made only when they are reached."""
+    if t.time_s - mt.time_s < NEAR_MIN_SLACK_S:
+        turn = [(om, tau) for om, tau in zip(mt.plan.omega_rps, mt.plan.tau_s, strict=True)
+                if abs(om) > 1e-9]  # fmt: skip
+        t_turn = sum(tau for _, tau in turn)
+        vmax = t.vtype.v_max_mps
+        fast = [(turn[0][0] if turn else 0.0, vmax, t_turn), (0.0, vmax, t.time_s - t_turn)]
+        pieces = _taper_pieces(fast, t.state, t.vtype, t.time_s, taper=NEAR_MIN_TAPER)
+        if pieces is not None:
+            yield _pieces_to_z(pieces, t.vtype)
+    # the stretched minimum-time plan as _problem2_starts has it (through the NLP's variables:
+    # Newton this close to the minimum time is sensitive to 1e-8 in the start)
+    stretched = _pieces_to_z(_shift_plan(mt.plan, mt.plan.t0_s, t.time_s), t.vtype)
+    stretched_pieces = _split_to_n(list(_pieces_of(stretched, t)))
+    first = t.time_s < STRETCH_FIRST_FACTOR * mt.time_s and len(stretched_pieces) == N_PIECES
     if first:
-        yield _pieces_to_z(stretched, t.vtype)
+        yield _pieces_to_z(stretched_pieces, t.vtype)
     bangs = (True, False) if t.time_s < NEAR_MIN_FACTOR * mt.time_s else (False, True)
     for bang in bangs:
         pieces = _taper_pieces(slow, t.state, t.vtype, t.time_s, bang)
