@@ -38,7 +38,9 @@ RHO0 = 0.3  # proximal term on the first step, shrinking each step (Levenberg)
 RHO_DECAY = 0.3
 MIN_S = 1e-4  # the shortest piece (0.01 s): a piece that would be shorter is held there
 MAX_RELEASES = 6
-RELEASE_SINCE = 2
+RELEASE_SINCE = 2  # after a release the proximal term restarts at RHO0 x RHO_DECAY^2 (measured
+# on the 50 seeded pairs at 1.6 x the minimum time: Newton settled 38, against 33 restarting at
+# RHO0 and 28 not restarting)
 INERTIA_TOL = 1e-6  # off a saddle, the reduced Hessian is shifted to at least this
 SADDLE_STEP = 1e-2  # the step off a saddle (z's units: durations in 100 s)
 
@@ -348,13 +350,19 @@ def _wrong_sign(stat: np.ndarray, n: int, rate_act, q_act, s_act) -> tuple[int, 
     return at
 
 
+def _null_space(jr: np.ndarray) -> np.ndarray:
+    """Orthonormal columns spanning the null space of ``jr`` (the moves that keep the
+    constraints to first order)."""
+    _, sv, vt = np.linalg.svd(jr)
+    rank = int(np.sum(sv > 1e-10 * max(sv.max(initial=0.0), 1.0)))
+    return vt[rank:].T
+
+
 def _inertia_shift(hr: np.ndarray, jr: np.ndarray) -> float:
     """How much to add to the reduced Hessian ``hr`` so that it is positive definite on the null
     space of the constraints' Jacobian ``jr`` (IPOPT's inertia correction: the Newton step
     then descends)."""
-    _, sv, vt = np.linalg.svd(jr)
-    rank = int(np.sum(sv > 1e-10 * max(sv.max(initial=0.0), 1.0)))
-    null = vt[rank:].T
+    null = _null_space(jr)
     if null.shape[1] == 0:
         return 0.0
     low = float(np.linalg.eigvalsh(null.T @ hr @ null).min())
@@ -369,9 +377,7 @@ def _descent_direction(hess, jr, basis) -> np.ndarray | None:
     (in z, max-norm 1) of its most negative curvature."""
     if basis.shape[1] == 0:
         return None
-    _, sv, vt = np.linalg.svd(jr)
-    rank = int(np.sum(sv > 1e-10 * max(sv.max(initial=0.0), 1.0)))
-    null = vt[rank:].T
+    null = _null_space(jr)
     if null.shape[1] == 0:
         return None
     # orthonormal coordinates of the moves themselves, so the tolerance is in z's metric

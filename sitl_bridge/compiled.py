@@ -9,7 +9,8 @@ compiler and its failures are dealt with here: a missing compiler or a failed bu
 warning and the virtual machine, never a wrong answer. Each library is named by a hash of its
 C source and of the CasADi version, so a changed function is compiled anew; it is written under
 a temporary name and renamed into place, so processes that compile at once (batch workers)
-never load a half-written file.
+never load a half-written file. A cache directory that other users can write to is refused
+(they could swap in a library of their own): the virtual machine then.
 
 ``SITL_BRIDGE_COMPILE=0`` turns it off; ``SITL_BRIDGE_CACHE`` chooses the cache directory
 (default ``$XDG_CACHE_HOME/sitl-bridge`` or ``~/.cache/sitl-bridge``); ``CC`` the compiler.
@@ -41,7 +42,7 @@ def cache_dir() -> Path:
     return Path(base) / "sitl-bridge"
 
 
-def compiler(directory: Path | None = None, cc: str | None = None):
+def compiler(directory: Path | None = None, cc: str | None = None) -> newton.Compiler:
     """A function CasADi Function -> compiled Function (or None, with a warning, when it cannot
     be built), caching libraries in ``directory``."""
     directory = cache_dir() if directory is None else Path(directory)
@@ -72,11 +73,13 @@ def _library(fn: ca.Function, directory: Path, cc: str) -> Path:
     source = gen.dump()
     key = hashlib.sha256((ca.__version__ + cc + source).encode()).hexdigest()[:16]
     lib = directory / f"{fn.name()}-{key}.so"
+    directory.mkdir(mode=0o700, parents=True, exist_ok=True)
+    if directory.stat().st_mode & 0o022:  # others could swap in a library of their own
+        raise OSError(f"cache directory {directory} is writable by other users")
     if lib.exists():
         return lib
     if shutil.which(cc) is None:
         raise OSError(f"no C compiler {cc!r} on PATH")
-    directory.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=directory) as tmp:
         src = Path(tmp) / f"{fn.name()}.c"
         src.write_text(source)

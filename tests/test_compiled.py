@@ -86,3 +86,13 @@ def test_install_can_be_turned_off():
     env = dict(os.environ, SITL_BRIDGE_COMPILE="0")
     off = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert off.stdout.split() == ["False", "False"], off.stderr
+
+
+def test_a_cache_others_can_write_to_is_refused(tmp_path):
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)
+    build = compiled.compiler(shared)
+    with pytest.warns(RuntimeWarning, match="writable by other users"):
+        assert build(newton._Evaluator(2, 4).sx_function) is None
+    assert not list(shared.glob("*.so"))
