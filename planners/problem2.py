@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -396,12 +396,19 @@ def _warm_z(t: Problem2Task) -> np.ndarray | None:
     return None
 
 
-def _cold_starts(t: Problem2Task, mt: Solution, slow: list, arcs: list[tuple[float, np.ndarray]]):
+def _cold_starts(
+    t: Problem2Task,
+    mt: Solution,
+    slow: list | None,
+    arcs: list[tuple[float, np.ndarray]],
+    other_starts: Callable[[], list[np.ndarray]],
+):
     """The cold starts of one task, most promising first (measured on the Problem 2 tasks of
     examples 1-3 and a 30 x 40 scenario): within 0.05 s of the minimum time a short taper at
     v_max, within 1 % the minimum-time plan stretched to T, within 5 % the bang-to-cruise
     taper; where slowing down is enough the taper; where the path must be lengthened the
-    feasible arcs (lowest first); then the other families, made only when they are reached."""
+    feasible arcs (lowest first); then the other families (``other_starts``: those of
+    :func:`_problem2_starts`), made only when they are reached."""
     if t.time_s - mt.time_s < NEAR_MIN_SLACK_S:
         turn = [(om, tau) for om, tau in zip(mt.plan.omega_rps, mt.plan.tau_s, strict=True)
                 if abs(om) > 1e-9]  # fmt: skip
@@ -411,13 +418,13 @@ def _cold_starts(t: Problem2Task, mt: Solution, slow: list, arcs: list[tuple[flo
         pieces = _taper_pieces(fast, t.state, t.vtype, t.time_s, taper=NEAR_MIN_TAPER)
         if pieces is not None:
             yield _pieces_to_z(pieces, t.vtype)
-    # the stretched minimum-time plan as _problem2_starts has it (through the NLP's variables:
-    # Newton this close to the minimum time is sensitive to 1e-8 in the start)
-    stretched = _pieces_to_z(_shift_plan(mt.plan, mt.plan.t0_s, t.time_s), t.vtype)
-    stretched_pieces = _split_to_n(list(_pieces_of(stretched, t)))
-    first = t.time_s < STRETCH_FIRST_FACTOR * mt.time_s and len(stretched_pieces) == N_PIECES
-    if first:
-        yield _pieces_to_z(stretched_pieces, t.vtype)
+    # the others, split to N_PIECES; the stretched minimum-time plan (the second) first when
+    # T is that close to the minimum time (slowing down is then enough: no orbit to make)
+    first = None
+    if t.time_s < STRETCH_FIRST_FACTOR * mt.time_s:
+        first = _split_start(other_starts()[1], t)
+        if first is not None:
+            yield first
     bangs = (True, False) if t.time_s < NEAR_MIN_FACTOR * mt.time_s else (False, True)
     for bang in bangs:
         pieces = _taper_pieces(slow, t.state, t.vtype, t.time_s, bang)
@@ -425,10 +432,17 @@ def _cold_starts(t: Problem2Task, mt: Solution, slow: list, arcs: list[tuple[flo
             yield _pieces_to_z(pieces, t.vtype)
     for _, z in arcs:
         yield z
-    for k, z in enumerate(_problem2_starts(t.state, t.target, t.vtype, t.time_s, mt.plan, slow)):
-        pieces = _split_to_n(list(_pieces_of(z, t)))
-        if len(pieces) == N_PIECES and not (first and k == 1):  # 1: the stretched plan
-            yield _pieces_to_z(pieces, t.vtype)
+    for k, z in enumerate(other_starts()):
+        if k == 1 and first is not None:
+            continue
+        if (zk := _split_start(z, t)) is not None:
+            yield zk
+
+
+def _split_start(z: np.ndarray, t: Problem2Task) -> np.ndarray | None:
+    """A start with exactly N_PIECES pieces of positive duration, or None."""
+    pieces = _split_to_n(list(_pieces_of(z, t)))
+    return _pieces_to_z(pieces, t.vtype) if len(pieces) == N_PIECES else None
 
 
 def _solve_one(t: Problem2Task, params: np.ndarray, use_fast: bool) -> Solution:
@@ -444,7 +458,9 @@ def _solve_one(t: Problem2Task, params: np.ndarray, use_fast: bool) -> Solution:
         plan = None if found is None else _accept(t, found[1])
         if plan is not None:
             return _solution(t, plan, "newton", "KKT conditions hold")
-    mt = t.min_time if t.min_time is not None else solve_problem1(t.state, t.target, t.vtype)
+    mt = t.min_time
+    if mt is None:
+        mt = solve_problem1(t.state, t.target, t.vtype, t0_s=t.t0_s)
     if mt.ok and t.time_s < mt.time_s - 1e-6:
         return Solution(
             2, "infeasible", "default", None, None,
@@ -462,10 +478,17 @@ def _solve_one(t: Problem2Task, params: np.ndarray, use_fast: bool) -> Solution:
     slow = _slow_pieces(t.state, t.target, t.vtype, t.time_s, mt.plan, orbit=False)
     # where even v_min is too fast (no slow-down start), the path must be lengthened: arcs
     arcs = _arc_starts(t, mt.plan) if use_fast and slow is None else []
+    others: list[np.ndarray] = []
+
+    def other_starts() -> list[np.ndarray]:  # made once (the orbit start costs), when needed
+        if not others:
+            others.extend(_problem2_starts(t.state, t.target, t.vtype, t.time_s, mt.plan, slow))
+        return others
+
     held: tuple[float, RatePlan] | None = None
     if use_fast:
         bound = arcs[0][0] if arcs else math.inf
-        for z in _cold_starts(t, mt, slow, arcs):
+        for z in _cold_starts(t, mt, slow, arcs, other_starts):
             found = _newton(z, params)
             plan = None if found is None else _accept(t, found[1])
             if plan is None:
@@ -481,10 +504,10 @@ def _solve_one(t: Problem2Task, params: np.ndarray, use_fast: bool) -> Solution:
             2, t.state, t.target, t.vtype, start_z, t.time_s, t0_s=t.t0_s
         )
     if plan is None:
-        starts = _problem2_starts(t.state, t.target, t.vtype, t.time_s, mt.plan, slow)
         plan, _, msg = _solve_default_nlp(
-            2, t.state, t.target, t.vtype, starts, t.time_s, t0_s=t.t0_s, first_success=True
-        )
+            2, t.state, t.target, t.vtype, other_starts(), t.time_s, t0_s=t.t0_s,
+            first_success=True,
+        )  # fmt: skip
         # and from the feasible arcs when its answer is above the lowest (IPOPT from the other
         # starts often strays into loops)
         if arcs and (plan is None or _objective(plan, t) > arcs[0][0]):
