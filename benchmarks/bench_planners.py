@@ -36,8 +36,6 @@ from planners.allocation import TargetNow, VehicleNow, min_time_matrix
 from planners.model import TYPE1, TYPE2, State
 from sitl_bridge import compiled as sitl_compiled
 
-compiler = None
-
 
 def random_pairs(n: int, rng: np.random.Generator):
     pairs = []
@@ -56,7 +54,7 @@ def timed(fn, *args, **kwargs):
     return out, time.perf_counter() - t0
 
 
-def bench_problems(pairs) -> None:
+def bench_problems(pairs, compiler: newton.Compiler) -> None:
     print(f"== Problems 1-3 over {len(pairs)} random pairs (2-40 km, all bearings, both types)")
     print(
         f"{'problem':>8} {'formulation':>11} {'success':>8} {'median ms':>10} {'max ms':>9} "
@@ -107,16 +105,15 @@ def bench_problems(pairs) -> None:
                 ]
                 if r:
                     ratio = f"{statistics.median(r):.4f}, {max(r):.4f}"
+            key = "energy" if problem == 2 else "time_s"
             if form == "default-vm":  # the same answers, slower
                 same = all(
-                    (a.energy if problem == 2 else a.time_s) == (b.energy if problem == 2
-                                                                 else b.time_s)
+                    getattr(a, key) == getattr(b, key)
                     for a, b in zip(sols, per_form["default"], strict=True)
-                )  # fmt: skip
+                )
                 r_vm = statistics.median(walls) / statistics.median(per_form["default-wall"])
                 ratio = f"vm/compiled median {r_vm:.2f}, same answers: {same}"
             if form == "nlp-only":  # the fast path's answer against the NLP's, same pairs
-                key = "energy" if problem == 2 else "time_s"
                 r = [
                     getattr(d, key) / getattr(p, key)
                     for p, d in zip(sols, per_form["default"], strict=True)
@@ -243,7 +240,6 @@ def _noop(x):
 
 
 def main() -> None:
-    global compiler
     compiler = sitl_compiled.compiler()
     newton.use_compiler(compiler)
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -253,7 +249,7 @@ def main() -> None:
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     pairs = random_pairs(args.pairs, rng)
-    bench_problems(pairs)
+    bench_problems(pairs, compiler)
     bench_group_times(pairs)
     bench_matrix(args.repeats, rng)
 
