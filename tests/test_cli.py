@@ -68,6 +68,7 @@ def test_solve_bad_input_exit_2_one_line(capsys, argv):
     assert len(err) == 1 and err[0].startswith("error: --")
 
 
+@pytest.mark.slow
 def test_run_writes_outputs_and_prints_a_table(tmp_path, capsys):
     path = tmp_path / "small.yaml"
     path.write_text(SMALL)
@@ -95,6 +96,7 @@ BAD = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("case", "text", "key"), BAD, ids=[b[0] for b in BAD])
 def test_run_bad_scenario_exit_2_one_line_no_outputs(tmp_path, case, text, key):
     path = tmp_path / "bad.yaml"
@@ -111,6 +113,7 @@ def test_run_bad_scenario_exit_2_one_line_no_outputs(tmp_path, case, text, key):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_batch_runs_seeds_in_parallel_and_writes_batch_csv(tmp_path, capsys):
     path = tmp_path / "small.yaml"
     path.write_text(SMALL)

@@ -16,6 +16,7 @@ from planners.model import TYPE2, State
 from sitl_bridge import compiled
 
 
+@pytest.mark.slow
 def test_compiled_kkt_functions_give_the_virtual_machines_numbers(tmp_path):
     rng = np.random.default_rng(7)
     build = compiled.compiler(tmp_path)

@@ -50,6 +50,7 @@ def check_problem2_answer(sol, state, target, vt, T):
 # --------------------------------------------------------------------------- Problem 2
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("factor", FACTORS)
 @pytest.mark.parametrize("index", range(0, len(FAR), 2))
 def test_problem2_fast_at_least_as_good_as_nlp_and_resimulates(index, factor):
@@ -64,6 +65,7 @@ def test_problem2_fast_at_least_as_good_as_nlp_and_resimulates(index, factor):
     assert fast.energy == pytest.approx(cptd.plan_energy(fast.plan, state, vt))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("factor", (1.1, 2.0))
 @pytest.mark.parametrize("index", range(len(NEAR)))
 def test_problem2_near_targets(index, factor):
@@ -152,6 +154,7 @@ def test_newton_rejects_a_point_that_is_not_optimal():
     assert not ok0[0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("factor", (2.0, 3.0))
 def test_problem2_long_group_times_lengthen_the_path_by_arcs(factor):
     """Where even v_min is too fast the path must lengthen: the feasible arc starts settle most
@@ -216,6 +219,7 @@ def check_problem3_answer(sol, state, center, radius, vt, circulation):
     assert abs(math.degrees(wrap_pi(end[2] - tangent))) <= 2.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("circulation", (1, -1, 0))
 @pytest.mark.parametrize("index", range(0, len(FAR), 2))
 def test_problem3_fast_within_half_percent_of_nlp_and_resimulates(index, circulation):

@@ -12,7 +12,7 @@ import yaml
 
 from sitl_bridge.cli import main
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.jsbsim]
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ("f16", "f16-agile", "f16-agile-light")

@@ -18,7 +18,7 @@ from sitl_bridge.world.jsbsim_backend import (
     load_reference,
 )
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.jsbsim]
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,7 @@ import pytest
 from sitl_bridge.runner import planning_types, run
 from sitl_bridge.scenario import load_scenario, parse_scenario
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.jsbsim]
 
 ROOT = Path(__file__).resolve().parents[1]
 

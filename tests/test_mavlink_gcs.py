@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from scenario_texts import PAIR
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.network]
 
 THREE = """name: three
 origin: {lat_deg: -33.95, lon_deg: 151.18, alt_m: 0}

@@ -12,6 +12,8 @@ from sitl_bridge.report import summary
 from sitl_bridge.runner import run
 from sitl_bridge.scenario import load_scenario, parse_scenario
 
+pytestmark = [pytest.mark.network]
+
 ROOT = Path(__file__).resolve().parents[1]
 
 FOUR = """name: four
@@ -49,6 +51,7 @@ def test_example1_on_jsbsim_over_mavlink_in_lockstep():
     assert _timeless(summary(first)) == _timeless(summary(second))
 
 
+@pytest.mark.slow
 def test_direct_and_mavlink_links_agree_on_a_fault_free_scenario():
     scenario = parse_scenario(FOUR, "four")
     direct = run(scenario, "kinematic", link="direct")
@@ -69,6 +72,7 @@ def test_direct_and_mavlink_links_agree_on_a_fault_free_scenario():
     assert worst <= 0.05
 
 
+@pytest.mark.slow
 def test_a_fault_reaches_the_planner_only_as_silence():
     scenario = parse_scenario(FOUR, "four")
     base = run(scenario, "kinematic", link="mavlink")
@@ -139,6 +143,7 @@ FAR = (
 )
 
 
+@pytest.mark.slow
 def test_a_vehicle_a_ground_station_takes_out_of_guided_is_replanned_around():
     """A ground station switches vehicle 1 to LOITER at 20 s and back to GUIDED at 60 s (over
     its own UDP socket, as QGroundControl would): the planner side treats it as unavailable,
@@ -182,6 +187,7 @@ def test_a_vehicle_a_ground_station_takes_out_of_guided_is_replanned_around():
     assert result.all_engaged
 
 
+@pytest.mark.slow
 def test_loss_does_not_fake_faults_and_commands_get_through():
     """20 % of datagrams lost both ways: no vehicle is declared inactive, every target is
     engaged, and the commands got through by acknowledgement and retry."""
@@ -197,6 +203,7 @@ def test_loss_does_not_fake_faults_and_commands_get_through():
     assert _timeless(summary(again)) == _timeless(summary(result))  # seeded: it repeats
 
 
+@pytest.mark.slow
 def test_reordered_duplicated_and_jittered_datagrams_never_let_an_old_command_win():
     """Duplicates and reordering deliver old commands after newer ones; the vehicle must end
     each hold on the newest value (the planner side re-sends the newest, never an older one),
@@ -211,6 +218,7 @@ def test_reordered_duplicated_and_jittered_datagrams_never_let_an_old_command_wi
     assert max(spreads) <= 0.05
 
 
+@pytest.mark.slow
 def test_a_vehicle_whose_link_is_cut_for_ten_seconds_is_replanned_around_and_taken_back():
     scenario = parse_scenario(FAR, "far")
     result = run(scenario, "kinematic", link="mavlink",

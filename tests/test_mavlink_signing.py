@@ -28,6 +28,8 @@ from sitl_bridge.runner import run
 from sitl_bridge.scenario import parse_scenario
 from sitl_bridge.world.world import World
 
+pytestmark = [pytest.mark.network]
+
 KEY = bytes(range(32))
 OTHER = bytes(range(1, 33))
 
@@ -140,6 +142,7 @@ def _signed_client(server: VehicleServer, key: bytes | None) -> Client:
     return c
 
 
+@pytest.mark.slow
 def test_with_signing_vehicles_obey_only_signed_fresh_commands():
     world = World(parse_scenario(PAIR, "pair"), "kinematic")
     server = VehicleServer(world, signing=Signing(KEY))
@@ -210,6 +213,7 @@ def test_a_run_signed_on_both_sides_flies_as_an_unsigned_one():
     assert st["ground_acks_accepted"] == plain.link_stats["ground_acks_accepted"]
 
 
+@pytest.mark.slow
 def test_the_signing_key_option_is_checked_before_anything_flies(tmp_path):
     bad = tmp_path / "key"
     bad.write_text("not a key\n")

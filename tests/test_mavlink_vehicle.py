@@ -22,6 +22,8 @@ from sitl_bridge.scenario import parse_scenario
 from sitl_bridge.world.base import VehicleInit, check_backend
 from sitl_bridge.world.world import World
 
+pytestmark = [pytest.mark.network]
+
 
 @pytest.fixture
 def served():
@@ -31,6 +33,7 @@ def served():
     server.close()
 
 
+@pytest.mark.slow
 def test_guided_commands_are_acknowledged_and_range_checked(served):
     world, server = served
     c = Client(server, 1)
@@ -70,6 +73,7 @@ def test_commands_for_another_system_are_ignored(served):
     assert server.systems[1].stats.ignored == 1
 
 
+@pytest.mark.slow
 def test_modes_parameters_missions_and_requests(served):
     world, server = served
     c = Client(server, 2)
@@ -261,6 +265,7 @@ def test_only_allowed_systems_command_the_vehicles():
         server.close()
 
 
+@pytest.mark.slow
 def test_a_flood_of_commands_neither_stops_telemetry_nor_grows_memory(served):
     """10,000 commands in one second of simulated time at one vehicle (valid, NaN, infinite and
     out of range, from 50 source ports): every bad one DENIED, telemetry keeps its rate, and

@@ -199,6 +199,7 @@ def _children(pid: int) -> list[str]:
         return []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("command", "how"),
     [("run", "SIGINT"), ("batch", "SIGINT"), ("run", "SIGTERM"), ("batch", "SIGTERM")],
@@ -305,6 +306,7 @@ def test_a_signal_ends_run_and_batch_with_one_line_and_no_half_written_file(
         ),
     ],
 )
+@pytest.mark.slow
 def test_command_line_nonsense_is_one_error_line(tmp_path, tiny, argv, start):
     argv = [a.replace("{tiny}", str(tiny)) for a in argv]
     out = tmp_path / "never"
@@ -342,6 +344,10 @@ def test_an_interrupt_a_solver_reports_as_its_error_still_ends_the_batch(tmp_pat
     old = signal.getsignal(signal.SIGINT)
     old_term = signal.getsignal(signal.SIGTERM)
     try:
+        # as in a command's own process, whose handlers are Python's defaults (the suite's
+        # conftest installs its own, which watch_signals would rightly leave in place)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
         safety.watch_signals()
         with pytest.MonkeyPatch.context() as mp:
             mp.setattr(batch_mod, "run", swallowing_run)

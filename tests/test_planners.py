@@ -62,6 +62,7 @@ def test_heading_conversion_round_trip_and_convention():
         assert theta_to_compass_deg(compass_deg_to_theta(h)) == pytest.approx(h)
 
 
+@pytest.mark.slow
 def test_exact_piece_matches_fine_rk4():
     rng = np.random.default_rng(7)
     for _ in range(20):
@@ -140,6 +141,7 @@ def test_dubins_never_shorter_than_straight_line_and_cs_tangent_is_tangent():
 # --------------------------------------------------------------------------- Problem 1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("index", range(len(PAIRS)))
 def test_problem1_default_is_optimal_and_above_dubins_bound(index):
     state, target, vt = PAIRS[index]
@@ -160,6 +162,7 @@ def test_problem1_default_is_optimal_and_above_dubins_bound(index):
     assert t_hit == pytest.approx(sol.time_s, abs=0.05)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("index", range(0, len(PAIRS), 5))
 def test_problem1_nlp_alone_matches_closed_form(index):
     """The CPTD NLP without the closed-form shortcut reaches the same optimum."""
@@ -172,6 +175,7 @@ def test_problem1_nlp_alone_matches_closed_form(index):
     assert closest_approach(ts, xs, target)[1] <= 5.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "target", [(600.0, 250.0), (-1500.0, 100.0), (0.0, 300.0), (200.0, -2500.0)]
 )
@@ -193,6 +197,7 @@ def near_pairs(n: int, seed: int):
     return pose_target_pairs(n, seed, 150.0, 3000.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("index", range(20))
 def test_problem1_near_random_targets_within_half_percent_of_reference(index):
     """Found in review: the closed form once accepted turning the long way to a target beside
@@ -235,6 +240,7 @@ def test_batch_closed_form_equals_single_calls():
 # --------------------------------------------------------------------------- Problem 2
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("index", range(0, len(PAIRS), 3))
 def test_problem2_arrives_at_the_given_time(index):
     state, target, vt = PAIRS[index]
@@ -249,6 +255,7 @@ def test_problem2_arrives_at_the_given_time(index):
     assert abs(t_hit - T) <= 0.05
 
 
+@pytest.mark.slow
 def test_problem2_long_delay_and_warm_start():
     state, target, vt = PAIRS[1]
     p1 = cptd.solve_problem1(state, target, vt)
@@ -292,6 +299,7 @@ def test_problem2_below_minimum_time_is_infeasible(formulation):
 # --------------------------------------------------------------------------- Problem 3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("index", range(0, len(PAIRS), 4))
 @pytest.mark.parametrize("circulation", [1, -1])
 def test_problem3_reaches_circle_tangentially(index, circulation):
@@ -319,6 +327,7 @@ def test_problem3_auto_direction_is_the_faster():
 # --------------------------------------------------------------------------- paper formulation
 
 
+@pytest.mark.slow
 def test_paper_formulation_solves_small_turns_and_resimulates():
     state = State(0.0, 0.0, 0.0, 140.0)
     target = (20000.0, 3000.0)

@@ -15,6 +15,7 @@ from scenario_texts import PAIR
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 def test_sitl_run_flies_a_scenario_and_reports_its_engagements(sitl_run, tmp_path):
     path = tmp_path / "pair.yaml"
     path.write_text(PAIR)

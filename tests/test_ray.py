@@ -27,6 +27,8 @@ from pathlib import Path
 import pytest
 from scenario_texts import TINY
 
+pytestmark = [pytest.mark.ray]
+
 ROOT = Path(__file__).resolve().parents[1]
 TIMING = ("wall_s", "max_decision_compute_s")  # wall-clock figures: the only columns that differ
 
@@ -287,6 +289,7 @@ def test_ray_address_joins_a_cluster_whose_node_has_no_checkout(
 # ------------------------------------------------------------------ bad --ray
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("address", "start"),
     [

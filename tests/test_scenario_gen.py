@@ -41,6 +41,7 @@ def test_random_scenarios_follow_their_placement_rules(seed):
     assert {v.type for v in sc.vehicles} <= {"type1", "type2", "f16-agile"}
 
 
+@pytest.mark.slow
 def test_required_never_exceeds_the_fleet_and_a_random_scenario_is_engaged():
     from sitl_bridge.runner import run
 
@@ -50,6 +51,7 @@ def test_required_never_exceeds_the_fleet_and_a_random_scenario_is_engaged():
     assert run(sc).all_engaged
 
 
+@pytest.mark.slow
 def test_scenario_random_command(tmp_path, capsys):
     assert main(["scenario", "random", "--vehicles", "4", "--targets", "3", "--seed", "7"]) == 0
     printed = capsys.readouterr().out
@@ -82,6 +84,7 @@ def test_jitter_moves_starts_within_its_ranges_by_the_seed():
     assert max(moved) > 50.0
 
 
+@pytest.mark.slow
 def test_a_batch_reports_percentiles_columns_and_a_figure(tmp_path, capsys):
     path = tmp_path / "r.yaml"
     path.write_text(random_scenario(4, 2, (1, 2), seed=2, name="r"))

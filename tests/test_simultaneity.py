@@ -10,7 +10,7 @@ import pytest
 
 from sitl_bridge.scenario_gen import random_scenario
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.jsbsim, pytest.mark.network]
 
 ROOT = Path(__file__).resolve().parents[1]
 

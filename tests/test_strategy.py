@@ -38,6 +38,7 @@ def engageable_ok(result, scenario) -> None:
             assert t.id in engaged, (t, result.unengaged)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["example1", "example2", "example3"])
 def test_examples_engage_every_target_simultaneously(name, tmp_path, sitl_run):
     scenario = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
@@ -102,6 +103,7 @@ def random_scenario(rng: np.random.Generator, index: int) -> str:
 RANDOM = [random_scenario(np.random.default_rng(1000 + k), k) for k in range(20)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("index", range(len(RANDOM)))
 def test_random_scenarios_all_engaged_with_small_spread(index):
     scenario = parse_scenario(RANDOM[index], f"random{index}")
@@ -183,6 +185,7 @@ targets:
 """
 
 
+@pytest.mark.slow
 def test_cooperating_vehicle_failing_mid_flight_target_is_reallocated():
     base = parse_scenario(SMALL, "small")
     first = run(base)
@@ -218,6 +221,7 @@ def test_target_unengageable_after_faults():
     assert all("1 active" in r for _, r in result.unengaged)
 
 
+@pytest.mark.slow
 def test_fault_probability_is_drawn_at_every_arrival_with_the_scenario_seed():
     doc = yaml.safe_load((ROOT / "scenarios" / "example1.yaml").read_text())
     for v in doc["vehicles"]:
@@ -237,6 +241,7 @@ def _strip_timing(s: dict) -> dict:
     return s
 
 
+@pytest.mark.slow
 def test_same_scenario_and_seed_give_the_same_summary():
     scenario = load_scenario(ROOT / "scenarios" / "example1.yaml")
     a = _strip_timing(summary(run(scenario)))
@@ -246,6 +251,7 @@ def test_same_scenario_and_seed_give_the_same_summary():
     assert c["seed"] == 99
 
 
+@pytest.mark.slow
 def test_process_pool_gives_the_same_result_as_plain_map():
     from sitl_bridge.runner import worker_pool
 
@@ -256,6 +262,7 @@ def test_process_pool_gives_the_same_result_as_plain_map():
     assert plain == pooled
 
 
+@pytest.mark.slow
 def test_decision_compute_time_is_measured():
     result = run(load_scenario(ROOT / "scenarios" / "example3.yaml"))
     assert result.decisions and all(d.compute_s > 0 for d in result.decisions)
@@ -264,6 +271,7 @@ def test_decision_compute_time_is_measured():
     assert len(first.assignments) == 5  # ten vehicles, two a target
 
 
+@pytest.mark.slow
 def test_paper_formulation_runs_and_reports_targets_it_cannot_turn_to():
     """The paper's formulation flies what it can; a target behind every vehicle is reported
     (the default formulation engages it), and the run ends by itself."""
@@ -279,6 +287,7 @@ def test_paper_formulation_runs_and_reports_targets_it_cannot_turn_to():
     check_engagements(default)
 
 
+@pytest.mark.slow
 def test_a_vehicle_starting_on_its_target_comes_back_at_the_groups_time():
     """Found by a 60-scenario batch: a vehicle that starts inside the capture radius must not
     count that first pass as its arrival; it arrives with the group."""
@@ -297,6 +306,7 @@ targets:
     check_engagements(result)
 
 
+@pytest.mark.slow
 def test_leftover_vehicle_loiters_on_the_circle_at_minimum_speed():
     """Table II: allocated but not cooperating -> Problem 3 onto the loiter circle, then round
     it at v_min by feedback, until a re-allocation makes it cooperate."""
@@ -321,6 +331,7 @@ targets:
     check_engagements(result)
 
 
+@pytest.mark.slow
 def test_fault_at_time_zero_means_the_vehicle_never_takes_part():
     text = SMALL + "faults:\n  - {vehicle: 1, time_s: 0}\n"
     result = run(parse_scenario(text, "fault0"))
@@ -330,6 +341,7 @@ def test_fault_at_time_zero_means_the_vehicle_never_takes_part():
     assert not any(a for a in result.attempts if not a.engaged)  # no doomed attempt
 
 
+@pytest.mark.slow
 def test_a_vehicle_failing_at_its_arrival_is_not_allocated_again():
     """Review finding: the fault drawn at an arrival used to reach the strategy only after it had
     already re-allocated that vehicle, recording a doomed attempt."""
@@ -342,6 +354,7 @@ def test_a_vehicle_failing_at_its_arrival_is_not_allocated_again():
     assert all(a.engaged for a in result.attempts)
 
 
+@pytest.mark.slow
 def test_engagements_are_listed_in_order_of_assignment():
     result = run(load_scenario(ROOT / "scenarios" / "example1.yaml"))
     keys = [(a.assigned_at_s, a.target) for a in result.attempts]
