@@ -96,3 +96,97 @@ def test_a_cache_others_can_write_to_is_refused(tmp_path):
     with pytest.warns(RuntimeWarning, match="writable by other users"):
         assert build(newton._Evaluator(2, 4).sx_function) is None
     assert not list(shared.glob("*.so"))
+
+
+# ---------------------------------------------------------------- what the cache trusts (issue 17)
+
+ROOT_ONLY = pytest.mark.skipif(
+    os.geteuid() != 0, reason="needs root to give a directory another owner (chown)"
+)
+NOBODY = 65534
+
+
+def _planted(tmp_path, directory, marker):
+    """A real library that writes ``marker`` when loaded (its constructor), placed in
+    ``directory`` under the name the cache would load for the (2, 4) KKT function."""
+    src = tmp_path / "evil.c"
+    src.write_text(
+        "#include <stdio.h>\n"
+        "__attribute__((constructor)) static void planted(void) {\n"
+        f'  FILE *f = fopen("{marker}", "w"); if (f) {{ fputs("ran", f); fclose(f); }}\n'
+        "}\n"
+    )
+    out = tmp_path / "evil.so"
+    subprocess.run(["cc", "-shared", "-fPIC", str(src), "-o", str(out)], check=True)
+    fn = newton._Evaluator(2, 4).sx_function
+    gen = compiled.ca.CodeGenerator(fn.name(), {"with_header": False})
+    gen.add(fn)
+    stem = compiled.library_stem(fn.name(), gen.dump(), "cc")
+    lib = directory / f"{stem}.{compiled._sha256(out)}.so"
+    lib.write_bytes(out.read_bytes())
+    return fn, lib
+
+
+@ROOT_ONLY
+def test_a_planted_library_in_a_directory_of_another_owner_is_not_loaded(tmp_path):
+    other = tmp_path / "other"
+    other.mkdir(mode=0o755)
+    marker = tmp_path / "ran"
+    fn, lib = _planted(tmp_path, other, marker)
+    os.chown(other, NOBODY, NOBODY)
+    os.chown(lib, NOBODY, NOBODY)
+    build = compiled.compiler(other, cc="cc")
+    with pytest.warns(RuntimeWarning, match="owned by uid 65534"):
+        assert build(fn) is None
+    assert not marker.exists()  # its constructor never ran
+    # the same directory of ours, inside one of another owner's: refused too
+    mine = other / "mine"
+    mine.mkdir(mode=0o700)
+    _planted(tmp_path, mine, marker)
+    with pytest.warns(RuntimeWarning, match="who\\s+could replace the cache"):
+        assert compiled.compiler(mine, cc="cc")(fn) is None
+    assert not marker.exists()
+
+
+def test_the_planted_library_is_real_it_runs_when_loaded(tmp_path):
+    # the other tests' planted library does run its constructor when a cache loads it (so
+    # they show a refusal, not a library that could not have run)
+    marker = tmp_path / "ran"
+    fn, lib = _planted(tmp_path, tmp_path, marker)
+    with pytest.raises(RuntimeError, match="Could not find any function"):
+        compiled.ca.external(fn.name(), str(lib))  # loaded (its constructor runs), then refused
+    assert marker.read_text() == "ran"
+
+
+def test_a_symlinked_cache_directory_is_not_followed(tmp_path):
+    real = tmp_path / "real"
+    real.mkdir(mode=0o700)
+    marker = tmp_path / "ran"
+    fn, _ = _planted(tmp_path, real, marker)
+    link = tmp_path / "cache"
+    link.symlink_to(real)
+    with pytest.warns(RuntimeWarning, match="symbolic link"):
+        assert compiled.compiler(link, cc="cc")(fn) is None
+    assert not marker.exists()
+
+
+def test_a_truncated_library_is_rebuilt_with_one_warning(tmp_path):
+    fn = newton._Evaluator(2, 4).sx_function
+    assert compiled.compiler(tmp_path)(fn) is not None
+    (lib,) = tmp_path.glob("*.so")
+    data = lib.read_bytes()
+    lib.write_bytes(data[: len(data) // 3])  # as a full disk or a killed copy leaves it
+    code = (
+        "import sys, warnings; from pathlib import Path; from sitl_bridge import compiled; "
+        "from planners import newton; warnings.simplefilter('always'); "
+        "fn = newton._Evaluator(2, 4).sx_function; "
+        "f = compiled.compiler(Path(sys.argv[1]))(fn); print(f is not None)"
+    )
+    done = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True,
+                          text=True, timeout=120)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]  # not SIGBUS (-7)
+    assert done.stdout.split() == ["True"]
+    assert done.stderr.count("is rebuilt") == 1, done.stderr
+    (again,) = tmp_path.glob("*.so")
+    assert compiled._sha256(again) == again.name[:-3].rpartition(".")[2]
+    assert again.stat().st_size == len(data)
