@@ -95,8 +95,17 @@ class EndpointURL:
         return f"{self.mode}:{self.host}:{self.port}"
 
 
+MAX_ADDRESSES = 256  # per endpoint: the per-address traffic counters kept (strangers' evicted)
+
+
 class Endpoint:
-    """One UDP socket with the traffic counters lockstep needs (datagrams by address)."""
+    """One UDP socket with the traffic counters lockstep needs (datagrams by address).
+
+    Every table a stranger can add to is bounded: ``peers`` holds ``max_peers`` (announced
+    ground stations), ``rx`` and ``tx`` (datagrams by address) :data:`MAX_ADDRESSES`. When one
+    is full the least recently heard entry goes first, never a pinned address (:meth:`pin`: the
+    planner side of a run), a kept peer (an allowed system's) or the fixed peer; ``dropped``
+    counts what was evicted, and ``rx_datagrams``/``tx_datagrams`` the totals."""
 
     def __init__(self, bind: Address, fixed_peer: Address | None = None, max_peers: int = 8):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -114,11 +123,32 @@ class Endpoint:
         # before another's when the table is full), in order of last announcement
         self.peers: dict[Address, bool] = {}
         self.max_peers = max_peers
-        self.tx: dict[Address, int] = {}
+        self.max_addresses = MAX_ADDRESSES
+        self.pinned: set[Address] = set()
+        self.tx: dict[Address, int] = {}  # in order of last use (least recent first)
         self.rx: dict[Address, int] = {}
         self.tx_bytes = 0
         self.rx_bytes = 0
+        self.tx_datagrams = 0
+        self.rx_datagrams = 0
         self.send_errors = 0
+        self.peers_dropped = 0
+        self.addresses_dropped = 0
+
+    def pin(self, *addresses: Address) -> None:
+        """Never evict these addresses' counters (lockstep counts on them)."""
+        self.pinned.update(addresses)
+
+    def _kept(self, addr: Address) -> bool:
+        return addr in self.pinned or addr == self.fixed_peer or self.peers.get(addr, False)
+
+    def _trim(self, table: dict[Address, int]) -> None:
+        while len(table) > self.max_addresses:
+            drop = next((a for a in table if not self._kept(a)), None)
+            if drop is None:  # all kept (never with the defaults): the oldest
+                drop = next(iter(table))
+            del table[drop]
+            self.addresses_dropped += 1
 
     def destinations(self) -> list[Address]:
         if self.fixed_peer is not None:
@@ -131,11 +161,16 @@ class Endpoint:
         except OSError:  # a full buffer or an unreachable peer: UDP may lose it
             self.send_errors += 1
             return
-        self.tx[to] = self.tx.get(to, 0) + 1
+        tx = self.tx
+        tx[to] = tx.pop(to, 0) + 1
+        if len(tx) > self.max_addresses:
+            self._trim(tx)
         self.tx_bytes += len(data)
+        self.tx_datagrams += 1
 
     def receive(self) -> list[tuple[bytes, Address]]:
         out = []
+        rx = self.rx
         while True:
             try:
                 data, addr = self.sock.recvfrom(MAX_DATAGRAM)
@@ -145,8 +180,11 @@ class Endpoint:
                 continue
             except OSError:  # the socket itself is broken: nothing more to read
                 return out
-            self.rx[addr] = self.rx.get(addr, 0) + 1
+            rx[addr] = rx.pop(addr, 0) + 1
+            if len(rx) > self.max_addresses:
+                self._trim(rx)
             self.rx_bytes += len(data)
+            self.rx_datagrams += 1
             out.append((data, addr))
 
     def add_peer(self, addr: Address, keep: bool = True) -> None:
@@ -160,6 +198,7 @@ class Endpoint:
         while len(self.peers) > self.max_peers:
             drop = next((a for a, k in self.peers.items() if not k), next(iter(self.peers)))
             self.peers.pop(drop)
+            self.peers_dropped += 1
 
     def close(self) -> None:
         self.sock.close()

@@ -150,8 +150,8 @@ class GroundStation:
         """Read everything that has arrived (on ``endpoints``, default all); never blocks."""
         for ep in self.endpoints if endpoints is None else endpoints:
             for data, addr in ep.receive():
-                if ep is not self._shared:
-                    ep.add_peer(addr)  # udpin: whoever sends here hears our heartbeat
+                if ep is not self._shared:  # udpin: whoever sends here hears our heartbeat
+                    ep.add_peer(addr, keep=ep.peers.get(addr, False))  # (vehicles' kept)
                 if self.impairment is None:
                     self._datagram(data, ep, addr, now_s)
                 else:
@@ -184,6 +184,8 @@ class GroundStation:
         v.heard_s = now
         if msgid == _HEARTBEAT:  # where a vehicle is: where its heartbeat comes from
             v.endpoint, v.address = ep, addr
+            if ep is not self._shared:
+                ep.add_peer(addr, keep=True)  # strangers cannot push a vehicle out
             self.stats.heartbeats += 1
             v.mode = f[_HB["custom_mode"]]
         elif msgid == _GPI:

@@ -73,6 +73,11 @@ class MavlinkLink:
                 shared_clock=True,
                 signing=None if signing_key is None else Signing(signing_key),
             )
+            ours = [e.address for e in self.ground.endpoints]  # lockstep counts on these
+            for ep in self.vehicles.endpoints.values():
+                ep.pin(*ours)
+                for g in self.ground.endpoints:
+                    g.pin(ep.address)
             spec = ImpairSpec.parse(impair) if isinstance(impair, str) else impair
             self.impair = spec if spec is not None and spec.active else None
             if self.impair is not None:  # one generator a direction, from the scenario seed

@@ -429,24 +429,26 @@ def _name(param_id: Any) -> str:
     return str(param_id).rstrip("\x00")
 
 
-def _messages(data: bytes) -> tuple[list[Any], int]:
-    """The messages of a datagram: the fast path for whole, unsigned frames of scalar messages,
-    pymavlink for the rest (and for anything that is not cleanly framed)."""
+def _messages(data: bytes) -> tuple[list[tuple[Any, bytes]], int]:
+    """The messages of a datagram, each with its frame's bytes: the fast path for whole,
+    unsigned frames of scalar messages, pymavlink for the rest (and for anything that is not
+    cleanly framed)."""
     frames, whole = frames_of(data)
     if not whole:
-        return parse_datagram(data)
-    out: list[Any] = []
+        msgs, bad = parse_datagram(data)
+        return [(m, bytes(m.get_msgbuf())) for m in msgs], bad
+    out: list[tuple[Any, bytes]] = []
     rest = []
     for frame in frames:
         m = fast.message(frame)
         if m is None:
             rest.append(frame)
         else:
-            out.append(m)
+            out.append((m, frame))
     bad = 0
     if rest:
         more, bad = parse_datagram(b"".join(rest))
-        out += more
+        out += [(m, bytes(m.get_msgbuf())) for m in more]
     return out, bad
 
 
@@ -502,8 +504,12 @@ class VehicleServer:
         except BaseException:
             self.close()
             raise
-        self._announced: set[tuple[int, Address]] = set()
+        # vehicle -> the destinations it has greeted (only those it still streams to: bounded
+        # by the peer tables)
+        self._announced: dict[int, set[Address]] = {}
         self.bad_datagrams = 0
+        self.tlog_skipped_datagrams = 0  # arrived with something not logged (junk, refused)
+        self.tlog_skipped_bytes = 0
         self.impairment: Impairment | None = None  # what the link does to arriving datagrams
         # who may command the vehicles (without signing): the planner side and ground stations
         self.allowed_sysids: set[int] = set(allow_sysids)
@@ -524,8 +530,14 @@ class VehicleServer:
         for s in self.systems.values():
             for k, v in vars(s.stats).items():
                 out[k] = out.get(k, 0) + v
-        out["datagrams_sent"] = sum(sum(e.tx.values()) for e in self.all_endpoints())
-        out["datagrams_received"] = sum(sum(e.rx.values()) for e in self.all_endpoints())
+        eps = self.all_endpoints()
+        out["datagrams_sent"] = sum(e.tx_datagrams for e in eps)
+        out["datagrams_received"] = sum(e.rx_datagrams for e in eps)
+        out["peers_dropped"] = sum(e.peers_dropped for e in eps)
+        out["addresses_dropped"] = sum(e.addresses_dropped for e in eps)
+        if self.tlog is not None:
+            out["tlog_skipped_datagrams"] = self.tlog_skipped_datagrams
+            out["tlog_skipped_bytes"] = self.tlog_skipped_bytes
         if self.signing is not None:
             out.update(self.signing.stats.counts())
         return out
@@ -557,9 +569,10 @@ class VehicleServer:
             dests += [(g, a) for g in self.gcs for a in g.destinations()]
             frames = sysm.due(t, tr)
             beat = any(f[7] == mavlink.MAVLINK_MSG_ID_HEARTBEAT for f in frames)
+            greeted = self._announced.get(vid, set())
+            self._announced[vid] = {a for _, a in dests}  # forget those no longer streamed to
             for e, a in dests:  # a new peer hears who is there and where home is at once
-                if (vid, a) not in self._announced:
-                    self._announced.add((vid, a))
+                if a not in greeted:
                     hello = [sysm.message(mavlink.MAVLINK_MSG_ID_HOME_POSITION, tr)]
                     if not beat:
                         hello.insert(0, sysm.message(mavlink.MAVLINK_MSG_ID_HEARTBEAT, tr))
@@ -591,39 +604,55 @@ class VehicleServer:
             self.impairment.push((data, addr, ep, only), self.world.time_s)
 
     def _datagram(self, data: bytes, addr: Address, ep: Endpoint, truth: dict, only: int | None):
-        if self.tlog is not None:
-            self.tlog.write(self.world.time_s, data)
+        """One datagram: its messages acted on, and (``tlog``) only what was accepted logged:
+        frames that parse and, with signing, are correctly signed and fresh; the rest is
+        counted (``tlog_skipped_*``), so strangers cannot fill the disk."""
+        logged: list[bytes] = []
         if self.signing is None:
             msgs, bad = _messages(data)
             if bad:
                 self.bad_datagrams += 1
-            for msg in msgs:
+            for msg, raw in msgs:
                 self._message(msg, addr, ep, truth, only, None)
-            return
-        for frame, signed in self.signing.verified_frames(data):
-            if signed[1] in self.systems and signed[2] == 1:  # our own frames sent back to us
-                self.signing.stats.replayed += 1
-                continue
-            msgs, bad = _messages(frame)
-            self.bad_datagrams += bool(bad)
-            for msg in msgs:
-                self._message(msg, addr, ep, truth, only, signed)
+                logged.append(raw)
+        else:
+            for frame, signed in self.signing.verified_frames(data):
+                if signed[1] in self.systems and signed[2] == 1:  # our own frames sent back
+                    self.signing.stats.replayed += 1
+                    continue
+                msgs, bad = _messages(frame)
+                self.bad_datagrams += bool(bad)
+                for msg, _ in msgs:
+                    if self._message(msg, addr, ep, truth, only, signed):
+                        logged.append(frame)
+                        break
+        if self.tlog is not None:
+            kept = sum(map(len, logged))
+            if kept < len(data):
+                self.tlog_skipped_datagrams += 1
+                self.tlog_skipped_bytes += len(data) - kept
+            if logged:
+                self.tlog.write(self.world.time_s, b"".join(logged))
 
     def _message(self, msg: Any, addr: Address, ep: Endpoint, truth: dict, only: int | None,
-                 signed: tuple[int, int, int, int] | None) -> None:  # fmt: skip
+                 signed: tuple[int, int, int, int] | None) -> bool:  # fmt: skip
         """One message that arrived at ``ep`` (a vehicle's own endpoint: ``only`` is that
         vehicle). ``signed``: its verified signature (signing on), whose freshness is judged
         by the vehicle that would act on it, so that a frame replayed to another endpoint is
-        still a replay."""
+        still a replay. Returns whether it was accepted (signing: fresh somewhere)."""
         signing = self.signing
         target = getattr(msg, "target_system", None)
         if target is None:  # HEARTBEAT and other broadcasts
+            fresh = signing is None or signed is None
+            if not (fresh or signing.fresh(signed, ("endpoint", ep.address))):
+                return False
             if msg.get_type() == "HEARTBEAT":  # a ground station announces itself
-                if signed is None:
-                    ep.add_peer(addr, keep=msg.get_srcSystem() in self.allowed_sysids)
-                elif signing is not None and signing.fresh(signed, ("endpoint", ep.address)):
-                    ep.add_peer(addr, keep=True)  # the key, not the sysid, is the trust
-            return
+                # signed: the key, not the sysid, is the trust
+                ep.add_peer(
+                    addr, keep=signed is not None or msg.get_srcSystem() in self.allowed_sysids
+                )
+            return True
+        accepted = signed is None
         if only is not None:
             targets = [only] if target in (0, only) else []
         else:
@@ -639,6 +668,7 @@ class VehicleServer:
             if signed is not None and signing is not None:
                 if not signing.fresh(signed, vid):
                     continue
+                accepted = True
             elif _commanding(msg) and msg.get_srcSystem() not in self.allowed_sysids:
                 sysm.stats.rejected += 1
                 self._warn_stranger(vid, msg.get_srcSystem(), ep, addr)
@@ -647,6 +677,7 @@ class VehicleServer:
             self._send(vid, replies, [(ep, addr)])
         if only is not None and not targets:
             self.systems[only].stats.ignored += 1
+        return accepted
 
     def _warn_stranger(self, vid: int, src: int, ep: Endpoint, addr: Address) -> None:
         """A STATUSTEXT warning, once a vehicle and stranger, to the stranger and to every
