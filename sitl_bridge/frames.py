@@ -33,17 +33,28 @@ class FlatEarth:
         return meridian, normal * math.cos(math.radians(self.lat0_deg))
 
     def to_latlon(self, x_m: float, y_m: float) -> tuple[float, float]:
+        """Latitude, and longitude wrapped into [-180, 180) (MAVLink's convention)."""
         m, n = self._radii
-        return self.lat0_deg + math.degrees(y_m / m), self.lon0_deg + math.degrees(x_m / n)
+        lon = self.lon0_deg + math.degrees(x_m / n)
+        if not -180.0 <= lon < 180.0:
+            lon = (lon + 180.0) % 360.0 - 180.0
+        return self.lat0_deg + math.degrees(y_m / m), lon
 
     def to_xy(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        """x, y of a position; its longitude is taken the short way round from the origin's
+        (so a flight across the antimeridian stays continuous)."""
         m, n = self._radii
-        return math.radians(lon_deg - self.lon0_deg) * n, math.radians(lat_deg - self.lat0_deg) * m
+        dlon = lon_deg - self.lon0_deg
+        if not -180.0 <= dlon < 180.0:
+            dlon = (dlon + 180.0) % 360.0 - 180.0
+        return math.radians(dlon) * n, math.radians(lat_deg - self.lat0_deg) * m
 
     def to_xy_arrays(self, lat_deg: np.ndarray, lon_deg: np.ndarray) -> np.ndarray:
         """:meth:`to_xy` for arrays: returns shape ``lat_deg.shape + (2,)``."""
         m, n = self._radii
+        dlon = np.asarray(lon_deg) - self.lon0_deg
+        dlon = np.where((dlon < -180.0) | (dlon >= 180.0), (dlon + 180.0) % 360.0 - 180.0, dlon)
         return np.stack(
-            [np.radians(lon_deg - self.lon0_deg) * n, np.radians(lat_deg - self.lat0_deg) * m],
+            [np.radians(dlon) * n, np.radians(lat_deg - self.lat0_deg) * m],
             axis=-1,
         )

@@ -50,6 +50,7 @@ __all__ = [
     "ScenarioError",
     "TargetSpec",
     "VehicleSpec",
+    "area_radius_m",
     "check_backend",
     "load_scenario",
     "parse_scenario",
@@ -76,7 +77,17 @@ MIN_ALTITUDE_M = 10.0
 MAX_ALTITUDE_M = 20_000.0  # above what fixed-wing aircraft fly (an F-16's ceiling is 15 km)
 MAX_ORIGIN_ALT_M = 9_000.0
 MIN_SPEED_MPS = 1.0
-MAX_SPEED_MPS = 1_000.0
+# The encoding envelope (decided once, for every link): GLOBAL_POSITION_INT carries velocity
+# as int16 cm/s (at most 327.67 m/s), GPS_RAW_INT's ground speed as uint16 cm/s; a type may
+# fly at most MAX_SPEED_MPS, which leaves room for overshoot (the encoder saturates beyond).
+MAX_SPEED_MPS = 300.0
+# The scenario's area: a disc around the origin through its farthest vehicle or target, and
+# AREA_MARGIN_M more for what flights do beyond (turns, loiter circles, overshoot). It must keep
+# within MAX_AREA_LAT_DEG of the equator: nearer the poles the flat-earth frame's longitudes
+# stretch without bound (at 90 degrees they divide by zero) and MAVLink's lat/lon overflow.
+AREA_MARGIN_M = 200_000.0
+MAX_AREA_LAT_DEG = 85.0
+_MIN_MERIDIAN_RADIUS_M = 6_335_439.0  # WGS-84's, at the equator
 MAX_TURN_RATE_DPS = 180.0
 FRAME_S = 1.0 / 120.0  # one simulation frame (JSBSim steps at 120 Hz)
 MAX_TIME_S = 86_400.0  # one day of simulated time
@@ -87,12 +98,21 @@ _DEFAULT_ALTITUDE = (
 )
 
 
+def area_radius_m(vehicles: Iterable[VehicleSpec], targets: Iterable[TargetSpec]) -> float:
+    """Radius of the scenario's area around its origin: its farthest vehicle or target, and
+    :data:`AREA_MARGIN_M` more."""
+    far = max((math.hypot(p.x_m, p.y_m) for p in (*vehicles, *targets)), default=0.0)
+    return far + AREA_MARGIN_M
+
+
 def _default_altitude(index: int) -> float:
     """The altitude of the vehicle listed at ``index`` when the file gives none."""
     return DEFAULT_ALTITUDE_M + ALTITUDE_STEP_M * index
 
 
 _FIXED_WING = " (what a fixed-wing aircraft flies)"
+_ENCODABLE = (" (what a fixed-wing aircraft flies, and MAVLink's GLOBAL_POSITION_INT velocity, "
+              "int16 cm/s, can carry with room for overshoot)")  # fmt: skip
 _WITHIN = f" (within {MAX_DISTANCE_M / 1000:g} km of the origin)"
 _TARGET_IDS = f" (target ids share the 1..{MAX_SYSTEM_ID} range of MAVLink ids, as vehicle ids do)"
 _SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
@@ -552,6 +572,7 @@ class _Validator:
         targets = self.targets(root.get("targets"), len(vehicles))
         planner = self.planner(root.get("planner"))
         faults = self.faults(root.get("faults"), vehicles)
+        self.area(origin, vehicles, targets)
         return Scenario(
             name=name,
             seed=seed,
@@ -564,6 +585,21 @@ class _Validator:
             source=self.source,
             identified_types=frozenset(self.identified),
         )
+
+    def area(self, origin: Origin, vehicles: Iterable[VehicleSpec],
+             targets: Iterable[TargetSpec]) -> None:  # fmt: skip
+        """The scenario's area keeps clear of the poles (:data:`MAX_AREA_LAT_DEG`)."""
+        radius_m = area_radius_m(vehicles, targets)
+        reach_deg = math.degrees(radius_m / _MIN_MERIDIAN_RADIUS_M)  # at most this far
+        if abs(origin.lat_deg) + reach_deg > MAX_AREA_LAT_DEG:
+            self.fail(
+                ("origin", "lat_deg"),
+                f"{origin.lat_deg:g} puts the scenario's area ({radius_m / 1000:.0f} km around "
+                f"the origin: its farthest vehicle or target and {AREA_MARGIN_M / 1000:g} km "
+                f"more) beyond latitude {MAX_AREA_LAT_DEG:g}; nearer the poles longitudes "
+                f"cannot be flown or encoded: keep |lat_deg| <= "
+                f"{max(MAX_AREA_LAT_DEG - reach_deg, 0.0):.2f} for this scenario",
+            )
 
     def origin(self, value: Any) -> Origin:
         path: _Path = ("origin",)
@@ -609,11 +645,11 @@ class _Validator:
             # Lags faster than 0.05 s are not modelled: the kinematic backend steps at 25 ms.
             alpha_theta = self.number(m, "alpha_theta", p, gt=0.0, le=MAX_ALPHA)
             alpha_v = self.number(m, "alpha_v", p, gt=0.0, le=MAX_ALPHA)
-            v_min = self.number(m, "v_min_mps", p, gt=0.0, le=MAX_SPEED_MPS, why=_FIXED_WING)
+            v_min = self.number(m, "v_min_mps", p, gt=0.0, le=MAX_SPEED_MPS, why=_ENCODABLE)
             if v_min < MIN_SPEED_MPS:
                 self.fail((*p, "v_min_mps"), f"must be >= {MIN_SPEED_MPS:g}{_FIXED_WING}, "
                           f"got {_short(v_min)}")  # fmt: skip
-            v_max = self.number(m, "v_max_mps", p, gt=0.0, le=MAX_SPEED_MPS, why=_FIXED_WING)
+            v_max = self.number(m, "v_max_mps", p, gt=0.0, le=MAX_SPEED_MPS, why=_ENCODABLE)
             if not v_max > v_min:
                 self.fail((*p, "v_max_mps"), f"must be > v_min_mps ({v_min:g}), got {v_max:g}")
             turn_rate = self.number(

@@ -166,10 +166,13 @@ class VehicleSystem:
         return out
 
     def _common(self, tr: VehicleTruth) -> tuple[int, int, int, int]:
+        # MAVLink's conventions beyond the scenario's area: latitude saturates at +-90,
+        # longitude wraps into [-180, 180) (FlatEarth's), every integer field saturates
         lat, lon = self.frame.to_latlon(tr.x_m, tr.y_m)
         return (
-            round(tr.time_s * 1000.0) & 0xFFFFFFFF, round(lat * 1e7), round(lon * 1e7),
-            round((self.origin_alt_m + tr.altitude_m) * 1000.0),
+            round(tr.time_s * 1000.0) & 0xFFFFFFFF, _clamp(round(lat * 1e7), -900_000_000,
+            900_000_000), _clamp(round(lon * 1e7), -1_800_000_000, 1_799_999_999),
+            _i32((self.origin_alt_m + tr.altitude_m) * 1000.0),
         )  # fmt: skip
 
     def message(self, msgid: int, tr: VehicleTruth, common: tuple | None = None) -> bytes:
@@ -184,7 +187,7 @@ class VehicleSystem:
         if msgid == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
             yaw_cdeg = round(math.degrees(tr.yaw_rad) % 360.0 * 100.0) % 36000
             return fast.pack(
-                mav, msgid, ms, lat_e7, lon_e7, alt_amsl_mm, round(tr.altitude_m * 1000.0),
+                mav, msgid, ms, lat_e7, lon_e7, alt_amsl_mm, _i32(tr.altitude_m * 1000.0),
                 _cm(tr.v_north_mps), _cm(tr.v_east_mps), _cm(tr.v_down_mps), yaw_cdeg,
             )  # fmt: skip
         if msgid == mavlink.MAVLINK_MSG_ID_ATTITUDE:
@@ -196,21 +199,23 @@ class VehicleSystem:
             ground = math.hypot(tr.v_north_mps, tr.v_east_mps)
             return fast.pack(
                 mav, msgid, tr.airspeed_mps, ground, int(math.degrees(tr.yaw_rad) % 360.0),
-                round(100 * tr.throttle), tr.altitude_m + self.origin_alt_m, -tr.v_down_mps,
+                _clamp(round(100 * tr.throttle), 0, 100), tr.altitude_m + self.origin_alt_m,
+                -tr.v_down_mps,
             )  # fmt: skip
         if msgid == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
             sensors = 0x0020_002F  # gyro, accel, mag, abs pressure, GPS, AHRS
             fence = mavlink.MAV_SYS_STATUS_GEOFENCE  # present and healthy, not enabled
             return fast.pack(
                 mav, msgid, sensors | fence, sensors, sensors | fence, 100, 12_600, -1,
-                round(100 * tr.fuel_fraction), 0, 0, 0, 0, 0, 0, 0, 0, 0,
+                _clamp(round(100 * tr.fuel_fraction), 0, 100), 0, 0, 0, 0, 0, 0, 0, 0, 0,
             )  # fmt: skip
         if msgid == mavlink.MAVLINK_MSG_ID_GPS_RAW_INT:
             ground = math.hypot(tr.v_north_mps, tr.v_east_mps)
             cog = round(tr.course_deg % 360.0 * 100.0) % 36000
             return fast.pack(
                 mav, msgid, round(tr.time_s * 1e6), mavlink.GPS_FIX_TYPE_3D_FIX, lat_e7, lon_e7,
-                alt_amsl_mm, 80, 120, round(ground * 100), cog, 14, 0, 0, 0, 0, 0, 0,
+                alt_amsl_mm, 80, 120, _clamp(round(ground * 100), 0, 65534), cog, 14, 0, 0, 0, 0,
+                0, 0,
             )  # fmt: skip
         if msgid == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
             lat0, lon0 = self.frame.lat0_deg, self.frame.lon0_deg
@@ -417,6 +422,14 @@ class VehicleSystem:
 
 def _cm(v_mps: float) -> int:
     return max(-32768, min(32767, round(v_mps * 100.0)))
+
+
+def _clamp(v: int, lo: int, hi: int) -> int:
+    return lo if v < lo else hi if v > hi else v
+
+
+def _i32(v: float) -> int:
+    return _clamp(round(v), -(2**31), 2**31 - 1)
 
 
 def _wrap(a: float) -> float:
