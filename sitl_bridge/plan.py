@@ -21,7 +21,7 @@ from sitl_bridge.frames import FlatEarth
 from sitl_bridge.mavlink.codec import wait_readable
 from sitl_bridge.mavlink.ground import GroundStation
 from sitl_bridge.mavlink.signing import Signing, describe_refusals
-from sitl_bridge.scenario import Scenario
+from sitl_bridge.scenario import AREA_MARGIN_M, Scenario, area_radius_m
 
 
 class DiscoveryError(RuntimeError):
@@ -58,7 +58,13 @@ def plan(
         FlatEarth(scenario.origin.lat_deg, scenario.origin.lon_deg), scenario.origin.alt_m,
         types, list(connect), heartbeat_timeout_s=heartbeat_timeout_s,
         signing=None if signing_key is None else Signing(signing_key),
+        max_distance_m=area_radius_m(scenario.vehicles, scenario.targets) + AREA_MARGIN_M,
     )  # fmt: skip
+
+    def tell() -> None:  # what the ground station noticed (once a vehicle and kind)
+        while ground.notices:
+            announce(ground.notices.pop(0))
+
     cfg = scenario.planner
     try:
         wall0 = time.monotonic()
@@ -69,14 +75,13 @@ def plan(
         want = set(types)
         while not want <= {tm.vehicle for tm in ground.telemetry(clock())}:
             if time.monotonic() - wall0 > discover_timeout_s:
-                heard = sorted(ground.views)
                 raise DiscoveryError(
-                    f"--connect: heard vehicles {heard or 'none'} of {sorted(want)} within "
-                    f"{discover_timeout_s:g} s at {', '.join(connect)}"
+                    discovery_problem(ground, want, discover_timeout_s, connect, signing_key)
                 )
             ground.heartbeat(clock())
             wait_readable(ground.endpoints, 0.05)
             ground.poll(clock())
+            tell()
         announce(f"planning for vehicles {sorted(want)} over {', '.join(connect)}")
         strategy = Strategy(
             cfg,
@@ -95,6 +100,7 @@ def plan(
             while (left := due - time.monotonic()) > 0:
                 wait_readable(ground.endpoints, min(left, 0.05))
                 ground.poll(clock())
+            tell()
             t = clock()
         strategy.finish(t)
     finally:
@@ -104,6 +110,43 @@ def plan(
         tuple(sorted(strategy.engaged_targets)), tuple(sorted(strategy.unengageable.items())),
         t, max((d.compute_s for d in strategy.decisions), default=0.0), ground.counts(),
     )  # fmt: skip
+
+
+def discovery_problem(ground: GroundStation, want: set[int], timeout_s: float,
+                      connect: Sequence[str], signing_key: bytes | None) -> str:  # fmt: skip
+    """Why discovery failed, in the user's terms, and what to do."""
+    where = f"within {timeout_s:g} s at {', '.join(connect)}"
+    beats = sorted(v for v in ground.views if v in want)
+    placed = sorted(v for v, view in ground.views.items() if view.gpi is not None)
+    st = ground.counts()
+    if beats:
+        silent = sorted(want - set(placed))
+        text = (f"--connect: vehicles {silent} were not located {where}: heartbeats came from "
+                f"{beats} of {sorted(want)}, positions (GLOBAL_POSITION_INT) from "
+                f"{placed or 'none'}")  # fmt: skip
+        if st["implausible"]:
+            text += (f"; {st['implausible']} impossible positions or speeds were dropped (is "
+                     "it the scenario these vehicles fly?)")  # fmt: skip
+        elif set(silent) & set(beats):
+            text += "; ask the vehicles to stream positions (SET_MESSAGE_INTERVAL 33)"
+        return text
+    text = f"--connect: heard no vehicle of {sorted(want)} {where}"
+    if signing_key is not None:
+        bad, unsigned = st["signing_bad_signature"], st["signing_unsigned"]
+        if bad:
+            return (f"{text}: refused {bad} frames signed with another key (and {unsigned} "
+                    "unsigned): give both sides the same --signing-key")  # fmt: skip
+        if unsigned:
+            return (f"{text}: refused {unsigned} unsigned frames: the vehicles do not sign; "
+                    "give them the same --signing-key, or plan without one")  # fmt: skip
+        return (f"{text}: nothing arrived; are they served there (sitl-bridge serve prints "
+                "each endpoint), with the same --signing-key?")  # fmt: skip
+    if ground.frames_heard:
+        return (f"{text}: {ground.frames_heard} datagrams arrived, none from a vehicle of the "
+                "scenario (compid 1, its vehicle ids)")  # fmt: skip
+    return (f"{text}: nothing arrived; are they served there (sitl-bridge serve prints each "
+            "endpoint)? A serve with --signing-key answers only a signed plan: give plan the "
+            "same --signing-key")  # fmt: skip
 
 
 def describe(result: PlanResult) -> str:

@@ -91,6 +91,14 @@ class GroundStats:
     acks_rejected: int = 0
     bad_datagrams: int = 0
     declared_inactive: int = 0
+    implausible: int = 0  # telemetry dropped: outside the area, invalid lat/lon, speeds
+    other_endpoint: int = 0  # from a sysid already heard at another endpoint (dropped)
+
+
+def _fast_limit(vt: VehicleType) -> float:
+    """Faster than this, a vehicle of type ``vt`` is not believed (twice its top speed, and
+    room for a strong tail wind)."""
+    return 2.0 * vt.v_max_mps + 50.0
 
 
 class GroundStation:
@@ -110,11 +118,14 @@ class GroundStation:
         bind_host: str = "127.0.0.1",
         shared_clock: bool = False,
         signing: Signing | None = None,
+        max_distance_m: float = math.inf,
     ) -> None:
         """``shared_clock``: the vehicles' ``time_boot_ms`` is this side's clock (one process,
         simulated time): telemetry is aged from its own stamp, so link delay is carried forward
         too; otherwise from its receipt. ``signing``: commands and heartbeats are signed, and
-        only correctly signed, fresh telemetry is believed."""
+        only correctly signed, fresh telemetry is believed. ``max_distance_m``: positions farther
+        from the origin are not believed (nor invalid lat/lon, nor speeds far outside the
+        vehicle's type): dropped, counted, and one notice per vehicle (:attr:`notices`)."""
         self.shared_clock = shared_clock
         self.signing = signing
         self.frame = frame
@@ -144,6 +155,15 @@ class GroundStation:
         self.impairment: Impairment | None = None  # what the link does to arriving datagrams
         self._next_heartbeat = -math.inf
         self._was_active: dict[int, bool] = {}
+        self.max_distance_m = max_distance_m
+        self.notices: list[str] = []  # warnings for the user, once a vehicle and kind
+        self._noticed: set[tuple[int, str]] = set()
+        self.frames_heard = 0  # any frame at all (what is refused included)
+
+    def _notice(self, vid: int, kind: str, text: str) -> None:
+        if (vid, kind) not in self._noticed:
+            self._noticed.add((vid, kind))
+            self.notices.append(text)
 
     # ------------------------------------------------------------------ in
     def poll(self, now_s: float, endpoints: Sequence[Endpoint] | None = None) -> None:
@@ -161,6 +181,7 @@ class GroundStation:
                 self._datagram(data, ep, addr, now_s)
 
     def _datagram(self, data: bytes, ep: Endpoint, addr: Address, now_s: float) -> None:
+        self.frames_heard += 1
         frames = split_frames(data) if self.signing is None else self.signing.accepted_frames(data)
         for frame in frames:
             got = fast.decode(frame)
@@ -179,6 +200,15 @@ class GroundStation:
             if msgid != _HEARTBEAT:
                 return  # discovered by heartbeat
             v = self.views[vid] = _View(vid, ep, addr, now)
+        if (v.endpoint is not ep or v.address != addr) and self.alive(vid, now):
+            # one sysid at two places: the first is kept while it is heard (a vehicle that
+            # went silent may come back from elsewhere)
+            self.stats.other_endpoint += 1
+            first = f"{v.address[0]}:{v.address[1]}"
+            self._notice(vid, "endpoint", f"warning: vehicle {vid} is also heard from "
+                         f"{addr[0]}:{addr[1]} (first from {first}): two systems with one "
+                         "sysid? the first is kept")  # fmt: skip
+            return
         if not all(isinstance(x, int) or math.isfinite(x) for x in f):
             return  # nonsense (NaN, infinity) is not telemetry
         v.heard_s = now
@@ -189,13 +219,35 @@ class GroundStation:
             self.stats.heartbeats += 1
             v.mode = f[_HB["custom_mode"]]
         elif msgid == _GPI:
+            lat, lon = f[_P["lat"]] * 1e-7, f[_P["lon"]] * 1e-7
+            vn, ve = f[_P["vx"]] * 0.01, f[_P["vy"]] * 0.01
+            x = y = 0.0
+            why = None
+            vt = self.types[vid]
+            if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+                why = f"latitude {lat:.4f}, longitude {lon:.4f} are not a place"
+            else:
+                x, y = self.frame.to_xy(lat, lon)
+                if math.hypot(x, y) > self.max_distance_m:
+                    why = (f"{math.hypot(x, y) / 1000:.0f} km from the origin, far outside the "
+                           f"scenario's area")  # fmt: skip
+                elif math.hypot(vn, ve) > _fast_limit(vt):
+                    why = (f"ground speed {math.hypot(vn, ve):.0f} m/s, far above its type's "
+                           f"{vt.v_max_mps:g} m/s")  # fmt: skip
+            if why is not None:
+                self._implausible(vid, f"position ({why})")
+                return
             self.stats.positions += 1
-            x, y = self.frame.to_xy(f[_P["lat"]] * 1e-7, f[_P["lon"]] * 1e-7)
             stamp = f[_P["time_boot_ms"]] * 1e-3 if self.shared_clock else now
-            v.gpi = (stamp, x, y, f[_P["relative_alt"]] * 1e-3, f[_P["vx"]] * 0.01,
-                     f[_P["vy"]] * 0.01)  # fmt: skip
+            v.gpi = (stamp, x, y, f[_P["relative_alt"]] * 1e-3, vn, ve)
         elif msgid == _VFR:
-            v.airspeed_mps = float(f[_V["airspeed"]])
+            airspeed = float(f[_V["airspeed"]])
+            vt = self.types[vid]
+            if not 0.5 * vt.v_min_mps <= airspeed <= _fast_limit(vt):
+                self._implausible(vid, f"airspeed {airspeed:.1f} m/s, far outside its type's "
+                                  f"{vt.v_min_mps:g}-{vt.v_max_mps:g} m/s")  # fmt: skip
+                return
+            v.airspeed_mps = airspeed
         elif msgid == _ATT:
             roll, pitch = f[_A["roll"]], f[_A["pitch"]]
             q, r = f[_A["pitchspeed"]], f[_A["yawspeed"]]
@@ -212,6 +264,11 @@ class GroundStation:
                 self.stats.acks_rejected += 1
             if cmd is not None:  # (an ACK does not say which value: a late one for an older
                 cmd.acked = True  # value passes for the newest, which the refresh re-sends)
+
+    def _implausible(self, vid: int, what: str) -> None:
+        self.stats.implausible += 1
+        self._notice(vid, "implausible", f"warning: vehicle {vid}: impossible telemetry "
+                     f"dropped, e.g. {what}; such messages are counted, not believed")  # fmt: skip
 
     def counts(self) -> dict[str, int]:
         """This side's counters (and the signing ones, when signing is on)."""
