@@ -298,9 +298,12 @@ def _check_urls(option: str, urls: Sequence[str]) -> None:
 
     for url in urls:
         try:
-            EndpointURL.parse(url)
+            parsed = EndpointURL.parse(url)
         except ValueError as exc:
             raise UsageError(f"{option}: {exc}") from None
+        if parsed.mode == "udpin" and parsed.port == 0:
+            raise UsageError(f"{option}: {url!r}: port 0 listens on a port nobody knows to "
+                             "send to; give the port (e.g. udpin:127.0.0.1:14550)")  # fmt: skip
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
@@ -488,6 +491,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
 
 def cmd_scenario(args: argparse.Namespace) -> int:
+    from sitl_bridge.scenario import MAX_SYSTEM_ID
     from sitl_bridge.scenario_gen import random_scenario
 
     try:
@@ -495,7 +499,13 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         required = (int(a), int(b or a))
     except ValueError:
         raise UsageError(f"--required: expected A:B with integers, got {args.required!r}") from None
-    types = [t for t in args.types.split(",") if t]
+    if not 1 <= required[0] <= required[1] <= MAX_SYSTEM_ID:
+        raise UsageError(f"--required: A:B with 1 <= A <= B <= {MAX_SYSTEM_ID} (vehicles a "
+                         f"target needs; a scenario has at most {MAX_SYSTEM_ID}), got "
+                         f"{args.required[:40]!r}")  # fmt: skip
+    types = [t.strip() for t in args.types.split(",") if t.strip()]
+    if not types:
+        raise UsageError("--types: give at least one vehicle type, e.g. --types type1,type2")
     if args.seed is not None and not 0 <= args.seed <= 2**32 - 1:
         raise UsageError(f"--seed: must be 0..{2**32 - 1}")
     try:
@@ -539,6 +549,9 @@ def _signing_key(args: argparse.Namespace) -> bytes | None:
     if key_readable_by_others(args.signing_key):
         print(f"warning: --signing-key: {args.signing_key} is readable by other users "
               "(chmod 600 it)", file=sys.stderr)  # fmt: skip
+    if getattr(args, "allow_sysid", None):
+        print("warning: --allow-sysid is ignored with --signing-key: with signing, whoever "
+              "holds the key may command, whatever its sysid", file=sys.stderr)  # fmt: skip
     return key
 
 
@@ -609,6 +622,11 @@ def cmd_identify(args: argparse.Namespace) -> int:
         identify.run_identify(opts, shlex.join(["sitl-bridge", "identify", args.airframe, *rest]))
     except (RuntimeError, OSError) as exc:
         raise UsageError(f"identify: {exc}") from None
+    except KeyboardInterrupt:
+        from sitl_bridge.safety import stopped_status
+
+        print(f"identify: interrupted; {opts.out} not written", file=sys.stderr)
+        return stopped_status()
     return 0
 
 

@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from sitl_bridge.mavlink.codec import PLANNER_SYSID, TlogWriter, wait_readable
+from sitl_bridge.mavlink.codec import PLANNER_SYSID, EndpointURL, TlogWriter, wait_readable
 from sitl_bridge.mavlink.signing import Signing, describe_refusals
 from sitl_bridge.mavlink.vehicle import VehicleServer
 from sitl_bridge.scenario import Scenario
@@ -77,6 +77,13 @@ def serve(
         announce(f"warning: the vehicles listen on {bind_host}, beyond this machine, without "
                  "message signing: anyone who can reach it and use an allowed sysid can command "
                  "them")  # fmt: skip
+    for url in gcs:
+        parsed = EndpointURL.parse(url)
+        if (parsed.mode == "udpin" and parsed.host not in ("127.0.0.1", "localhost", "::1")
+                and signing_key is None):  # fmt: skip
+            announce(f"warning: the ground-station endpoint {url} listens beyond this machine, "
+                     "without message signing: anyone who can reach it and use an allowed "
+                     "sysid can command the vehicles")  # fmt: skip
     if signing_key is None:
         announce(f"commands accepted from sysids {sorted(server.allowed_sysids)}")
     else:

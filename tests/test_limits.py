@@ -160,3 +160,106 @@ def test_jsbsim_advance_always_advances_time():
     assert b.time_s == pytest.approx(1 / 120)
     b.advance(0.0)
     assert b.time_s == pytest.approx(1 / 120)
+
+
+# ------------------------------------------------------------------ issue 17, items 10 and 12
+
+
+def _main(capsys, *argv: str) -> tuple[int, str, str]:
+    from sitl_bridge.cli import main
+
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _tiny(tmp_path) -> Path:
+    path = tmp_path / "tiny.yaml"
+    path.write_text(TINY)
+    return path
+
+
+def test_an_all_zero_signing_key_is_refused(tmp_path, capsys):
+    key = tmp_path / "zero.key"
+    key.write_text("0" * 64 + "\n")
+    key.chmod(0o600)
+    path = str(_tiny(tmp_path))
+    for argv in (["serve", path, "--backend", "kinematic"],
+                 ["plan", path, "--connect", "udpout:127.0.0.1:14560"]):  # fmt: skip
+        code, _, err = _main(capsys, *argv, "--signing-key", str(key))
+        assert code == 2 and "all zeros" in err and "openssl rand -hex 32" in err, err
+        assert len(err.strip().splitlines()) == 1
+    from sitl_bridge.mavlink.signing import Signing
+
+    with pytest.raises(ValueError, match="all zeros"):
+        Signing(bytes(32))
+
+
+@pytest.mark.parametrize("option", ["--connect", "--gcs"])
+def test_udpin_port_0_is_refused_where_someone_must_find_it(tmp_path, capsys, option):
+    cmd = "plan" if option == "--connect" else "serve"
+    code, _, err = _main(capsys, cmd, str(_tiny(tmp_path)), "--backend", "kinematic", option,
+                         "udpin:127.0.0.1:0")  # fmt: skip
+    assert code == 2 and f"error: {option}: 'udpin:127.0.0.1:0': port 0" in err, err
+
+
+def test_random_scenarios_say_what_is_wrong_with_types_and_required(capsys):
+    code, _, err = _main(capsys, "scenario", "random", "--vehicles", "3", "--targets", "2",
+                         "--types", "")  # fmt: skip
+    assert code == 2 and err.startswith("error: --types: give at least one vehicle type"), err
+    code, _, err = _main(capsys, "scenario", "random", "--vehicles", "3", "--targets", "2",
+                         "--types", " , ")  # fmt: skip
+    assert code == 2 and "--types: give at least one" in err, err
+    for bad in ("1:99999999999999999999", "0:2", "3:2", "251:251"):
+        code, _, err = _main(capsys, "scenario", "random", "--vehicles", "3", "--targets", "2",
+                             "--required", bad)  # fmt: skip
+        assert code == 2 and err.startswith("error: --required: A:B with 1 <= A <= B <= 250"), err
+        assert "high" not in err and "int64" not in err
+
+
+@pytest.mark.slow
+def test_serve_warns_of_a_network_wide_gcs_and_of_allow_sysid_beside_a_key(tmp_path):
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    path = _tiny(tmp_path)
+    base = ["serve", str(path), "--backend", "kinematic", "--realtime", "50", "--max-time-s",
+            "1", "--base-port", "0"]  # fmt: skip
+    open_gcs = _cli(*base, "--gcs", f"udpin:0.0.0.0:{port}")
+    assert open_gcs.returncode == 0, open_gcs.stderr
+    assert f"warning: the ground-station endpoint udpin:0.0.0.0:{port} listens beyond this " \
+        "machine, without message signing" in open_gcs.stdout, open_gcs.stdout  # fmt: skip
+    local = _cli(*base, "--gcs", f"udpin:127.0.0.1:{port}")
+    assert local.returncode == 0 and "warning" not in local.stdout + local.stderr
+    key = tmp_path / "key"
+    key.write_text(os.urandom(32).hex())
+    key.chmod(0o600)
+    both = _cli(*base, "--gcs", f"udpout:127.0.0.1:{port}", "--signing-key", str(key),
+                "--allow-sysid", "7")  # fmt: skip
+    assert both.returncode == 0, both.stderr
+    assert "warning: --allow-sysid is ignored with --signing-key" in both.stderr, both.stderr
+
+
+@pytest.mark.slow
+def test_identify_on_ctrl_c_ends_with_one_line(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "f16.yaml"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sitl_bridge.cli", "identify", "f16", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+    )  # fmt: skip
+    maps = Path(f"/proc/{proc.pid}/maps")
+    deadline = time.monotonic() + 60.0  # hang guard
+    while "jsbsim" not in maps.read_text() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)  # imported and flying its step responses (they take minutes)
+    assert proc.poll() is None
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == [f"identify: interrupted; {out} not written"], err
+    assert not out.exists()

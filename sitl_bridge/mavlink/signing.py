@@ -70,7 +70,11 @@ def read_key(path: str | os.PathLike[str]) -> bytes:
             f"{p}: expected 64 hexadecimal digits on one line (a 32-byte key, e.g. from "
             f"'openssl rand -hex 32'), found {len(text)} characters"
         )
-    return bytes.fromhex(text)
+    key = bytes.fromhex(text)
+    if key == bytes(32):
+        raise SigningKeyError(f"{p}: the key is all zeros, which is no secret (make one with "
+                              "'openssl rand -hex 32')")  # fmt: skip
+    return key
 
 
 def key_readable_by_others(path: str | os.PathLike[str]) -> bool:
@@ -127,6 +131,8 @@ class Signing:
     ) -> None:
         if len(key) != 32:
             raise ValueError("a MAVLink signing key is 32 bytes")
+        if not any(key):
+            raise ValueError("a MAVLink signing key of all zeros is no secret")
         if not 0 <= link_id <= 255:
             raise ValueError("link_id is 0-255")
         self.key = bytes(key)
