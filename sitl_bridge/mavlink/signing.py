@@ -111,6 +111,7 @@ class SigningStats:
     unsigned: int = 0  # received frames without a signature (MAVLink 1 included)
     bad_signature: int = 0
     replayed: int = 0  # right signature, but not newer than the stream's last
+    streams_dropped: int = 0  # streams forgotten (the least recently heard) to stay bounded
 
     def counts(self) -> dict[str, int]:
         """The counters as ``signing_<name>`` (how a side's stats report them)."""
@@ -205,6 +206,7 @@ class Signing:
             return False
         if last is None and len(self.streams) >= _MAX_STREAMS:
             self.streams.pop(next(iter(self.streams)))  # the least recently heard
+            self.stats.streams_dropped += 1
         self.streams.pop(stream, None)
         self.streams[stream] = stamp
         self.timestamp = max(self.timestamp, stamp)

@@ -75,6 +75,7 @@ BASE_MODE = (
     | mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
 )
+MAX_WARNED = 1024  # (vehicle, stranger) pairs remembered as warned
 ALTITUDE_MARGIN_M = 2000.0  # altitude commands within the start altitude +- this (and > 100 m)
 
 # message id -> default interval (s) of what each vehicle streams
@@ -526,7 +527,7 @@ class VehicleServer:
         self.impairment: Impairment | None = None  # what the link does to arriving datagrams
         # who may command the vehicles (without signing): the planner side and ground stations
         self.allowed_sysids: set[int] = set(allow_sysids)
-        self._warned: set[tuple[int, int]] = set()
+        self._warned: dict[tuple[int, int], None] = {}  # (vehicle, stranger), bounded
         # vehicle -> (from, until) simulated times its link is cut (fault injection: the
         # aircraft flies on, nothing crosses either way)
         self.outages: dict[int, tuple[float, float]] = {}
@@ -697,7 +698,9 @@ class VehicleServer:
         ground station."""
         if (vid, src) in self._warned:
             return
-        self._warned.add((vid, src))
+        self._warned[(vid, src)] = None
+        if len(self._warned) > MAX_WARNED:  # the oldest may be warned again
+            del self._warned[next(iter(self._warned))]
         sysm = self.systems[vid]
         text = f"ignoring commands from sysid {src} (not allowed)".encode()[:50]
         frame = sysm.mav.statustext_encode(mavlink.MAV_SEVERITY_WARNING, text).pack(sysm.mav)
