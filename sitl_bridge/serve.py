@@ -142,5 +142,11 @@ def describe(result: ServeResult) -> str:
         line += "; " + describe_refusals(st)
     else:
         line += f"; ignored {st.get('rejected', 0)} from sysids not allowed"
+    if st.get("peers_dropped") or st.get("addresses_dropped"):
+        line += (f"; forgot {st['peers_dropped']} peers and {st['addresses_dropped']} source "
+                 "addresses (tables full)")  # fmt: skip
     lines.append(line)
+    if "tlog_skipped_datagrams" in st:
+        lines.append(f"tlog: {st['tlog_skipped_datagrams']} datagrams arrived with junk or "
+                     f"refused frames, {st['tlog_skipped_bytes']} bytes not logged")  # fmt: skip
     return "\n".join(lines)

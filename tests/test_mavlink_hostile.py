@@ -3,9 +3,13 @@ planner's and the allowed peers are kept, and a .tlog records only what was acce
 
 from __future__ import annotations
 
+import re
 import socket
+import subprocess
+import sys
 import time
 
+import pytest
 from mav_client import Client
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from scenario_texts import PAIR
@@ -162,3 +166,37 @@ def test_signing_streams_stay_bounded_and_drops_are_counted():
         assert rx.fresh(signed)
     assert len(rx.streams) == _MAX_STREAMS
     assert rx.stats.streams_dropped == n - _MAX_STREAMS
+
+
+@pytest.mark.slow
+def test_junk_cannot_fill_the_disk_through_serve_tlog(tmp_path):
+    scen = tmp_path / "pair.yaml"
+    scen.write_text(PAIR)
+    tlog = tmp_path / "serve.tlog"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sitl_bridge.cli", "serve", str(scen), "--backend", "kinematic",
+         "--realtime", "2", "--max-time-s", "10", "--base-port", "0", "--gcs",
+         "udpout:127.0.0.1:9", "--tlog", str(tlog)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        line = ""
+        deadline = time.monotonic() + 60.0  # hang guard
+        while "vehicle 1:" not in line and time.monotonic() < deadline:
+            line = proc.stdout.readline()
+        host, port = re.search(r"udpout:([\d.]+):(\d+)", line).groups()
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for _ in range(300):  # 19.5 MB of junk
+                s.sendto(bytes(65_000), (host, int(port)))
+                time.sleep(0.005)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    m = re.search(r"tlog: (\d+) datagrams arrived with junk or refused frames", out)
+    # measured 227 of the 300: the rest overflowed the socket's buffer while serve parsed
+    assert m and int(m.group(1)) >= 100, out
+    size = tlog.stat().st_size
+    print(f"tlog {size} bytes for 10 s of 2 vehicles' telemetry and 300 junk datagrams")
+    assert size < 200_000  # telemetry only (measured 31.7 kB), not the 19.5 MB of junk
