@@ -168,6 +168,9 @@ def describe(result: PlanResult) -> str:
     st = result.stats
     line = (f"link: {st['commands_sent']} commands sent, {st['acks_accepted']} accepted, "
             f"{st['retries']} retries")  # fmt: skip
+    if st.get("implausible") or st.get("other_endpoint"):
+        line += (f"; dropped {st['implausible']} impossible telemetry messages and "
+                 f"{st['other_endpoint']} from a second endpoint of one sysid")  # fmt: skip
     if "signing_accepted" in st:
         line += "; " + describe_refusals(st)
     lines.append(line)
