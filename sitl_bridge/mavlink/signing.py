@@ -70,7 +70,11 @@ def read_key(path: str | os.PathLike[str]) -> bytes:
             f"{p}: expected 64 hexadecimal digits on one line (a 32-byte key, e.g. from "
             f"'openssl rand -hex 32'), found {len(text)} characters"
         )
-    return bytes.fromhex(text)
+    key = bytes.fromhex(text)
+    if key == bytes(32):
+        raise SigningKeyError(f"{p}: the key is all zeros, which is no secret (make one with "
+                              "'openssl rand -hex 32')")  # fmt: skip
+    return key
 
 
 def key_readable_by_others(path: str | os.PathLike[str]) -> bool:
@@ -107,6 +111,7 @@ class SigningStats:
     unsigned: int = 0  # received frames without a signature (MAVLink 1 included)
     bad_signature: int = 0
     replayed: int = 0  # right signature, but not newer than the stream's last
+    streams_dropped: int = 0  # streams forgotten (the least recently heard) to stay bounded
 
     def counts(self) -> dict[str, int]:
         """The counters as ``signing_<name>`` (how a side's stats report them)."""
@@ -127,6 +132,8 @@ class Signing:
     ) -> None:
         if len(key) != 32:
             raise ValueError("a MAVLink signing key is 32 bytes")
+        if not any(key):
+            raise ValueError("a MAVLink signing key of all zeros is no secret")
         if not 0 <= link_id <= 255:
             raise ValueError("link_id is 0-255")
         self.key = bytes(key)
@@ -199,6 +206,7 @@ class Signing:
             return False
         if last is None and len(self.streams) >= _MAX_STREAMS:
             self.streams.pop(next(iter(self.streams)))  # the least recently heard
+            self.stats.streams_dropped += 1
         self.streams.pop(stream, None)
         self.streams[stream] = stamp
         self.timestamp = max(self.timestamp, stamp)

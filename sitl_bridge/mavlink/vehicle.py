@@ -75,6 +75,7 @@ BASE_MODE = (
     | mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
 )
+MAX_WARNED = 1024  # (vehicle, stranger) pairs remembered as warned
 ALTITUDE_MARGIN_M = 2000.0  # altitude commands within the start altitude +- this (and > 100 m)
 
 # message id -> default interval (s) of what each vehicle streams
@@ -166,10 +167,13 @@ class VehicleSystem:
         return out
 
     def _common(self, tr: VehicleTruth) -> tuple[int, int, int, int]:
+        # MAVLink's conventions beyond the scenario's area: latitude saturates at +-90,
+        # longitude wraps into [-180, 180) (FlatEarth's), every integer field saturates
         lat, lon = self.frame.to_latlon(tr.x_m, tr.y_m)
         return (
-            round(tr.time_s * 1000.0) & 0xFFFFFFFF, round(lat * 1e7), round(lon * 1e7),
-            round((self.origin_alt_m + tr.altitude_m) * 1000.0),
+            round(tr.time_s * 1000.0) & 0xFFFFFFFF, _clamp(round(lat * 1e7), -900_000_000,
+            900_000_000), _clamp(round(lon * 1e7), -1_800_000_000, 1_799_999_999),
+            _i32((self.origin_alt_m + tr.altitude_m) * 1000.0),
         )  # fmt: skip
 
     def message(self, msgid: int, tr: VehicleTruth, common: tuple | None = None) -> bytes:
@@ -184,7 +188,7 @@ class VehicleSystem:
         if msgid == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
             yaw_cdeg = round(math.degrees(tr.yaw_rad) % 360.0 * 100.0) % 36000
             return fast.pack(
-                mav, msgid, ms, lat_e7, lon_e7, alt_amsl_mm, round(tr.altitude_m * 1000.0),
+                mav, msgid, ms, lat_e7, lon_e7, alt_amsl_mm, _i32(tr.altitude_m * 1000.0),
                 _cm(tr.v_north_mps), _cm(tr.v_east_mps), _cm(tr.v_down_mps), yaw_cdeg,
             )  # fmt: skip
         if msgid == mavlink.MAVLINK_MSG_ID_ATTITUDE:
@@ -196,21 +200,23 @@ class VehicleSystem:
             ground = math.hypot(tr.v_north_mps, tr.v_east_mps)
             return fast.pack(
                 mav, msgid, tr.airspeed_mps, ground, int(math.degrees(tr.yaw_rad) % 360.0),
-                round(100 * tr.throttle), tr.altitude_m + self.origin_alt_m, -tr.v_down_mps,
+                _clamp(round(100 * tr.throttle), 0, 100), tr.altitude_m + self.origin_alt_m,
+                -tr.v_down_mps,
             )  # fmt: skip
         if msgid == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
             sensors = 0x0020_002F  # gyro, accel, mag, abs pressure, GPS, AHRS
             fence = mavlink.MAV_SYS_STATUS_GEOFENCE  # present and healthy, not enabled
             return fast.pack(
                 mav, msgid, sensors | fence, sensors, sensors | fence, 100, 12_600, -1,
-                round(100 * tr.fuel_fraction), 0, 0, 0, 0, 0, 0, 0, 0, 0,
+                _clamp(round(100 * tr.fuel_fraction), 0, 100), 0, 0, 0, 0, 0, 0, 0, 0, 0,
             )  # fmt: skip
         if msgid == mavlink.MAVLINK_MSG_ID_GPS_RAW_INT:
             ground = math.hypot(tr.v_north_mps, tr.v_east_mps)
             cog = round(tr.course_deg % 360.0 * 100.0) % 36000
             return fast.pack(
                 mav, msgid, round(tr.time_s * 1e6), mavlink.GPS_FIX_TYPE_3D_FIX, lat_e7, lon_e7,
-                alt_amsl_mm, 80, 120, round(ground * 100), cog, 14, 0, 0, 0, 0, 0, 0,
+                alt_amsl_mm, 80, 120, _clamp(round(ground * 100), 0, 65534), cog, 14, 0, 0, 0, 0,
+                0, 0,
             )  # fmt: skip
         if msgid == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
             lat0, lon0 = self.frame.lat0_deg, self.frame.lon0_deg
@@ -419,6 +425,14 @@ def _cm(v_mps: float) -> int:
     return max(-32768, min(32767, round(v_mps * 100.0)))
 
 
+def _clamp(v: int, lo: int, hi: int) -> int:
+    return lo if v < lo else hi if v > hi else v
+
+
+def _i32(v: float) -> int:
+    return _clamp(round(v), -(2**31), 2**31 - 1)
+
+
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
@@ -429,24 +443,26 @@ def _name(param_id: Any) -> str:
     return str(param_id).rstrip("\x00")
 
 
-def _messages(data: bytes) -> tuple[list[Any], int]:
-    """The messages of a datagram: the fast path for whole, unsigned frames of scalar messages,
-    pymavlink for the rest (and for anything that is not cleanly framed)."""
+def _messages(data: bytes) -> tuple[list[tuple[Any, bytes]], int]:
+    """The messages of a datagram, each with its frame's bytes: the fast path for whole,
+    unsigned frames of scalar messages, pymavlink for the rest (and for anything that is not
+    cleanly framed)."""
     frames, whole = frames_of(data)
     if not whole:
-        return parse_datagram(data)
-    out: list[Any] = []
+        msgs, bad = parse_datagram(data)
+        return [(m, bytes(m.get_msgbuf())) for m in msgs], bad
+    out: list[tuple[Any, bytes]] = []
     rest = []
     for frame in frames:
         m = fast.message(frame)
         if m is None:
             rest.append(frame)
         else:
-            out.append(m)
+            out.append((m, frame))
     bad = 0
     if rest:
         more, bad = parse_datagram(b"".join(rest))
-        out += more
+        out += [(m, bytes(m.get_msgbuf())) for m in more]
     return out, bad
 
 
@@ -502,12 +518,16 @@ class VehicleServer:
         except BaseException:
             self.close()
             raise
-        self._announced: set[tuple[int, Address]] = set()
+        # vehicle -> the destinations it has greeted (only those it still streams to: bounded
+        # by the peer tables)
+        self._announced: dict[int, set[Address]] = {}
         self.bad_datagrams = 0
+        self.tlog_skipped_datagrams = 0  # arrived with something not logged (junk, refused)
+        self.tlog_skipped_bytes = 0
         self.impairment: Impairment | None = None  # what the link does to arriving datagrams
         # who may command the vehicles (without signing): the planner side and ground stations
         self.allowed_sysids: set[int] = set(allow_sysids)
-        self._warned: set[tuple[int, int]] = set()
+        self._warned: dict[tuple[int, int], None] = {}  # (vehicle, stranger), bounded
         # vehicle -> (from, until) simulated times its link is cut (fault injection: the
         # aircraft flies on, nothing crosses either way)
         self.outages: dict[int, tuple[float, float]] = {}
@@ -524,8 +544,14 @@ class VehicleServer:
         for s in self.systems.values():
             for k, v in vars(s.stats).items():
                 out[k] = out.get(k, 0) + v
-        out["datagrams_sent"] = sum(sum(e.tx.values()) for e in self.all_endpoints())
-        out["datagrams_received"] = sum(sum(e.rx.values()) for e in self.all_endpoints())
+        eps = self.all_endpoints()
+        out["datagrams_sent"] = sum(e.tx_datagrams for e in eps)
+        out["datagrams_received"] = sum(e.rx_datagrams for e in eps)
+        out["peers_dropped"] = sum(e.peers_dropped for e in eps)
+        out["addresses_dropped"] = sum(e.addresses_dropped for e in eps)
+        if self.tlog is not None:
+            out["tlog_skipped_datagrams"] = self.tlog_skipped_datagrams
+            out["tlog_skipped_bytes"] = self.tlog_skipped_bytes
         if self.signing is not None:
             out.update(self.signing.stats.counts())
         return out
@@ -557,9 +583,10 @@ class VehicleServer:
             dests += [(g, a) for g in self.gcs for a in g.destinations()]
             frames = sysm.due(t, tr)
             beat = any(f[7] == mavlink.MAVLINK_MSG_ID_HEARTBEAT for f in frames)
+            greeted = self._announced.get(vid, set())
+            self._announced[vid] = {a for _, a in dests}  # forget those no longer streamed to
             for e, a in dests:  # a new peer hears who is there and where home is at once
-                if (vid, a) not in self._announced:
-                    self._announced.add((vid, a))
+                if a not in greeted:
                     hello = [sysm.message(mavlink.MAVLINK_MSG_ID_HOME_POSITION, tr)]
                     if not beat:
                         hello.insert(0, sysm.message(mavlink.MAVLINK_MSG_ID_HEARTBEAT, tr))
@@ -591,39 +618,55 @@ class VehicleServer:
             self.impairment.push((data, addr, ep, only), self.world.time_s)
 
     def _datagram(self, data: bytes, addr: Address, ep: Endpoint, truth: dict, only: int | None):
-        if self.tlog is not None:
-            self.tlog.write(self.world.time_s, data)
+        """One datagram: its messages acted on, and (``tlog``) only what was accepted logged:
+        frames that parse and, with signing, are correctly signed and fresh; the rest is
+        counted (``tlog_skipped_*``), so strangers cannot fill the disk."""
+        logged: list[bytes] = []
         if self.signing is None:
             msgs, bad = _messages(data)
             if bad:
                 self.bad_datagrams += 1
-            for msg in msgs:
+            for msg, raw in msgs:
                 self._message(msg, addr, ep, truth, only, None)
-            return
-        for frame, signed in self.signing.verified_frames(data):
-            if signed[1] in self.systems and signed[2] == 1:  # our own frames sent back to us
-                self.signing.stats.replayed += 1
-                continue
-            msgs, bad = _messages(frame)
-            self.bad_datagrams += bool(bad)
-            for msg in msgs:
-                self._message(msg, addr, ep, truth, only, signed)
+                logged.append(raw)
+        else:
+            for frame, signed in self.signing.verified_frames(data):
+                if signed[1] in self.systems and signed[2] == 1:  # our own frames sent back
+                    self.signing.stats.replayed += 1
+                    continue
+                msgs, bad = _messages(frame)
+                self.bad_datagrams += bool(bad)
+                for msg, _ in msgs:
+                    if self._message(msg, addr, ep, truth, only, signed):
+                        logged.append(frame)
+                        break
+        if self.tlog is not None:
+            kept = sum(map(len, logged))
+            if kept < len(data):
+                self.tlog_skipped_datagrams += 1
+                self.tlog_skipped_bytes += len(data) - kept
+            if logged:
+                self.tlog.write(self.world.time_s, b"".join(logged))
 
     def _message(self, msg: Any, addr: Address, ep: Endpoint, truth: dict, only: int | None,
-                 signed: tuple[int, int, int, int] | None) -> None:  # fmt: skip
+                 signed: tuple[int, int, int, int] | None) -> bool:  # fmt: skip
         """One message that arrived at ``ep`` (a vehicle's own endpoint: ``only`` is that
         vehicle). ``signed``: its verified signature (signing on), whose freshness is judged
         by the vehicle that would act on it, so that a frame replayed to another endpoint is
-        still a replay."""
+        still a replay. Returns whether it was accepted (signing: fresh somewhere)."""
         signing = self.signing
         target = getattr(msg, "target_system", None)
         if target is None:  # HEARTBEAT and other broadcasts
+            fresh = signing is None or signed is None
+            if not (fresh or signing.fresh(signed, ("endpoint", ep.address))):
+                return False
             if msg.get_type() == "HEARTBEAT":  # a ground station announces itself
-                if signed is None:
-                    ep.add_peer(addr, keep=msg.get_srcSystem() in self.allowed_sysids)
-                elif signing is not None and signing.fresh(signed, ("endpoint", ep.address)):
-                    ep.add_peer(addr, keep=True)  # the key, not the sysid, is the trust
-            return
+                # signed: the key, not the sysid, is the trust
+                ep.add_peer(
+                    addr, keep=signed is not None or msg.get_srcSystem() in self.allowed_sysids
+                )
+            return True
+        accepted = signed is None
         if only is not None:
             targets = [only] if target in (0, only) else []
         else:
@@ -639,6 +682,7 @@ class VehicleServer:
             if signed is not None and signing is not None:
                 if not signing.fresh(signed, vid):
                     continue
+                accepted = True
             elif _commanding(msg) and msg.get_srcSystem() not in self.allowed_sysids:
                 sysm.stats.rejected += 1
                 self._warn_stranger(vid, msg.get_srcSystem(), ep, addr)
@@ -647,13 +691,16 @@ class VehicleServer:
             self._send(vid, replies, [(ep, addr)])
         if only is not None and not targets:
             self.systems[only].stats.ignored += 1
+        return accepted
 
     def _warn_stranger(self, vid: int, src: int, ep: Endpoint, addr: Address) -> None:
         """A STATUSTEXT warning, once a vehicle and stranger, to the stranger and to every
         ground station."""
         if (vid, src) in self._warned:
             return
-        self._warned.add((vid, src))
+        self._warned[(vid, src)] = None
+        if len(self._warned) > MAX_WARNED:  # the oldest may be warned again
+            del self._warned[next(iter(self._warned))]
         sysm = self.systems[vid]
         text = f"ignoring commands from sysid {src} (not allowed)".encode()[:50]
         frame = sysm.mav.statustext_encode(mavlink.MAV_SEVERITY_WARNING, text).pack(sysm.mav)
