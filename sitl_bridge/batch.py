@@ -9,6 +9,7 @@ import contextlib
 import csv
 import io
 import json
+import math
 import os
 import signal
 import threading
@@ -20,28 +21,41 @@ from pathlib import Path
 
 import numpy as np
 
+from sitl_bridge.outputs import (
+    append_regular,
+    check_destination,
+    lock_directory,
+    read_regular,
+    write_atomic,
+)
 from sitl_bridge.report import summary
-from sitl_bridge.runner import default_link, run
+from sitl_bridge.runner import run
+from sitl_bridge.runspec import BatchJob
 from sitl_bridge.safety import ignore_sigint, json_safe, sigints, terminate_pool
-from sitl_bridge.scenario import Scenario
 
 BATCH_COLUMNS = (
-    "scenario", "seed", "backend", "link", "all_engaged", "total_time_s", "max_decision_compute_s",
-    "attempts", "engaged", "failed_attempts", "worst_spread_s", "p95_spread_s", "max_miss_m",
-    "p95_miss_m", "disagreements", "faults", "unengaged_targets", "end_time_s", "wall_s", "error",
+    "scenario", "seed", "backend", "link", "key", "all_engaged", "total_time_s",
+    "max_decision_compute_s", "attempts", "engaged", "failed_attempts", "worst_spread_s",
+    "p95_spread_s", "max_miss_m", "p95_miss_m", "disagreements", "faults", "unengaged_targets",
+    "end_time_s", "wall_s", "error",
 )  # fmt: skip
 MAX_RUNS = 100_000  # runs in one batch (scenarios x seeds)
 MAX_SEED = 2**32 - 1
+# batch.csv's numbers: times to the microsecond (a simulation frame is 1/120 s; arrival times
+# are interpolated between frames, so a frame would lose the spreads), distances to the mm
+_DECIMALS = {"m": 3, "s": 6}
 
 
 @dataclass(frozen=True)
 class BatchRow:
-    """One run of a batch; a run that failed has its ``error`` (one line) and no results."""
+    """One run of a batch; a run that failed has its ``error`` (one line) and no results.
+    ``key``: the run's :attr:`~sitl_bridge.runspec.RunSpec.key`."""
 
     scenario: str
     seed: int
     backend: str
     link: str
+    key: str
     all_engaged: bool
     total_time_s: float | None
     max_decision_compute_s: float | None
@@ -58,17 +72,22 @@ class BatchRow:
     end_time_s: float | None
     wall_s: float | None
     error: str = ""
-    # not columns: every engaged attempt's spread and every arrival's miss, for the summary
+    # not columns: every engaged attempt's spread and every arrival's miss (from the run file)
     spreads_s: tuple[float, ...] = ()
     misses_m: tuple[float, ...] = ()
 
     @property
-    def key(self) -> tuple[str, int, str]:
+    def identity(self) -> tuple[str, int, str]:
+        """(scenario, seed, backend): what its run file is named by."""
         return (self.scenario, self.seed, self.backend)
 
 
 class ResumeError(ValueError):
     """``--resume`` with a ``batch.csv`` that is not one of ours."""
+
+
+class BatchDirError(ValueError):
+    """An output directory that already holds a batch, without ``--resume`` or ``--force``."""
 
 
 class RayError(RuntimeError):
@@ -82,18 +101,12 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def failed_row(
-    scenario: Scenario,
-    backend: str,
-    exc: BaseException,
-    wall_s: float | None = None,
-    link: str | None = None,
-) -> BatchRow:
+def failed_row(job: BatchJob, exc: BaseException, wall_s: float | None = None) -> BatchRow:
     """The row of a run that raised ``exc``."""
+    spec = job.spec
     return BatchRow(
-        scenario.name, scenario.seed, backend, link or default_link(backend), False, None,
-        None, None, None, None, None, None, None, None, None, None, "", None, wall_s,
-        _one_line(exc),
+        spec.scenario.name, spec.seed, spec.backend, spec.link, spec.key, False, None, None,
+        None, None, None, None, None, None, None, None, None, "", None, wall_s, _one_line(exc),
     )  # fmt: skip
 
 
@@ -102,35 +115,37 @@ def run_file(scenario: str, seed: int, backend: str) -> str:
     return f"runs/{scenario}_seed{seed}_{backend}.json"
 
 
-def run_one(job: tuple) -> tuple[BatchRow, dict | None]:
-    """One run (top-level so that worker processes and Ray can call it): ``(scenario,
-    backend)``, ``(scenario, backend, link)`` (None: the backend's default link) or
-    ``(scenario, backend, link, options)`` (keyword arguments of ``run``). A run that
-    raises (a solver's ``RuntimeError``, anything) is a row with its ``error``, not the batch's
-    end."""
-    scenario, backend = job[:2]
-    link = job[2] if len(job) > 2 else None
-    options = job[3] if len(job) > 3 else {}
+def run_one(job: BatchJob) -> tuple[BatchRow, dict | None]:
+    """One run (top-level so that worker processes and Ray can call it). A run that raises (a
+    solver's ``RuntimeError``, anything) is a row with its ``error``, not the batch's end."""
+    spec = job.spec
     wall0 = time.perf_counter()
     interrupts = sigints()
     try:
-        result = run(scenario, backend, link=link, **options)
-        engaged = [a for a in result.attempts if a.engaged]
-        spreads = tuple(a.spread_s for a in engaged)
-        misses = tuple(d for a in engaged for _, d in a.miss_m)
-        row = BatchRow(
-            scenario.name, scenario.seed, backend, result.link, result.all_engaged,
-            result.total_time_s, result.max_decision_compute_s, len(result.attempts),
-            len(engaged), len(result.attempts) - len(engaged), _pct(spreads, 100),
-            _pct(spreads, 95), _pct(misses, 100), _pct(misses, 95), len(result.disagreements),
-            len(result.faults), " ".join(str(j) for j, _ in result.unengaged),
-            result.end_time_s, result.wall_s, "", spreads, misses,
-        )  # fmt: skip
-        return row, json_safe(summary(result))
+        result = run(spec)
+        summ = json_safe(summary(result))
+        return _row(spec.key, summ, result.disagreements), summ
     except Exception as exc:
         if sigints() > interrupts:  # Ctrl-C, which a solver call reported as its own error
             raise KeyboardInterrupt from None
-        return failed_row(scenario, backend, exc, time.perf_counter() - wall0, link), None
+        return failed_row(job, exc, time.perf_counter() - wall0), None
+
+
+def _row(key: str, summ: dict, disagreements: Sequence | None = None) -> BatchRow:
+    """A run's row from its summary (the dict of ``summary.json``, as its run file holds it)."""
+    engaged = [a for a in summ["engagements"] if a["engaged"]]
+    spreads = tuple(float(a["spread_s"]) for a in engaged)
+    misses = tuple(float(d) for a in engaged for d in a["miss_m"].values())
+    n = len(summ["engagements"])
+    return BatchRow(
+        summ["scenario"], int(summ["seed"]), summ["backend"], summ["link"], key,
+        bool(summ["all_engaged"]), summ["total_time_s"], summ["max_decision_compute_s"], n,
+        len(engaged), n - len(engaged), _pct(spreads, 100), _pct(spreads, 95),
+        _pct(misses, 100), _pct(misses, 95),
+        len(summ["disagreements"] if disagreements is None else disagreements),
+        len(summ["faults"]), " ".join(str(j) for j in summ["unengaged_targets"]),
+        summ["end_time_s"], summ["wall_s"], "", spreads, misses,
+    )  # fmt: skip
 
 
 def parse_seeds(text: str) -> range:
@@ -153,7 +168,7 @@ def parse_seeds(text: str) -> range:
     return range(a, b)
 
 
-def _local(jobs: Sequence[tuple], workers: int) -> Iterator[tuple[BatchRow, dict]]:
+def _local(jobs: Sequence[BatchJob], workers: int) -> Iterator[tuple[BatchRow, dict | None]]:
     if workers <= 1:
         yield from map(run_one, jobs)
         return
@@ -161,7 +176,7 @@ def _local(jobs: Sequence[tuple], workers: int) -> Iterator[tuple[BatchRow, dict
     # and no waiting for a solver call that does not hear the interrupt).
     pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), initializer=ignore_sigint)
     todo = iter(jobs)
-    pending: dict[Future, tuple[Scenario, str]] = {}
+    pending: dict[Future, BatchJob] = {}
     try:
         while True:
             while len(pending) < 4 * workers:  # a window, not every job's pickle at once
@@ -173,11 +188,11 @@ def _local(jobs: Sequence[tuple], workers: int) -> Iterator[tuple[BatchRow, dict
                 break
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for f in done:
-                scenario, backend, *link = pending.pop(f)
+                job = pending.pop(f)
                 try:
                     out = f.result()
                 except Exception as exc:  # the worker died, or its result could not travel back
-                    out = failed_row(scenario, backend, exc, None, (link or [None])[0]), None
+                    out = failed_row(job, exc), None
                 yield out
     except BaseException:  # KeyboardInterrupt, or the consumer stopped
         terminate_pool(pool)
@@ -296,7 +311,7 @@ class _RaySession:
             self.ray.shutdown()
 
 
-def _ray(ray, jobs: Sequence[tuple]) -> Iterator[tuple[BatchRow, dict | None]]:
+def _ray(ray, jobs: Sequence[BatchJob]) -> Iterator[tuple[BatchRow, dict | None]]:
     remote = ray.remote(num_cpus=1, max_retries=0)(run_one)
     window = 4 * max(1, int(ray.cluster_resources().get("CPU", 1)))
     todo = iter(jobs)
@@ -314,22 +329,25 @@ def _ray(ray, jobs: Sequence[tuple]) -> Iterator[tuple[BatchRow, dict | None]]:
         try:
             yield ray.get(done[0])
         except Exception as exc:  # the task's worker died, or its result could not travel back
-            yield failed_row(job[0], job[1], exc, None, job[2] if len(job) > 2 else None), None
+            yield failed_row(job, exc), None
 
 
 def read_rows(path: str | Path) -> list[dict[str, str]]:
     """The rows of an existing ``batch.csv`` (empty when there is none); :class:`ResumeError`
-    when it is not one of ours."""
+    when it is not one of ours (or not a regular file: a FIFO is refused, not waited on)."""
     p = Path(path)
-    if not p.exists():
+    try:
+        data = read_regular(p)
+    except OSError as exc:
+        raise ResumeError(str(exc)) from None
+    if data is None:
         return []
     try:
-        with p.open(newline="", encoding="utf-8") as f:
-            reader = csv.DictReader(f)
-            if tuple(reader.fieldnames or ()) != BATCH_COLUMNS:
-                raise ResumeError(f"{p}: not a batch.csv of this version (other columns)")
-            return [r for r in reader if None not in r and all(v is not None for v in r.values())]
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        reader = csv.DictReader(io.StringIO(data.decode("utf-8"), newline=""))
+        if tuple(reader.fieldnames or ()) != BATCH_COLUMNS:
+            raise ResumeError(f"{p}: not a batch.csv of this version (other columns)")
+        return [r for r in reader if None not in r and all(v is not None for v in r.values())]
+    except (UnicodeDecodeError, csv.Error) as exc:
         raise ResumeError(f"{p}: cannot be read: {_one_line(exc)}") from None
 
 
@@ -339,119 +357,261 @@ def _pct(xs: Sequence[float], q: float) -> float | None:
 
 
 def _csv_row(row: BatchRow) -> dict[str, object]:
-    return {k: ("" if v is None else v) for k, v in asdict(row).items() if k in BATCH_COLUMNS}
+    out: dict[str, object] = {}
+    for k, v in asdict(row).items():
+        if k not in BATCH_COLUMNS:
+            continue
+        if isinstance(v, float):
+            v = round(v, _DECIMALS.get(k[-1], 6))
+        out[k] = "" if v is None else v
+    return out
+
+
+def _csv_text(rows: Sequence[dict[str, object]]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=BATCH_COLUMNS, lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def existing_batch(out_dir: str | Path) -> list[str]:
+    """What of a batch ``out_dir`` already holds (``batch.csv``, run files), as short phrases."""
+    out = Path(out_dir)
+    found = [n for n in ("batch.csv",) if os.path.lexists(out / n)]
+    runs = out / "runs"
+    n = sum(1 for p in runs.glob("*.json")) if runs.is_dir() else 0
+    if n:
+        found.append(f"{n} run file{'s' if n != 1 else ''}")
+    return found
+
+
+def _clear(out: Path) -> None:
+    """``--force``: remove the batch files of ``out`` (``batch.csv``, ``batch.png``, the run
+    files), nothing else."""
+    for name in ("batch.csv", "batch.png"):
+        if os.path.lexists(out / name) and not (out / name).is_dir():
+            (out / name).unlink()
+    runs = out / "runs"
+    if runs.is_dir() and not runs.is_symlink():
+        for p in runs.glob("*.json"):
+            if p.is_file() or p.is_symlink():
+                p.unlink()
 
 
 def run_batch(
-    jobs: Sequence[tuple],
+    jobs: Sequence[BatchJob],
     out_dir: str | Path,
     workers: int | None = None,
     ray_address: str | None = None,
     use_ray: bool = False,
     on_done: Callable[[BatchRow], None] | None = None,
     resume: bool = False,
+    force: bool = False,
+    notes: Callable[[str], None] | None = None,
 ) -> list[BatchRow]:
     """Run every job, writing as runs finish: one summary JSON a run under ``runs/`` and its row
     appended to ``batch.csv`` (flushed), so that an interrupted or crashed batch keeps every run
     that ended. A run that fails is a row with its ``error`` and the batch goes on. When all are
-    done, ``batch.csv`` is rewritten in job order. ``resume``: the jobs that already have a row
-    without error in ``batch.csv`` are not run again (their rows are kept, and so are the rows
-    of other jobs); returns the rows of every job, in job order."""
+    done, ``batch.csv`` is rewritten in job order. The directory is locked for the batch
+    (:func:`~sitl_bridge.outputs.lock_directory`: a second batch into it is refused at once).
+
+    A directory that already holds a batch is refused (:class:`BatchDirError`) unless
+    ``resume`` (the jobs whose row has their key, no error, valid numbers and a matching run
+    file are not run again; every other job is, and ``notes`` hears which rows were refused and
+    why; rows of other runs are kept) or ``force`` (its batch files are removed first).
+
+    Returns the rows of every job in job order, read back from ``batch.csv`` and the run files
+    (:func:`load_results`), so that what is printed and plotted is what the directory holds."""
     n = (os.cpu_count() or 1) if workers is None else workers
     out = Path(out_dir)
     csv_path = out / "batch.csv"
-    old = read_rows(csv_path) if resume else []
-    kept = {_key(r): r for r in old if not r["error"] and _parses(r)}
-    todo = [j for j in jobs if (j[0].name, j[0].seed, j[1]) not in kept]
-    rows: dict[tuple[str, int, str], BatchRow] = {}
-    with contextlib.ExitStack() as stack:  # Ray (when asked for) is shut down however it ends
-        ray = stack.enter_context(_RaySession(ray_address, n)) if use_ray and todo else None
-        (out / "runs").mkdir(parents=True, exist_ok=True)
-        fresh = not resume or not csv_path.exists()
-        with csv_path.open("w" if fresh else "a", newline="", encoding="utf-8") as f:
-            w = csv.DictWriter(f, fieldnames=BATCH_COLUMNS, lineterminator="\n")
+    say = notes or (lambda _line: None)
+    out.mkdir(parents=True, exist_ok=True)
+    with lock_directory(out, "batch"):
+        check_destination(csv_path)
+        check_destination(out / "batch.png")
+        found = existing_batch(out)
+        if found and not resume and not force:
+            raise BatchDirError(
+                f"{out} already holds a batch ({', '.join(found)}); --resume keeps its runs and "
+                "runs the others, --force removes them and starts again"
+            )
+        if force:
+            _clear(out)
+        old = read_rows(csv_path) if resume else []
+        kept, refused = _resumable(out, old, jobs)
+        for line in _summarise(refused):
+            say(line)
+        todo = [j for j in jobs if j.key not in kept]
+        rows: dict[str, BatchRow] = {}
+        with contextlib.ExitStack() as stack:  # Ray (when asked for) is shut down however it ends
+            ray = stack.enter_context(_RaySession(ray_address, n)) if use_ray and todo else None
+            (out / "runs").mkdir(parents=True, exist_ok=True)
+            fresh = not resume or not csv_path.exists()
             if fresh:
-                w.writeheader()
-                f.flush()
+                write_atomic(csv_path, _csv_text([]))
+            f = stack.enter_context(append_regular(csv_path))
+            w = csv.DictWriter(f, fieldnames=BATCH_COLUMNS, lineterminator="\n")
             results = _ray(ray, todo) if ray is not None else _local(todo, n) if todo else iter(())
             for row, summ in results:
                 if summ is not None:
                     try:
-                        _write_atomic(out / run_file(*row.key), json.dumps(summ, indent=2))
+                        write_atomic(out / run_file(*row.identity), json.dumps(summ, indent=2))
                     except OSError as exc:
-                        why = f"cannot write {run_file(*row.key)}: {_one_line(exc)}"
+                        why = f"cannot write {run_file(*row.identity)}: {_one_line(exc)}"
                         row = replace(row, error=why)
                 rows[row.key] = row
                 w.writerow(_csv_row(row))
                 f.flush()
                 if on_done is not None:
                     on_done(row)
-    keys = {(j[0].name, j[0].seed, j[1]) for j in jobs}
-    final = [r for r in old if _key(r) not in keys]  # other batches' rows first, as they were
-    result = []
-    for s, b, *_ in jobs:  # then this batch's in job order, run now or kept from before
-        key = (s.name, s.seed, b)
-        if key in rows:
-            result.append(rows[key])
-            final.append(_csv_row(rows[key]))
-        elif key in kept:
-            result.append(_from_csv(kept[key]))
-            final.append(kept[key])
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=BATCH_COLUMNS, lineterminator="\n")
-    w.writeheader()
-    w.writerows(final)
-    _write_atomic(csv_path, buf.getvalue())
-    return result
+        keys = {j.key for j in jobs}
+        names = {j.identity for j in jobs}
+        # other runs' rows first, as they were (not those this batch's run files replaced)
+        final = [r for r in old if r.get("key") not in keys and _identity(r) not in names]
+        for j in jobs:  # then this batch's in job order, run now or kept from before
+            if j.key in rows:
+                final.append(_csv_row(rows[j.key]))
+            elif j.key in kept:
+                final.append(kept[j.key])
+        write_atomic(csv_path, _csv_text(final))
+    return load_results(out, jobs)
 
 
-def _key(r: dict[str, str]) -> tuple[str, int, str]:
-    seed = r["seed"]
-    return (r["scenario"], int(seed) if seed.isdigit() else -1, r["backend"])
+def _identity(r: dict[str, str]) -> tuple[str, int, str]:
+    seed = r.get("seed", "")
+    return (r.get("scenario", ""), int(seed) if seed.isdigit() else -1, r.get("backend", ""))
 
 
-def _parses(r: dict[str, str]) -> bool:
-    try:
-        _from_csv(r)
-    except ValueError:
-        return False
-    return True
+def _resumable(
+    out: Path, old: Sequence[dict[str, str]], jobs: Sequence[BatchJob]
+) -> tuple[dict[str, dict[str, str]], list[tuple[BatchJob, str]]]:
+    """The rows of ``old`` that ``--resume`` keeps, by key, and the jobs that are run again
+    for a reason worth saying (a row with bad numbers, a missing run file, other settings)."""
+    by_key = {r["key"]: r for r in old if r.get("key")}
+    by_identity = {_identity(r): r for r in old}
+    kept: dict[str, dict[str, str]] = {}
+    refused: list[tuple[BatchJob, str]] = []
+    for j in jobs:
+        r = by_key.get(j.key)
+        if r is None:
+            if j.identity in by_identity:
+                refused.append((j, "its scenario file or settings changed since its row"))
+            continue
+        if r["error"]:
+            continue  # a failed run: run again, as asked
+        try:
+            _check_row(out, r, j)
+        except ValueError as exc:
+            refused.append((j, str(exc)))
+            continue
+        kept[j.key] = r
+    return kept, refused
+
+
+def _summarise(refused: Sequence[tuple[BatchJob, str]], most: int = 5) -> list[str]:
+    lines = [
+        f"resume: running {j.spec.scenario.name} seed {j.spec.seed} ({j.spec.backend}) again: {why}"
+        for j, why in refused[:most]
+    ]
+    if len(refused) > most:
+        lines.append(f"resume: ... and {len(refused) - most} more runs again")
+    return lines
+
+
+_BOOLS = {"True": True, "False": False}
+_INTS = ("attempts", "engaged", "failed_attempts", "disagreements", "faults")
+_FLOATS = ("total_time_s", "max_decision_compute_s", "worst_spread_s", "p95_spread_s",
+           "max_miss_m", "p95_miss_m", "end_time_s", "wall_s")  # fmt: skip
 
 
 def _from_csv(r: dict[str, str]) -> BatchRow:
-    def num(k: str, kind: type = float):
-        return None if r[k] == "" else kind(r[k])
+    """A row of ``batch.csv`` as read, its numbers checked: ValueError naming the column and
+    the value for anything that is not what a run writes (nan, inf, negative, junk)."""
 
+    def num(k: str):
+        text = r[k]
+        if text == "":
+            return None
+        try:
+            x = int(text) if k in _INTS else float(text)
+        except ValueError:
+            raise ValueError(f"{k}: {text!r} is not a number") from None
+        if not math.isfinite(x) or x < 0:
+            raise ValueError(f"{k}: {text!r} is not a finite number >= 0")
+        return x
+
+    if r["all_engaged"] not in _BOOLS:
+        raise ValueError(f"all_engaged: {r['all_engaged']!r} is not True or False")
+    if not r["seed"].isdigit():
+        raise ValueError(f"seed: {r['seed']!r} is not a seed")
+    nums = {k: num(k) for k in (*_INTS, *_FLOATS)}
     return BatchRow(
-        r["scenario"], int(r["seed"]), r["backend"], r["link"], r["all_engaged"] == "True",
-        num("total_time_s"), num("max_decision_compute_s"), num("attempts", int),
-        num("engaged", int), num("failed_attempts", int), num("worst_spread_s"),
-        num("p95_spread_s"), num("max_miss_m"), num("p95_miss_m"), num("disagreements", int),
-        num("faults", int), r["unengaged_targets"], num("end_time_s"), num("wall_s"), r["error"],
+        r["scenario"], int(r["seed"]), r["backend"], r["link"], r["key"],
+        _BOOLS[r["all_engaged"]], nums["total_time_s"], nums["max_decision_compute_s"],
+        nums["attempts"], nums["engaged"], nums["failed_attempts"], nums["worst_spread_s"],
+        nums["p95_spread_s"], nums["max_miss_m"], nums["p95_miss_m"], nums["disagreements"],
+        nums["faults"], r["unengaged_targets"], nums["end_time_s"], nums["wall_s"], r["error"],
     )  # fmt: skip
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
+def _check_row(out: Path, r: dict[str, str], job: BatchJob) -> BatchRow:
+    """The row of ``job`` as ``batch.csv`` and its run file hold it, both checked (ValueError
+    saying what is wrong); its spreads and misses from the run file."""
+    row = _from_csv(r)
+    if row.identity != job.identity:
+        raise ValueError(f"its row names {row.identity}, not the run's {job.identity}")
+    path = out / job.run_file
     try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    except BaseException:  # an error, or a signal mid-write: no stray temporary file
-        tmp.unlink(missing_ok=True)
-        raise
+        data = read_regular(path, 64 << 20)
+    except OSError as exc:
+        raise ValueError(f"{job.run_file}: {exc}") from None
+    if data is None:
+        raise ValueError(f"{job.run_file} is missing")
+    try:
+        summ = json.loads(data)
+        from_file = _row(job.key, summ)
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise ValueError(f"{job.run_file} is not a run's summary ({_one_line(exc)})") from None
+    if from_file.identity != job.identity or from_file.all_engaged != row.all_engaged:
+        raise ValueError(f"{job.run_file} does not match its row")
+    return replace(row, spreads_s=from_file.spreads_s, misses_m=from_file.misses_m)
+
+
+def load_results(out_dir: str | Path, jobs: Sequence[BatchJob]) -> list[BatchRow]:
+    """The rows of ``jobs`` (in job order) as ``out_dir`` holds them: ``batch.csv``'s row of
+    each job's key, with the spreads and misses of its run file; a job whose row or run file
+    is missing or bad comes back as a failed row saying so."""
+    out = Path(out_dir)
+    by_key = {r["key"]: r for r in read_rows(out / "batch.csv")}
+    result = []
+    for j in jobs:
+        r = by_key.get(j.key)
+        if r is None:
+            result.append(failed_row(j, LookupError("no row in batch.csv")))
+        elif r["error"]:
+            result.append(_from_csv(r))
+        else:
+            try:
+                result.append(_check_row(out, r, j))
+            except ValueError as exc:
+                result.append(failed_row(j, exc))
+    return result
 
 
 def describe(rows: Sequence[BatchRow]) -> str:
     """The printed summary of a batch: share of runs with every target engaged, and p50 / p95 /
-    max of the spreads of every engaged attempt and the misses of every arrival (runs of this
-    batch; runs kept by ``--resume`` count by their rows' figures)."""
+    max of the spreads of every engaged attempt and the misses of every arrival, from the run
+    files (``rows`` as :func:`load_results` reads them: runs kept by ``--resume`` count with
+    every engagement, as the runs flown now)."""
     failed = [r for r in rows if r.error]
     n = len(rows)
     rows = [r for r in rows if not r.error]
     all_eng = sum(r.all_engaged for r in rows)
     totals = [r.total_time_s for r in rows if r.total_time_s is not None]
-    spreads = [x for r in rows for x in (r.spreads_s or _kept(r.worst_spread_s))]
-    misses = [x for r in rows for x in (r.misses_m or _kept(r.max_miss_m))]
+    spreads = [x for r in rows for x in r.spreads_s]
+    misses = [x for r in rows for x in r.misses_m]
     decisions = [r.max_decision_compute_s for r in rows if r.max_decision_compute_s is not None]
     walls = [r.wall_s for r in rows if r.wall_s]
     sim = sum(r.end_time_s or 0.0 for r in rows)
@@ -482,10 +642,6 @@ def describe(rows: Sequence[BatchRow]) -> str:
     return "\n".join(lines)
 
 
-def _kept(value: float | None) -> tuple[float, ...]:
-    return () if value is None else (value,)
-
-
 def plot_batch(rows: Sequence[BatchRow], path: str | Path) -> None:
     """``batch.png``: the distributions of spread and miss, by backend (matplotlib imported only
     here)."""
@@ -511,12 +667,7 @@ def plot_batch(rows: Sequence[BatchRow], path: str | Path) -> None:
         ax.legend(fontsize=8)
     n_all = sum(r.all_engaged for r in ok)
     fig.suptitle(f"{len(rows)} runs, {n_all} with every target engaged")
-    import io
-
     buf = io.BytesIO()
     fig.savefig(buf, format="png", bbox_inches="tight")
     plt.close(fig)
-    p = Path(path)
-    tmp = p.with_name(f".{p.name}.tmp")
-    tmp.write_bytes(buf.getvalue())
-    os.replace(tmp, p)
+    write_atomic(path, buf.getvalue())

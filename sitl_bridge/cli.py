@@ -84,6 +84,12 @@ def cmd_solve(args: argparse.Namespace) -> int:
         raise UsageError(
             f"--pose: speed {speed} m/s outside {vt.name}'s {vt.v_min_mps}..{vt.v_max_mps} m/s"
         )
+    from sitl_bridge.runspec import RunSpecError, check_number
+
+    try:
+        check_number("heading", heading_deg, "heading_deg")
+    except RunSpecError as exc:
+        raise UsageError(f"--pose: {exc}") from None
     state = State(x, y, compass_deg_to_theta(heading_deg), speed)
     from sitl_bridge.scenario import MAX_N_P, MAX_P
 
@@ -147,15 +153,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         stopped_status,
         watch_signals,
     )
-    from sitl_bridge.scenario import ScenarioError, check_backend, load_scenario
 
-    try:
-        scenario = load_scenario(args.scenario)
-        if args.seed is not None:
-            scenario = scenario.with_seed(args.seed)
-        check_backend(scenario, args.backend)
-    except ScenarioError as exc:
-        raise UsageError(str(exc)) from None
+    spec = _run_spec(args)
+    scenario = spec.scenario
     if args.workers is not None and not 1 <= args.workers <= max_workers():
         raise UsageError(f"--workers: must be 1..{max_workers()} (4 per core), got {args.workers}")
     out_dir = f"runs/{scenario.name}" if args.out is None else args.out
@@ -168,7 +168,6 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UsageError(f"--out: {exc}") from None
     for line in warnings:
         print(f"warning: {line}", file=sys.stderr)
-    link, options = _link_options(args)
     progress = _Progress(f"{scenario.name} ({args.backend})", scenario.planner.max_time_s)
     watch_signals()
     interrupts = sigints()
@@ -183,12 +182,11 @@ def cmd_run(args: argparse.Namespace) -> int:
             signals_through_solvers(),
             worker_pool(_workers(args.workers, scenario)) as (map_fn, n),
         ):
-            result = run(
-                scenario, args.backend, map_fn, n, progress=step, link=link,
-                link_options=options, realtime=args.realtime, latency_s=args.latency_s,
-                charge_compute=args.charge_compute,
-            )  # fmt: skip
-    except OSError as exc:  # a socket that cannot be bound, a --tlog that cannot be written
+            result = run(spec, map_fn=map_fn, parallel_tasks=n, progress=step)
+    except OutputError as exc:  # the --tlog, when it is completed (a full disk)
+        progress.close()
+        raise UsageError(f"--tlog: {exc}") from None
+    except OSError as exc:  # a socket that cannot be bound
         progress.close()
         raise UsageError(f"{exc.filename or 'link'}: {exc.strerror or exc}") from None
     except KeyboardInterrupt:
@@ -223,52 +221,47 @@ def _workers(workers: int | None, scenario: Scenario) -> int:
     return c.workers if c.use_pool else 1
 
 
-def _link_options(args: argparse.Namespace) -> tuple[str, dict]:
-    """``--link``, ``--gcs``, ``--tlog``, ``--realtime`` of ``run``, checked."""
-    from sitl_bridge.runner import default_link
+def _run_spec(args: argparse.Namespace, seed: int | None = None):
+    """The :class:`~sitl_bridge.runspec.RunSpec` of ``run``'s options (every number checked
+    there, once); a bad scenario or setting is a :class:`UsageError`."""
+    from sitl_bridge.runspec import RunSpec, RunSpecError, default_link
+    from sitl_bridge.scenario import ScenarioError, check_backend
 
     link = args.link or default_link(args.backend)
-    _check_latency(args)
-    if args.realtime is not None:
-        _check_factor(args.realtime)
     gcs = list(args.gcs or [])
     if not gcs and args.realtime is not None and link == "mavlink":
         gcs = [DEFAULT_GCS]  # where QGroundControl listens
     _check_urls("--gcs", gcs)
-    if link == "direct":
-        if (args.gcs or args.tlog or args.impair or args.latency_s or args.allow_sysid
-                or args.signing_key):  # fmt: skip
-            raise UsageError("--gcs, --tlog, --impair, --latency-s, --allow-sysid and "
-                             "--signing-key need --link mavlink")  # fmt: skip
-        return link, {}
-    options: dict = {"gcs": gcs, "allow_sysids": tuple(args.allow_sysid or ()),
-                     "signing_key": _signing_key(args)}  # fmt: skip
-    if args.impair:
-        options["impair"] = _impair(args.impair)
     if args.tlog:
-        parent = os.path.dirname(os.path.abspath(args.tlog))
-        if not os.path.isdir(parent) or os.path.isdir(args.tlog):
-            raise UsageError(f"--tlog: cannot write {args.tlog}")
-        options["tlog"] = args.tlog
-    return link, options
+        _check_tlog(args.tlog)
+    try:
+        spec = RunSpec.from_file(
+            args.scenario, seed=args.seed, backend=args.backend, link=args.link,
+            latency_s=args.latency_s, impair=args.impair, realtime=args.realtime,
+            charge_compute=args.charge_compute, gcs=tuple(gcs), tlog=args.tlog,
+            allow_sysids=tuple(args.allow_sysid or ()),
+            signing_key=_signing_key(args) if link == "mavlink" else args.signing_key,
+        )  # fmt: skip
+        check_backend(spec.scenario, args.backend)
+    except ScenarioError as exc:
+        raise UsageError(str(exc)) from None
+    except RunSpecError as exc:
+        raise UsageError(exc.as_option()) from None
+    return spec
+
+
+def _check_tlog(path: str) -> None:
+    """``--tlog FILE`` can be written (checked before flying): absent or a regular file, in a
+    directory; not a directory, a FIFO, a device or a link."""
+    from sitl_bridge.outputs import check_destination
+
+    try:
+        check_destination(path)
+    except OSError as exc:
+        raise UsageError(f"--tlog: {exc}") from None
 
 
 DEFAULT_GCS = "udpout:127.0.0.1:14550"
-
-
-def _impair(text: str):
-    from sitl_bridge.mavlink.impair import ImpairSpec
-
-    try:
-        return ImpairSpec.parse(text)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-
-
-def _check_latency(args: argparse.Namespace) -> None:
-    if args.latency_s is not None and not (math.isfinite(args.latency_s)
-                                           and 0 <= args.latency_s <= 10):  # fmt: skip
-        raise UsageError(f"--latency-s: seconds in 0..10, got {args.latency_s}")
 
 
 def _load(path: str, seed: int | None = None) -> Scenario:
@@ -288,9 +281,15 @@ def _stopped() -> int:
     return stopped_status()
 
 
-def _check_factor(value: float) -> None:
-    if not (math.isfinite(value) and value > 0):
-        raise UsageError(f"--realtime: the factor must be a number > 0, got {value}")
+def _check(key: str, value: float) -> float:
+    """A number of an option, by :data:`sitl_bridge.runspec.BOUNDS` (the same bounds as every
+    other way in)."""
+    from sitl_bridge.runspec import RunSpecError, check_number
+
+    try:
+        return check_number(key, value)
+    except RunSpecError as exc:
+        raise UsageError(exc.as_option()) from None
 
 
 def _check_urls(option: str, urls: Sequence[str]) -> None:
@@ -307,11 +306,13 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from sitl_bridge import serve
 
     scenario = _load(args.scenario)
-    _check_factor(args.realtime)
+    _check("realtime", args.realtime)
+    if args.tlog is not None:
+        _check_tlog(args.tlog)
     if not 0 <= args.base_port <= 65535 - 10 * len(scenario.vehicles):
         raise UsageError(f"--base-port: {args.base_port} leaves no room for every vehicle")
-    if args.max_time_s is not None and not args.max_time_s > 0:
-        raise UsageError("--max-time-s: must be > 0")
+    if args.max_time_s is not None:
+        _check("max_time_s", args.max_time_s)
     gcs = list(args.gcs) if args.gcs is not None else [DEFAULT_GCS]
     _check_urls("--gcs", gcs)
     _check_airframes(scenario, args.backend)
@@ -337,7 +338,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from sitl_bridge import plan
 
     scenario = _load(args.scenario)
-    _check_factor(args.realtime)
+    _check("realtime", args.realtime)
+    _check("discover_timeout_s", args.discover_timeout_s)
     _check_urls("--connect", args.connect)
     _check_airframes(scenario, args.backend)
     from sitl_bridge.safety import signals_through_solvers, watch_signals
@@ -377,15 +379,16 @@ def _check_airframes(scenario: Scenario, backend: str) -> list[str]:
 def cmd_batch(args: argparse.Namespace) -> int:
     from sitl_bridge.batch import (
         MAX_RUNS,
+        BatchDirError,
         RayError,
         ResumeError,
         describe,
         parse_seeds,
         ray_address,
         run_batch,
-        run_file,
     )
-    from sitl_bridge.runner import default_link
+    from sitl_bridge.outputs import DirectoryLockedError
+    from sitl_bridge.runspec import BatchJob, RunSpec, RunSpecError, read_scenario
     from sitl_bridge.safety import (
         OutputError,
         check_output_dir,
@@ -394,7 +397,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
         stopped_status,
         watch_signals,
     )
-    from sitl_bridge.scenario import ScenarioError, check_backend, load_scenario
+    from sitl_bridge.scenario import ScenarioError, check_backend
 
     try:
         seeds = parse_seeds(args.seeds) if args.seeds is not None else None
@@ -410,14 +413,11 @@ def cmd_batch(args: argparse.Namespace) -> int:
     if len(args.scenarios) * (len(seeds) if seeds is not None else 1) > MAX_RUNS:
         raise UsageError(f"--seeds: at most {MAX_RUNS} runs in a batch (scenarios x seeds), got "
                          f"{len(args.scenarios)} x {len(seeds or ())}")  # fmt: skip
-    _check_latency(args)
-    link = args.link or default_link(args.backend)
-    if link == "direct" and (args.impair or args.latency_s):
-        raise UsageError("--impair and --latency-s need --link mavlink")
-    batch_options: dict = {"latency_s": args.latency_s, "charge_compute": args.charge_compute}
-    if args.impair:
-        batch_options["link_options"] = {"impair": _impair(args.impair)}
-    jobs = []
+    settings = {
+        "backend": args.backend, "link": args.link, "latency_s": args.latency_s,
+        "impair": args.impair, "jitter": args.jitter, "charge_compute": args.charge_compute,
+    }  # fmt: skip
+    jobs: list[BatchJob] = []
     names: dict[str, str] = {}
     files: dict[str, str] = {}
     for path in args.scenarios:
@@ -427,7 +427,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
                              "once per seed")  # fmt: skip
         files[real] = path
         try:
-            sc = load_scenario(path)
+            sc, sha = read_scenario(path)
             check_backend(sc, args.backend)
         except ScenarioError as exc:
             raise UsageError(str(exc)) from None
@@ -436,30 +436,34 @@ def cmd_batch(args: argparse.Namespace) -> int:
             raise UsageError(f"{path}: name: {sc.name!r} is also the name of "
                              f"{names[sc.name]} (runs are filed by name and seed)")  # fmt: skip
         for seed in seeds if seeds is not None else (sc.seed,):
-            run_sc = sc.with_seed(seed)
-            if args.jitter:
-                from sitl_bridge.scenario_gen import jitter
-
-                run_sc = jitter(run_sc, seed)
-            jobs.append((run_sc, args.backend, args.link, batch_options))
+            try:
+                spec = RunSpec.of(sc, seed=seed, scenario_sha256=sha, **settings)
+            except RunSpecError as exc:
+                raise UsageError(exc.as_option()) from None
+            jobs.append(BatchJob(spec))
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise UsageError(f"--out: {args.out} exists and is not a directory")
-    outputs = {"batch.csv", "batch.png", *(run_file(s.name, s.seed, b) for s, b, *_ in jobs)}
+    outputs = {"batch.csv", "batch.png", *(j.run_file for j in jobs)}
     try:  # before flying: the batch must not end in an unwritable directory
         check_output_dir(args.out, sorted(outputs, key=len, reverse=True))
     except OutputError as exc:
         raise UsageError(f"--out: {exc}") from None
+    if args.resume and args.force:
+        raise UsageError("--resume and --force: one or the other (keep the runs, or remove them)")
     progress = _Progress(f"batch ({args.backend})", len(jobs), unit="run")
     watch_signals()
     try:
         rows = run_batch(
             jobs, args.out, args.workers, args.ray, use_ray=args.ray is not None,
             on_done=lambda _row: progress.update(progress.shown + 1), resume=args.resume,
+            force=args.force, notes=lambda line: print(line, file=sys.stderr),
         )  # fmt: skip
     except RayError as exc:
         raise UsageError(f"--ray: {exc}") from None
     except ResumeError as exc:
         raise UsageError(f"--resume: {exc}") from None
+    except (BatchDirError, DirectoryLockedError) as exc:
+        raise UsageError(f"--out: {exc}") from None
     except OSError as exc:
         raise UsageError(
             f"--out: cannot write {exc.filename or args.out}: {exc.strerror or exc}"
@@ -504,13 +508,13 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if args.out:
-        parent = os.path.dirname(os.path.abspath(args.out))
-        if not os.path.isdir(parent) or os.path.isdir(args.out):
-            raise UsageError(f"--out: cannot write {args.out}")
-        tmp = os.path.join(parent, f".{os.path.basename(args.out)}.tmp")
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, args.out)
+        from sitl_bridge.outputs import write_atomic
+
+        try:
+            write_atomic(args.out, text)
+        except OSError as exc:  # read-only, full, a directory, a FIFO: nothing left behind
+            raise UsageError(f"--out: {exc}") from None
+        print(f"wrote {args.out}", file=sys.stderr)
     else:
         sys.stdout.write(text)
     return 0
@@ -602,6 +606,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
     except SystemExit as exc:  # --help (0) or a usage error (2), already printed
         return int(exc.code or 0)
     try:
+        from sitl_bridge.runspec import check_altitudes
+
+        check_altitudes(opts.altitudes)
         identify.check_args(opts)
     except ValueError as exc:
         raise UsageError(f"identify: {exc}") from None
@@ -739,7 +746,11 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     batch.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="scenario files")
-    batch.add_argument("--seeds", metavar="A:B", help="seeds A..B-1 (default: each file's)")
+    batch.add_argument(
+        "--seeds", metavar="A:B",
+        help="the seeds A, A+1, ..., B-1 (B excluded, as Python's range: 1:101 is the 100 seeds "
+        "1..100), or N for the one seed N (default: each file's own seed)",
+    )  # fmt: skip
     batch.add_argument("--backend", choices=("kinematic", "jsbsim"), default="kinematic")
     batch.add_argument(
         "--workers", type=int, help="worker processes (default: one per core; 1: none)"
@@ -760,7 +771,14 @@ def build_parser() -> argparse.ArgumentParser:
     batch.add_argument("--no-plot", action="store_true", help="skip batch.png")
     batch.add_argument(
         "--resume", action="store_true",
-        help="keep the runs DIR/batch.csv already has (without error) and run only the others",
+        help="keep the runs DIR/batch.csv already has (without error, with the same scenario "
+        "file and settings, valid numbers and their run file) and run only the others; a DIR "
+        "that holds a batch needs --resume or --force",
+    )  # fmt: skip
+    batch.add_argument(
+        "--force", action="store_true",
+        help="remove the batch DIR already holds (batch.csv, batch.png, runs/*.json) and start "
+        "again",
     )  # fmt: skip
     batch.set_defaults(func=cmd_batch)
 

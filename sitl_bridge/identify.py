@@ -528,9 +528,9 @@ def write_identified(result: dict[str, Any], path: str | Path, command: str = ""
     p.parent.mkdir(parents=True, exist_ok=True)
     header = "# Model (1) identified for JSBSim's F-16 under our autopilot"
     header += f": {command}\n" if command else ".\n"
-    tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(header + yaml.safe_dump(result, sort_keys=False))
-    tmp.replace(p)
+    from sitl_bridge.outputs import write_atomic
+
+    write_atomic(p, header + yaml.safe_dump(result, sort_keys=False))
 
 
 def build_parser(

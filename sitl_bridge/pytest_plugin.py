@@ -2,21 +2,39 @@
 user's own test suite and check that engagements stay simultaneous.
 
     def test_my_fleet(sitl_run):
-        result = sitl_run("scenarios/my.yaml", backend="jsbsim")
+        result = sitl_run("my.yaml", backend="jsbsim")  # my.yaml beside this test file
         assert result.all_engaged
         assert result.max_spread_s <= 0.05 and result.max_miss_m <= 30.0
 
-``sitl_run(scenario_path, backend="kinematic", link=None, seed=None, **options)`` flies the
-scenario to its end and returns a :class:`SitlResult`; ``options`` go to
-:func:`sitl_bridge.runner.run` (``link_options``, ``realtime``, ``record_every_s``). The
-command-line option ``--sitl-backend kinematic|jsbsim`` switches every such run of a suite to
-that backend (its default link with it, unless a test names one)."""
+``sitl_run(scenario_path, backend="kinematic", link=None, seed=None, *, latency_s=None,
+impair=None, jitter=False, realtime=None, record_every_s=0.5, charge_compute=False)`` flies
+the scenario to its end and returns a :class:`SitlResult`:
+
+- ``scenario_path``: a relative path is taken from the folder of the test file that asks for
+  the fixture (as ``request.path.parent``), wherever pytest runs from; an absolute one as it is;
+- ``backend``: ``kinematic`` or ``jsbsim``; ``link``: ``direct`` or ``mavlink`` (None: the
+  backend's default, mavlink on jsbsim); ``seed``: replaces the file's;
+- ``latency_s``: seconds each way on the mavlink link (None: 0.05 on mavlink, 0 on direct);
+  ``impair``: what the mavlink link does to datagrams, ``"loss=0.1,dup=0.05,reorder=0.05,
+  delay=0.02,jitter=0.01"`` (any subset) or an ``ImpairSpec``; ``jitter``: move every start
+  by the seed as ``batch --jitter`` does; ``realtime``: follow the wall clock at this factor
+  (0.01..1000; None: lockstep); ``record_every_s``: trajectory rows; ``charge_compute``:
+  setpoints take effect after the decision's wall time.
+
+Every setting is checked once, by :class:`~sitl_bridge.runspec.RunSpec`, with the bounds the
+command line has: a bad one (``realtime=0``, ``latency_s=float("nan")``) raises
+:class:`~sitl_bridge.runspec.RunSpecError` naming it and its range, before anything flies.
+
+Every test that uses the fixture gets the ``sitl`` marker (``pytest -m "not sitl"`` leaves
+them out). The command-line option ``--sitl-backend kinematic|jsbsim`` switches every such run
+of a suite to that backend (its default link with it, unless a test names one)."""
 
 from __future__ import annotations
 
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -46,22 +64,47 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     )
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line(
+        "markers", "sitl: flies a scenario through the sitl_run fixture (sitl-bridge)"
+    )
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        if "sitl_run" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.sitl)
+
+
 def fly(
     scenario_path: str | os.PathLike[str],
     backend: str = "kinematic",
     link: str | None = None,
     seed: int | None = None,
-    **options: Any,
+    *,
+    latency_s: float | None = None,
+    impair: Any = None,
+    jitter: bool = False,
+    realtime: float | None = None,
+    record_every_s: float = 0.5,
+    charge_compute: bool = False,
+    base_dir: str | os.PathLike[str] | None = None,
 ) -> SitlResult:
-    """One run, as the ``sitl_run`` fixture does it (usable without pytest too)."""
+    """One run, as the ``sitl_run`` fixture does it (usable without pytest too): a relative
+    ``scenario_path`` is taken from ``base_dir`` (None: the working directory)."""
     from sitl_bridge.report import summary
     from sitl_bridge.runner import run
-    from sitl_bridge.scenario import load_scenario
+    from sitl_bridge.runspec import RunSpec
 
-    scenario = load_scenario(scenario_path)
-    if seed is not None:
-        scenario = scenario.with_seed(seed)
-    result = run(scenario, backend, link=link, **options)
+    path = Path(scenario_path)
+    if base_dir is not None and not path.is_absolute():
+        path = Path(base_dir) / path
+    spec = RunSpec.from_file(
+        path, seed=seed, backend=backend, link=link, latency_s=latency_s, impair=impair,
+        jitter=jitter, realtime=realtime, record_every_s=record_every_s,
+        charge_compute=charge_compute,
+    )  # fmt: skip
+    result = run(spec)
     engaged = [a for a in result.attempts if a.engaged]
     summ = summary(result)
     return SitlResult(
@@ -77,16 +120,19 @@ def fly(
 
 @pytest.fixture
 def sitl_run(request: pytest.FixtureRequest) -> Callable[..., SitlResult]:
-    """``sitl_run(scenario_path, backend="kinematic", link=None, seed=None, **options)``."""
+    """``sitl_run(scenario_path, backend="kinematic", link=None, seed=None, *, latency_s=None,
+    impair=None, jitter=False, realtime=None, record_every_s=0.5, charge_compute=False)``: a
+    relative ``scenario_path`` is taken from this test file's folder."""
     forced = request.config.getoption("--sitl-backend", default=None)
+    here = Path(request.path).parent
 
     def _run(
         scenario_path: str | os.PathLike[str],
         backend: str = "kinematic",
         link: str | None = None,
         seed: int | None = None,
-        **options: Any,
+        **settings: Any,
     ) -> SitlResult:
-        return fly(scenario_path, forced or backend, link, seed, **options)
+        return fly(scenario_path, forced or backend, link, seed, base_dir=here, **settings)
 
     return _run

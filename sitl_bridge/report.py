@@ -1,19 +1,20 @@
 """Output files of a run: ``summary.json``, ``trajectory.csv``, ``trajectory.png``.
 
-Every file is written to a temporary name and renamed into place, so a directory never holds a
-half-written file. matplotlib is imported only for the figure."""
+Every file is written through :mod:`sitl_bridge.outputs` (a temporary file renamed into place,
+nothing written through a link or into a FIFO), so a directory never holds a half-written
+file. matplotlib is imported only for the figure."""
 
 from __future__ import annotations
 
 import csv
 import io
 import json
-import os
 from pathlib import Path
 from typing import Any
 
+from sitl_bridge.outputs import OutputError, write_atomic, write_files_together
 from sitl_bridge.runner import RunResult
-from sitl_bridge.safety import OutputError, json_safe, write_files_together
+from sitl_bridge.safety import json_safe
 
 TRAJECTORY_COLUMNS = (
     "time_s", "vehicle", "x_m", "y_m", "altitude_m", "heading_deg", "speed_mps", "state", "target",
@@ -69,12 +70,6 @@ def summary(result: RunResult) -> dict[str, Any]:
     }
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
-
-
 def trajectory_csv(result: RunResult) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -90,7 +85,7 @@ def trajectory_csv(result: RunResult) -> str:
 
 def plot_trajectory(result: RunResult, path: Path) -> None:
     """The paper's kind of figure: targets (+), start poses (o and a heading tick), paths."""
-    _write_atomic(path, trajectory_png(result))
+    write_atomic(path, trajectory_png(result))
 
 
 def trajectory_png(result: RunResult) -> bytes:

@@ -25,6 +25,7 @@ from planners.strategy import AttemptRecord, Decision, Replan, Strategy, Vehicle
 from sitl_bridge import compiled
 from sitl_bridge.airframes import altitude_warnings, planning_types
 from sitl_bridge.link import Link, make_link
+from sitl_bridge.runspec import DEFAULT_LATENCY_S, DEFAULT_RECORD_EVERY_S, RunSpec, default_link
 from sitl_bridge.safety import ignore_sigint
 from sitl_bridge.scenario import Scenario
 from sitl_bridge.world.base import Backend, VehicleInit
@@ -32,8 +33,8 @@ from sitl_bridge.world.referee import Judgement
 from sitl_bridge.world.world import BACKENDS, World, make_backend
 
 __all__ = [
-    "BACKENDS", "RunResult", "altitude_warnings", "make_backend", "planning_types", "run",
-    "worker_pool",
+    "BACKENDS", "DEFAULT_LATENCY_S", "RunResult", "RunSpec", "altitude_warnings", "default_link",
+    "make_backend", "planning_types", "run", "worker_pool",
 ]  # fmt: skip
 
 
@@ -130,9 +131,6 @@ def _noop(x: int) -> int:
     return x
 
 
-DEFAULT_LATENCY_S = 0.05  # each way, on the mavlink link
-
-
 def with_latency(impair: Any, latency_s: float) -> Any:
     """An impairment spec (or its text) with ``latency_s`` more delay."""
     from sitl_bridge.mavlink.impair import ImpairSpec
@@ -141,18 +139,12 @@ def with_latency(impair: Any, latency_s: float) -> Any:
     return replace(spec, delay=spec.delay + latency_s)
 
 
-def default_link(backend: str) -> str:
-    """``mavlink`` on JSBSim (the project's purpose: real aircraft, real link), ``direct`` on the
-    kinematic backend."""
-    return "mavlink" if backend == "jsbsim" else "direct"
-
-
 def run(
-    scenario: Scenario,
+    scenario: Scenario | RunSpec,
     backend: str | Backend = "kinematic",
     map_fn: MapFn = map,
     parallel_tasks: int = 1,
-    record_every_s: float = 0.5,
+    record_every_s: float = DEFAULT_RECORD_EVERY_S,
     progress: Callable[[float], None] | None = None,
     link: str | None = None,
     link_options: dict[str, Any] | None = None,
@@ -160,19 +152,48 @@ def run(
     latency_s: float | None = None,
     charge_compute: bool = False,
 ) -> RunResult:
-    """Fly one scenario to its end (all targets engaged, the rest unengageable, or
-    ``planner.max_time_s``). ``backend``: a name, or a backend object (tests); ``link``: None
-    for the backend's default (:func:`default_link`); ``link_options`` go to the MAVLink link
-    (``gcs``, ``tlog``, ...); ``realtime``: follow the wall clock at this factor instead of
-    lockstep; ``latency_s``: each way on the MAVLink link (None: :data:`DEFAULT_LATENCY_S` on
-    ``mavlink``, 0 on ``direct``); ``charge_compute``: setpoints computed from the telemetry at
-    t take effect at t plus the decision's measured wall time, rounded up to whole frames
-    (realistic, not bit-for-bit repeatable)."""
+    """Fly one run to its end (all targets engaged, the rest unengageable, or
+    ``planner.max_time_s``). ``scenario``: a :class:`~sitl_bridge.runspec.RunSpec` (then the
+    settings below must be left as they are, and ``backend`` may only be a backend object of
+    the spec's backend, for tests), or a scenario with the settings, from which a spec is made
+    (and validated: :class:`~sitl_bridge.runspec.RunSpecError`). ``backend``: a name, or a
+    backend object (tests); ``link``: None for the backend's default (:func:`default_link`);
+    ``link_options`` go to the MAVLink link (``gcs``, ``tlog``, ``impair``, ...); ``realtime``:
+    follow the wall clock at this factor instead of lockstep; ``latency_s``: each way on the
+    MAVLink link (None: :data:`DEFAULT_LATENCY_S` on ``mavlink``, 0 on ``direct``);
+    ``charge_compute``: setpoints computed from the telemetry at t take effect at t plus the
+    decision's measured wall time, rounded up to whole frames (realistic, not bit-for-bit
+    repeatable)."""
+    if isinstance(scenario, RunSpec):
+        spec = scenario
+    else:
+        opts = dict(link_options or {})
+        named = {k: opts.pop(k) for k in ("gcs", "tlog", "impair", "allow_sysids",
+                                           "signing_key") if k in opts}  # fmt: skip
+        spec = RunSpec(
+            scenario, backend if isinstance(backend, str) else backend.name, link, latency_s,
+            realtime=realtime, record_every_s=record_every_s, charge_compute=charge_compute,
+            link_extra=opts, **named,
+        )  # fmt: skip
+    if isinstance(backend, str):
+        backend = spec.backend
+    return _run(spec, backend, map_fn, parallel_tasks, progress)
+
+
+def _run(
+    spec: RunSpec,
+    backend: str | Backend,
+    map_fn: MapFn,
+    parallel_tasks: int,
+    progress: Callable[[float], None] | None,
+) -> RunResult:
+    scenario = spec.scenario
+    record_every_s, realtime = spec.record_every_s, spec.realtime
     wall0 = time.perf_counter()
     _warm_solvers()
     cfg = scenario.planner
     world = World(scenario, backend)
-    link_name = link or default_link(world.name)
+    link_name = spec.link
     types = planning_types(scenario, world.name)
     targets = tuple(TargetNow(t.id, t.x_m, t.y_m, t.required) for t in scenario.targets)
     strategy = Strategy(
@@ -181,14 +202,7 @@ def run(
         targets,
         map_fn,
     )  # fmt: skip
-    opts = dict(link_options or {})
-    if link_name == "mavlink" and realtime is not None:
-        opts.setdefault("lockstep", False)
-    if link_name == "mavlink":
-        opts["impair"] = with_latency(opts.get("impair"), DEFAULT_LATENCY_S if latency_s is None
-                                      else latency_s)  # fmt: skip
-    elif latency_s:
-        raise ValueError("latency needs the mavlink link (the direct link has none)")
+    opts = spec.link_options()
     lk: Link = make_link(link_name, world, **opts)
     rows: list[TrajectoryRow] = []
     replans = 0
@@ -229,7 +243,7 @@ def run(
             if out.done or t >= cfg.max_time_s:
                 break
             hold = 0.0
-            if charge_compute:  # the decision's own time, in whole frames
+            if spec.charge_compute:  # the decision's own time, in whole frames
                 hold = math.ceil(compute_s / frame_s - 1e-9) * frame_s
             pending.append((t + hold, out.setpoints))
             t_end = t + dt

@@ -4,7 +4,7 @@
   (not a FIFO, a terminal or ``/dev/zero``, which would block or grow without bound);
 * :func:`check_output_dir`: the output directory can be made and the named files written into
   it, checked before a run flies (it leaves nothing behind);
-* :func:`write_files_together`: several files appear together or not at all;
+* :func:`write_files_together` (from :mod:`sitl_bridge.outputs`): several files together;
 * :func:`ignore_sigint` and :func:`terminate_pool`: Ctrl-C is the parent's to handle; pool workers
   ignore it and the parent ends them;
 * :func:`json_safe`: floats that JSON cannot carry (NaN, infinities) become ``null``.
@@ -21,6 +21,9 @@ import threading
 from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
+
+from sitl_bridge.outputs import OutputError as OutputError  # re-exported: defined there
+from sitl_bridge.outputs import write_files_together as write_files_together
 
 
 def max_workers() -> int:
@@ -71,13 +74,6 @@ def _size(n: int) -> str:
     if n >= 1024 * 1024:
         return f"{n / (1024 * 1024):.3g} MiB"
     return f"{n / 1024:.3g} KiB" if n >= 1024 else f"{n} bytes"
-
-
-class OutputError(OSError):
-    """An output directory or file that cannot be written; ``str()`` is one line."""
-
-    def __str__(self) -> str:
-        return self.strerror or super().__str__()
 
 
 def _reason(exc: OSError) -> str:
@@ -158,40 +154,6 @@ def _probe(path: Path) -> None:
         finally:
             os.close(fd)
             path.unlink(missing_ok=True)
-
-
-def write_files_together(out_dir: str | os.PathLike[str], files: Mapping[str, bytes]) -> None:
-    """Write every ``name: data`` of ``files`` into ``out_dir`` (made if missing): all to
-    temporary names first, then renamed into place, so that either every file is new or (on an
-    error, raised as :class:`OutputError`) none is and no temporary file is left."""
-    out = Path(out_dir)
-    tmps: list[tuple[Path, Path]] = []
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        for name, data in files.items():
-            final = out / name
-            tmp = final.with_name(f".{final.name}.tmp")
-            tmps.append((tmp, final))
-            tmp.write_bytes(data)
-        for _, final in tmps:
-            if final.is_dir():
-                raise IsADirectoryError(21, "Is a directory", str(final))
-        done = []
-        try:
-            for tmp, final in tmps:
-                os.replace(tmp, final)
-                done.append(final)
-        except BaseException:
-            for final in done:  # none of this set, rather than a mix of two runs
-                final.unlink(missing_ok=True)
-            raise
-    except BaseException as exc:  # an OSError, or Ctrl-C while writing
-        for tmp, _ in tmps:
-            tmp.unlink(missing_ok=True)
-        if not isinstance(exc, OSError):
-            raise
-        where = exc.filename or out
-        raise OutputError(0, f"cannot write {where}: {_reason(exc)}") from None
 
 
 def ignore_sigint() -> None:

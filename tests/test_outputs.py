@@ -18,6 +18,8 @@ from scenario_texts import TINY
 
 import sitl_bridge.batch as batch_mod
 from sitl_bridge.cli import main
+from sitl_bridge.outputs import LOCK_NAME
+from sitl_bridge.runspec import BatchJob, RunSpec
 from sitl_bridge.safety import OutputError, check_output_dir, write_files_together
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -119,12 +121,12 @@ def test_no_plot_into_an_old_directory_removes_its_png(tmp_path, tiny, capsys):
 def _failing_run(fail_seeds: set[int], calls: list[int] | None = None):
     from sitl_bridge.runner import run as real
 
-    def fake(scenario, backend, **kw):
+    def fake(spec, *args, **kw):
         if calls is not None:
-            calls.append(scenario.seed)
-        if scenario.seed in fail_seeds:  # what a CasADi failure looks like
+            calls.append(spec.seed)
+        if spec.seed in fail_seeds:  # what a CasADi failure looks like
             raise RuntimeError(".../casadi/core/function.cpp: Error in Function::call for 'nlp'")
-        return real(scenario, backend, **kw)
+        return real(spec, *args, **kw)
 
     return fake
 
@@ -161,7 +163,8 @@ def test_rows_are_appended_as_runs_finish(tmp_path, tiny):
             seen.append([r["seed"] for r in csv.DictReader(f)])
         assert (out / "runs" / f"tiny_seed{row.seed}_kinematic.json").exists()
 
-    batch_mod.run_batch([(sc.with_seed(s), "kinematic") for s in (1, 2)], out, 1, on_done=on_done)
+    jobs = [BatchJob(RunSpec(sc.with_seed(s))) for s in (1, 2)]
+    batch_mod.run_batch(jobs, out, 1, on_done=on_done)
     assert seen == [["1"], ["1", "2"]]
 
 
@@ -250,7 +253,8 @@ def test_a_signal_ends_run_and_batch_with_one_line_and_no_half_written_file(
     if command == "run":
         assert not out.exists()
         return
-    assert not [p for p in out.rglob("*") if p.name.startswith(".")]  # no temporary file
+    temporaries = [p for p in out.rglob("*") if p.name.startswith(".") and p.name != LOCK_NAME]
+    assert not temporaries  # no temporary file (the lock file stays: removing it would race)
     rows = list(csv.DictReader((out / "batch.csv").open()))
     assert {(r["scenario"], r["seed"]) for r in rows} == {("tiny", str(s)) for s in range(3)}
     assert all(not r["error"] and r["all_engaged"] == "True" for r in rows)
@@ -331,7 +335,7 @@ def test_an_interrupt_a_solver_reports_as_its_error_still_ends_the_batch(tmp_pat
     from sitl_bridge import safety
     from sitl_bridge.scenario import load_scenario
 
-    def swallowing_run(scenario, backend, **kw):
+    def swallowing_run(spec, *args, **kw):
         try:
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(1)
@@ -346,7 +350,7 @@ def test_an_interrupt_a_solver_reports_as_its_error_still_ends_the_batch(tmp_pat
         with pytest.MonkeyPatch.context() as mp:
             mp.setattr(batch_mod, "run", swallowing_run)
             with pytest.raises(KeyboardInterrupt):
-                batch_mod.run_one((load_scenario(tiny), "kinematic"))
+                batch_mod.run_one(BatchJob(RunSpec(load_scenario(tiny))))
     finally:
         signal.signal(signal.SIGINT, old)
         signal.signal(signal.SIGTERM, old_term)

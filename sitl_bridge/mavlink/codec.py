@@ -12,10 +12,8 @@ import os
 import select
 import socket
 import struct
-import tempfile
 from collections.abc import Iterable
 from dataclasses import dataclass
-from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -187,10 +185,10 @@ class TlogWriter:
     file is complete or absent; :meth:`abort` removes the temporary file."""
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
-        self.path = Path(path)
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", dir=self.path.parent or ".")
-        self._tmp = Path(tmp)
-        self._f = os.fdopen(fd, "wb", buffering=1 << 20)
+        from sitl_bridge.outputs import AtomicFile
+
+        self._file = AtomicFile(path, buffering=1 << 20)  # refuses a FIFO, a device, a link
+        self.path = self._file.path
         self._pack = struct.Struct(">Q").pack
         self.frames = 0
 
@@ -198,23 +196,17 @@ class TlogWriter:
         """``data``: one datagram (it may hold several frames: each gets its own stamp)."""
         stamp = self._pack(round((TLOG_EPOCH_S + sim_time_s) * 1e6))
         for frame in split_frames(data):
-            self._f.write(stamp)
-            self._f.write(frame)
+            self._file.write(stamp + frame)
             self.frames += 1
 
     def close(self) -> None:
-        if self._f.closed:
-            return
-        self._f.close()
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(self._tmp, 0o666 & ~umask)  # as an ordinary file (mkstemp makes it 0600)
-        os.replace(self._tmp, self.path)
+        """Complete the file (:class:`~sitl_bridge.outputs.OutputError` when it cannot be, a
+        full disk for one; then nothing is left)."""
+        if not self._file.closed:
+            self._file.commit()
 
     def abort(self) -> None:
-        if not self._f.closed:
-            self._f.close()
-        self._tmp.unlink(missing_ok=True)
+        self._file.abort()
 
 
 def split_frames(data: bytes) -> list[bytes]:
