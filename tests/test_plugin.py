@@ -89,3 +89,66 @@ def test_a_wheel_in_a_fresh_venv_runs_a_users_suite(tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "1 passed" in proc.stdout
     assert str(env_dir) in proc.stdout.split("FROM", 1)[1]  # the wheel, not the checkout
+
+
+# ------------------------------------------------------------------ issue 21 (7), 17 (9)
+
+
+@pytest.mark.parametrize(
+    "setting,value,says",
+    [
+        ("realtime", 0, "realtime: simulated seconds per wall second: a number in 0.01..1000"),
+        ("realtime", -1, "realtime: "),
+        ("realtime", 1e-9, "realtime: "),
+        ("realtime", float("inf"), "realtime: "),
+        ("latency_s", float("nan"), "latency_s: seconds each way: a number in 0..10, got nan"),
+        ("latency_s", -3, "latency_s: "),
+        ("record_every_s", float("nan"), "record_every_s: "),
+        ("record_every_s", 0, "record_every_s: "),
+        ("impair", "loss=2", "impair: loss: a probability in 0..1"),
+        ("impair", "loss=nan", "impair: "),
+    ],
+)
+def test_sitl_run_refuses_bad_settings_before_flying(sitl_run, tmp_path, setting, value, says):
+    """The plugin checks through RunSpec, with the command line's bounds: realtime=0 was a
+    ZeroDivisionError, 1e-9 a hang, latency_s=nan a run that engaged nothing."""
+    from sitl_bridge.runspec import RunSpecError
+
+    path = tmp_path / "pair.yaml"
+    path.write_text(PAIR)
+    link = "mavlink" if setting in ("latency_s", "impair") else None
+    with pytest.raises(RunSpecError) as info:
+        sitl_run(path, link=link, **{setting: value})
+    assert str(info.value).startswith(says)
+
+
+@pytest.mark.slow  # 3.5 s measured
+def test_sitl_run_has_documented_link_settings_and_no_link_options(sitl_run, tmp_path):
+    path = tmp_path / "pair.yaml"
+    path.write_text(PAIR)
+    r = sitl_run(path, link="mavlink", latency_s=0.1, impair="dup=0.2", jitter=True, seed=4)
+    assert r.all_engaged and r.summary["link"] == "mavlink"
+    assert r.summary["link_stats"]["to_ground_duplicated"] > 0  # the impairment took effect
+    assert "delay=0.1" in r.summary["link_stats"]["impair"]  # the latency with it
+    moved = r.run.starts[0]
+    assert (moved.x_m, moved.y_m) != (0.0, 0.0)  # jittered by the seed
+    with pytest.raises(TypeError):
+        sitl_run(path, link_options={"impair": "loss=0.1"})
+
+
+@pytest.mark.slow  # two inner sessions, 15 s measured
+def test_relative_paths_are_the_test_files_and_tests_are_marked_sitl(pytester):
+    """`pytest sub/test_x.py` from the parent: "pair.yaml" is sub/pair.yaml. The `sitl` marker
+    is registered (no warning under --strict-markers) and deselects these tests."""
+    sub = pytester.mkdir("sub")
+    (sub / "pair.yaml").write_text(PAIR)
+    (sub / "test_x.py").write_text(
+        "def test_flies(sitl_run):\n"
+        "    assert sitl_run('pair.yaml').all_engaged\n"
+        "def test_plain():\n"
+        "    pass\n"
+    )
+    ran = pytester.runpytest("--strict-markers", "-p", "no:cacheprovider", "sub/test_x.py")
+    ran.assert_outcomes(passed=2)
+    left_out = pytester.runpytest("-m", "not sitl", "-p", "no:cacheprovider", "sub/test_x.py")
+    left_out.assert_outcomes(passed=1, deselected=1)
