@@ -179,3 +179,74 @@ def test_run_out_must_be_a_directory(tmp_path, capsys):
     (tmp_path / "file").write_text("x")
     assert main(["run", str(path), "--out", str(tmp_path / "file")]) == 2
     assert "is not a directory" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ issue 17 (9): one set of bounds
+
+
+@pytest.mark.parametrize(
+    "argv,start",
+    [
+        (["run", "{s}", "--realtime", "1e-9"], "error: --realtime: simulated seconds per wall "
+         "second: a number in 0.01..1000, got 1e-09"),
+        (["run", "{s}", "--realtime", "nan"], "error: --realtime: "),
+        (["run", "{s}", "--link", "mavlink", "--latency-s", "nan"], "error: --latency-s: "),
+        (["run", "{s}", "--link", "mavlink", "--latency-s", "-3"], "error: --latency-s: "),
+        (["run", "{s}", "--latency-s", "0.2"], "error: --latency-s: needs the mavlink link"),
+        (["run", "{s}", "--link", "mavlink", "--impair", "jitter=inf"], "error: --impair: "),
+        (["batch", "{s}", "--link", "mavlink", "--latency-s", "inf"], "error: --latency-s: "),
+        (["serve", "{s}", "--realtime", "5e-324"], "error: --realtime: "),
+        (["serve", "{s}", "--max-time-s", "nan"], "error: --max-time-s: "),
+        (["plan", "{s}", "--connect", "udpout:127.0.0.1:14560", "--discover-timeout-s", "nan"],
+         "error: --discover-timeout-s: "),
+        (["plan", "{s}", "--connect", "udpout:127.0.0.1:14560", "--discover-timeout-s", "inf"],
+         "error: --discover-timeout-s: "),
+        (["plan", "{s}", "--connect", "udpout:127.0.0.1:14560", "--realtime", "0"],
+         "error: --realtime: "),
+        (["solve", "--pose", "0,0,1e300,135", "--target", "9000,0"],
+         "error: --pose: heading: compass degrees: a number in -360..360"),
+        (["identify", "f16", "--altitudes", *[str(1000 + k) for k in range(5701)]],
+         "error: identify: altitudes: 1..12 altitudes"),
+    ],
+)  # fmt: skip
+def test_every_number_has_the_same_bounds_wherever_it_enters(tmp_path, capsys, argv, start):
+    """These hung (realtime 1e-9, 5e-324, a nan discovery timeout) or were taken as they came
+    (5,701 identification altitudes, a heading of 1e300): now one line, exit 2, nothing run."""
+    path = tmp_path / "small.yaml"
+    path.write_text(SMALL)
+    out = tmp_path / "never"
+    argv = [a.replace("{s}", str(path)) for a in argv]
+    if argv[0] in ("run", "batch"):
+        argv += ["--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(start), err
+    assert not out.exists()
+
+
+def test_a_run_spec_key_changes_with_every_setting_and_the_file(tmp_path):
+    from sitl_bridge.runspec import RunSpec, RunSpecError
+
+    path = tmp_path / "small.yaml"
+    path.write_text(SMALL)
+    base = RunSpec.from_file(path)
+    assert base.link == "direct" and base.latency_s == 0.0 and base.seed == 4
+    assert RunSpec.from_file(path).key == base.key  # the same run, the same key
+    others = [
+        RunSpec.from_file(path, seed=5),
+        RunSpec.from_file(path, link="mavlink"),
+        RunSpec.from_file(path, link="mavlink", latency_s=0.2),
+        RunSpec.from_file(path, link="mavlink", impair="loss=0.1"),
+        RunSpec.from_file(path, jitter=True),
+        RunSpec.from_file(path, backend="jsbsim"),
+        RunSpec.from_file(path, charge_compute=True),
+        RunSpec.from_file(path, record_every_s=1.0),
+    ]
+    keys = {base.key, *(o.key for o in others)}
+    assert len(keys) == 1 + len(others)
+    path.write_text(SMALL + "# a comment\n")
+    assert RunSpec.from_file(path).key != base.key  # the file's bytes, not only its meaning
+    with pytest.raises(RunSpecError, match="backend: one of kinematic, jsbsim"):
+        RunSpec(base.scenario, backend="xplane")
+    with pytest.raises(RunSpecError, match=r"^realtime: "):
+        RunSpec(base.scenario, realtime=float("nan"))

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pytest
 from scenario_texts import PAIR, TINY
+from test_outputs import _one_error_line
 
 import sitl_bridge.batch as batch_mod
 from sitl_bridge.cli import main
@@ -46,10 +47,7 @@ def _cli(*argv: str, timeout: float = 60, cwd: Path = ROOT) -> subprocess.Comple
 
 
 def _error_line(proc: subprocess.CompletedProcess) -> str:
-    assert proc.returncode == 2, proc.stdout + proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
-    return lines[0]
+    return _one_error_line(proc, "error: ")
 
 
 @pytest.fixture
