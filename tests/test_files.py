@@ -163,6 +163,18 @@ def test_the_tlog_on_a_full_disk_is_an_error_and_absent(full_fs):
 # ------------------------------------------------------------------ commands
 
 
+def test_run_tlog_onto_a_full_disk_is_one_error_and_leaves_nothing(full_fs, tmp_path, tiny):
+    """The old writer's close() failed before its rename and left a partial temporary file."""
+    (full_fs / "filler").write_bytes(b"z" * 60_000)  # the tiny run's tlog: 38.6 KB measured
+    out = tmp_path / "o"
+    proc = _cli("run", tiny, "--link", "mavlink", "--tlog", full_fs / "run.tlog", "--out", out,
+                "--no-plot")  # fmt: skip
+    line = _error_line(proc)
+    assert line.startswith(f"error: --tlog: cannot write {full_fs / 'run.tlog'}: No space left")
+    assert [p.name for p in full_fs.iterdir()] == ["filler"]
+    assert not out.exists()
+
+
 def test_scenario_random_out_on_a_full_or_read_only_location(full_fs, tmp_path):
     (full_fs / "filler").write_bytes(b"z" * 60_000)
     big = ["scenario", "random", "--vehicles", "250", "--targets", "50", "--seed", "1"]
