@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 from planners.model import BUILTIN_TYPES, CommandPlan, RatePlan, State, compass_deg_to_theta
 
 if TYPE_CHECKING:
+    from sitl_bridge.runspec import RunSpec
     from sitl_bridge.scenario import Scenario
 
 
@@ -221,7 +222,7 @@ def _workers(workers: int | None, scenario: Scenario) -> int:
     return c.workers if c.use_pool else 1
 
 
-def _run_spec(args: argparse.Namespace, seed: int | None = None):
+def _run_spec(args: argparse.Namespace) -> RunSpec:
     """The :class:`~sitl_bridge.runspec.RunSpec` of ``run``'s options (every number checked
     there, once); a bad scenario or setting is a :class:`UsageError`."""
     from sitl_bridge.runspec import RunSpec, RunSpecError, default_link

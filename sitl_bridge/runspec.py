@@ -19,8 +19,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from typing import TYPE_CHECKING, Any
 
-from sitl_bridge.world.world import BACKENDS
-
 if TYPE_CHECKING:
     from sitl_bridge.mavlink.impair import ImpairSpec
     from sitl_bridge.scenario import Scenario
@@ -145,6 +143,7 @@ class RunSpec:
 
     def __post_init__(self) -> None:
         from sitl_bridge.mavlink.impair import ImpairSpec
+        from sitl_bridge.world.world import BACKENDS  # here: this module stays light to import
 
         set_ = object.__setattr__
         if self.backend not in BACKENDS:
