@@ -53,6 +53,11 @@ def plan(
     from sitl_bridge.runner import _warm_solvers
 
     _warm_solvers()  # build the CasADi problems before the clock runs
+    from sitl_bridge.runspec import check_number  # the bounds every way in has
+
+    realtime = check_number("realtime", realtime)
+    discover_timeout_s = check_number("discover_timeout_s", discover_timeout_s)
+    check_number("heartbeat_timeout_s", heartbeat_timeout_s)
     types = planning_types(scenario, backend)
     ground = GroundStation(
         FlatEarth(scenario.origin.lat_deg, scenario.origin.lon_deg), scenario.origin.alt_m,

@@ -51,6 +51,11 @@ def serve(
     (Ctrl-C: the result says ``interrupted``; the sockets are closed and the .tlog complete).
     ``signing_key``: MAVLink 2 signing (every frame out signed; only correctly signed, fresh
     frames acted on, whatever their sysid)."""
+    from sitl_bridge.runspec import check_number  # the bounds every way in has
+
+    realtime = check_number("realtime", realtime)
+    if max_time_s is not None:
+        max_time_s = check_number("max_time_s", max_time_s)
     world = World(scenario, backend)
     writer = TlogWriter(tlog) if tlog is not None else None
     try:

@@ -250,3 +250,22 @@ def test_a_run_spec_key_changes_with_every_setting_and_the_file(tmp_path):
         RunSpec(base.scenario, backend="xplane")
     with pytest.raises(RunSpecError, match=r"^realtime: "):
         RunSpec(base.scenario, realtime=float("nan"))
+
+
+def test_the_api_of_serve_plan_and_run_has_the_same_bounds(tmp_path):
+    from sitl_bridge import plan, serve
+    from sitl_bridge.runner import run
+    from sitl_bridge.runspec import RunSpecError
+    from sitl_bridge.scenario import parse_scenario
+
+    sc = parse_scenario(SMALL, "small")
+    with pytest.raises(RunSpecError, match=r"^realtime: "):
+        serve.serve(sc, "kinematic", realtime=5e-324)
+    with pytest.raises(RunSpecError, match=r"^max_time_s: "):
+        serve.serve(sc, "kinematic", max_time_s=float("inf"))
+    with pytest.raises(RunSpecError, match=r"^discover_timeout_s: "):
+        plan.plan(sc, ["udpout:127.0.0.1:9"], "kinematic", discover_timeout_s=float("nan"))
+    with pytest.raises(RunSpecError, match=r"^record_every_s: "):
+        run(sc, record_every_s=float("nan"))
+    with pytest.raises(RunSpecError, match=r"^latency_s: "):
+        run(sc, link="mavlink", latency_s=-3)
