@@ -429,8 +429,9 @@ def run_batch(
     say = notes or (lambda _line: None)
     out.mkdir(parents=True, exist_ok=True)
     with lock_directory(out, "batch"):
-        check_destination(csv_path)
-        check_destination(out / "batch.png")
+        (out / "runs").mkdir(exist_ok=True)
+        for name in ("batch.csv", "batch.png", *(j.run_file for j in jobs)):
+            check_destination(out / name)  # before flying: not a FIFO, a device, a link
         found = existing_batch(out)
         if found and not resume and not force:
             raise BatchDirError(
@@ -447,7 +448,6 @@ def run_batch(
         rows: dict[str, BatchRow] = {}
         with contextlib.ExitStack() as stack:  # Ray (when asked for) is shut down however it ends
             ray = stack.enter_context(_RaySession(ray_address, n)) if use_ray and todo else None
-            (out / "runs").mkdir(parents=True, exist_ok=True)
             fresh = not resume or not csv_path.exists()
             if fresh:
                 write_atomic(csv_path, _csv_text([]))

@@ -142,6 +142,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from sitl_bridge.outputs import check_destination
     from sitl_bridge.report import RUN_FILES, engagement_table, write_outputs
     from sitl_bridge.runner import run, worker_pool
     from sitl_bridge.safety import (
@@ -165,6 +166,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     warnings = _check_airframes(scenario, args.backend)
     try:  # before flying: a run must not end in an unwritable directory
         check_output_dir(out_dir, RUN_FILES if not args.no_plot else RUN_FILES[:2])
+        for name in RUN_FILES if os.path.isdir(out_dir) else ():
+            check_destination(os.path.join(out_dir, name))  # not a FIFO, a device, a link
     except OutputError as exc:
         raise UsageError(f"--out: {exc}") from None
     for line in warnings:

@@ -447,3 +447,19 @@ def test_batch_csv_numbers_are_rounded(tmp_path, tiny, capsys):
     assert not long, long  # e.g. 172.45000000000496 before
     (row, _) = list(csv.DictReader(text.splitlines())), None
     assert float(row[0]["end_time_s"]) > 0
+
+
+def test_run_and_batch_outputs_that_are_fifos_fail_before_flying(tmp_path, tiny, capsys):
+    out = tmp_path / "o"
+    out.mkdir()
+    os.mkfifo(out / "trajectory.csv")
+    t0 = time.monotonic()
+    assert main(["run", str(tiny), "--out", str(out), "--workers", "1"]) == 2
+    assert "trajectory.csv exists and is a FIFO" in capsys.readouterr().err
+    b = tmp_path / "b"
+    (b / "runs").mkdir(parents=True)
+    os.mkfifo(b / "runs" / "tiny_seed0_kinematic.json")
+    assert main(["batch", str(tiny), "--seeds", "0", "--out", str(b), "--workers", "1"]) == 2
+    assert "tiny_seed0_kinematic.json exists and is a FIFO" in capsys.readouterr().err
+    assert time.monotonic() - t0 < 30  # a hang guard
+    assert not (b / "batch.csv").exists()
