@@ -86,8 +86,14 @@ def check_destination(path: str | os.PathLike[str]) -> Path:
 
 
 def _umask_mode(mode: int) -> int:
-    umask = os.umask(0)
-    os.umask(umask)
+    """``mode`` as the process's umask leaves it (read from /proc where there is one: setting
+    the umask to read it would change it for every thread for a moment)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            umask = next(int(ln.split()[1], 8) for ln in f if ln.startswith("Umask:"))
+    except (OSError, StopIteration, ValueError, IndexError):
+        umask = os.umask(0)
+        os.umask(umask)
     return mode & ~umask
 
 

@@ -121,6 +121,15 @@ def test_temporaries_are_unpredictable_and_a_planted_link_is_not_followed(tmp_pa
     assert all((tmp_path / n).is_symlink() for n in (".summary.json.tmp",))  # untouched
 
 
+def test_outputs_get_an_ordinary_files_mode_not_mkstemps(tmp_path):
+    old = os.umask(0o027)
+    try:
+        write_atomic(tmp_path / "a.json", b"{}")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(os.stat(tmp_path / "a.json").st_mode) == 0o640  # 0o666 & ~umask
+
+
 def test_append_does_not_block_on_a_fifo_nor_follow_a_link(tmp_path, victim):
     fifo = tmp_path / "batch.csv"
     os.mkfifo(fifo)
