@@ -99,6 +99,12 @@ def fly(
     path = Path(scenario_path)
     if base_dir is not None and not path.is_absolute():
         path = Path(base_dir) / path
+        if not path.exists() and Path(scenario_path).exists():  # the working directory's
+            raise FileNotFoundError(
+                f"sitl_run: {path} does not exist: a relative path is taken from the test "
+                f"file's folder ({base_dir}); {scenario_path} is one from the working "
+                "directory: give it from the test file's folder (or an absolute path)"
+            )
     spec = RunSpec.from_file(
         path, seed=seed, backend=backend, link=link, latency_s=latency_s, impair=impair,
         jitter=jitter, realtime=realtime, record_every_s=record_every_s,

@@ -152,3 +152,12 @@ def test_relative_paths_are_the_test_files_and_tests_are_marked_sitl(pytester):
     ran.assert_outcomes(passed=2)
     left_out = pytester.runpytest("-m", "not sitl", "-p", "no:cacheprovider", "sub/test_x.py")
     left_out.assert_outcomes(passed=1, deselected=1)
+
+
+def test_a_path_from_the_working_directory_says_where_relative_paths_start(tmp_path, monkeypatch):
+    from sitl_bridge.pytest_plugin import fly
+
+    (tmp_path / "pair.yaml").write_text(PAIR)
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(FileNotFoundError, match="from the test file's folder"):
+        fly("pair.yaml", base_dir=tmp_path / "tests")
