@@ -746,7 +746,10 @@ def build_parser() -> argparse.ArgumentParser:
         description=(
             "Run every scenario for every seed (headless, as fast as the CPU allows), in "
             "worker processes or on a Ray cluster. Writes DIR/batch.csv (one row a run) and "
-            "DIR/runs/<scenario>_seed<N>_<backend>.json (each run's summary.json)."
+            "DIR/runs/<scenario>_seed<N>_<backend>.json (each run's summary.json); the printed "
+            "summary and DIR/batch.png are read back from them. One batch at a time in a DIR "
+            "(it is locked while the batch runs); a DIR that already holds a batch needs "
+            "--resume or --force."
         ),
     )
     batch.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="scenario files")
@@ -844,7 +847,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rnd.add_argument("--vehicles", type=int, required=True, metavar="M", help="1..250")
     rnd.add_argument("--targets", type=int, required=True, metavar="Q", help="1..250")
-    rnd.add_argument("--required", metavar="A:B", help="vehicles a target needs (default 1:3)")
+    rnd.add_argument(
+        "--required", metavar="A:B",
+        help="vehicles a target needs, drawn from A to B with both included (a count, unlike "
+        "batch --seeds, whose B is excluded; default 1:3)",
+    )  # fmt: skip
     rnd.add_argument(
         "--types", default="type1,type2",
         help="comma-separated vehicle types to draw from: type1, type2 or an identified "
