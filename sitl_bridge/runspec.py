@@ -76,7 +76,6 @@ BOUNDS: dict[str, Bound] = {
     "impair.delay": Bound(0.0, 10.0, "seconds"),
     "impair.jitter": Bound(0.0, 10.0, "seconds"),
     "heading_deg": Bound(-360.0, 360.0, "compass degrees"),
-    "altitude_m": Bound(300.0, 6000.0, "metres"),
 }
 MAX_ALTITUDES = 12  # identify --altitudes: each one is a set of flights of several minutes
 
@@ -95,12 +94,13 @@ def check_number(key: str, value: Any, bound: str | None = None) -> float:
 
 
 def check_altitudes(values: Any) -> tuple[float, ...]:
-    """``identify --altitudes``: 1..:data:`MAX_ALTITUDES` altitudes within their bounds."""
+    """``identify --altitudes``: 1..:data:`MAX_ALTITUDES` of them (each value's range is the
+    identification's own check, by the airframe)."""
     alts = tuple(values)
     if not 1 <= len(alts) <= MAX_ALTITUDES:
         raise RunSpecError("altitudes", f"1..{MAX_ALTITUDES} altitudes (each takes minutes to "
                                         f"fly), got {len(alts)}")  # fmt: skip
-    return tuple(check_number("altitudes", a, "altitude_m") for a in alts)
+    return alts
 
 
 def default_link(backend: str) -> str:
