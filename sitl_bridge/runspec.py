@@ -17,6 +17,7 @@ import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
+from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -242,7 +243,7 @@ class RunSpec:
             "link_extra": {k: repr(v) for k, v in sorted(self.link_extra.items())},
         }  # fmt: skip
 
-    @property
+    @cached_property
     def key(self) -> str:
         """16 hex digits of a SHA-256 over the scenario file's bytes (or, without a file, the
         scenario itself), its name and every setting."""
