@@ -269,20 +269,26 @@ class _RaySession:
         self.num_cpus = num_cpus
         self.ray = None
 
-    def __enter__(self):
-        import logging
-        import tempfile
-
+    def preflight(self):
+        """Ray importable and, with an address, something listening there (:class:`RayError`
+        saying what when not): checked before the batch's directory is made."""
         try:
             import ray
         except ImportError:
             raise RayError(
                 "Ray is not installed: pip install 'sitl-bridge[ray]' (or pip install ray)"
             ) from None
-        quiet = {"log_to_driver": False, "logging_level": logging.WARNING}
         where = ray_address(self.address) if self.address else None
         if where is not None:
             _reachable(*where, RAY_CONNECT_TIMEOUT_S)
+        return ray
+
+    def __enter__(self):
+        import logging
+        import tempfile
+
+        ray = self.preflight()
+        quiet = {"log_to_driver": False, "logging_level": logging.WARNING}
         # ray.init replaces the SIGTERM handler (with sys.exit): a handler the command set stays
         main = threading.current_thread() is threading.main_thread()
         term = signal.getsignal(signal.SIGTERM) if main else None
@@ -427,6 +433,8 @@ def run_batch(
     out = Path(out_dir)
     csv_path = out / "batch.csv"
     say = notes or (lambda _line: None)
+    if use_ray:  # a missing Ray or an address where nothing listens writes nothing
+        _RaySession(ray_address, n).preflight()
     out.mkdir(parents=True, exist_ok=True)
     with lock_directory(out, "batch"):
         (out / "runs").mkdir(exist_ok=True)
