@@ -1,14 +1,21 @@
 """Identified airframe configurations: ``aircraft/<name>.yaml``, written by ``sitl-bridge
-identify``. A configuration is one JSBSim airframe (the file's ``airframe``: the JSBSim model
+identify``, and ``<user dir>/<name>.yaml`` (:func:`user_aircraft_dir`), where ``identify``
+writes by default; a user file of the same name is the one used. A configuration is one JSBSim airframe (the file's ``airframe``: the JSBSim model
 flown), its fuel load and our autopilot's reference model, with the model (1) parameters
 identified for it. ``f16`` is the default (a close model (1) fit); ``f16-agile`` turns at 92 % of
 the airframe's best sustained turn at every speed and altitude (a looser fit); README.md compares
 them.
 
+Also vehicle types identified over MAVLink (``sitl-bridge identify --connect``), which a
+scenario names by path (``vehicle_types: {plane: {identified: plane.yaml}}``):
+:func:`load_identified_type`.
+
 No JSBSim import here: the scenario loader and the planners' side read these files too."""
 
 from __future__ import annotations
 
+import math
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -26,14 +33,41 @@ _HERE = Path(__file__).resolve().parent
 AIRCRAFT_DIR = _HERE / "aircraft" if (_HERE / "aircraft").is_dir() else _HERE.parent / "aircraft"
 
 
+USER_DIR_ENV = "SITL_BRIDGE_AIRCRAFT_DIR"
+
+
+def user_aircraft_dir() -> Path:
+    """Where ``sitl-bridge identify`` writes by default and the backend looks first:
+    ``$SITL_BRIDGE_AIRCRAFT_DIR`` if set, else ``$XDG_CONFIG_HOME/sitl-bridge/aircraft``
+    (``~/.config/sitl-bridge/aircraft``). Never inside the installed package."""
+    env = os.environ.get(USER_DIR_ENV)
+    if env:
+        return Path(env).expanduser()
+    base = os.environ.get("XDG_CONFIG_HOME") or os.path.join(os.path.expanduser("~"), ".config")
+    return Path(base) / "sitl-bridge" / "aircraft"
+
+
 def aircraft_yaml(config: str) -> Path:
-    """Path of the identification result of ``config`` (``aircraft/<config>.yaml``)."""
-    return AIRCRAFT_DIR / f"{config}.yaml"
+    """Path of the identification result of ``config``: the user's
+    (``<user dir>/<config>.yaml``) if there is one, else the shipped ``aircraft/<config>.yaml``."""
+    user = user_aircraft_dir() / f"{config}.yaml"
+    return user if user.is_file() else AIRCRAFT_DIR / f"{config}.yaml"
+
+
+def describe_path(config: str) -> str:
+    """How messages name the file of ``config``: ``aircraft/<config>.yaml`` for a shipped one,
+    the full path for the user's."""
+    p = aircraft_yaml(config)
+    return f"aircraft/{config}.yaml" if p.parent == AIRCRAFT_DIR else str(p)
 
 
 def configurations() -> tuple[str, ...]:
-    """The identified configurations there are (names of ``aircraft/*.yaml``)."""
-    return tuple(sorted(p.stem for p in AIRCRAFT_DIR.glob("*.yaml")))
+    """The identified configurations there are (names of ``*.yaml`` shipped or the user's)."""
+    names = {p.stem for p in AIRCRAFT_DIR.glob("*.yaml")}
+    user = user_aircraft_dir()
+    if user.is_dir():
+        names |= {p.stem for p in user.glob("*.yaml")}
+    return tuple(sorted(names))
 
 
 class AirframeError(ValueError):
@@ -48,12 +82,13 @@ def load_identified(config: str) -> dict[str, Any]:
     """The identification result of ``config``, checked: :class:`AirframeError` naming the file
     and the key when there is none or it is not a usable identification result."""
     p = aircraft_yaml(config)
-    where = f"aircraft/{config}.yaml"
+    where = describe_path(config)
     if not p.is_file():
         known = ", ".join(configurations()) or "none"
+        out = user_aircraft_dir() / f"{config}.yaml"
         raise AirframeError(
-            f"no identified airframe configuration {config!r} ({where}; known: {known}); make "
-            f"one with: sitl-bridge identify f16 [options] --out {where}"
+            f"no identified airframe configuration {config!r} ({where} or {out}; known: "
+            f"{known}); make one with: sitl-bridge identify f16 [options] --out {out}"
         )
     try:
         data = yaml.safe_load(p.read_text())
@@ -162,8 +197,9 @@ def altitude_warnings(scenario: Scenario, backend: str) -> list[str]:
             alts = [h for _, h in outside]
             lines.append(
                 f"vehicles {ids} fly at {min(alts):g}-{max(alts):g} m, outside the "
-                f"{lo:g}-{hi:g} m band aircraft/{airframe}.yaml was identified over (its turn "
-                f"envelope is extrapolated there); to identify it there: sitl-bridge identify "
-                f"f16 --altitudes ... --out aircraft/{airframe}.yaml"
+                f"{lo:g}-{hi:g} m band {describe_path(airframe)} was identified over (its turn "
+                f"envelope is extrapolated there); to identify it there (written to "
+                f"{user_aircraft_dir()}, which the backend reads first): sitl-bridge identify "
+                f"f16 --altitudes ... --out {user_aircraft_dir() / (airframe + '.yaml')}"
             )
     return lines

@@ -22,7 +22,9 @@ deg, 62-70 % of the best turn), and turning at 90 % of the best leaves no margin
 lag (0.92 scheduled: 92 % everywhere, fit 4.6 deg).
 README.md has the whole table.
 
-:func:`write_identified` writes the result as YAML (``aircraft/<airframe>.yaml``). The backend
+:func:`write_identified` writes the result as YAML (by default ``<airframe>.yaml`` in the user's
+aircraft folder, :func:`~sitl_bridge.airframes.user_aircraft_dir`, read before the shipped
+``aircraft/``). The backend
 (:class:`~sitl_bridge.world.jsbsim_backend.JSBSimBackend`) reads the reference model back
 from the YAML, so it flies exactly the identified configuration.
 
@@ -37,7 +39,7 @@ import os
 import shlex
 import sys
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -45,26 +47,23 @@ import jsbsim
 import numpy as np
 import yaml
 
-from planners.model import BUILTIN_TYPES, lag_response
+from planners.model import BUILTIN_TYPES
+from sitl_bridge.airframes import user_aircraft_dir
+from sitl_bridge.identify.fitting import (
+    HEADING_STEPS_DEG,
+    SAMPLE_HZ,
+    Track,
+    fit_heading,
+    fit_speed,
+    heading_residual,
+    model_speed,
+    plain,
+    speed_steps,
+    turn_speeds,
+)
+from sitl_bridge.identify.output import write_text
 from sitl_bridge.world.autopilot import FT, AutopilotGains, F16Autopilot, ReferenceModel
 from sitl_bridge.world.jsbsim_backend import RATE_HZ, init_f16, new_f16
-
-SAMPLE_HZ = 10
-HEADING_STEPS_DEG = (10.0, 30.0, 90.0, 180.0)
-
-
-def turn_speeds(v_min_mps: float, v_max_mps: float) -> tuple[float, float, float]:
-    """The speeds of the turn measurements and heading steps: the ends of the range and its
-    middle (rounded half up to a whole m/s)."""
-    return (v_min_mps, float(math.floor(0.5 * (v_min_mps + v_max_mps) + 0.5)), v_max_mps)
-
-
-def speed_steps(v_min_mps: float, v_max_mps: float) -> tuple[tuple[float, float], ...]:
-    """The speed steps: middle to top, top to bottom, bottom to middle, middle to bottom, bottom
-    to top."""
-    lo, mid, hi = turn_speeds(v_min_mps, v_max_mps)
-    return ((mid, hi), (hi, lo), (lo, mid), (mid, lo), (lo, hi))
-
 
 TURN_SPEEDS_MPS = turn_speeds(121.0, 148.0)  # the built-in types' range: 121, 135, 148
 TURN_FRACTION = 0.7  # reference turn-rate limit / best sustained turn (the lowest, or each one)
@@ -87,20 +86,6 @@ MEASURE_GAINS = {
     "w_rlp": 1.0,
     "k_rcancel": 9.54,
 }
-
-
-@dataclass
-class Track:
-    """One step response sampled at SAMPLE_HZ: compass heading (deg), speed (m/s), altitude."""
-
-    kind: str
-    altitude_m: float
-    heading_cmd_deg: float
-    speed_cmd_mps: float
-    t: np.ndarray
-    heading_deg: np.ndarray
-    speed_mps: np.ndarray
-    alt_m: np.ndarray
 
 
 def _start(
@@ -177,85 +162,6 @@ def fly_speed_step(
     hd, sp, al = _fly(fdm, ap, 40.0)
     t = np.arange(len(hd)) / SAMPLE_HZ
     return Track("speed", h, h0, v1, t, hd, sp, al)
-
-
-# ------------------------------------------------------------------ model (1) on the tracks
-
-
-def model_heading(track: Track, alpha_theta: float, rate_max_dps: float) -> np.ndarray:
-    """Model (1)'s heading (compass deg, unwrapped) from the track's first sample under its
-    constant heading command (fine Euler, 100 Hz). Written out in plain floats on purpose: the
-    fit evaluates it thousands of times, and :func:`planners.model.model1_rates` on numpy
-    scalars costs about 20 times more per step."""
-    sub = 10
-    h = 1.0 / (SAMPLE_HZ * sub)
-    psi = float(track.heading_deg[0])
-    out = np.empty(len(track.t))
-    out[0] = psi
-    cmd = track.heading_cmd_deg
-    for k in range(1, len(track.t)):
-        for _ in range(sub):
-            e = (cmd - psi + 180.0) % 360.0 - 180.0
-            r = alpha_theta * e
-            r = min(max(r, -rate_max_dps), rate_max_dps)
-            psi += r * h
-        out[k] = psi
-    return out
-
-
-def model_speed(track: Track, alpha_v: float) -> np.ndarray:
-    """Model (1)'s speed from the track's first sample under its constant speed command (the
-    lag's exact solution, :func:`planners.model.lag_response`)."""
-    return lag_response(float(track.speed_mps[0]), track.speed_cmd_mps, alpha_v, track.t)
-
-
-def _heading_residual(track: Track, alpha_theta: float, rate: float) -> np.ndarray:
-    m = model_heading(track, alpha_theta, rate)
-    return (track.heading_deg - m + 180.0) % 360.0 - 180.0
-
-
-def fit_heading(tracks: Sequence[Track]) -> tuple[float, float, float]:
-    """Least squares over (alpha_theta, turn-rate limit): coarse grid, then two finer grids.
-    Returns (alpha_theta, rate_max_dps, rms_deg)."""
-
-    def cost(a: float, w: float) -> float:
-        return float(sum(np.sum(_heading_residual(tr, a, w) ** 2) for tr in tracks))
-
-    best = (math.inf, 1.0, 15.0)
-    a_grid = np.linspace(0.2, 2.0, 10)
-    w_grid = np.linspace(8.0, 26.0, 10)
-    for _ in range(3):
-        for a in a_grid:
-            for w in w_grid:
-                c = cost(float(a), float(w))
-                if c < best[0]:
-                    best = (c, float(a), float(w))
-        da = (a_grid[1] - a_grid[0]) * 1.5
-        dw = (w_grid[1] - w_grid[0]) * 1.5
-        a_grid = np.linspace(max(0.05, best[1] - da), best[1] + da, 9)
-        w_grid = np.linspace(max(1.0, best[2] - dw), best[2] + dw, 9)
-    n = sum(len(tr.t) for tr in tracks)
-    return best[1], best[2], math.sqrt(best[0] / n)
-
-
-def fit_speed(tracks: Sequence[Track]) -> tuple[float, float]:
-    """Least squares over alpha_v (golden-section on a bracket). Returns (alpha_v, rms_mps)."""
-
-    def cost(a: float) -> float:
-        return float(sum(np.sum((tr.speed_mps - model_speed(tr, a)) ** 2) for tr in tracks))
-
-    lo, hi = 0.02, 1.0
-    gr = (math.sqrt(5.0) - 1.0) / 2.0
-    c, d = hi - gr * (hi - lo), lo + gr * (hi - lo)
-    for _ in range(60):
-        if cost(c) < cost(d):
-            hi = d
-        else:
-            lo = c
-        c, d = hi - gr * (hi - lo), lo + gr * (hi - lo)
-    a = 0.5 * (lo + hi)
-    n = sum(len(tr.t) for tr in tracks)
-    return a, math.sqrt(cost(a) / n)
 
 
 # ------------------------------------------------------------------ turn performance
@@ -452,7 +358,7 @@ def identify(
             ),
             "rms": round(
                 float(
-                    np.sqrt(np.mean(_heading_residual(tr, alpha_theta, rate_fit) ** 2))
+                    np.sqrt(np.mean(heading_residual(tr, alpha_theta, rate_fit) ** 2))
                     if tr.kind == "heading"
                     else np.sqrt(np.mean((tr.speed_mps - model_speed(tr, alpha_v)) ** 2))
                 ),
@@ -476,7 +382,7 @@ def identify(
     n_h = sum(len(tr.t) for tr in heading_tracks)
     rms_plan = math.sqrt(
         sum(
-            float(np.sum(_heading_residual(tr, alpha_theta, rate_plan) ** 2))
+            float(np.sum(heading_residual(tr, alpha_theta, rate_plan) ** 2))
             for tr in heading_tracks
         )
         / n_h
@@ -492,7 +398,7 @@ def identify(
         "v_max_mps": v_max_mps,
         "turn_rate_max_dps": round(rate_plan, 2),
         "fit_turn_rate_dps": round(rate_fit, 2),
-        "reference_model": _plain(asdict(reference)),
+        "reference_model": plain(asdict(reference)),
         "turn_fraction": turn_fraction,
         "turn_limit_scheduled": bool(reference.schedule_speeds_mps),
         "sustained_turn_rate_min_dps": round(min(ours.values()), 2),
@@ -512,25 +418,12 @@ def identify(
     }
 
 
-def _plain(value: Any) -> Any:
-    """Floats and lists (YAML-safe) from the tuples of a ReferenceModel."""
-    if isinstance(value, dict):
-        return {k: _plain(x) for k, x in value.items()}
-    if isinstance(value, (tuple, list)):
-        return [_plain(x) for x in value]
-    return float(value)
-
-
 def write_identified(result: dict[str, Any], path: str | Path, command: str = "") -> None:
     """Write ``result`` as YAML (the model (1) parameters first), ``command`` (how it was made)
     in the header comment; written to a temporary file and renamed into place."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
     header = "# Model (1) identified for JSBSim's F-16 under our autopilot"
     header += f": {command}\n" if command else ".\n"
-    tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(header + yaml.safe_dump(result, sort_keys=False))
-    tmp.replace(p)
+    write_text(Path(path), header + yaml.safe_dump(result, sort_keys=False))
 
 
 def build_parser(
@@ -538,7 +431,13 @@ def build_parser(
 ) -> argparse.ArgumentParser:
     """The options of ``sitl-bridge identify f16``."""
     ap = parser_class(prog="sitl-bridge identify f16", description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="aircraft/f16.yaml", help="YAML file to write")
+    ap.add_argument(
+        "--out",
+        default=None,
+        help="YAML file to write (default: f16.yaml in the user's aircraft folder, "
+        "$SITL_BRIDGE_AIRCRAFT_DIR or ~/.config/sitl-bridge/aircraft, which the jsbsim backend "
+        "reads before the shipped aircraft/; it never writes into the installed package)",
+    )
     ap.add_argument(
         "--fuel-lbs", type=float, default=None, help="fuel per internal tank (file: 1500)"
     )
@@ -589,6 +488,8 @@ def check_args(args: argparse.Namespace) -> None:
     rounded = [round(h) for h in args.altitudes]
     if len(set(rounded)) != len(rounded):
         raise ValueError(f"--altitudes must differ by at least a metre, not {args.altitudes}")
+    if args.out is None:
+        args.out = str(user_aircraft_dir() / "f16.yaml")
     out = Path(args.out)
     if out.is_dir():
         raise ValueError(f"--out: {out} is a directory")
@@ -609,6 +510,7 @@ def run_identify(args: argparse.Namespace, command: str) -> None:
         scheduled=args.scheduled,
     )
     write_identified(res, args.out, command)
+    print(f"wrote {args.out}")
     for k, val in res.items():
         if k != "tracks":
             print(f"{k}: {val}")
