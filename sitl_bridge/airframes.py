@@ -1,20 +1,20 @@
 """Identified airframe configurations: ``aircraft/<name>.yaml``, written by ``sitl-bridge
 identify``, and ``<user dir>/<name>.yaml`` (:func:`user_aircraft_dir`), where ``identify``
-writes by default; a user file of the same name is the one used. A configuration is one JSBSim airframe (the file's ``airframe``: the JSBSim model
-flown), its fuel load and our autopilot's reference model, with the model (1) parameters
-identified for it. ``f16`` is the default (a close model (1) fit); ``f16-agile`` turns at 92 % of
-the airframe's best sustained turn at every speed and altitude (a looser fit); README.md compares
-them.
+writes by default; a user file of the same name is the one used. A configuration is one JSBSim
+airframe (the file's ``airframe``: the JSBSim model flown), its fuel load and our autopilot's
+reference model, with the model (1) parameters identified for it. ``f16`` is the default (a
+close model (1) fit); ``f16-agile`` turns at 92 % of the airframe's best sustained turn at
+every speed and altitude (a looser fit); README.md compares them.
 
 Also vehicle types identified over MAVLink (``sitl-bridge identify --connect``), which a
-scenario names by path (``vehicle_types: {plane: {identified: plane.yaml}}``):
+scenario names by path (``vehicle_types: {plane: {identified: plane.yaml}}``, relative to the
+scenario file, else in :func:`user_types_dir`, where ``identify --connect`` writes by default):
 :func:`load_identified_type`.
 
 No JSBSim import here: the scenario loader and the planners' side read these files too."""
 
 from __future__ import annotations
 
-import math
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -45,6 +45,45 @@ def user_aircraft_dir() -> Path:
         return Path(env).expanduser()
     base = os.environ.get("XDG_CONFIG_HOME") or os.path.join(os.path.expanduser("~"), ".config")
     return Path(base) / "sitl-bridge" / "aircraft"
+
+
+def user_types_dir() -> Path:
+    """Where ``sitl-bridge identify --connect`` writes vehicle types by default, and where a
+    scenario's ``identified:`` file is looked for when it is not beside the scenario: the
+    ``types`` folder next to :func:`user_aircraft_dir`."""
+    return user_aircraft_dir().parent / "types"
+
+
+def find_identified_type(name: str, scenario_dir: Path) -> tuple[Path | None, list[Path]]:
+    """The file a scenario's ``identified: NAME`` means: ``NAME`` itself if absolute, else
+    relative to ``scenario_dir``, else in :func:`user_types_dir`. Returns (the file or
+    ``None``, the places looked)."""
+    p = Path(name).expanduser()
+    places = [p] if p.is_absolute() else [scenario_dir / p, user_types_dir() / p]
+    return next((q for q in places if q.is_file()), None), places
+
+
+IDENTIFIED_KEYS = ("alpha_theta", "alpha_v", "v_min_mps", "v_max_mps", "turn_rate_max_dps")
+
+
+def load_identified_type(path: Path) -> dict[str, Any]:
+    """The model (1) parameters of a vehicle-type file written by ``identify --connect`` (the
+    keys :data:`IDENTIFIED_KEYS`, unchecked values: the scenario validator checks them as it
+    checks a type written out); :class:`AirframeError` (``FILE: reason``) for a file that cannot
+    be read or is not such a file."""
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise AirframeError(f"{path}: cannot be read: {first}") from None
+    if not isinstance(data, dict):
+        raise AirframeError(f"{path}: not a vehicle-type file (expected a mapping)")
+    if "reference_model" in data and "identified_over" not in data:
+        raise AirframeError(
+            f"{path}: an airframe configuration of our autopilot, not a vehicle type: name it "
+            "with 'airframe:' instead"
+        )
+    return {k: data[k] for k in IDENTIFIED_KEYS if k in data}
 
 
 def aircraft_yaml(config: str) -> Path:

@@ -585,18 +585,31 @@ AIRFRAMES = ("f16",)
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
+    if args.connect is not None:
+        return _identify_live(args)
+    if any(a == "--connect" or a.startswith("--connect=") for a in args.options):
+        raise UsageError("identify: --connect identifies the live aircraft there; it takes no "
+                         f"AIRFRAME ({args.airframe})")  # fmt: skip
+    live = [o for o in ("sysid", "v_min_mps", "v_max_mps", "altitude_m", "radius_m", "p3")
+            if getattr(args, o) is not None]  # fmt: skip
+    if live:
+        raise UsageError(f"identify: --{live[0].replace('_', '-')} goes with --connect URL")
     if args.airframe is None:
         raise UsageError(f"identify: which airframe? (one of: {', '.join(AIRFRAMES)}), "
-                         "e.g. sitl-bridge identify f16")  # fmt: skip
+                         "e.g. sitl-bridge identify f16, or a live aircraft: "
+                         "sitl-bridge identify --connect URL --sysid N")  # fmt: skip
     if args.airframe not in AIRFRAMES:
         raise UsageError(
             f"identify: unknown airframe {args.airframe!r}; our autopilot flies {AIRFRAMES}"
         )
-    from sitl_bridge import identify
+    from sitl_bridge.airframes import user_aircraft_dir
+    from sitl_bridge.identify import flights as identify
 
     rest = list(args.options)
+    if args.out is not None:
+        rest = ["--out", args.out, *rest]
     if not any(a == "--out" or a.startswith("--out=") for a in rest):
-        rest = ["--out", f"aircraft/{args.airframe}.yaml", *rest]
+        rest = ["--out", str(user_aircraft_dir() / f"{args.airframe}.yaml"), *rest]
     try:
         opts = identify.build_parser(_Parser).parse_args(rest)
     except SystemExit as exc:  # --help (0) or a usage error (2), already printed
@@ -609,6 +622,73 @@ def cmd_identify(args: argparse.Namespace) -> int:
         identify.run_identify(opts, shlex.join(["sitl-bridge", "identify", args.airframe, *rest]))
     except (RuntimeError, OSError) as exc:
         raise UsageError(f"identify: {exc}") from None
+    return 0
+
+
+def _identify_live(args: argparse.Namespace) -> int:
+    """``identify --connect URL --sysid N``: a live fixed-wing over MAVLink."""
+    if args.airframe is not None or args.options:
+        extra = " ".join([args.airframe or "", *args.options]).strip()
+        raise UsageError("identify: --connect identifies the live aircraft there; it takes no "
+                         f"AIRFRAME or in-process options ({extra})")  # fmt: skip
+    if args.sysid is None:
+        raise UsageError("identify: --connect needs --sysid N (the vehicle's MAVLink system id)")
+    if not 1 <= args.sysid <= 250:
+        raise UsageError(f"identify: --sysid must be 1..250, got {args.sysid}")
+    from sitl_bridge.mavlink.codec import EndpointURL
+
+    try:
+        EndpointURL.parse(args.connect)
+    except ValueError as exc:
+        raise UsageError(f"identify: --connect: {exc}") from None
+    for name in ("v_min_mps", "v_max_mps", "altitude_m", "radius_m", "timeout_s"):
+        x = getattr(args, name)
+        if x is not None and not (math.isfinite(x) and x > 0):
+            raise UsageError(f"identify: --{name.replace('_', '-')} must be a positive number, "
+                             f"got {x:g}")  # fmt: skip
+    if (args.v_min_mps is None) != (args.v_max_mps is None):
+        raise UsageError("identify: give both --v-min-mps and --v-max-mps, or neither")
+    if args.v_min_mps is not None and not args.v_min_mps < args.v_max_mps:
+        raise UsageError("identify: --v-min-mps must be below --v-max-mps")
+    p3 = tuple(args.p3) if args.p3 else None
+    if p3 is not None and not all(math.isfinite(a) and 0.0 < a <= 200.0 for a in p3):
+        raise UsageError(f"identify: --p3 values must be in (0, 200] m/s^2, got {list(p3)}")
+    from pathlib import Path
+
+    from sitl_bridge.airframes import user_types_dir
+    from sitl_bridge.identify import live
+    from sitl_bridge.identify.output import write_text
+
+    out = Path(args.out) if args.out else user_types_dir() / f"sysid{args.sysid}.yaml"
+    if out.is_dir():
+        raise UsageError(f"identify: --out: {out} is a directory")
+    parent = next((q for q in out.absolute().parents if q.exists()), None)
+    if parent is None or not parent.is_dir() or not os.access(parent, os.W_OK):
+        raise UsageError(f"identify: --out: cannot write {out}")
+    opts = live.LiveOptions(
+        args.connect, args.sysid, args.v_min_mps, args.v_max_mps, args.altitude_m,
+        args.radius_m, p3 or live.P3_MPS2,
+        connect_timeout_s=args.timeout_s if args.timeout_s is not None else 10.0,
+    )  # fmt: skip
+    print(f"writes {out} when done (a scenario names it: vehicle_types: {{NAME: {{identified: "
+          f"{out}}}}})", flush=True)  # fmt: skip
+    try:
+        result = live.identify_live(opts, lambda line: print(line, flush=True))
+    except live.StoppedError as exc:
+        print(str(exc), file=sys.stderr)
+        return 130
+    except live.LiveError as exc:
+        raise UsageError(f"identify: {exc}") from None
+    command = shlex.join(["sitl-bridge", *sys.argv[1:]]) if sys.argv[1:2] == ["identify"] else ""
+    import yaml
+
+    header = "# Model (1) identified over MAVLink" + (f": {command}\n" if command else ".\n")
+    write_text(out, header + yaml.safe_dump(result, sort_keys=False, default_flow_style=None,
+                                            width=100))  # fmt: skip
+    for k in ("alpha_theta", "alpha_v", "v_min_mps", "v_max_mps", "turn_rate_max_dps",
+              "fit_rms_heading_deg", "fit_rms_speed_mps", "max_distance_from_start_m"):  # fmt: skip
+        print(f"{k}: {result[k]}")
+    print(f"wrote {out}")
     return 0
 
 
@@ -872,20 +952,80 @@ def build_parser() -> argparse.ArgumentParser:
 
     ident = sub.add_parser(
         "identify",
-        help="fit model (1) to a JSBSim airframe flown by our autopilot",
+        help="fit model (1) to a JSBSim airframe flown by our autopilot, or to a live "
+        "fixed-wing over MAVLink (--connect)",
         description=(
-            "Fly maximum-performance level turns and step responses (heading steps of 10-180 "
-            "deg both ways, speed steps across the type's speed range, at each altitude) with "
-            "JSBSim under our autopilot, fit model (1) (alpha_theta, alpha_v, turn-rate limit, "
-            "speed range) and write an airframe configuration (default aircraft/AIRFRAME.yaml), "
-            "which the jsbsim backend and its planners use for vehicle types naming it as their "
-            "airframe. Options after AIRFRAME go to the identification: --out FILE, --type TYPE, "
-            "--altitudes M [M ...], --fuel-lbs LBS (per internal tank), --turn-fraction F, "
-            "--scheduled; 'sitl-bridge identify f16 --help' explains them."
+            "Two ways. 'identify f16 [options]': fly maximum-performance level turns and step "
+            "responses (heading steps of 10-180 deg both ways, speed steps across the type's "
+            "speed range, at each altitude) with JSBSim under our autopilot, fit model (1) "
+            "(alpha_theta, alpha_v, turn-rate limit, speed range) and write an airframe "
+            "configuration (default: AIRFRAME.yaml in the user's aircraft folder, "
+            "$SITL_BRIDGE_AIRCRAFT_DIR or ~/.config/sitl-bridge/aircraft, which the jsbsim "
+            "backend reads before the shipped aircraft/). It takes about 20-40 min on one core. "
+            "Options after AIRFRAME go to it: --out FILE, --type TYPE, --altitudes M [M ...], "
+            "--fuel-lbs LBS, --turn-fraction F, --scheduled; 'sitl-bridge identify f16 --help' "
+            "explains them. "
+            "'identify --connect URL --sysid N': a live fixed-wing that a person has put in "
+            "GUIDED (ArduPlane SITL, sitl-bridge serve, a real aircraft) flies continuous turns "
+            "at each --p3, heading steps (43002) and speed steps (43000) within its "
+            "AIRSPEED_MIN..AIRSPEED_MAX, altitude held (43001); the same fitting gives a "
+            "vehicle-type file (default sysidN.yaml in ~/.config/sitl-bridge/types) that a "
+            "scenario names as vehicle_types: {NAME: {identified: FILE}}. It flies about "
+            "20 min of the vehicle's time, stays within --radius-m of where it starts, stops at "
+            "once with nothing written if the vehicle leaves GUIDED, and on Ctrl-C leaves it "
+            "flying towards its start point."
         ),
     )
     ident.add_argument("airframe", nargs="?", help=f"airframe ({', '.join(AIRFRAMES)})")
     ident.add_argument("options", nargs=argparse.REMAINDER, help="identification options")
+    ident.add_argument(
+        "--connect",
+        metavar="URL",
+        help="a live aircraft: udpout:HOST:PORT (it listens there) or "
+        "udpin:HOST:PORT (it sends there)",
+    )
+    ident.add_argument("--sysid", type=int, help="its MAVLink system id (with --connect)")
+    ident.add_argument("--out", metavar="FILE", help="YAML file to write (defaults above)")
+    ident.add_argument(
+        "--v-min-mps",
+        type=float,
+        metavar="MPS",
+        help="lowest airspeed to fly (default: the vehicle's AIRSPEED_MIN)",
+    )
+    ident.add_argument(
+        "--v-max-mps",
+        type=float,
+        metavar="MPS",
+        help="highest airspeed to fly (default: the vehicle's AIRSPEED_MAX)",
+    )
+    ident.add_argument(
+        "--altitude-m",
+        type=float,
+        metavar="M",
+        help="altitude above home to hold (default: where it is)",
+    )
+    ident.add_argument(
+        "--radius-m",
+        type=float,
+        metavar="M",
+        help="stay within this distance of the start (default: twice the "
+        "longest step, 80 s at the top speed)",
+    )
+    ident.add_argument(
+        "--p3",
+        type=float,
+        nargs="+",
+        metavar="MPS2",
+        help="lateral-acceleration limits (43002's p3, m/s^2) of the turn sweep "
+        "(default: 5 10 20 40); the heading steps use the one that turned "
+        "hardest",
+    )
+    ident.add_argument(
+        "--timeout-s",
+        type=float,
+        metavar="S",
+        help="wall seconds to wait for the vehicle's heartbeat (default 10)",
+    )
     ident.set_defaults(func=cmd_identify)
 
     return parser

@@ -23,6 +23,7 @@ import os
 import re
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, NoReturn
 
 import yaml
@@ -34,8 +35,10 @@ from planners.strategy import StrategyConfig as PlannerConfig
 from sitl_bridge.airframes import (
     AirframeError,
     configurations,
+    find_identified_type,
     identified_vehicle_type,
     load_identified,
+    load_identified_type,
 )
 from sitl_bridge.safety import MAX_SCENARIO_BYTES, read_text_bounded
 
@@ -605,31 +608,60 @@ class _Validator:
                 self.identified.add(name)
                 continue
             self.identified.discard(name)
-            m = self.mapping(entry, p, (*keys, "airframe"), keys)
-            # Lags faster than 0.05 s are not modelled: the kinematic backend steps at 25 ms.
-            alpha_theta = self.number(m, "alpha_theta", p, gt=0.0, le=MAX_ALPHA)
-            alpha_v = self.number(m, "alpha_v", p, gt=0.0, le=MAX_ALPHA)
-            v_min = self.number(m, "v_min_mps", p, gt=0.0, le=MAX_SPEED_MPS, why=_FIXED_WING)
-            if v_min < MIN_SPEED_MPS:
-                self.fail((*p, "v_min_mps"), f"must be >= {MIN_SPEED_MPS:g}{_FIXED_WING}, "
-                          f"got {_short(v_min)}")  # fmt: skip
-            v_max = self.number(m, "v_max_mps", p, gt=0.0, le=MAX_SPEED_MPS, why=_FIXED_WING)
-            if not v_max > v_min:
-                self.fail((*p, "v_max_mps"), f"must be > v_min_mps ({v_min:g}), got {v_max:g}")
-            turn_rate = self.number(
-                m, "turn_rate_max_dps", p, gt=0.0, le=MAX_TURN_RATE_DPS, why=_FIXED_WING
-            )
-            # theta_bar leads theta by rate / alpha_theta: past 90 deg a heading command would
-            # wrap round the compass and turn the vehicle the wrong way.
-            if turn_rate / alpha_theta >= MAX_LEAD_DEG:
-                self.fail(
-                    (*p, "turn_rate_max_dps"),
-                    f"turn_rate_max_dps / alpha_theta must be below {MAX_LEAD_DEG:g} deg "
-                    f"(the heading command's lead), got {turn_rate / alpha_theta:g}",
-                )
-            airframe = self.airframe(m, p)
-            types[name] = VehicleType(name, alpha_theta, alpha_v, v_min, v_max, turn_rate, airframe)
+            if isinstance(entry, Mapping) and "identified" in entry:
+                # a type identified over MAVLink (sitl-bridge identify --connect): its file
+                m = self.mapping(entry, p, ("identified",), ("identified",))
+                types[name] = self.identified_type(name, m["identified"], (*p, "identified"))
+                continue
+            m = self.mapping(entry, p, (*keys, "airframe", "identified"), keys)
+            types[name] = self.explicit_type(name, m, p)
         return FrozenMapping(types)
+
+    def identified_type(self, name: str, value: Any, p: _Path) -> VehicleType:
+        """The type in the vehicle-type file ``value`` (relative to the scenario file, else in
+        the user's types folder), checked as a type written out in the scenario is."""
+        if not isinstance(value, str) or not value.strip():
+            self.fail(p, f"expected the path of a vehicle-type file, got {_describe(value)}")
+        source_dir = Path(self.source).parent if self.source else Path(".")
+        found, places = find_identified_type(value, source_dir)
+        if found is None:
+            looked = ", ".join(map(str, places))
+            self.fail(p, f"no file {value!r} (looked for {looked}); make one with: "
+                      "sitl-bridge identify --connect URL --sysid N --out FILE")  # fmt: skip
+        try:
+            data = load_identified_type(found)
+        except AirframeError as exc:
+            self.fail(p, str(exc))
+        try:
+            return _Validator(str(found)).explicit_type(name, data, ())
+        except ScenarioError as exc:
+            self.fail(p, f"{found}: {exc.key_path}: {exc.reason}")
+
+    def explicit_type(self, name: str, m: Mapping[str, Any], p: _Path) -> VehicleType:
+        """A vehicle type whose model (1) parameters are written out in ``m``."""
+        # Lags faster than 0.05 s are not modelled: the kinematic backend steps at 25 ms.
+        alpha_theta = self.number(m, "alpha_theta", p, gt=0.0, le=MAX_ALPHA)
+        alpha_v = self.number(m, "alpha_v", p, gt=0.0, le=MAX_ALPHA)
+        v_min = self.number(m, "v_min_mps", p, gt=0.0, le=MAX_SPEED_MPS, why=_FIXED_WING)
+        if v_min < MIN_SPEED_MPS:
+            self.fail((*p, "v_min_mps"), f"must be >= {MIN_SPEED_MPS:g}{_FIXED_WING}, "
+                      f"got {_short(v_min)}")  # fmt: skip
+        v_max = self.number(m, "v_max_mps", p, gt=0.0, le=MAX_SPEED_MPS, why=_FIXED_WING)
+        if not v_max > v_min:
+            self.fail((*p, "v_max_mps"), f"must be > v_min_mps ({v_min:g}), got {v_max:g}")
+        turn_rate = self.number(
+            m, "turn_rate_max_dps", p, gt=0.0, le=MAX_TURN_RATE_DPS, why=_FIXED_WING
+        )
+        # theta_bar leads theta by rate / alpha_theta: past 90 deg a heading command would
+        # wrap round the compass and turn the vehicle the wrong way.
+        if turn_rate / alpha_theta >= MAX_LEAD_DEG:
+            self.fail(
+                (*p, "turn_rate_max_dps"),
+                f"turn_rate_max_dps / alpha_theta must be below {MAX_LEAD_DEG:g} deg "
+                f"(the heading command's lead), got {turn_rate / alpha_theta:g}",
+            )
+        airframe = self.airframe(m, p)
+        return VehicleType(name, alpha_theta, alpha_v, v_min, v_max, turn_rate, airframe)
 
     def airframe(self, m: Mapping[str, Any], p: _Path) -> str:
         """An identified airframe configuration (``aircraft/<name>.yaml``), default ``f16``."""

@@ -1,0 +1,366 @@
+"""``sitl-bridge identify --connect``: model (1) of a live fixed-wing over MAVLink, against a
+real ``sitl-bridge serve`` subprocess on loopback UDP; the fitting alone, without a simulator;
+a scenario's ``identified:`` type."""
+
+from __future__ import annotations
+
+import math
+import os
+import selectors
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from planners.model import TYPE1
+from sitl_bridge.cli import main
+from sitl_bridge.identify.fitting import SAMPLE_HZ, Track, fit_heading, fit_speed, model_heading
+from sitl_bridge.scenario import ScenarioError, load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"}
+REALTIME = 40.0  # serve's speed-up: the client keeps to the vehicle's own clock
+
+ONE_PLANE = """\
+name: one-plane
+seed: 1
+vehicles:
+  - {{id: 1, type: {vtype}, x_m: 0, y_m: 0, heading_deg: 45, speed_mps: 135, altitude_m: 1000}}
+targets:
+  - {{id: 1, x_m: 30000, y_m: 30000, required: 1}}
+{extra}"""
+
+
+class Proc:
+    """A subprocess whose stdout lines we can wait for."""
+
+    def __init__(self, args: list[str], cwd: Path) -> None:
+        self.p = subprocess.Popen(
+            [sys.executable, "-m", "sitl_bridge.cli", *args], cwd=cwd, env=ENV,
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        self.lines: list[str] = []
+        self.sel = selectors.DefaultSelector()
+        self.sel.register(self.p.stdout, selectors.EVENT_READ)
+
+    def wait_for(self, text: str, timeout_s: float) -> str:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for line in self.lines:
+                if text in line:
+                    return line
+            if self.sel.select(0.1):
+                line = self.p.stdout.readline()
+                if not line:
+                    break
+                self.lines.append(line.rstrip("\n"))
+        raise AssertionError(f"no {text!r} in {self.lines} (stderr: {self.stderr_now()})")
+
+    def stderr_now(self) -> str:
+        return "" if self.p.poll() is None else self.p.stderr.read()
+
+    def finish(self, timeout_s: float) -> tuple[int, str, str]:
+        out, err = self.p.communicate(timeout=timeout_s)
+        return self.p.returncode, "\n".join([*self.lines, out]), err
+
+    def stop(self) -> None:
+        if self.p.poll() is None:
+            self.p.send_signal(signal.SIGINT)
+            try:
+                self.p.wait(10)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+                self.p.wait()
+        for f in (self.p.stdout, self.p.stderr):
+            f.close()
+
+
+def serve(tmp_path: Path, backend: str = "kinematic", vtype: str = "type1", extra: str = "",
+          realtime: float = REALTIME) -> tuple[Proc, str]:  # fmt: skip
+    scen = tmp_path / "one.yaml"
+    scen.write_text(ONE_PLANE.format(vtype=vtype, extra=extra))
+    proc = Proc(["serve", str(scen), "--backend", backend, "--realtime", f"{realtime:g}",
+                 "--base-port", "0", "--gcs", "udpin:127.0.0.1:0"], tmp_path)  # fmt: skip
+    line = proc.wait_for("connect with udpout:", 60.0)
+    return proc, line.split("connect with ")[1].rstrip(")")
+
+
+@pytest.fixture
+def served(tmp_path):
+    proc, url = serve(tmp_path)
+    yield url
+    proc.stop()
+
+
+def identify_cli(tmp_path: Path, url: str, *opts: str) -> Proc:
+    return Proc(["identify", "--connect", url, "--sysid", "1", "--out",
+                 str(tmp_path / "plane.yaml"), *opts], tmp_path)  # fmt: skip
+
+
+# ------------------------------------------------------------------ the fitting, no simulator
+
+
+def _model_track(alpha: float, rate: float, step: float) -> Track:
+    n = round((25 + abs(step) / 12) * SAMPLE_HZ) + 1
+    t = np.arange(n) / SAMPLE_HZ
+    tr = Track("heading", 1000.0, (50.0 + step) % 360.0, 135.0, t, np.full(n, 50.0),
+               np.full(n, 135.0), np.full(n, 1000.0))  # fmt: skip
+    tr.heading_deg = model_heading(tr, alpha, rate) % 360.0
+    return tr
+
+
+def test_fitting_recovers_model1_from_its_own_tracks():
+    """The fitting alone (what both identifications share): model (1)'s own step responses
+    give back its parameters, with the in-process grid and with the live one."""
+    tracks = [_model_track(0.8, 15.0, s) for s in (10.0, -30.0, 90.0)]
+    a, w, rms = fit_heading(tracks)
+    assert abs(a - 0.8) < 0.03 and abs(w - 15.0) < 0.3 and rms < 0.2  # grid of 3 rounds
+    a, w, rms = fit_heading(tracks, (0.05, 3.0), (7.5, 22.5), rounds=5)
+    assert abs(a - 0.8) < 0.008 and abs(w - 15.0) < 0.15 and rms < 0.05
+    t = np.arange(401) / SAMPLE_HZ
+    sp = 121.0 + (148.0 - 121.0) * (1 - np.exp(-0.21 * t))
+    tr = Track("speed", 1000.0, 0.0, 148.0, t, np.zeros_like(t), sp, np.full_like(t, 1000.0))
+    av, rms_v = fit_speed([tr])
+    assert abs(av - 0.21) < 1e-4 and rms_v < 1e-3
+
+
+# ------------------------------------------------------------------ errors, quickly
+
+
+def test_no_answer_is_one_clear_error(tmp_path, capsys):
+    # a port nobody serves
+    assert main(["identify", "--connect", "udpout:127.0.0.1:9", "--sysid", "3",
+                 "--timeout-s", "0.5", "--out", str(tmp_path / "x.yaml")]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert err.strip() == (
+        "error: identify: no heartbeat from sysid 3 at udpout:127.0.0.1:9 within 0.5 s"
+    )
+    assert not (tmp_path / "x.yaml").exists()
+
+
+@pytest.mark.parametrize(
+    ("opts", "message"),
+    [
+        (["--connect", "udpout:127.0.0.1:9"], "--connect needs --sysid N"),
+        (["--connect", "tcp:1:2", "--sysid", "1"], "--connect: 'tcp:1:2': expected udpout"),
+        (["--connect", "udpout:127.0.0.1:9", "--sysid", "0"], "--sysid must be 1..250"),
+        (["--sysid", "1"], "--sysid goes with --connect URL"),
+        (["--connect", "udpout:127.0.0.1:9", "--sysid", "1", "--v-min-mps", "20"],
+         "give both --v-min-mps and --v-max-mps"),
+        (["--connect", "udpout:127.0.0.1:9", "--sysid", "1", "--p3", "-1"],
+         "--p3 values must be in (0, 200]"),
+        (["f16", "--connect", "udpout:127.0.0.1:9", "--sysid", "1"], "it takes no AIRFRAME"),
+    ],
+)  # fmt: skip
+def test_bad_live_options(capsys, opts, message):
+    assert main(["identify", *opts]) == 2
+    assert message in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ identified types in scenarios
+
+
+def _write_type(path: Path, **over) -> None:
+    data = {"identified_over": "mavlink", "alpha_theta": 0.9, "alpha_v": 0.2, "v_min_mps": 121.0,
+            "v_max_mps": 148.0, "turn_rate_max_dps": 18.0, "tracks": []}  # fmt: skip
+    data.update(over)
+    path.write_text(yaml.safe_dump(data))
+
+
+def _scenario_with(tmp_path: Path, entry: str) -> Path:
+    p = tmp_path / "s.yaml"
+    p.write_text(ONE_PLANE.format(vtype="plane", extra="").replace(
+        "vehicles:", f"vehicle_types:\n  plane: {entry}\nvehicles:"))  # fmt: skip
+    return p
+
+
+def test_scenario_reads_an_identified_type_relative_to_itself(tmp_path, monkeypatch):
+    (tmp_path / "types").mkdir()
+    _write_type(tmp_path / "types" / "p.yaml")
+    monkeypatch.chdir("/")  # relative to the scenario file, not the working directory
+    sc = load_scenario(_scenario_with(tmp_path, "{identified: types/p.yaml}"))
+    vt = sc.vehicle_type(sc.vehicles[0])
+    assert (vt.name, vt.alpha_theta, vt.alpha_v, vt.turn_rate_max_dps) == ("plane", 0.9, 0.2, 18.0)
+    assert (vt.v_min_mps, vt.v_max_mps) == (121.0, 148.0)
+
+
+def test_identified_type_found_in_the_user_types_folder(tmp_path, monkeypatch):
+    monkeypatch.setenv("SITL_BRIDGE_AIRCRAFT_DIR", str(tmp_path / "cfg" / "aircraft"))
+    (tmp_path / "cfg" / "types").mkdir(parents=True)
+    _write_type(tmp_path / "cfg" / "types" / "sysid1.yaml", alpha_theta=0.7)
+    sc = load_scenario(_scenario_with(tmp_path, "{identified: sysid1.yaml}"))
+    assert sc.vehicle_type(sc.vehicles[0]).alpha_theta == 0.7
+
+
+@pytest.mark.parametrize(
+    ("entry", "content", "reason"),
+    [
+        ("{identified: nope.yaml}", None, "vehicle_types.plane.identified: no file 'nope.yaml'"),
+        ("{identified: 3}", None, "identified: expected the path of a vehicle-type file"),
+        ("{identified: t.yaml, alpha_v: 1}", {}, "plane.alpha_v: unknown key 'alpha_v'"),
+        ("{identifed: t.yaml}", {}, "did you mean 'identified'?"),
+        ("{identified: t.yaml}", {"alpha_v": -1.0}, "t.yaml: alpha_v: must be > 0"),
+        ("{identified: t.yaml}", {"turn_rate_max_dps": None}, "t.yaml: turn_rate_max_dps:"),
+        ("{identified: t.yaml}", {"turn_rate_max_dps": 95.0},
+         "t.yaml: turn_rate_max_dps: turn_rate_max_dps / alpha_theta must be below 90"),
+        ("{identified: t.yaml}", "text", "t.yaml: not a vehicle-type file"),
+    ],
+)  # fmt: skip
+def test_identified_types_are_validated_strictly(tmp_path, entry, content, reason):
+    if isinstance(content, dict):
+        _write_type(tmp_path / "t.yaml", **content)
+        if content.get("turn_rate_max_dps", 0) is None:
+            data = yaml.safe_load((tmp_path / "t.yaml").read_text())
+            del data["turn_rate_max_dps"]
+            (tmp_path / "t.yaml").write_text(yaml.safe_dump(data))
+    elif content is not None:
+        (tmp_path / "t.yaml").write_text(content)
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(_scenario_with(tmp_path, entry))
+    assert reason in str(exc.value), str(exc.value)
+    assert str(exc.value).startswith(str(tmp_path / "s.yaml") + ": vehicle_types.plane")
+
+
+# ------------------------------------------------------------------ against a live serve
+
+
+def _within(got: float, want: float, frac: float) -> bool:
+    return abs(got - want) <= frac * abs(want)
+
+
+@pytest.mark.slow
+def test_identify_recovers_the_kinematic_model_and_plans_example1(tmp_path, served):
+    """The kinematic backend flies model (1) itself: identification over MAVLink gets its
+    parameters back within 2 % (measured: alpha_theta 0.991, the others exact), and a planner
+    using the identified type engages every target of example1 over MAVLink."""
+    proc = identify_cli(tmp_path, served)
+    rc, out, err = proc.finish(300)
+    proc.stop()
+    assert rc == 0, err
+    assert f"wrote {tmp_path / 'plane.yaml'}" in out
+    res = yaml.safe_load((tmp_path / "plane.yaml").read_text())
+    assert (
+        (tmp_path / "plane.yaml")
+        .read_text()
+        .startswith("# Model (1) identified over MAVLink: sitl-bridge identify --connect")
+    )
+    for key in ("alpha_theta", "alpha_v", "v_min_mps", "v_max_mps", "turn_rate_max_dps"):
+        assert _within(res[key], getattr(TYPE1, key), 0.02), (key, res[key])
+    assert _within(res["fit_turn_rate_dps"], TYPE1.turn_rate_max_dps, 0.02)
+    assert res["fit_rms_heading_deg"] < 0.05  # measured 0.012
+    assert res["fit_rms_speed_mps"] < 0.01  # measured 0.0
+    assert res["speed_range_from"] == "parameters AIRSPEED_MIN, AIRSPEED_MAX"
+    # the data it came from: 8 heading steps and 5 speed steps, every sample
+    kinds = [t["kind"] for t in res["tracks"]]
+    assert kinds.count("heading") == 8 and kinds.count("speed") == 5
+    assert all(len(t["t_s"]) == len(t["heading_deg"]) > 200 for t in res["tracks"])
+    # our vehicles turn at their limit whatever p3 asks; the sweep says so
+    assert [r["p3_mps2"] for r in res["turn_rate_vs_p3"]] == [5.0, 10.0, 20.0, 40.0]
+    assert all(_within(r["rate_dps"], 20.0, 0.01) for r in res["turn_rate_vs_p3"])
+    assert res["max_distance_from_start_m"] <= res["radius_m"]
+    # example1 with every vehicle of the identified type, planned over MAVLink
+    text = (ROOT / "scenarios" / "example1.yaml").read_text().replace("type: type1", "type: plane")
+    text = text.replace("vehicles:", "vehicle_types:\n  plane: {identified: plane.yaml}\nvehicles:")
+    (tmp_path / "example1-identified.yaml").write_text(text)
+    out_dir = tmp_path / "run"
+    assert main(["run", str(tmp_path / "example1-identified.yaml"), "--link", "mavlink",
+                 "--out", str(out_dir)]) == 0  # fmt: skip
+    summary = yaml.safe_load((out_dir / "summary.json").read_text())
+    assert summary["link"] == "mavlink"
+    assert summary["all_engaged"], summary["unengaged_targets"]
+
+
+@pytest.mark.slow
+def test_mode_switch_mid_identification_stops_it(tmp_path, served):
+    """A ground station switches the vehicle to LOITER during the heading steps: the
+    identification ends at once, says why, and writes nothing."""
+    from sitl_bridge.mavlink.codec import EndpointURL, mavlink, new_mav
+
+    proc = identify_cli(tmp_path, served, "--p3", "20")
+    proc.wait_for("heading steps", 120)
+    import socket
+
+    url = EndpointURL.parse(served)
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    mav = new_mav(255, 191)  # another ground station (MAVProxy, QGroundControl use sysid 255)
+    gcs.sendto(mav.set_mode_encode(1, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 12).pack(mav),
+               (url.host, url.port))  # fmt: skip
+    gcs.close()
+    rc, _out, err = proc.finish(60)
+    proc.stop()
+    assert rc == 2
+    assert err.strip().startswith("error: identify: vehicle 1 left GUIDED for LOITER"), err
+    assert "nothing written" in err
+    assert not (tmp_path / "plane.yaml").exists()
+
+
+@pytest.mark.slow
+def test_a_vehicle_gone_silent_is_one_error(tmp_path):
+    """The vehicle fails 60 s into the identification (a scheduled fault: it stops sending):
+    one error, nothing written."""
+    proc_s, url = serve(tmp_path, extra="faults:\n  - {vehicle: 1, time_s: 60.0}\n")
+    try:
+        proc = identify_cli(tmp_path, url, "--p3", "20")
+        rc, _out, err = proc.finish(120)
+        proc.stop()
+    finally:
+        proc_s.stop()
+    assert rc == 2
+    assert err.strip() == (
+        f"error: identify: vehicle 1 at {url} went silent (nothing for 5 s): identification "
+        "stopped, nothing written"
+    )
+    assert not (tmp_path / "plane.yaml").exists()
+
+
+@pytest.mark.slow
+def test_denied_commands_are_one_error(tmp_path, served):
+    """An altitude outside what the vehicle accepts (its band is 1000 +- 2000 m): DENIED, and
+    nothing else is flown."""
+    proc = identify_cli(tmp_path, served, "--altitude-m", "5000")
+    rc, out, err = proc.finish(60)
+    proc.stop()
+    assert rc == 2
+    assert err.strip() == (
+        "error: identify: vehicle 1 refused GUIDED_CHANGE_ALTITUDE (43001) (altitude 5000 m): "
+        "DENIED; identification stopped, nothing written"
+    )
+    assert "continuous turns" not in out
+    assert not (tmp_path / "plane.yaml").exists()
+
+
+@pytest.mark.slow
+def test_ctrl_c_leaves_the_vehicle_safe(tmp_path, served):
+    """A real SIGINT during the heading steps: the vehicle is left flying towards its start
+    point at the middle speed (it does, seen from its telemetry afterwards), it says so, exit
+    130, nothing written."""
+    from sitl_bridge.mavlink.identify_client import LiveVehicle
+
+    proc = identify_cli(tmp_path, served, "--p3", "20")
+    proc.wait_for("heading step +10", 120)
+    proc.p.send_signal(signal.SIGINT)
+    rc, _out, err = proc.finish(30)
+    proc.stop()
+    assert rc == 130, err
+    line = err.strip()
+    assert line.startswith("interrupted: vehicle 1 left in GUIDED flying heading "), line
+    assert line.endswith("at 135 m/s, 1000 m above home; nothing written")
+    heading = float(line.split("flying heading ")[1].split(" deg")[0])
+    assert not (tmp_path / "plane.yaml").exists()
+    v = LiveVehicle(served, 1)
+    try:
+        v.connect(10)
+        t0 = v.time_s
+        while v.time_s < t0 + 20.0:  # 20 s of its time: the turn is long over
+            v.pump()
+        s = v.samples
+        assert abs((s.course_deg[-1] - heading + 180.0) % 360.0 - 180.0) < 1.0
+        assert math.isclose(s.speed_mps[-1], 135.0, abs_tol=1.0)
+        assert v.mode == 15
+    finally:
+        v.close()
