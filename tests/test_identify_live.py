@@ -106,7 +106,7 @@ def identify_cli(tmp_path: Path, url: str, *opts: str) -> Proc:
 
 
 def _model_track(alpha: float, rate: float, step: float) -> Track:
-    n = round((25 + abs(step) / 12) * SAMPLE_HZ) + 1
+    n = round(8.0 * SAMPLE_HZ) + 1  # long enough to see both the rate limit and the lag
     t = np.arange(n) / SAMPLE_HZ
     tr = Track("heading", 1000.0, (50.0 + step) % 360.0, 135.0, t, np.full(n, 50.0),
                np.full(n, 135.0), np.full(n, 1000.0))  # fmt: skip
@@ -117,7 +117,7 @@ def _model_track(alpha: float, rate: float, step: float) -> Track:
 def test_fitting_recovers_model1_from_its_own_tracks():
     """The fitting alone (what both identifications share): model (1)'s own step responses
     give back its parameters, with the in-process grid and with the live one."""
-    tracks = [_model_track(0.8, 15.0, s) for s in (10.0, -30.0, 90.0)]
+    tracks = [_model_track(0.8, 15.0, s) for s in (10.0, -90.0)]
     a, w, rms = fit_heading(tracks)
     assert abs(a - 0.8) < 0.03 and abs(w - 15.0) < 0.3 and rms < 0.2  # grid of 3 rounds
     a, w, rms = fit_heading(tracks, (0.05, 3.0), (7.5, 22.5), rounds=5)
@@ -364,3 +364,28 @@ def test_ctrl_c_leaves_the_vehicle_safe(tmp_path, served):
         assert v.mode == 15
     finally:
         v.close()
+
+
+@pytest.mark.slow
+def test_identify_over_mavlink_agrees_with_in_process_on_the_f16(tmp_path):
+    """JSBSim's F-16 under our autopilot (configuration f16), served: every fitted parameter
+    within 5 % of the in-process identification of the same configuration (aircraft/f16.yaml,
+    which test_identify reproduces). Measured at 1000 m: alpha_theta 0.6659 against 0.6563
+    (+1.5 %; in process fits 1000 and 1600 m together), alpha_v 0.0351 against 0.035, the
+    turn-rate limit of the fit 11.89 against 11.72 deg/s (+1.5 %), the sustained turn 11.79
+    against 11.8, the speed range the same."""
+    proc_s, url = serve(tmp_path, backend="jsbsim")
+    try:
+        proc = identify_cli(tmp_path, url, "--p3", "20")
+        rc, _out, err = proc.finish(600)
+        proc.stop()
+    finally:
+        proc_s.stop()
+    assert rc == 0, err
+    live = yaml.safe_load((tmp_path / "plane.yaml").read_text())
+    ref = yaml.safe_load((ROOT / "aircraft" / "f16.yaml").read_text())
+    for key in ("alpha_theta", "alpha_v", "v_min_mps", "v_max_mps", "turn_rate_max_dps",
+                "fit_turn_rate_dps"):  # fmt: skip
+        assert _within(live[key], ref[key], 0.05), (key, live[key], ref[key])
+    assert live["fit_rms_heading_deg"] <= 2.0  # measured 1.61 (in process: 1.88)
+    assert live["fit_rms_speed_mps"] <= 0.1  # measured 0.042

@@ -73,6 +73,27 @@ def model_heading(track: Track, alpha_theta: float, rate_max_dps: float) -> np.n
     return out
 
 
+def model_heading_grid(track: Track, alphas: np.ndarray, rates_dps: np.ndarray) -> np.ndarray:
+    """:func:`model_heading` for many (alpha_theta, rate limit) pairs at once (one row each):
+    the same operations in the same order on float64 arrays, so each row is bit for bit what
+    :func:`model_heading` gives for its pair, in a fraction of the time."""
+    sub = 10
+    h = 1.0 / (SAMPLE_HZ * sub)
+    a = np.asarray(alphas, dtype=float)
+    w = np.asarray(rates_dps, dtype=float)
+    psi = np.full(a.shape, float(track.heading_deg[0]))
+    out = np.empty((len(a), len(track.t)))
+    out[:, 0] = psi
+    cmd = float(track.heading_cmd_deg)
+    for k in range(1, len(track.t)):
+        for _ in range(sub):
+            e = (cmd - psi + 180.0) % 360.0 - 180.0
+            r = np.minimum(np.maximum(a * e, -w), w)
+            psi = psi + r * h
+        out[:, k] = psi
+    return out
+
+
 def model_speed(track: Track, alpha_v: float) -> np.ndarray:
     """Model (1)'s speed from the track's first sample under its constant speed command (the
     lag's exact solution, :func:`planners.model.lag_response`)."""
@@ -97,18 +118,26 @@ def fit_heading(
     identification's (the F-16's band); identification over MAVLink gives the band around the
     turn rate it measured and more rounds. Returns (alpha_theta, rate_max_dps, rms_deg)."""
 
-    def cost(a: float, w: float) -> float:
-        return float(sum(np.sum(heading_residual(tr, a, w) ** 2) for tr in tracks))
+    def costs(a: np.ndarray, w: np.ndarray) -> list[float]:
+        """The squared heading error summed over the tracks, for each pair (a[i], w[i]),
+        added up in the same order as one pair at a time would."""
+        total: list[Any] = [0] * len(a)
+        for tr in tracks:
+            res = (tr.heading_deg - model_heading_grid(tr, a, w) + 180.0) % 360.0 - 180.0
+            sq = res**2
+            for i in range(len(a)):
+                total[i] = total[i] + np.sum(sq[i])
+        return [float(c) for c in total]
 
     best = (math.inf, 1.0, 15.0)
     a_grid = np.linspace(alpha_range[0], alpha_range[1], 10)
     w_grid = np.linspace(rate_range_dps[0], rate_range_dps[1], 10)
     for _ in range(rounds):
-        for a in a_grid:
-            for w in w_grid:
-                c = cost(float(a), float(w))
-                if c < best[0]:
-                    best = (c, float(a), float(w))
+        pairs = [(float(a), float(w)) for a in a_grid for w in w_grid]  # the scan's order
+        cs = costs(np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs]))
+        for c, (a, w) in zip(cs, pairs, strict=True):
+            if c < best[0]:
+                best = (c, a, w)
         da = (a_grid[1] - a_grid[0]) * 1.5
         dw = (w_grid[1] - w_grid[0]) * 1.5
         a_grid = np.linspace(max(0.05, best[1] - da), best[1] + da, 9)
