@@ -5,8 +5,10 @@ Placement rules of a random scenario (every target is engageable: it needs at mo
 vehicles as there are, and the default formulation reaches any point):
 
 - vehicles start within ``3 + 0.5 M`` km of the origin, at least 300 m apart, on a uniform
-  heading, at a uniform speed within their type's range, at 1000 m plus 150 m times (k mod 11)
-  (1000-2500 m: inside what the JSBSim F-16 configurations accept);
+  heading, at a uniform speed within their type's range, at altitudes inside the band every
+  type's airframe configuration was identified over (:func:`altitudes_m`: 1000-1600 m for the
+  shipped ones, so JSBSim flies them where their envelope was measured, and ``run`` gives no
+  altitude warning), each its own while they fit 30 m apart;
 - targets lie 8-25 km from the origin at a uniform bearing, at least 3 km apart;
 - ``required`` is uniform in A..B, capped at the number of vehicles;
 - types are drawn uniformly from ``types`` (built-in ``type1``/``type2``, or an identified
@@ -30,6 +32,41 @@ from sitl_bridge.scenario import Scenario, parse_scenario
 JITTER_POSITION_M = 500.0
 JITTER_HEADING_DEG = 20.0
 JITTER_SPEED_MPS = 5.0
+
+
+ALTITUDE_STEP_M = 150.0  # between vehicles' altitudes, while the band has room
+MIN_ALTITUDE_STEP_M = 30.0  # the least separation before altitudes repeat
+
+
+def altitudes_m(count: int, band_m: tuple[float, float] | None) -> list[float]:
+    """``count`` default altitudes inside ``band_m`` (lowest, highest): from its bottom, 150 m
+    apart while they fit, else closer (at least 30 m), repeating from the bottom beyond that.
+    ``None`` (no identified band): 1000 m plus 150 m times (k mod 11), as before."""
+    if band_m is None:
+        return [1000.0 + ALTITUDE_STEP_M * (k % 11) for k in range(count)]
+    lo, hi = band_m
+    span = hi - lo
+    step = ALTITUDE_STEP_M if count < 2 else min(ALTITUDE_STEP_M, span / (count - 1))
+    step = max(step, MIN_ALTITUDE_STEP_M)
+    levels = max(1, math.floor(span / step + 1e-9) + 1)
+    return [round(lo + step * (k % levels), 1) for k in range(count)]
+
+
+def _band(vtypes: dict) -> tuple[float, float] | None:
+    """The altitudes every type's airframe configuration was identified over (the common
+    band), or ``None`` when one has none recorded."""
+    from sitl_bridge.airframes import AirframeError, load_identified
+
+    lo, hi = -math.inf, math.inf
+    for vt in vtypes.values():
+        try:
+            band = [float(a) for a in load_identified(vt.airframe).get("altitudes_m", ()) or ()]
+        except AirframeError:
+            return None
+        if not band:
+            return None
+        lo, hi = max(lo, min(band)), min(hi, max(band))
+    return (lo, hi) if lo <= hi else None
 
 
 def random_scenario(
@@ -58,6 +95,7 @@ def random_scenario(
             known = ", ".join([*BUILTIN_TYPES, *configurations()])
             raise ValueError(f"--types: unknown type {t!r} (known: {known})")
     rng = np.random.default_rng(seed)
+    alts = altitudes_m(vehicles, _band(vtypes))
     radius = 3000.0 + 500.0 * vehicles
     starts: list[tuple[float, float]] = []
     doc_vehicles = []
@@ -74,7 +112,7 @@ def random_scenario(
             "id": k + 1, "type": tname, "x_m": round(x, 1), "y_m": round(y, 1),
             "heading_deg": round(float(rng.uniform(0, 360)), 1),
             "speed_mps": round(float(rng.uniform(vt.v_min_mps, vt.v_max_mps)), 1),
-            "altitude_m": 1000.0 + 150.0 * (k % 11),
+            "altitude_m": alts[k],
         })  # fmt: skip
     spots: list[tuple[float, float]] = []
     doc_targets = []
