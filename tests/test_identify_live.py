@@ -389,3 +389,49 @@ def test_identify_over_mavlink_agrees_with_in_process_on_the_f16(tmp_path):
         assert _within(live[key], ref[key], 0.05), (key, live[key], ref[key])
     assert live["fit_rms_heading_deg"] <= 2.0  # measured 1.61 (in process: 1.88)
     assert live["fit_rms_speed_mps"] <= 0.1  # measured 0.042
+
+
+def test_an_aircraft_that_is_not_a_fixed_wing_is_refused(tmp_path, capsys):
+    """Our vehicles are all fixed-wing, so a socket that heartbeats as a quadrotor stands in
+    for a copter (the one fake here): one error, and no command is sent to it."""
+    import socket
+    import threading
+
+    from sitl_bridge.mavlink.codec import mavlink, new_mav, parse_datagram
+
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(0.2)
+    mav = new_mav(7, 1)
+    stop = threading.Event()
+    got: list[str] = []
+
+    def copter() -> None:
+        peer = None
+        while not stop.is_set():
+            try:
+                data, peer = sock.recvfrom(65535)
+                got.extend(m.get_type() for m in parse_datagram(data)[0])
+            except TimeoutError:
+                pass
+            if peer is not None:
+                beat = mav.heartbeat_encode(
+                    mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 4, 4
+                )
+                pos = mav.global_position_int_encode(1000, 0, 0, 0, 0, 0, 0, 0, 0)
+                sock.sendto(beat.pack(mav) + pos.pack(mav), peer)
+
+    th = threading.Thread(target=copter, daemon=True)
+    th.start()
+    try:
+        port = sock.getsockname()[1]
+        assert main(["identify", "--connect", f"udpout:127.0.0.1:{port}", "--sysid", "7",
+                     "--out", str(tmp_path / "x.yaml"), "--timeout-s", "5"]) == 2  # fmt: skip
+    finally:
+        stop.set()
+        th.join()
+        sock.close()
+    err = capsys.readouterr().err
+    assert "vehicle 7 is not a fixed-wing (HEARTBEAT type 2)" in err
+    assert "COMMAND_INT" not in got and "PARAM_REQUEST_READ" not in got
+    assert not (tmp_path / "x.yaml").exists()

@@ -104,6 +104,7 @@ class _Flight:
         self.announce = announce
         self.max_dist_m = 0.0
         self.cut_short = 0
+        self.t0_s = v.time_s
 
     # ------------------------------------------------------------------ where it is
     def xy(self) -> tuple[float, float]:
@@ -384,6 +385,7 @@ def _fit(opts: LiveOptions, v: LiveVehicle, flight: _Flight, turns: list[dict[st
         "radius_m": round(flight.radius_m, 1),
         "max_distance_from_start_m": round(flight.max_dist_m, 1),
         "steps_cut_short": flight.cut_short,
+        "flight_time_s": round(v.time_s - flight.t0_s, 1),
         "commands_sent": v.commands_sent,
         "tracks": [
             {
