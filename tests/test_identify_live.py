@@ -263,6 +263,9 @@ def test_identify_recovers_the_kinematic_model_and_plans_example1(tmp_path, serv
     assert [r["p3_mps2"] for r in res["turn_rate_vs_p3"]] == [5.0, 10.0, 20.0, 40.0]
     assert all(_within(r["rate_dps"], 20.0, 0.01) for r in res["turn_rate_vs_p3"])
     assert res["max_distance_from_start_m"] <= res["radius_m"]
+    # it turned back: flown straight, 925 s (measured) at 121 m/s or more is 9x the radius
+    assert res["flight_time_s"] * TYPE1.v_min_mps > 3.0 * res["radius_m"]
+    assert res["steps_cut_short"] == 0
     # example1 with every vehicle of the identified type, planned over MAVLink
     text = (ROOT / "scenarios" / "example1.yaml").read_text().replace("type: type1", "type: plane")
     text = text.replace("vehicles:", "vehicle_types:\n  plane: {identified: plane.yaml}\nvehicles:")

@@ -510,10 +510,10 @@ def run_identify(args: argparse.Namespace, command: str) -> None:
         scheduled=args.scheduled,
     )
     write_identified(res, args.out, command)
-    print(f"wrote {args.out}")
     for k, val in res.items():
         if k != "tracks":
             print(f"{k}: {val}")
+    print(f"wrote {args.out}")
 
 
 def main(argv: Sequence[str] | None = None) -> None:
