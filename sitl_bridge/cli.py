@@ -679,6 +679,10 @@ def _identify_live(args: argparse.Namespace) -> int:
         return 130
     except live.LiveError as exc:
         raise UsageError(f"identify: {exc}") from None
+    except KeyboardInterrupt:  # a second Ctrl-C while leaving the vehicle safe
+        print("interrupted again: the vehicle may still be turning; nothing written",
+              file=sys.stderr)  # fmt: skip
+        return 130
     command = shlex.join(["sitl-bridge", *sys.argv[1:]]) if sys.argv[1:2] == ["identify"] else ""
     import yaml
 

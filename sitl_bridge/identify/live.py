@@ -333,17 +333,21 @@ def identify_live(opts: LiveOptions, announce: Callable[[str], None] = print) ->
         heading_tracks = flight.heading_steps(p3)
         announce("speed steps:")
         speed_tracks = flight.speed_steps(p3)
+        announce("fitting...")
+        return _fit(opts, v, flight, turns, p3, heading_tracks, speed_tracks, source)
     except KeyboardInterrupt:
-        where = "nothing was sent"
         if flight is not None:
             try:
                 where = flight.leave_safe()
             except LiveError as exc:
                 where = f"could not leave it safe: {exc}"
+        elif v.commands_sent:
+            where = f"vehicle {v.sysid} left in GUIDED holding the altitude it was sent"
+        else:
+            where = "nothing was sent"
         raise StoppedError(f"interrupted: {where}; nothing written") from None
     finally:
         v.close()
-    return _fit(opts, v, flight, turns, p3, heading_tracks, speed_tracks, source)
 
 
 def _fit(opts: LiveOptions, v: LiveVehicle, flight: _Flight, turns: list[dict[str, float]],
