@@ -965,7 +965,8 @@ def build_parser() -> argparse.ArgumentParser:
             "(alpha_theta, alpha_v, turn-rate limit, speed range) and write an airframe "
             "configuration (default: AIRFRAME.yaml in the user's aircraft folder, "
             "$SITL_BRIDGE_AIRCRAFT_DIR or ~/.config/sitl-bridge/aircraft, which the jsbsim "
-            "backend reads before the shipped aircraft/). It takes about 20-40 min on one core. "
+            "backend reads before the shipped aircraft/). It flies about 16,000 s of simulated "
+            "time: some 4 min of one core. "
             "Options after AIRFRAME go to it: --out FILE, --type TYPE, --altitudes M [M ...], "
             "--fuel-lbs LBS, --turn-fraction F, --scheduled; 'sitl-bridge identify f16 --help' "
             "explains them. "
@@ -975,7 +976,7 @@ def build_parser() -> argparse.ArgumentParser:
             "AIRSPEED_MIN..AIRSPEED_MAX, altitude held (43001); the same fitting gives a "
             "vehicle-type file (default sysidN.yaml in ~/.config/sitl-bridge/types) that a "
             "scenario names as vehicle_types: {NAME: {identified: FILE}}. It flies about "
-            "20 min of the vehicle's time, stays within --radius-m of where it starts, stops at "
+            "15 min of the vehicle's time, stays within --radius-m of where it starts, stops at "
             "once with nothing written if the vehicle leaves GUIDED, and on Ctrl-C leaves it "
             "flying towards its start point."
         ),
