@@ -36,6 +36,12 @@ targets:
 {extra}"""
 
 
+def _default_sigint() -> None:
+    """In the child: Ctrl-C as a terminal gives it, even when the tests run in a background
+    job (which ignores SIGINT and passes that on)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 class Proc:
     """A subprocess whose stdout lines we can wait for."""
 
@@ -43,6 +49,7 @@ class Proc:
         self.p = subprocess.Popen(
             [sys.executable, "-m", "sitl_bridge.cli", *args], cwd=cwd, env=ENV,
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            preexec_fn=_default_sigint,
         )  # fmt: skip
         self.lines: list[str] = []
         self.sel = selectors.DefaultSelector()
@@ -371,12 +378,21 @@ def test_ctrl_c_leaves_the_vehicle_safe(tmp_path, served):
 
 @pytest.mark.slow
 def test_identify_over_mavlink_agrees_with_in_process_on_the_f16(tmp_path):
-    """JSBSim's F-16 under our autopilot (configuration f16), served: every fitted parameter
-    within 5 % of the in-process identification of the same configuration (aircraft/f16.yaml,
-    which test_identify reproduces). Measured at 1000 m: alpha_theta 0.6659 against 0.6563
-    (+1.5 %; in process fits 1000 and 1600 m together), alpha_v 0.0351 against 0.035, the
-    turn-rate limit of the fit 11.89 against 11.72 deg/s (+1.5 %), the sustained turn 11.79
-    against 11.8, the speed range the same."""
+    """JSBSim's F-16 under our autopilot (configuration f16), served, against the in-process
+    identification of the same configuration (aircraft/f16.yaml, which test_identify
+    reproduces; it fits 1000 and 1600 m together, this flies 1000 m).
+
+    Measured: alpha_v 0.035-0.0351 (in process 0.035), the fit's turn-rate limit 11.89-11.96
+    deg/s (11.72: +1.5-2 %), the sustained turn 11.79 (11.8), the speed range the same: within
+    5 %. alpha_theta 0.6659 (four runs) and 0.6883 (one) against 0.6563: +1.5 to +4.9 %, bound
+    at 10 % (once 0.5718, -13 %, in a run starved of CPU before each step waited for a steady
+    course), because the heading fit's valley is flat along alpha_theta (on these
+    tracks its cost changes by less than 1 % between 0.60 and 0.72, trading against the turn
+    rate), so the exact instants the commands land move the optimum along it. What does not
+    move is how well the other side's model explains the tracks: in-process parameters on the
+    MAVLink tracks give 1.69 deg against the fit's 1.63 (+4.3 %)."""
+    from sitl_bridge.identify.fitting import heading_rms
+
     proc_s, url = serve(tmp_path, backend="jsbsim")
     try:
         proc = identify_cli(tmp_path, url, "--p3", "20")
@@ -387,11 +403,18 @@ def test_identify_over_mavlink_agrees_with_in_process_on_the_f16(tmp_path):
     assert rc == 0, err
     live = yaml.safe_load((tmp_path / "plane.yaml").read_text())
     ref = yaml.safe_load((ROOT / "aircraft" / "f16.yaml").read_text())
-    for key in ("alpha_theta", "alpha_v", "v_min_mps", "v_max_mps", "turn_rate_max_dps",
-                "fit_turn_rate_dps"):  # fmt: skip
+    for key in ("alpha_v", "v_min_mps", "v_max_mps", "turn_rate_max_dps", "fit_turn_rate_dps"):
         assert _within(live[key], ref[key], 0.05), (key, live[key], ref[key])
-    assert live["fit_rms_heading_deg"] <= 2.0  # measured 1.61 (in process: 1.88)
-    assert live["fit_rms_speed_mps"] <= 0.1  # measured 0.042
+    assert _within(live["alpha_theta"], ref["alpha_theta"], 0.10), live["alpha_theta"]
+    tracks = [
+        Track("heading", 1000.0, t["heading_cmd_deg"], t["speed_cmd_mps"], np.array(t["t_s"]),
+              np.array(t["heading_deg"]), np.array(t["speed_mps"]), np.array(t["alt_m"]))
+        for t in live["tracks"] if t["kind"] == "heading"
+    ]  # fmt: skip
+    theirs = heading_rms(tracks, ref["alpha_theta"], ref["fit_turn_rate_dps"])
+    assert theirs <= 1.10 * live["fit_rms_heading_deg"], (theirs, live["fit_rms_heading_deg"])
+    assert live["fit_rms_heading_deg"] <= 2.0  # measured 1.48-1.63 (in process: 1.88)
+    assert live["fit_rms_speed_mps"] <= 0.1  # measured 0.04-0.05
 
 
 def test_an_aircraft_that_is_not_a_fixed_wing_is_refused(tmp_path, capsys):

@@ -153,6 +153,27 @@ class _Flight:
                 )
         return True
 
+    def rate_dps(self, over_s: float = 1.0) -> float:
+        """The course's rate of change over the last ``over_s`` of samples (deg/s)."""
+        s = self.v.samples
+        t = s.t_s
+        i = len(t) - 1
+        j = i
+        while j > 0 and t[i] - t[j - 1] <= over_s + 1e-9:
+            j -= 1
+        if i == j:
+            return math.inf
+        d = (s.course_deg[i] - s.course_deg[j] + 180.0) % 360.0 - 180.0
+        return d / (t[i] - t[j])
+
+    def steady(self, p3: float) -> None:
+        """Straight and level on the present course before a step: that course commanded,
+        :data:`SETTLE_S`, then until the course holds within 0.5 deg/s (30 s at most), as the
+        in-process steps start from trimmed straight flight."""
+        self.heading(self.course(), p3)
+        self.wait(SETTLE_S)
+        self.wait(30.0, lambda: abs(self.rate_dps()) >= 0.5)
+
     def go_home(self, p3: float) -> None:
         """Back towards the start until within half the home radius, if it is beyond it."""
         if self.dist() <= self.home_m:
@@ -235,8 +256,7 @@ class _Flight:
                 step = sign * s if s < 180.0 else sign * 179.0
                 self.go_home(p3)
                 self.v.command(CMD_SPEED, 0.0, self.mid)
-                self.heading(self.course(), p3)
-                self.wait(SETTLE_S)
+                self.steady(p3)
                 cmd = (self.course() + step) % 360.0
                 self.heading(cmd, p3)
                 tr = self.record("heading", round(cmd, 2) % 360.0, self.mid, heading_step_s(step))
@@ -253,7 +273,9 @@ class _Flight:
         self.v.command(CMD_SPEED, 0.0, steps[0][0])
         self.wait(SPEED_STEP_S)
         for _, v1 in steps:
-            self.go_home(p3)
+            if self.dist() > self.home_m:
+                self.go_home(p3)
+                self.steady(p3)
             course = self.course()
             self.heading(course, p3)
             self.v.command(CMD_SPEED, 0.0, v1)
