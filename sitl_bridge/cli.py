@@ -966,7 +966,7 @@ def build_parser() -> argparse.ArgumentParser:
             "configuration (default: AIRFRAME.yaml in the user's aircraft folder, "
             "$SITL_BRIDGE_AIRCRAFT_DIR or ~/.config/sitl-bridge/aircraft, which the jsbsim "
             "backend reads before the shipped aircraft/). It flies about 16,000 s of simulated "
-            "time: some 4 min of one core. "
+            "time: about 2 min of one core (126 s measured). "
             "Options after AIRFRAME go to it: --out FILE, --type TYPE, --altitudes M [M ...], "
             "--fuel-lbs LBS, --turn-fraction F, --scheduled; 'sitl-bridge identify f16 --help' "
             "explains them. "
