@@ -45,6 +45,10 @@ def summary(result: RunResult) -> dict[str, Any]:
             for a in result.attempts
         ],
         "faults": [{"vehicle": v, "time_s": t} for v, t in result.faults],
+        "gcs_takeovers": [
+            {"vehicle": k.vehicle, "mode": k.mode, "from_s": k.from_s, "until_s": k.until_s}
+            for k in result.gcs_takeovers
+        ],
         "judged_by": "referee (ground truth at every simulation frame)",
         "disagreements": [
             {
@@ -93,27 +97,49 @@ def plot_trajectory(result: RunResult, path: Path) -> None:
     _write_atomic(path, trajectory_png(result))
 
 
-def trajectory_png(result: RunResult) -> bytes:
-    """The figure of :func:`plot_trajectory`, as PNG bytes."""
+# the key of trajectory.png's symbols (what the figure tests look for)
+SYMBOL_KEY = (
+    "target T (m: vehicles required; engagement time)",
+    "start of vehicle V",
+    "heading at the start",
+    "vehicle lost",
+    "taken by a ground station",
+)
+
+
+def trajectory_figure(result: RunResult) -> Any:
+    """The figure of :func:`trajectory_png` (a matplotlib Figure; the caller closes it)."""
     import math
 
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
-    fig, ax = plt.subplots(figsize=(7.5, 7.0), dpi=110)
+    fig, ax = plt.subplots(figsize=(7.5, 7.6), dpi=110)
     by_vehicle: dict[int, list] = {}
     for r in result.trajectory:
         by_vehicle.setdefault(r.vehicle, []).append(r)
     for vid, rows in sorted(by_vehicle.items()):
         dead = next((k for k, r in enumerate(rows) if r.state == "inactive"), None)
-        flown = rows if dead is None else rows[: dead + 1]  # an inactive vehicle ends at an x
+        flown = rows if dead is None else rows[: dead + 1]  # a lost vehicle ends at an x
         xs = [r.x_m / 1000 for r in flown]
         ys = [r.y_m / 1000 for r in flown]
-        (line,) = ax.plot(xs, ys, lw=1.1, label=f"vehicle {vid}")
+        (line,) = ax.plot(xs, ys, lw=1.1, label=f"V{vid}")
+        colour = line.get_color()
         if dead is not None:
-            ax.plot(xs[-1], ys[-1], "x", color=line.get_color(), ms=9, mew=2)
+            ax.plot(xs[-1], ys[-1], "x", color=colour, ms=9, mew=2)
+        was = ""
+        for k, r in enumerate(flown):  # where a ground station took it (the path goes on)
+            now = r.state[4:] if r.state.startswith("gcs:") else ""
+            if now and now != was:
+                ax.plot(xs[k], ys[k], "D", mfc="none", mec=colour, ms=8, mew=1.5)
+                ax.annotate(
+                    "go-to" if now == "GUIDED" else now, (xs[k], ys[k]),
+                    textcoords="offset points", xytext=(6, -10), fontsize=7, color=colour,
+                )  # fmt: skip
+            was = now
     for s in result.starts:
         th = math.radians(90.0 - s.heading_deg)
         ax.plot(s.x_m / 1000, s.y_m / 1000, "o", mfc="none", mec="k", ms=7)
@@ -124,24 +150,33 @@ def trajectory_png(result: RunResult) -> bytes:
             lw=1.5,
         )
         ax.annotate(
-            str(s.vehicle),
+            f"V{s.vehicle}",
             (s.x_m / 1000, s.y_m / 1000),
             textcoords="offset points",
-            xytext=(-10, -12),
+            xytext=(-12, -13),
             fontsize=8,
         )
-    engaged = {a.target for a in result.attempts if a.engaged}
+    engaged_at: dict[int, float] = {}
+    for a in result.attempts:
+        if a.engaged and a.arrivals_s:
+            t_eng = max(t for _, t in a.arrivals_s)
+            engaged_at[a.target] = min(engaged_at.get(a.target, t_eng), t_eng)
     for t in result.targets:
-        ax.plot(
-            t.x_m / 1000, t.y_m / 1000, "+", color="k" if t.target in engaged else "r", ms=12, mew=2
-        )
+        done = engaged_at.get(t.target)
+        colour = "k" if done is not None else "r"
+        ax.plot(t.x_m / 1000, t.y_m / 1000, "+", color=colour, ms=12, mew=2)
+        when = "not engaged" if done is None else f"{done:.1f} s"
         ax.annotate(
-            str(t.target),
+            f"T{t.target} m={t.required} {when}",
             (t.x_m / 1000, t.y_m / 1000),
             textcoords="offset points",
-            xytext=(6, 4),
-            fontsize=9,
-        )
+            xytext=(7, 5),
+            fontsize=8,
+            color=colour,
+            fontweight="bold",
+            bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": colour, "lw": 0.6,
+                  "alpha": 0.85},
+        )  # fmt: skip
     total = result.total_time_s
     ax.set_title(
         f"{result.scenario} ({result.backend}): "
@@ -155,7 +190,25 @@ def trajectory_png(result: RunResult) -> bytes:
     ax.set_ylabel("y (km, north)")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, lw=0.3)
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(fontsize=7, loc="best", title="paths", title_fontsize=7,
+              ncol=1 + len(by_vehicle) // 12)  # fmt: skip
+    key = [
+        Line2D([], [], ls="", marker="+", color="k", ms=10, mew=2),
+        Line2D([], [], ls="", marker="o", mfc="none", mec="k", ms=7),
+        Line2D([], [], ls="-", color="k", lw=1.5),
+        Line2D([], [], ls="", marker="x", color="0.3", ms=8, mew=2),
+        Line2D([], [], ls="", marker="D", mfc="none", mec="0.3", ms=7, mew=1.5),
+    ]
+    fig.legend(key, SYMBOL_KEY, loc="lower center", ncol=3, fontsize=7, frameon=False)
+    fig.subplots_adjust(bottom=0.14)
+    return fig
+
+
+def trajectory_png(result: RunResult) -> bytes:
+    """The figure of :func:`plot_trajectory`, as PNG bytes."""
+    fig = trajectory_figure(result)  # sets the Agg backend before pyplot is imported
+    import matplotlib.pyplot as plt
+
     buf = io.BytesIO()
     fig.savefig(buf, format="png", bbox_inches="tight")
     plt.close(fig)
@@ -193,6 +246,15 @@ def write_outputs(result: RunResult, out_dir: str | Path, plot: bool = True) -> 
     return out
 
 
+def _cell(value: float | None, digits: int) -> str:
+    """A table cell: ``-`` for what an attempt has not (no arrival, no spread, not finite)."""
+    import math
+
+    if value is None or not math.isfinite(value):
+        return "-"
+    return f"{value:.{digits}f}"
+
+
 def engagement_table(result: RunResult) -> str:
     """The short table ``sitl-bridge run`` prints."""
     lines = [
@@ -200,12 +262,12 @@ def engagement_table(result: RunResult) -> str:
         f"{'arrived s':>10} {'spread s':>9} {'max miss m':>10}  result"
     ]
     for a in result.attempts:
-        arrived = max((t for _, t in a.arrivals_s), default=float("nan"))
-        miss = max((d for _, d in a.miss_m), default=float("nan"))
-        spread = "-" if a.spread_s is None else f"{a.spread_s:.3f}"
+        arrived = _cell(max((t for _, t in a.arrivals_s), default=None), 2)
+        miss = _cell(max((d for _, d in a.miss_m), default=None), 2)
+        spread = _cell(a.spread_s, 3)
         lines.append(
             f"{a.target:>6} {','.join(map(str, a.vehicles)):>10} {a.assigned_at_s:>10.2f} "
-            f"{a.planned_arrival_s:>10.2f} {arrived:>10.2f} {spread:>9} {miss:>10.2f}  "
+            f"{a.planned_arrival_s:>10.2f} {arrived:>10} {spread:>9} {miss:>10}  "
             + ("engaged" if a.engaged else f"failed: {a.reason}")
         )
     total = result.total_time_s

@@ -29,7 +29,7 @@ from sitl_bridge.safety import ignore_sigint
 from sitl_bridge.scenario import Scenario
 from sitl_bridge.world.base import Backend, VehicleInit
 from sitl_bridge.world.referee import Judgement
-from sitl_bridge.world.world import BACKENDS, World, make_backend
+from sitl_bridge.world.world import BACKENDS, Takeover, World, make_backend
 
 __all__ = [
     "BACKENDS", "RunResult", "altitude_warnings", "make_backend", "planning_types", "run",
@@ -83,6 +83,8 @@ class RunResult:
     targets: tuple[TargetNow, ...]
     starts: tuple[VehicleInit, ...]
     link_stats: dict[str, Any]
+    # ground stations' takeovers (LOITER, RTL, a go-to in GUIDED), in order
+    gcs_takeovers: tuple[Takeover, ...] = ()
 
     @property
     def all_engaged(self) -> bool:
@@ -219,10 +221,17 @@ def run(
             if t >= next_record - 1e-9 or out.done:
                 for tr in world.truth():
                     mode, target = strategy.vehicle_mode(tr.vehicle)
+                    taken = world.taken(tr.vehicle)
+                    if not tr.active:  # the world lost it
+                        mode = "inactive"
+                    elif taken is not None:  # a ground station flies it: not lost, not ours
+                        mode, target = f"gcs:{taken}", None
+                    elif mode == "inactive":  # the planner has not heard it yet: it flies on
+                        mode = "straight"
                     rows.append(
                         TrajectoryRow(
                             t, tr.vehicle, tr.x_m, tr.y_m, tr.altitude_m, tr.course_deg,
-                            tr.airspeed_mps, mode if tr.active else "inactive", target,
+                            tr.airspeed_mps, mode, target,
                         )
                     )  # fmt: skip
                 next_record += record_every_s
@@ -270,6 +279,7 @@ def run(
         disagreements(judged, planned), tuple((f.vehicle, f.time_s) for f in world.faults),
         tuple(strategy.decisions), replans, tuple(sorted(unengaged.items())), t,
         time.perf_counter() - wall0, tuple(rows), targets, world.starts, lk.stats(),
+        tuple(world.takeovers),
     )  # fmt: skip
 
 

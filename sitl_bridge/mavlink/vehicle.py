@@ -21,6 +21,15 @@ Mapping (the project's MAVLink contract, docs/mavlink.md):
   SET_MESSAGE_INTERVAL 511, REQUEST_AUTOPILOT_CAPABILITIES 520, COMPONENT_ARM_DISARM 400 (arm
   accepted, disarm in flight denied), NAV_LOITER_UNLIM 17, NAV_RETURN_TO_LAUNCH 20; any other
   command UNSUPPORTED. Commands for another sysid are ignored.
+- Go-to, as ArduPlane: DO_REPOSITION 192 (COMMAND_INT x/y/z in a global frame, or COMMAND_LONG
+  p5/p6 degrees and p7 metres above home; p2 bit 1 switches to GUIDED, p3 > 0 the loiter radius)
+  and SET_POSITION_TARGET_GLOBAL_INT (in GUIDED; no answer): the vehicle flies to the point and
+  circles it clockwise, a ground station's until a guided heading or speed or a mode arrives.
+  DO_REPOSITION outside GUIDED without the flag FAILED; a bad point DENIED.
+- SYS_STATUS reports only the sensors the vehicle has (no geofence); FILE_TRANSFER_PROTOCOL is
+  answered with a NAK (no files here: ListDirectory/OpenFileRO ... FailErrno ENOENT, a
+  TerminateSession/ResetSessions ACK), as ArduPilot answers what it lacks, so a ground station
+  falls back to PARAM_REQUEST_LIST and MISSION_REQUEST_LIST at once.
 
 Each vehicle listens on its own UDP endpoint and answers whoever sends to it (up to 8 peers);
 ``gcs`` endpoints are shared by all vehicles (one socket each, as a mavlink-router would), so a
@@ -69,12 +78,34 @@ CMD_HEADING = 43002
 CMD_SPEED = 43000
 CMD_ALTITUDE = 43001
 CMD_DO_CHANGE_SPEED = mavlink.MAV_CMD_DO_CHANGE_SPEED  # 178
+CMD_DO_REPOSITION = mavlink.MAV_CMD_DO_REPOSITION  # 192
+REPOSITION_CHANGE_MODE = mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE  # p2 bit
+MAX_GOTO_M = 500_000.0  # a go-to point farther from the origin than this is DENIED
+# SET_POSITION_TARGET_GLOBAL_INT.type_mask bits: x/y (lat/lon) and z ignored
+_IGNORE_XY = 0b011
+_IGNORE_Z = 0b100
+
+# MAVLink FTP (FILE_TRANSFER_PROTOCOL payload): opcodes and the NAK errors ArduPilot sends
+FTP_TERMINATE_SESSION = 1
+FTP_RESET_SESSIONS = 2
+FTP_ACK = 128
+FTP_NAK = 129
+FTP_ERR_FAIL_ERRNO = 2
+FTP_ERR_UNKNOWN_COMMAND = 7
+FTP_ENOENT = 2
+FTP_FILE_OPS = set(range(3, 16))  # list, open, read, create, write, remove, ..., CRC32
 
 BASE_MODE = (
     mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     | mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
 )
+# SYS_STATUS sensors: gyro, accel, mag, absolute pressure, GPS, AHRS
+SENSORS = (
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_AHRS
+)  # fmt: skip
 ALTITUDE_MARGIN_M = 2000.0  # altitude commands within the start altitude +- this (and > 100 m)
 
 # message id -> default interval (s) of what each vehicle streams
@@ -88,7 +119,9 @@ STREAMS = {
 }
 ON_REQUEST = {mavlink.MAVLINK_MSG_ID_HOME_POSITION, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION}
 # what changes a vehicle: only allowed systems may send it (requests to read are anyone's)
-COMMANDING = {"COMMAND_LONG", "COMMAND_INT", "SET_MODE", "PARAM_SET"}
+COMMANDING = {
+    "COMMAND_LONG", "COMMAND_INT", "SET_MODE", "PARAM_SET", "SET_POSITION_TARGET_GLOBAL_INT",
+}  # fmt: skip
 READ_ONLY_COMMANDS = {
     mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
 }  # fmt: skip
@@ -199,10 +232,9 @@ class VehicleSystem:
                 round(100 * tr.throttle), tr.altitude_m + self.origin_alt_m, -tr.v_down_mps,
             )  # fmt: skip
         if msgid == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
-            sensors = 0x0020_002F  # gyro, accel, mag, abs pressure, GPS, AHRS
-            fence = mavlink.MAV_SYS_STATUS_GEOFENCE  # present and healthy, not enabled
+            sensors = SENSORS  # what the vehicle has, all enabled and healthy (no geofence)
             return fast.pack(
-                mav, msgid, sensors | fence, sensors, sensors | fence, 100, 12_600, -1,
+                mav, msgid, sensors, sensors, sensors, 100, 12_600, -1,
                 round(100 * tr.fuel_fraction), 0, 0, 0, 0, 0, 0, 0, 0, 0,
             )  # fmt: skip
         if msgid == mavlink.MAVLINK_MSG_ID_GPS_RAW_INT:
@@ -279,6 +311,11 @@ class VehicleSystem:
             names = [n for n, _ in self.params()]
             pid = _name(msg.param_id)
             return [self._param_value(names.index(pid))] if pid in names else []
+        if kind == "SET_POSITION_TARGET_GLOBAL_INT":
+            self._position_target(msg)
+            return []
+        if kind == "FILE_TRANSFER_PROTOCOL":
+            return self._ftp(msg)
         if kind == "MISSION_REQUEST_LIST":
             return [
                 self.mav.mission_count_encode(
@@ -312,6 +349,8 @@ class VehicleSystem:
             result = self._altitude(p[6], frame)
         elif cmd == mavlink.MAV_CMD_DO_SET_MODE:
             result = self._set_mode(p[1], tr) if finite(p[0], p[1]) else DENIED
+        elif cmd == CMD_DO_REPOSITION:
+            result = self._reposition(p, frame, tr)
         elif cmd == mavlink.MAV_CMD_NAV_LOITER_UNLIM:
             result = self._set_mode(MODE_LOITER, tr)
         elif cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
@@ -343,6 +382,7 @@ class VehicleSystem:
         if self.mode != MODE_GUIDED:
             return FAILED
         self.heading_deg = heading
+        self.world.give_back(self.vehicle)  # a go-to ends: the heading flies it
         self._setpoint()
         return ACCEPTED
 
@@ -356,6 +396,8 @@ class VehicleSystem:
         if self.mode != MODE_GUIDED and not any_mode:
             return FAILED
         self.speed_mps = min(max(speed, self.v_min_mps), self.v_max_mps)
+        if self.mode == MODE_GUIDED and self.world.taken(self.vehicle) == "GUIDED":
+            self._hold_course(self.world.truth_of(self.vehicle))
         self._setpoint()
         return ACCEPTED
 
@@ -376,6 +418,109 @@ class VehicleSystem:
         self.world.set_altitude(self.vehicle, z)
         self._setpoint()
         return ACCEPTED
+
+    def _hold_course(self, tr: VehicleTruth | None) -> None:
+        """A go-to ends: hold the present course until a heading arrives."""
+        self.world.give_back(self.vehicle)
+        if tr is not None:
+            self.heading_deg = tr.course_deg % 360.0
+
+    # ------------------------------------------------------------------ go-to
+    def _goto_point(self, lat_deg: float, lon_deg: float, alt_m: float | None,
+                    frame: int | None) -> int:  # fmt: skip
+        """Check a go-to point (alt None: keep the altitude); ACCEPTED when it is taken."""
+        if not finite(lat_deg, lon_deg) or not (-90 <= lat_deg <= 90 and -180 <= lon_deg <= 180):
+            return DENIED
+        x, y = self.frame.to_xy(lat_deg, lon_deg)
+        if math.hypot(x, y) > MAX_GOTO_M:
+            return DENIED
+        z = self.altitude_m
+        if alt_m is not None:
+            z = alt_m
+            if frame in (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT):
+                z -= self.origin_alt_m
+            elif frame not in (None, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                               mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):  # fmt: skip
+                return DENIED
+            lo, hi = self.altitude_band_m
+            if not lo <= z <= hi:
+                return DENIED
+        self._goto_xy = (x, y, z)
+        return ACCEPTED
+
+    def _reposition(self, p: Sequence[float], frame: int | None, tr: VehicleTruth) -> int:
+        """MAV_CMD_DO_REPOSITION, as ArduPlane: fly to the point in GUIDED and circle it."""
+        if frame is None:  # COMMAND_LONG: degrees, metres above home
+            lat, lon = p[4], p[5]
+        else:
+            lat, lon = p[4] * 1e-7, p[5] * 1e-7
+        alt = p[6] if finite(p[6]) else None  # NaN: keep the altitude
+        flags, radius = p[1], p[2]
+        if not finite(flags, radius):
+            return DENIED
+        result = self._goto_point(lat, lon, alt, frame)
+        if result != ACCEPTED:
+            return result
+        if not int(flags) & REPOSITION_CHANGE_MODE and self.mode != MODE_GUIDED:
+            return FAILED
+        r = radius if radius > 0 else self.loiter_radius_m
+        self._go(r, tr)
+        return ACCEPTED
+
+    def _position_target(self, msg: Any) -> None:
+        """SET_POSITION_TARGET_GLOBAL_INT, as ArduPlane: in GUIDED, the position (and altitude)
+        of the target; velocities, accelerations and yaw are not used. No answer."""
+        if self.mode != MODE_GUIDED:
+            return
+        mask = msg.type_mask
+        frame = msg.coordinate_frame
+        if frame in (mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            frame = {mavlink.MAV_FRAME_GLOBAL_INT: mavlink.MAV_FRAME_GLOBAL,
+                     mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT:
+                     mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT}[frame]  # fmt: skip
+        alt = None if mask & _IGNORE_Z else float(msg.alt)
+        if mask & _IGNORE_XY == _IGNORE_XY:  # altitude only
+            if alt is not None and self._altitude(alt, frame) == ACCEPTED:
+                self.stats.accepted += 1
+            return
+        if mask & _IGNORE_XY:  # one of lat/lon without the other: not a point
+            self.stats.denied += 1
+            return
+        if self._goto_point(msg.lat_int * 1e-7, msg.lon_int * 1e-7, alt, frame) != ACCEPTED:
+            self.stats.denied += 1
+            return
+        self.stats.accepted += 1
+        self._go(self.loiter_radius_m, self.world.truth_of(self.vehicle))
+
+    def _go(self, radius_m: float, tr: VehicleTruth | None) -> None:
+        x, y, z = self._goto_xy
+        self.mode = MODE_GUIDED
+        self.altitude_m = z
+        self.world.set_altitude(self.vehicle, z)
+        self.world.take(self.vehicle, "GUIDED", guidance.Circle(x, y, radius_m, -1))
+
+    # ------------------------------------------------------------------ FTP
+    def _ftp(self, msg: Any) -> list[Any]:
+        """MAVLink FTP: no files here, answered at once as ArduPilot answers what it lacks."""
+        payload = bytes(msg.payload)
+        if len(payload) < 12:
+            return []
+        seq = payload[0] | payload[1] << 8
+        session, opcode = payload[2], payload[3]
+        if opcode in (FTP_TERMINATE_SESSION, FTP_RESET_SESSIONS):
+            reply, data = FTP_ACK, b""
+        elif opcode in FTP_FILE_OPS:
+            reply, data = FTP_NAK, bytes((FTP_ERR_FAIL_ERRNO, FTP_ENOENT))
+        else:
+            reply, data = FTP_NAK, bytes((FTP_ERR_UNKNOWN_COMMAND,))
+        head = bytes(((seq + 1) & 0xFF, (seq + 1) >> 8 & 0xFF, session, reply, len(data), opcode,
+                      0, 0, 0, 0, 0, 0))  # fmt: skip
+        body = (head + data).ljust(251, b"\0")
+        return [
+            self.mav.file_transfer_protocol_encode(
+                0, msg.get_srcSystem(), msg.get_srcComponent(), list(body)
+            )
+        ]
 
     def _interval(self, msgid_f: float, interval_us: float) -> int:
         if not finite(msgid_f, interval_us) or msgid_f != int(msgid_f):
@@ -399,19 +544,23 @@ class VehicleSystem:
             return DENIED
         mode = int(custom_mode)
         if mode == self.mode:
+            if mode == MODE_GUIDED and self.world.taken(self.vehicle) == "GUIDED":
+                self._hold_course(tr)  # GUIDED set again: a go-to ends, the planners' again
+                self._setpoint()
             return ACCEPTED
         self.mode = mode
         if mode == MODE_GUIDED:  # hold the present course and speed until commanded
-            self.world.fly_circle(self.vehicle, None)
+            self.world.give_back(self.vehicle)
             self.heading_deg = tr.course_deg % 360.0
             self.speed_mps = min(max(tr.airspeed_mps, self.v_min_mps), self.v_max_mps)
             self._setpoint()
         elif mode == MODE_LOITER:  # clockwise round where it is, as ArduPlane
-            self.world.fly_circle(
-                self.vehicle, guidance.Circle(tr.x_m, tr.y_m, self.loiter_radius_m, -1)
+            self.world.take(
+                self.vehicle, "LOITER", guidance.Circle(tr.x_m, tr.y_m, self.loiter_radius_m, -1)
             )
         else:  # RTL: back over the origin (home), and circle there
-            self.world.fly_circle(self.vehicle, guidance.Circle(0.0, 0.0, self.loiter_radius_m, -1))
+            home = guidance.Circle(0.0, 0.0, self.loiter_radius_m, -1)
+            self.world.take(self.vehicle, "RTL", home)
         return ACCEPTED
 
 

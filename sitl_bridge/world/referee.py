@@ -12,7 +12,8 @@ more than ``early_pass_s`` before the planner's declared arrival time do not cou
 that starts on its target comes back with the group). An attempt engages its target when every
 member has arrived and the spread (latest minus earliest arrival) is within
 ``simultaneity_tolerance_s``; it fails when a member is lost before arriving, when the planner
-gives it up first, or when the run ends."""
+gives it up first, when a ground station takes a member (LOITER, RTL) before it arrived, or
+when the run ends."""
 
 from __future__ import annotations
 
@@ -171,6 +172,14 @@ class Referee:
         for att in list(self._open.values()):
             if vehicle in att.members and vehicle not in att.arrivals:
                 self._close(att, time_s, False, f"vehicle {vehicle} lost")
+
+    def taken(self, vehicle: int, time_s: float, mode: str) -> None:
+        """A ground station took ``vehicle`` in ``mode`` (LOITER, RTL): the planners release
+        it, so an open attempt it has not arrived for has failed, and says why."""
+        for att in list(self._open.values()):
+            if vehicle in att.members and vehicle not in att.arrivals:
+                why = f"a ground station took vehicle {vehicle} in {mode}"
+                self._close(att, time_s, False, why)
 
     # ------------------------------------------------------------------ the planner's tasking
     def assign(

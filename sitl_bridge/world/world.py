@@ -7,14 +7,18 @@ for it (in time order, from the one generator seeded by the scenario seed), and 
 lose a vehicle by itself (fuel). A lost vehicle stops answering; the planner side hears of it
 only through its link.
 
-Vehicles a ground station took out of the planners' hands (LOITER, RTL) are flown by the world
-itself: :meth:`World.fly_circle` gives a vehicle a circle, which it follows by feedback until it
-is handed back; planner setpoints for it are ignored meanwhile."""
+Vehicles a ground station took out of the planners' hands (LOITER, RTL, or a go-to point in
+GUIDED) are flown by the world itself: :meth:`World.take` gives a vehicle a circle, which it
+follows by feedback until it is handed back (:meth:`World.give_back`); planner setpoints for it
+are ignored meanwhile. Every such takeover is recorded (:attr:`World.takeovers`): the outputs
+show the vehicle as taken by a ground station, not as lost. A LOITER or RTL ends the open
+attempts the vehicle has not arrived for (the planners release it); a go-to does not (the
+planners' next command takes the vehicle back, as on ArduPlane)."""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -26,6 +30,21 @@ from sitl_bridge.world.base import Backend, VehicleInit, VehicleTruth
 from sitl_bridge.world.referee import Pass, Referee, RefereeRules
 
 BACKENDS = ("kinematic", "jsbsim")
+
+
+@dataclass(frozen=True)
+class Takeover:
+    """A ground station flew ``vehicle`` in ``mode`` (LOITER, RTL, or GUIDED for a go-to point)
+    from ``from_s`` until ``until_s`` (None: still at the end)."""
+
+    vehicle: int
+    mode: str
+    from_s: float
+    until_s: float | None = None
+
+
+# modes in which the planners release a vehicle (its open attempt fails)
+RELEASING_MODES = ("LOITER", "RTL")
 
 
 @dataclass(frozen=True)
@@ -85,6 +104,8 @@ class World:
         self._vtype = {v.vehicle: v.vtype for v in self.starts}
         self._altitude = {v.vehicle: v.altitude_m for v in self.starts}
         self._circles: dict[int, guidance.Circle] = {}
+        self._taken: dict[int, int] = {}  # vehicle -> index of its open takeover
+        self.takeovers: list[Takeover] = []
         self.faults: list[Fault] = []
         self._lost: set[int] = set()
         self._on_fault = on_fault
@@ -98,6 +119,9 @@ class World:
         """Ground truth now (refreshed by :meth:`advance` and :meth:`fail`)."""
         return self._truth
 
+    def truth_of(self, vehicle: int) -> VehicleTruth | None:
+        return next((tr for tr in self._truth if tr.vehicle == vehicle), None)
+
     def lost(self, vehicle: int) -> bool:
         return vehicle in self._lost
 
@@ -106,6 +130,10 @@ class World:
         if vehicle in self._lost:
             return
         self._lost.add(vehicle)
+        self._circles.pop(vehicle, None)
+        k = self._taken.pop(vehicle, None)
+        if k is not None:
+            self.takeovers[k] = replace(self.takeovers[k], until_s=time_s)
         if cause != "backend":
             self.backend.fail(vehicle)
         fault = Fault(vehicle, time_s, cause)
@@ -144,6 +172,37 @@ class World:
 
     def circling(self, vehicle: int) -> bool:
         return vehicle in self._circles
+
+    def take(self, vehicle: int, mode: str, circle: guidance.Circle) -> None:
+        """A ground station took ``vehicle`` in ``mode`` (LOITER, RTL, GUIDED for a go-to): the
+        world flies it round ``circle``; the takeover is recorded, and in LOITER or RTL its open
+        attempts fail (the referee says why)."""
+        if vehicle in self._lost:
+            return
+        self.fly_circle(vehicle, circle)
+        t = self.time_s
+        k = self._taken.get(vehicle)
+        if k is not None:
+            if self.takeovers[k].mode == mode:
+                return
+            self.takeovers[k] = replace(self.takeovers[k], until_s=t)
+        self._taken[vehicle] = len(self.takeovers)
+        self.takeovers.append(Takeover(vehicle, mode, t))
+        if mode in RELEASING_MODES:
+            self.referee.taken(vehicle, t, mode)
+
+    def give_back(self, vehicle: int) -> None:
+        """The ground station's takeover of ``vehicle`` ends: the planners' commands fly it
+        again (it holds its present course and speed until they command it)."""
+        self.fly_circle(vehicle, None)
+        k = self._taken.pop(vehicle, None)
+        if k is not None:
+            self.takeovers[k] = replace(self.takeovers[k], until_s=self.time_s)
+
+    def taken(self, vehicle: int) -> str | None:
+        """The mode a ground station flies ``vehicle`` in, or None if it is the planners'."""
+        k = self._taken.get(vehicle)
+        return None if k is None else self.takeovers[k].mode
 
     def _fly_circles(self) -> None:
         sps = []
