@@ -105,9 +105,10 @@ def test_sys_status_reports_only_the_sensors_the_vehicle_has(served):
     (status,) = [m for m in replies if m.get_type() == "SYS_STATUS"]
     assert result == 0
     fence = mavlink.MAV_SYS_STATUS_GEOFENCE
-    for field in ("onboard_control_sensors_present", "onboard_control_sensors_enabled",
-                  "onboard_control_sensors_health"):  # fmt: skip
+    for field in ("onboard_control_sensors_present", "onboard_control_sensors_enabled"):
         assert not getattr(status, field) & fence, field
+    # not failed (as ArduPilot reports a fence it has not): MAVProxy says no "fence breach"
+    assert status.onboard_control_sensors_health & fence
     gps = mavlink.MAV_SYS_STATUS_SENSOR_GPS
     assert status.onboard_control_sensors_present & gps
 

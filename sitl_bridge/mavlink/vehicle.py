@@ -26,7 +26,8 @@ Mapping (the project's MAVLink contract, docs/mavlink.md):
   and SET_POSITION_TARGET_GLOBAL_INT (in GUIDED; no answer): the vehicle flies to the point and
   circles it clockwise, a ground station's until a guided heading or speed or a mode arrives.
   DO_REPOSITION outside GUIDED without the flag FAILED; a bad point DENIED.
-- SYS_STATUS reports only the sensors the vehicle has (no geofence); FILE_TRANSFER_PROTOCOL is
+- SYS_STATUS reports only the sensors the vehicle has (no geofence present or enabled; its
+  health bit set, as ArduPilot sets it without a fence); FILE_TRANSFER_PROTOCOL is
   answered with a NAK (no files here: ListDirectory/OpenFileRO ... FailErrno ENOENT, a
   TerminateSession/ResetSessions ACK), as ArduPilot answers what it lacks, so a ground station
   falls back to PARAM_REQUEST_LIST and MISSION_REQUEST_LIST at once.
@@ -232,9 +233,12 @@ class VehicleSystem:
                 round(100 * tr.throttle), tr.altitude_m + self.origin_alt_m, -tr.v_down_mps,
             )  # fmt: skip
         if msgid == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
-            sensors = SENSORS  # what the vehicle has, all enabled and healthy (no geofence)
+            # what the vehicle has, all enabled and healthy; no geofence, whose health bit is
+            # set as ArduPilot sets it (a fence that is not there has not failed)
+            sensors = SENSORS
+            healthy = sensors | mavlink.MAV_SYS_STATUS_GEOFENCE
             return fast.pack(
-                mav, msgid, sensors, sensors, sensors, 100, 12_600, -1,
+                mav, msgid, sensors, sensors, healthy, 100, 12_600, -1,
                 round(100 * tr.fuel_fraction), 0, 0, 0, 0, 0, 0, 0, 0, 0,
             )  # fmt: skip
         if msgid == mavlink.MAVLINK_MSG_ID_GPS_RAW_INT:
