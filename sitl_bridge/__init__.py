@@ -1,3 +1,8 @@
 """Everything that touches the world: links, MAVLink, backends, the runner, reports, the CLI."""
 
-__version__ = "0.1.0"
+from importlib import metadata as _metadata
+
+try:  # one source: pyproject.toml's version, as installed
+    __version__ = _metadata.version("sitl-bridge")
+except _metadata.PackageNotFoundError:  # pragma: no cover - run from a bare checkout
+    __version__ = "0+unknown"

@@ -12,7 +12,7 @@ import math
 import os
 import shlex
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from typing import TYPE_CHECKING
 
@@ -26,9 +26,30 @@ class UsageError(Exception):
     """Bad command-line input; printed as one ``error:`` line, exit code 2."""
 
 
+class _HelpFormatter(argparse.HelpFormatter):
+    """Every option's default in ``--help`` (unless its text already says it)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if (
+            not action.option_strings
+            or default is None
+            or default is argparse.SUPPRESS
+            or isinstance(default, bool)
+            or "(default" in text
+        ):
+            return text
+        return f"{text} (default: %(default)s)" if text else "(default: %(default)s)"
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse, but a usage error is one ``error:`` line (exit 2) like every other bad input;
-    ``--help`` shows the usage."""
+    ``--help`` shows the usage and every default."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # type: ignore[override]
         self.exit(2, f"error: {self.prog}: {message} (see --help)\n")
@@ -227,7 +248,23 @@ def _link_options(args: argparse.Namespace) -> tuple[str, dict]:
     """``--link``, ``--gcs``, ``--tlog``, ``--realtime`` of ``run``, checked."""
     from sitl_bridge.runner import default_link
 
+    mavlink_only = [
+        name for name, given in (
+            ("--realtime", args.realtime is not None), ("--gcs", args.gcs), ("--tlog", args.tlog),
+            ("--impair", args.impair), ("--latency-s", args.latency_s),
+            ("--allow-sysid", args.allow_sysid), ("--signing-key", args.signing_key),
+        ) if given
+    ]  # fmt: skip
     link = args.link or default_link(args.backend)
+    if args.link is None and link == "direct" and mavlink_only:
+        # what a user of these options expects: the aircraft on MAVLink (seen by a GCS)
+        link = "mavlink"
+        print(f"note: {' and '.join(mavlink_only)} on {args.backend}: --link mavlink (the "
+              "aircraft as MAVLink systems, so that a ground station sees them)",
+              file=sys.stderr)  # fmt: skip
+    elif link == "direct" and args.realtime is not None and not args.gcs:
+        print("note: --link direct: nothing is sent to a ground station (--link mavlink "
+              "mirrors the run to udpout:127.0.0.1:14550)", file=sys.stderr)  # fmt: skip
     _check_latency(args)
     if args.realtime is not None:
         _check_factor(args.realtime)
@@ -319,6 +356,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     key = _signing_key(args)
     watch_signals()  # SIGINT and SIGTERM end it as Ctrl-C does (exit status 130 or 143)
+    _only_first_signal_raises()  # a second one while it closes and sums up: no traceback
     try:
         result = serve.serve(
             scenario, args.backend, args.realtime, gcs, args.base_port, args.bind, args.tlog,
@@ -329,8 +367,42 @@ def cmd_serve(args: argparse.Namespace) -> int:
         raise UsageError(f"serve: {exc.strerror or exc}") from None
     except KeyboardInterrupt:  # during set-up
         return _stopped()
-    print(serve.describe(result), flush=True)
-    return _stopped() if result.interrupted else 0
+    return _summary(lambda: serve.describe(result), result.interrupted)
+
+
+def _only_first_signal_raises() -> None:
+    """After :func:`~sitl_bridge.safety.watch_signals`: the first SIGINT or SIGTERM raises
+    KeyboardInterrupt (and is counted); the later ones only count, so that a second Ctrl-C
+    while ``serve`` closes its sockets and prints its summary cannot end it with a traceback.
+    (Not for commands whose solvers may swallow the first interrupt.)"""
+    import signal
+    import threading
+
+    from sitl_bridge import safety
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+    raised = []
+
+    def handler(signum: int, frame: object) -> None:
+        if raised:
+            return  # already ending
+        raised.append(signum)
+        safety._count_signal(signum, frame)
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(sig) is safety._count_signal:
+            signal.signal(sig, handler)
+
+
+def _summary(text: Callable[[], str], interrupted: bool) -> int:
+    """Print the closing summary of serve or plan; a second Ctrl-C (or SIGTERM) while it is
+    made or printed ends the process quietly, with the status of the first."""
+    try:
+        print(text(), flush=True)
+    except KeyboardInterrupt:
+        interrupted = True
+    return _stopped() if interrupted else 0
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -344,6 +416,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     key = _signing_key(args)
     watch_signals()
+    result = None
     try:
         with signals_through_solvers():
             result = plan.plan(
@@ -351,14 +424,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
                 discover_timeout_s=args.discover_timeout_s,
                 announce=lambda line: print(line, flush=True), signing_key=key,
             )  # fmt: skip
+        # interrupted while planning: the table so far (made in plan), then status 130
+        return _summary(lambda: plan.describe(result), result.interrupted)
     except plan.DiscoveryError as exc:
         raise UsageError(str(exc)) from None
     except OSError as exc:
         raise UsageError(f"--connect: {exc.strerror or exc}") from None
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # before planning began, or a second one after the table
         return _stopped()
-    print(plan.describe(result))
-    return 0
 
 
 def _check_airframes(scenario: Scenario, backend: str) -> list[str]:
@@ -511,6 +584,8 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         with open(tmp, "w", encoding="utf-8") as f:
             f.write(text)
         os.replace(tmp, args.out)
+        print(f"wrote {args.out}: {args.vehicles} vehicles, {args.targets} targets "
+              f"(seed {args.seed or 0}); fly it with 'sitl-bridge run {args.out}'")  # fmt: skip
     else:
         sys.stdout.write(text)
     return 0
@@ -641,6 +716,9 @@ def build_parser() -> argparse.ArgumentParser:
             "model (1), CPTD with CasADi) flying kinematic or JSBSim aircraft."
         ),
     )
+    from sitl_bridge import __version__
+
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     solve = sub.add_parser(
@@ -740,7 +818,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     batch.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="scenario files")
     batch.add_argument("--seeds", metavar="A:B", help="seeds A..B-1 (default: each file's)")
-    batch.add_argument("--backend", choices=("kinematic", "jsbsim"), default="kinematic")
+    batch.add_argument(
+        "--backend", choices=("kinematic", "jsbsim"), default="kinematic",
+        help="kinematic: model (1) itself; jsbsim: JSBSim F-16s with our autopilot",
+    )  # fmt: skip
     batch.add_argument(
         "--workers", type=int, help="worker processes (default: one per core; 1: none)"
     )
@@ -778,7 +859,11 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     srv.add_argument("scenario", help="scenario file (YAML)")
-    srv.add_argument("--backend", choices=("kinematic", "jsbsim"), default="jsbsim")
+    srv.add_argument(
+        "--backend", choices=("kinematic", "jsbsim"), default="jsbsim",
+        help="what flies the aircraft: JSBSim F-16s with our autopilot, or model (1) itself "
+        "(note: run and batch default to kinematic)",
+    )  # fmt: skip
     srv.add_argument(
         "--realtime", type=float, default=1.0, metavar="FACTOR",
         help="simulated seconds per wall second (default 1)",
@@ -852,7 +937,8 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     pln.add_argument(
         "--backend", choices=("kinematic", "jsbsim"), default="jsbsim",
-        help="what flies the vehicles: the planners use that backend's envelope of each type",
+        help="what flies the vehicles: the planners use that backend's envelope of each type "
+        "(as serve's --backend; note: run and batch default to kinematic)",
     )  # fmt: skip
     pln.add_argument(
         "--realtime",

@@ -6,7 +6,13 @@ The planner's clock is the wall clock times ``realtime`` (which must match the s
 vehicles' world), from 0 when ``plan`` starts; it plans once every vehicle of the scenario has
 been heard; the strategy knows
 only what the link tells it, so the engagements it reports are its own view (a referee with the
-ground truth sits with the vehicles)."""
+ground truth sits with the vehicles).
+
+Two clocks: this side's (from 0 when ``plan`` starts) and the vehicles' (``time_boot_ms``, from
+0 when ``serve`` started). Once the vehicles are heard, the offset between them is taken from
+their freshest telemetry and the table is printed in the vehicles' time, as ``serve``'s is, so
+the two tables line up. Telemetry that falls behind this clock (a router that cannot keep up,
+such as MAVProxy at a high ``--realtime``) is detected from the same stamps and reported."""
 
 from __future__ import annotations
 
@@ -28,6 +34,43 @@ class DiscoveryError(RuntimeError):
     """Not every vehicle of the scenario was heard in time."""
 
 
+LAG_WARNING_S = 1.0  # simulated seconds telemetry may fall behind before plan says so
+LAG_REPEAT_S = 30.0  # simulated seconds between two lag warnings
+
+
+class VehicleClock:
+    """The vehicles' clock (``time_boot_ms``) seen from this side: ``offset_s`` (vehicles' time
+    minus this clock, from the freshest telemetry heard) and how far each vehicle's latest
+    telemetry lags it (grows when something between cannot keep up)."""
+
+    def __init__(self) -> None:
+        self.offset_s: float | None = None
+        self.max_lag_s = 0.0
+        self.warnings = 0
+        self._next_warning_s = -float("inf")
+
+    def update(self, views: dict, now_s: float) -> tuple[int, float] | None:
+        """Take in the views' latest stamps; returns (vehicle, lag) to warn about, if any."""
+        stamped = [(vid, v.boot_s - v.boot_heard_s) for vid, v in views.items()
+                   if v.boot_s is not None]  # fmt: skip
+        if not stamped:
+            return None
+        freshest = max(d for _, d in stamped)
+        if self.offset_s is None or freshest > self.offset_s:
+            self.offset_s = freshest
+        vid, d = min(stamped, key=lambda x: x[1])
+        lag = self.offset_s - d
+        self.max_lag_s = max(self.max_lag_s, lag)
+        if lag > LAG_WARNING_S and now_s >= self._next_warning_s:
+            self._next_warning_s = now_s + LAG_REPEAT_S
+            self.warnings += 1
+            return vid, lag
+        return None
+
+    def vehicles_time(self, t_s: float) -> float:
+        return t_s + (self.offset_s or 0.0)
+
+
 @dataclass(frozen=True)
 class PlanResult:
     attempts: tuple[AttemptRecord, ...]
@@ -36,6 +79,10 @@ class PlanResult:
     end_time_s: float
     max_decision_compute_s: float
     stats: dict[str, int]
+    clock_offset_s: float = 0.0  # the vehicles' time (time_boot_ms) minus this side's clock
+    max_telemetry_lag_s: float = 0.0
+    lag_warnings: int = 0
+    interrupted: bool = False  # Ctrl-C (or SIGTERM): the table is what was done by then
 
 
 def plan(
@@ -77,25 +124,41 @@ def plan(
             ground.heartbeat(clock())
             wait_readable(ground.endpoints, 0.05)
             ground.poll(clock())
+        clocks = VehicleClock()
+        clocks.update(ground.views, clock())
         announce(f"planning for vehicles {sorted(want)} over {', '.join(connect)}")
+        announce(f"clocks: the vehicles' time (time_boot_ms) is this side's + "
+                 f"{clocks.offset_s or 0.0:.1f} s; times below are the vehicles'")  # fmt: skip
         strategy = Strategy(
             cfg,
             [VehicleSetup(v.id, types[v.id], v.altitude_m) for v in scenario.vehicles],
             [TargetNow(t.id, t.x_m, t.y_m, t.required) for t in scenario.targets],
         )
         t0 = t = clock()  # one clock for the planner and its ground station
-        while True:
-            ground.poll(t)
-            out = strategy.step(ground.telemetry(t), t)
-            if out.done or t - t0 >= cfg.max_time_s:
-                break
-            ground.heartbeat(t)
-            ground.command(out.setpoints, t)
-            due = wall0 + (t + cfg.control_period_s) / realtime
-            while (left := due - time.monotonic()) > 0:
-                wait_readable(ground.endpoints, min(left, 0.05))
-                ground.poll(clock())
-            t = clock()
+        interrupted = False
+        try:
+            while True:
+                ground.poll(t)
+                out = strategy.step(ground.telemetry(t), t)
+                if out.done or t - t0 >= cfg.max_time_s:
+                    break
+                ground.heartbeat(t)
+                ground.command(out.setpoints, t)
+                lagging = clocks.update(ground.views, t)
+                if lagging is not None:
+                    announce(
+                        f"warning: telemetry lags the clock by {lagging[1]:.1f} s (vehicle "
+                        f"{lagging[0]}): something between the vehicles and plan (a router such "
+                        f"as MAVProxy) cannot keep up at --realtime {realtime:g}; plans are made "
+                        "from old positions (docs/mavlink.md, 'How fast a router keeps up')"
+                    )  # fmt: skip
+                due = wall0 + (t + cfg.control_period_s) / realtime
+                while (left := due - time.monotonic()) > 0:
+                    wait_readable(ground.endpoints, min(left, 0.05))
+                    ground.poll(clock())
+                t = clock()
+        except KeyboardInterrupt:  # Ctrl-C: the table of what was done so far
+            interrupted = True
         strategy.finish(t)
     finally:
         ground.close()
@@ -103,22 +166,36 @@ def plan(
         tuple(sorted(strategy.records, key=lambda a: (a.assigned_at_s, a.target))),
         tuple(sorted(strategy.engaged_targets)), tuple(sorted(strategy.unengageable.items())),
         t, max((d.compute_s for d in strategy.decisions), default=0.0), ground.counts(),
+        clocks.offset_s or 0.0, clocks.max_lag_s, clocks.warnings, interrupted,
     )  # fmt: skip
 
 
 def describe(result: PlanResult) -> str:
-    lines = [f"{'target':>6} {'vehicles':>10} {'assigned s':>10} {'arrived s':>10} "
-             f"{'spread s':>9}  result (the planner's view)"]  # fmt: skip
+    """The table, in the vehicles' time (``time_boot_ms``: the clock of ``serve``'s table)."""
+    off = result.clock_offset_s
+    lines = []
+    if result.interrupted:
+        lines.append("interrupted: the attempts so far (one still open: 'the run ended ...')")
+    lines.append(f"{'target':>6} {'vehicles':>10} {'assigned s':>10} {'arrived s':>10} "
+                 f"{'spread s':>9}  result (the planner's view)")  # fmt: skip
     for a in result.attempts:
-        arrived = max((t for _, t in a.arrivals_s), default=float("nan"))
+        arrived = max((t for _, t in a.arrivals_s), default=None)
+        arrived_text = "-" if arrived is None else f"{arrived + off:.2f}"
         spread = "-" if a.spread_s is None else f"{a.spread_s:.3f}"
         lines.append(
-            f"{a.target:>6} {','.join(map(str, a.vehicles)):>10} {a.assigned_at_s:>10.2f} "
-            f"{arrived:>10.2f} {spread:>9}  " + ("engaged" if a.engaged else f"failed: {a.reason}")
+            f"{a.target:>6} {','.join(map(str, a.vehicles)):>10} {a.assigned_at_s + off:>10.2f} "
+            f"{arrived_text:>10} {spread:>9}  "
+            + ("engaged" if a.engaged else f"failed: {a.reason}")
         )
     lines.append(
         f"engaged: {', '.join(map(str, result.engaged)) or 'none'}   ended at "
-        f"{result.end_time_s:.1f} s   max decision compute: {result.max_decision_compute_s:.4f} s"
+        f"{result.end_time_s + off:.1f} s   max decision compute: "
+        f"{result.max_decision_compute_s:.4f} s"
+    )
+    lines.append(
+        f"times in the vehicles' clock (time_boot_ms; this side's clock + {off:.1f} s); "
+        f"telemetry lag: max {result.max_telemetry_lag_s:.2f} s"
+        + (f" ({result.lag_warnings} warnings)" if result.lag_warnings else "")
     )
     for j, reason in result.unengaged:
         lines.append(f"target {j} not engaged: {reason}")

@@ -229,3 +229,61 @@ def test_sigterm_and_ctrl_c_end_serve_and_plan_cleanly(tmp_path):
     time.sleep(0.5)
     code, _, took, _ = stop(proc)  # Ctrl-C
     assert code == 130 and took < 10
+
+
+def _plan(path: Path, endpoints: dict[int, str], *extra: str) -> subprocess.Popen:
+    args = [a for v in sorted(endpoints) for a in ("--connect", endpoints[v])]
+    return subprocess.Popen(
+        [sys.executable, "-m", "sitl_bridge.cli", "plan", str(path), *args, *extra],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+
+
+def test_an_interrupted_plan_prints_its_table_so_far_in_the_vehicles_clock(tmp_path):
+    """``plan`` started 2 s (10 s of the vehicles' time at 5x) after ``serve``, stopped by
+    Ctrl-C while commanding: its table so far, stamped in the vehicles' time (time_boot_ms)."""
+    path = tmp_path / "pair.yaml"
+    path.write_text(PAIR)
+    proc, endpoints = start_serve(path, "--backend", "kinematic", "--realtime", "5", "--gcs",
+                                  f"udpout:127.0.0.1:{free_port()}")  # fmt: skip
+    try:
+        time.sleep(2.0)
+        planner = _plan(path, endpoints, "--backend", "kinematic", "--realtime", "5")
+        assert planner.stdout is not None
+        head = []
+        for line in planner.stdout:
+            head.append(line)
+            if line.startswith("clocks:"):
+                break
+        time.sleep(1.5)  # commanding
+        code, out, _, err = stop(planner)
+    finally:
+        stop(proc)
+    m = re.search(r"is this side's \+ ([\d.]+) s", head[-1])
+    assert m, head
+    offset = float(m.group(1))
+    assert offset >= 9.0  # serve ran 2 s of wall time at 5x before plan began
+    assert code == 130, err
+    lines = out.splitlines()
+    assert lines[0].startswith("interrupted: the attempts so far")
+    assert lines[1].split()[:3] == ["target", "vehicles", "assigned"]
+    row = lines[2].split()
+    assert row[0] == "1" and float(row[2]) >= offset  # assigned, in the vehicles' time
+    m = re.search(r"vehicles' clock \(time_boot_ms; this side's clock \+ ([\d.]+)", out)
+    assert m and float(m.group(1)) == pytest.approx(offset, abs=0.5)  # fresher telemetry later
+
+
+def test_a_second_ctrl_c_while_serve_sums_up_gives_no_traceback(tmp_path):
+    """Two Ctrl-C a few milliseconds apart (the second while ``serve`` closes and prints its
+    summary, where it used to raise a KeyboardInterrupt traceback): the summary, no traceback."""
+    path = tmp_path / "pair.yaml"
+    path.write_text(PAIR)
+    for gap_s in (0.001, 0.002, 0.004):
+        proc, _ = start_serve(path, "--realtime", "5", "--gcs", f"udpout:127.0.0.1:{free_port()}")
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        time.sleep(gap_s)
+        code, out, _, err = stop(proc)
+        assert "Traceback" not in err, (gap_s, err)
+        # 130, or killed by the second SIGINT once Python's own handler is back at its exit
+        assert code in (130, -signal.SIGINT) and "served" in out, (gap_s, code, out, err)

@@ -78,6 +78,8 @@ class _View:
     airspeed_mps: float | None = None
     heading_rate_dps: float = 0.0
     commands: dict[int, _Command] = field(default_factory=dict)
+    boot_s: float | None = None  # the latest GLOBAL_POSITION_INT's time_boot_ms, in s,
+    boot_heard_s: float = 0.0  # and when (this side's clock) it arrived
 
 
 @dataclass
@@ -189,7 +191,8 @@ class GroundStation:
         elif msgid == _GPI:
             self.stats.positions += 1
             x, y = self.frame.to_xy(f[_P["lat"]] * 1e-7, f[_P["lon"]] * 1e-7)
-            stamp = f[_P["time_boot_ms"]] * 1e-3 if self.shared_clock else now
+            v.boot_s, v.boot_heard_s = f[_P["time_boot_ms"]] * 1e-3, now
+            stamp = v.boot_s if self.shared_clock else now
             v.gpi = (stamp, x, y, f[_P["relative_alt"]] * 1e-3, f[_P["vx"]] * 0.01,
                      f[_P["vy"]] * 0.01)  # fmt: skip
         elif msgid == _VFR:
