@@ -195,7 +195,11 @@ def describe(result: PlanResult) -> str:
     lines.append(
         f"times in the vehicles' clock (time_boot_ms; this side's clock + {off:.1f} s); "
         f"telemetry lag: max {result.max_telemetry_lag_s:.2f} s"
-        + (f" ({result.lag_warnings} warnings)" if result.lag_warnings else "")
+        + (
+            f" ({result.lag_warnings} warning{'s' * (result.lag_warnings != 1)})"
+            if result.lag_warnings
+            else ""
+        )
     )
     for j, reason in result.unengaged:
         lines.append(f"target {j} not engaged: {reason}")

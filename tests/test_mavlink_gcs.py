@@ -287,3 +287,74 @@ def test_a_second_ctrl_c_while_serve_sums_up_gives_no_traceback(tmp_path):
         assert "Traceback" not in err, (gap_s, err)
         # 130, or killed by the second SIGINT once Python's own handler is back at its exit
         assert code in (130, -signal.SIGINT) and "served" in out, (gap_s, code, out, err)
+
+
+class _SlowRouter:
+    """A router that falls behind, on real UDP: datagrams from the vehicle are held 0.6 s
+    longer for every wall second it has run (MAVProxy at 5x falls behind by itself, docs/
+    mavlink.md); datagrams to the vehicle pass at once."""
+
+    def __init__(self, vehicle: tuple[str, int]) -> None:
+        import threading
+
+        self.vehicle = vehicle
+        self.front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.front.bind(("127.0.0.1", 0))
+        self.back = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.back.bind(("127.0.0.1", 0))
+        self.url = f"udpout:127.0.0.1:{self.front.getsockname()[1]}"
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        import select
+
+        t0 = time.monotonic()
+        planner = None
+        held: list[tuple[float, bytes]] = []
+        while not self.stop.is_set():
+            ready, _, _ = select.select([self.front, self.back], [], [], 0.01)
+            now = time.monotonic()
+            if self.front in ready:
+                data, planner = self.front.recvfrom(65535)
+                self.back.sendto(data, self.vehicle)
+            if self.back in ready:
+                data, _ = self.back.recvfrom(65535)
+                held.append((now + 0.6 * (now - t0), data))
+            while held and held[0][0] <= now and planner is not None:
+                self.front.sendto(held.pop(0)[1], planner)
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(5)
+        self.front.close()
+        self.back.close()
+
+
+def test_plan_says_when_telemetry_lags_its_clock(tmp_path):
+    path = tmp_path / "pair.yaml"
+    path.write_text(PAIR)
+    proc, endpoints = start_serve(path, "--backend", "kinematic", "--realtime", "5", "--gcs",
+                                  f"udpout:127.0.0.1:{free_port()}")  # fmt: skip
+    routers = {}
+    try:
+        for vid, url in endpoints.items():
+            _, host, port = url.split(":")
+            routers[vid] = _SlowRouter((host, int(port)))
+        planner = _plan(path, {v: r.url for v, r in routers.items()}, "--backend", "kinematic",
+                        "--realtime", "5")  # fmt: skip
+        assert planner.stdout is not None
+        for line in planner.stdout:
+            if line.startswith("clocks:"):
+                break
+        time.sleep(3.0)  # by then the router holds telemetry > 1 s of wall time (5 s simulated)
+        code, out, _, err = stop(planner)
+    finally:
+        for r in routers.values():
+            r.close()
+        stop(proc)
+    assert code == 130, err
+    assert "warning: telemetry lags the clock by" in out
+    m = re.search(r"telemetry lag: max ([\d.]+) s \((\d+) warnings?\)", out)
+    assert m and float(m.group(1)) > 1.0 and int(m.group(2)) >= 1, out  # measured: 5.6 s, 1
