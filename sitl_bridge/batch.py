@@ -17,6 +17,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -486,32 +487,93 @@ def _kept(value: float | None) -> tuple[float, ...]:
     return () if value is None else (value,)
 
 
-def plot_batch(rows: Sequence[BatchRow], path: str | Path) -> None:
-    """``batch.png``: the distributions of spread and miss, by backend (matplotlib imported only
-    here)."""
+def figure_samples(summaries: Sequence[dict]) -> dict[str, dict[str, list[float]]]:
+    """What batch.png shows, from the runs' summaries (the run JSONs), by backend: ``spreads``
+    of the engaged attempts of two vehicles or more (one vehicle's spread is 0 by definition),
+    ``misses`` of every arrival of an engaged attempt, and ``singles`` (engagements by one
+    vehicle, left out of the spreads)."""
+    out: dict[str, dict[str, list[float]]] = {}
+    for summ in summaries:
+        b = out.setdefault(summ.get("backend", "?"), {"spreads": [], "misses": [], "singles": []})
+        for e in summ.get("engagements", ()):
+            if not e.get("engaged"):
+                continue
+            b["misses"] += [float(d) for d in e.get("miss_m", {}).values() if d is not None]
+            if len(e.get("vehicles", ())) >= 2 and e.get("spread_s") is not None:
+                b["spreads"].append(float(e["spread_s"]))
+            else:
+                b["singles"].append(0.0)
+    return out
+
+
+def batch_figure(
+    rows: Sequence[BatchRow],
+    summaries: Sequence[dict],
+    goals: dict[str, tuple[float, float]] | None = None,
+) -> Any:
+    """batch.png's figure (the caller closes it): spread and miss histograms by backend, with
+    the scenarios' names, their goals (``goals``: scenario -> (simultaneity tolerance s, capture
+    radius m)) as lines, a count axis on a log scale so that the tail shows."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ok = [r for r in rows if not r.error]
-    backends = sorted({r.backend for r in ok})
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), dpi=100)
-    for ax, field, label in (
-        (axes[0], "spreads_s", "spread (s)"),
-        (axes[1], "misses_m", "miss (m)"),
+    samples = figure_samples(summaries)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.4), dpi=100)
+    goals = goals or {}
+    tolerances = sorted({g[0] for g in goals.values()})
+    radii = sorted({g[1] for g in goals.values()})
+    singles = sum(len(v["singles"]) for v in samples.values())
+    for ax, key, label, lines, unit in (
+        (axes[0], "spreads", "spread (s)", tolerances, "simultaneity tolerance"),
+        (axes[1], "misses", "miss (m)", radii, "capture radius"),
     ):
-        for b in backends:
-            xs = [x for r in ok if r.backend == b for x in getattr(r, field)]
+        values = [x for v in samples.values() for x in v[key]]
+        top = max([*values, *lines, 1e-9])
+        bins = np.linspace(0.0, top * 1.02, 41)  # 0 to past the largest value and goal
+        for b in sorted(samples):
+            xs = samples[b][key]
             if xs:
-                ax.hist(xs, bins=30, alpha=0.6, label=f"{b} ({len(xs)})")
+                ax.hist(xs, bins=bins, alpha=0.6, label=f"{b} ({len(xs)})")
+        for value in lines:
+            ax.axvline(
+                value, color="r", ls="--", lw=1.2, label=f"{unit} {value:g} {label[-2]}"
+            )  # fmt: skip  (s or m)
+        ax.set_yscale("log")  # the tail's single counts stay visible beside the peak
         ax.set_xlabel(label)
-        ax.set_ylabel("count")
+        ax.set_ylabel("count (log)")
         ax.grid(True, lw=0.3)
         ax.legend(fontsize=8)
+    axes[0].set_title(
+        "engagements by 2+ vehicles" + (f" ({singles} by one left out)" if singles else ""),
+        fontsize=9,
+    )
+    axes[1].set_title("every arrival of an engagement", fontsize=9)
+    ok = [r for r in rows if not r.error]
+    names = sorted({r.scenario for r in rows})
+    shown = ", ".join(names[:3]) + (f" (+{len(names) - 3} more)" if len(names) > 3 else "")
     n_all = sum(r.all_engaged for r in ok)
-    fig.suptitle(f"{len(rows)} runs, {n_all} with every target engaged")
-    import io
+    fig.suptitle(f"{shown}: {len(rows)} runs, {n_all} with every target engaged")
+    return fig
+
+
+def plot_batch(
+    rows: Sequence[BatchRow],
+    path: str | Path,
+    summaries: Sequence[dict] | None = None,
+    goals: dict[str, tuple[float, float]] | None = None,
+) -> None:
+    """``batch.png`` (matplotlib imported only here), from the runs' JSON files beside it
+    (``summaries`` None: read from ``runs/`` next to ``path``, for every row without error)."""
+    if summaries is None:
+        summaries = []
+        for r in rows:
+            f = Path(path).parent / run_file(*r.key)
+            if not r.error and f.is_file():
+                summaries.append(json.loads(f.read_text(encoding="utf-8")))
+    fig = batch_figure(rows, summaries, goals)
+    import matplotlib.pyplot as plt
 
     buf = io.BytesIO()
     fig.savefig(buf, format="png", bbox_inches="tight")

@@ -491,6 +491,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     if args.impair:
         batch_options["link_options"] = {"impair": _impair(args.impair)}
     jobs = []
+    goals: dict[str, tuple[float, float]] = {}  # for batch.png: tolerance s, capture radius m
     names: dict[str, str] = {}
     files: dict[str, str] = {}
     for path in args.scenarios:
@@ -508,6 +509,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
         if names.setdefault(sc.name, path) != path:
             raise UsageError(f"{path}: name: {sc.name!r} is also the name of "
                              f"{names[sc.name]} (runs are filed by name and seed)")  # fmt: skip
+        goals[sc.name] = (sc.planner.simultaneity_tolerance_s, sc.planner.capture_radius_m)
         for seed in seeds if seeds is not None else (sc.seed,):
             run_sc = sc.with_seed(seed)
             if args.jitter:
@@ -549,7 +551,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     if not args.no_plot and any(not r.error for r in rows):
         from sitl_bridge.batch import plot_batch
 
-        plot_batch(rows, os.path.join(args.out, "batch.png"))
+        plot_batch(rows, os.path.join(args.out, "batch.png"), goals=goals)
         plotted = f", {args.out}/batch.png"
     print(f"outputs: {args.out}/batch.csv, {args.out}/runs/{plotted}")
     failed = [r for r in rows if r.error]
