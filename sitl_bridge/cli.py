@@ -710,6 +710,19 @@ class _Progress:
             self._bar.close()
 
 
+class _IdentifyHelp(argparse.Action):
+    """``identify --help``: this command's usage, then the identification's own options (the
+    same help as ``identify AIRFRAME --help``)."""
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        from sitl_bridge import identify
+
+        parser.print_help()
+        print()
+        identify.build_parser(_Parser).print_help()
+        parser.exit(0)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="sitl-bridge",
@@ -960,6 +973,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     ident = sub.add_parser(
         "identify",
+        add_help=False,
         help="fit model (1) to a JSBSim airframe flown by our autopilot",
         description=(
             "Fly maximum-performance level turns and step responses (heading steps of 10-180 "
@@ -972,6 +986,10 @@ def build_parser() -> argparse.ArgumentParser:
             "--scheduled; 'sitl-bridge identify f16 --help' explains them."
         ),
     )
+    ident.add_argument(
+        "-h", "--help", action=_IdentifyHelp, nargs=0,
+        help="show the identification's options (what 'identify f16 --help' shows) and exit",
+    )  # fmt: skip
     ident.add_argument("airframe", nargs="?", help=f"airframe ({', '.join(AIRFRAMES)})")
     ident.add_argument("options", nargs=argparse.REMAINDER, help="identification options")
     ident.set_defaults(func=cmd_identify)

@@ -112,3 +112,11 @@ def test_a_failed_attempt_shows_a_dash_not_nan(tmp_path):
     assert rows and "vehicle 1 lost" in rows[0]
     assert "nan" not in proc.stdout
     assert rows[0].split()[4:7] == ["-", "-", "-"]  # arrived, spread, max miss
+
+
+def test_identify_help_shows_the_identifications_own_options(capsys):
+    assert main(["identify", "--help"]) == 0
+    out = capsys.readouterr().out
+    assert "usage: sitl-bridge identify [-h] [airframe]" in out
+    for option in ("--out", "--altitudes", "--turn-fraction", "--fuel-lbs", "--scheduled"):
+        assert f"  {option}" in out, option  # the real help, not only prose naming them
