@@ -518,6 +518,7 @@ def batch_figure(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     samples = figure_samples(summaries)
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.4), dpi=100)
@@ -530,17 +531,22 @@ def batch_figure(
         (axes[1], "misses", "miss (m)", radii, "capture radius"),
     ):
         values = [x for v in samples.values() for x in v[key]]
-        top = max([*values, *lines, 1e-9])
-        bins = np.linspace(0.0, top * 1.02, 41)  # 0 to past the largest value and goal
+        top = max([*values, 1e-9])
+        bins = np.linspace(0.0, top * 1.02, 41)  # 0 to past the largest value: the whole tail
         for b in sorted(samples):
             xs = samples[b][key]
             if xs:
                 ax.hist(xs, bins=bins, alpha=0.6, label=f"{b} ({len(xs)})")
+        u = label[-2]  # s or m
         for value in lines:
-            ax.axvline(
-                value, color="r", ls="--", lw=1.2, label=f"{unit} {value:g} {label[-2]}"
-            )  # fmt: skip  (s or m)
+            if value <= 3.0 * top:
+                ax.axvline(value, color="r", ls="--", lw=1.2, label=f"{unit} {value:g} {u}")
+            else:  # far beyond every value: named in the key, not drawn (it would crush them)
+                ax.plot([], [], color="r", ls="--", lw=1.2,
+                        label=f"{unit} {value:g} {u} (beyond the axis)")  # fmt: skip
         ax.set_yscale("log")  # the tail's single counts stay visible beside the peak
+        ax.set_ylim(bottom=0.5)  # a bin of one is a bar, not the axis line
+        ax.xaxis.set_major_locator(MaxNLocator(5))
         ax.set_xlabel(label)
         ax.set_ylabel("count (log)")
         ax.grid(True, lw=0.3)

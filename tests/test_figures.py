@@ -64,9 +64,12 @@ def test_batch_png_names_the_scenario_draws_the_goals_and_leaves_out_single_vehi
     try:
         assert fig._suptitle.get_text().startswith("small: 2 runs")
         spread_ax, miss_ax = fig.axes
-        labels = [ln.get_label() for ln in spread_ax.get_lines()]
-        assert "simultaneity tolerance 1 s" in labels
-        assert "capture radius 50 m" in [ln.get_label() for ln in miss_ax.get_lines()]
+        for ax, goal in ((spread_ax, "simultaneity tolerance 1 s"),
+                         (miss_ax, "capture radius 50 m")):  # fmt: skip
+            (line,) = [ln for ln in ax.get_lines() if ln.get_label().startswith(goal)]
+            assert goal in [t.get_text().split(" (")[0] for t in ax.get_legend().get_texts()]
+            if len(line.get_xdata()):  # drawn, within the axis of the values
+                assert ax.get_xlim()[1] >= line.get_xdata()[0]
         pairs = [e for s in summaries for e in s["engagements"] if e["engaged"]]
         multi = [e for e in pairs if len(e["vehicles"]) >= 2]
         singles = len(pairs) - len(multi)
