@@ -27,6 +27,7 @@ from sitl_bridge.frames import FlatEarth
 from sitl_bridge.mavlink.codec import wait_readable
 from sitl_bridge.mavlink.ground import GroundStation
 from sitl_bridge.mavlink.signing import Signing, describe_refusals
+from sitl_bridge.safety import sigints
 from sitl_bridge.scenario import Scenario
 
 
@@ -136,8 +137,11 @@ def plan(
         )
         t0 = t = clock()  # one clock for the planner and its ground station
         interrupted = False
+        signals = sigints()
         try:
             while True:
+                if sigints() > signals:  # an interrupt a solver call swallowed
+                    raise KeyboardInterrupt
                 ground.poll(t)
                 out = strategy.step(ground.telemetry(t), t)
                 if out.done or t - t0 >= cfg.max_time_s:
@@ -158,6 +162,10 @@ def plan(
                     ground.poll(clock())
                 t = clock()
         except KeyboardInterrupt:  # Ctrl-C: the table of what was done so far
+            interrupted = True
+        except RuntimeError:  # a solver's report of the interrupt is the interrupt
+            if sigints() == signals:
+                raise
             interrupted = True
         strategy.finish(t)
     finally:
