@@ -12,7 +12,7 @@ import math
 import os
 import shlex
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from typing import TYPE_CHECKING
 
@@ -27,9 +27,30 @@ class UsageError(Exception):
     """Bad command-line input; printed as one ``error:`` line, exit code 2."""
 
 
+class _HelpFormatter(argparse.HelpFormatter):
+    """Every option's default in ``--help`` (unless its text already says it)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if (
+            not action.option_strings
+            or default is None
+            or default is argparse.SUPPRESS
+            or isinstance(default, bool)
+            or "(default" in text
+        ):
+            return text
+        return f"{text} (default: %(default)s)" if text else "(default: %(default)s)"
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse, but a usage error is one ``error:`` line (exit 2) like every other bad input;
-    ``--help`` shows the usage."""
+    ``--help`` shows the usage and every default."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # type: ignore[override]
         self.exit(2, f"error: {self.prog}: {message} (see --help)\n")
@@ -231,7 +252,23 @@ def _run_spec(args: argparse.Namespace) -> RunSpec:
     from sitl_bridge.runspec import RunSpec, RunSpecError, default_link
     from sitl_bridge.scenario import ScenarioError, check_backend
 
+    mavlink_only = [
+        name for name, given in (
+            ("--realtime", args.realtime is not None), ("--gcs", args.gcs), ("--tlog", args.tlog),
+            ("--impair", args.impair), ("--latency-s", args.latency_s),
+            ("--allow-sysid", args.allow_sysid), ("--signing-key", args.signing_key),
+        ) if given
+    ]  # fmt: skip
     link = args.link or default_link(args.backend)
+    note = None  # said once the options are known to be good
+    if args.link is None and link == "direct" and mavlink_only:
+        # what a user of these options expects: the aircraft on MAVLink (seen by a GCS)
+        link = "mavlink"
+        note = (f"note: {' and '.join(mavlink_only)} on {args.backend}: --link mavlink (the "
+                "aircraft as MAVLink systems, so that a ground station sees them)")  # fmt: skip
+    elif link == "direct" and args.realtime is not None and not args.gcs:
+        note = ("note: --link direct: nothing is sent to a ground station (--link mavlink "
+                "mirrors the run to udpout:127.0.0.1:14550)")  # fmt: skip
     gcs = list(args.gcs or [])
     if not gcs and args.realtime is not None and link == "mavlink":
         gcs = [DEFAULT_GCS]  # where QGroundControl listens
@@ -240,7 +277,8 @@ def _run_spec(args: argparse.Namespace) -> RunSpec:
         _check_tlog(args.tlog)
     try:
         spec = RunSpec.from_file(
-            args.scenario, seed=args.seed, backend=args.backend, link=args.link,
+            args.scenario, seed=args.seed, backend=args.backend,
+            link=link if args.link is None else args.link,
             latency_s=args.latency_s, impair=args.impair, realtime=args.realtime,
             charge_compute=args.charge_compute, gcs=tuple(gcs), tlog=args.tlog,
             allow_sysids=tuple(args.allow_sysid or ()),
@@ -251,6 +289,8 @@ def _run_spec(args: argparse.Namespace) -> RunSpec:
         raise UsageError(str(exc)) from None
     except RunSpecError as exc:
         raise UsageError(exc.as_option()) from None
+    if note:
+        print(note, file=sys.stderr)
     return spec
 
 
@@ -327,6 +367,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     key = _signing_key(args)
     watch_signals()  # SIGINT and SIGTERM end it as Ctrl-C does (exit status 130 or 143)
+    _only_first_signal_raises()  # a second one while it closes and sums up: no traceback
     try:
         result = serve.serve(
             scenario, args.backend, args.realtime, gcs, args.base_port, args.bind, args.tlog,
@@ -337,8 +378,42 @@ def cmd_serve(args: argparse.Namespace) -> int:
         raise UsageError(f"serve: {exc.strerror or exc}") from None
     except KeyboardInterrupt:  # during set-up
         return _stopped()
-    print(serve.describe(result), flush=True)
-    return _stopped() if result.interrupted else 0
+    return _summary(lambda: serve.describe(result), result.interrupted)
+
+
+def _only_first_signal_raises() -> None:
+    """After :func:`~sitl_bridge.safety.watch_signals`: the first SIGINT or SIGTERM raises
+    KeyboardInterrupt (and is counted); the later ones only count, so that a second Ctrl-C
+    while ``serve`` closes its sockets and prints its summary cannot end it with a traceback.
+    (Not for commands whose solvers may swallow the first interrupt.)"""
+    import signal
+    import threading
+
+    from sitl_bridge import safety
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+    raised = []
+
+    def handler(signum: int, frame: object) -> None:
+        if raised:
+            return  # already ending
+        raised.append(signum)
+        safety._count_signal(signum, frame)
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(sig) is safety._count_signal:
+            signal.signal(sig, handler)
+
+
+def _summary(text: Callable[[], str], interrupted: bool) -> int:
+    """Print the closing summary of serve or plan; a second Ctrl-C (or SIGTERM) while it is
+    made or printed ends the process quietly, with the status of the first."""
+    try:
+        print(text(), flush=True)
+    except KeyboardInterrupt:
+        interrupted = True
+    return _stopped() if interrupted else 0
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -353,6 +428,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     key = _signing_key(args)
     watch_signals()
+    result = None
     try:
         with signals_through_solvers():
             result = plan.plan(
@@ -360,14 +436,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
                 discover_timeout_s=args.discover_timeout_s,
                 announce=lambda line: print(line, flush=True), signing_key=key,
             )  # fmt: skip
+        # interrupted while planning: the table so far (made in plan), then status 130
+        return _summary(lambda: plan.describe(result), result.interrupted)
     except plan.DiscoveryError as exc:
         raise UsageError(str(exc)) from None
     except OSError as exc:
         raise UsageError(f"--connect: {exc.strerror or exc}") from None
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # before planning began, or a second one after the table
         return _stopped()
-    print(plan.describe(result))
-    return 0
 
 
 def _check_airframes(scenario: Scenario, backend: str) -> list[str]:
@@ -425,6 +501,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
         "impair": args.impair, "jitter": args.jitter, "charge_compute": args.charge_compute,
     }  # fmt: skip
     jobs: list[BatchJob] = []
+    goals: dict[str, tuple[float, float]] = {}  # for batch.png: tolerance s, capture radius m
     names: dict[str, str] = {}
     files: dict[str, str] = {}
     for path in args.scenarios:
@@ -442,6 +519,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
         if names.setdefault(sc.name, path) != path:
             raise UsageError(f"{path}: name: {sc.name!r} is also the name of "
                              f"{names[sc.name]} (runs are filed by name and seed)")  # fmt: skip
+        goals[sc.name] = (sc.planner.simultaneity_tolerance_s, sc.planner.capture_radius_m)
         for seed in seeds if seeds is not None else (sc.seed,):
             try:
                 spec = RunSpec.of(sc, seed=seed, scenario_sha256=sha, **settings)
@@ -487,7 +565,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     if not args.no_plot and any(not r.error for r in rows):
         from sitl_bridge.batch import plot_batch
 
-        plot_batch(rows, os.path.join(args.out, "batch.png"))
+        plot_batch(rows, os.path.join(args.out, "batch.png"), goals=goals)
         plotted = f", {args.out}/batch.png"
     print(f"outputs: {args.out}/batch.csv, {args.out}/runs/{plotted}")
     failed = [r for r in rows if r.error]
@@ -528,7 +606,8 @@ def cmd_scenario(args: argparse.Namespace) -> int:
             write_atomic(args.out, text)
         except OSError as exc:  # read-only, full, a directory, a FIFO: nothing left behind
             raise UsageError(f"--out: {exc}") from None
-        print(f"wrote {args.out}", file=sys.stderr)
+        print(f"wrote {args.out}: {args.vehicles} vehicles, {args.targets} targets "
+              f"(seed {args.seed or 0}); fly it with 'sitl-bridge run {args.out}'")  # fmt: skip
     else:
         sys.stdout.write(text)
     return 0
@@ -746,6 +825,19 @@ class _Progress:
             self._bar.close()
 
 
+class _IdentifyHelp(argparse.Action):
+    """``identify --help``: this command's usage, then the identification's own options (the
+    same help as ``identify AIRFRAME --help``)."""
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        from sitl_bridge import identify
+
+        parser.print_help()
+        print()
+        identify.build_parser(_Parser).print_help()
+        parser.exit(0)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="sitl-bridge",
@@ -754,6 +846,9 @@ def build_parser() -> argparse.ArgumentParser:
             "model (1), CPTD with CasADi) flying kinematic or JSBSim aircraft."
         ),
     )
+    from sitl_bridge import __version__
+
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     solve = sub.add_parser(
@@ -860,7 +955,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="the seeds A, A+1, ..., B-1 (B excluded, as Python's range: 1:101 is the 100 seeds "
         "1..100), or N for the one seed N (default: each file's own seed)",
     )  # fmt: skip
-    batch.add_argument("--backend", choices=("kinematic", "jsbsim"), default="kinematic")
+    batch.add_argument(
+        "--backend", choices=("kinematic", "jsbsim"), default="kinematic",
+        help="kinematic: model (1) itself; jsbsim: JSBSim F-16s with our autopilot",
+    )  # fmt: skip
     batch.add_argument(
         "--workers", type=int, help="worker processes (default: one per core; 1: none)"
     )
@@ -905,7 +1003,11 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     srv.add_argument("scenario", help="scenario file (YAML)")
-    srv.add_argument("--backend", choices=("kinematic", "jsbsim"), default="jsbsim")
+    srv.add_argument(
+        "--backend", choices=("kinematic", "jsbsim"), default="jsbsim",
+        help="what flies the aircraft: JSBSim F-16s with our autopilot, or model (1) itself "
+        "(note: run and batch default to kinematic)",
+    )  # fmt: skip
     srv.add_argument(
         "--realtime", type=float, default=1.0, metavar="FACTOR",
         help="simulated seconds per wall second (default 1)",
@@ -983,7 +1085,8 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     pln.add_argument(
         "--backend", choices=("kinematic", "jsbsim"), default="jsbsim",
-        help="what flies the vehicles: the planners use that backend's envelope of each type",
+        help="what flies the vehicles: the planners use that backend's envelope of each type "
+        "(as serve's --backend; note: run and batch default to kinematic)",
     )  # fmt: skip
     pln.add_argument(
         "--realtime",
@@ -1003,6 +1106,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     ident = sub.add_parser(
         "identify",
+        add_help=False,
         help="fit model (1) to a JSBSim airframe flown by our autopilot, or to a live "
         "fixed-wing over MAVLink (--connect)",
         description=(
@@ -1028,6 +1132,11 @@ def build_parser() -> argparse.ArgumentParser:
             "flying towards its start point."
         ),
     )
+    ident.add_argument(
+        "-h", "--help", action=_IdentifyHelp, nargs=0,
+        help="show this help, then the in-process identification's options (what 'identify "
+        "f16 --help' shows), and exit",
+    )  # fmt: skip
     ident.add_argument("airframe", nargs="?", help=f"airframe ({', '.join(AIRFRAMES)})")
     ident.add_argument("options", nargs=argparse.REMAINDER, help="identification options")
     ident.add_argument(

@@ -229,3 +229,132 @@ def test_sigterm_and_ctrl_c_end_serve_and_plan_cleanly(tmp_path):
     time.sleep(0.5)
     code, _, took, _ = stop(proc)  # Ctrl-C
     assert code == 130 and took < 10
+
+
+def _plan(path: Path, endpoints: dict[int, str], *extra: str) -> subprocess.Popen:
+    args = [a for v in sorted(endpoints) for a in ("--connect", endpoints[v])]
+    return subprocess.Popen(
+        [sys.executable, "-m", "sitl_bridge.cli", "plan", str(path), *args, *extra],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+
+
+def test_an_interrupted_plan_prints_its_table_so_far_in_the_vehicles_clock(tmp_path):
+    """``plan`` started 2 s (10 s of the vehicles' time at 5x) after ``serve``, stopped by
+    Ctrl-C while commanding: its table so far, stamped in the vehicles' time (time_boot_ms)."""
+    path = tmp_path / "pair.yaml"
+    path.write_text(PAIR)
+    proc, endpoints = start_serve(path, "--backend", "kinematic", "--realtime", "5", "--gcs",
+                                  f"udpout:127.0.0.1:{free_port()}")  # fmt: skip
+    try:
+        time.sleep(2.0)
+        planner = _plan(path, endpoints, "--backend", "kinematic", "--realtime", "5")
+        assert planner.stdout is not None
+        head = []
+        for line in planner.stdout:
+            head.append(line)
+            if line.startswith("clocks:"):
+                break
+        time.sleep(1.5)  # commanding
+        code, out, _, err = stop(planner)
+    finally:
+        stop(proc)
+    m = re.search(r"is this side's \+ ([\d.]+) s", head[-1])
+    assert m, head
+    offset = float(m.group(1))
+    assert offset >= 9.0  # serve ran 2 s of wall time at 5x before plan began
+    assert code == 130, err
+    lines = out.splitlines()
+    assert lines[0].startswith("interrupted: the attempts so far")
+    assert lines[1].split()[:3] == ["target", "vehicles", "assigned"]
+    row = lines[2].split()
+    assert row[0] == "1" and float(row[2]) >= offset  # assigned, in the vehicles' time
+    m = re.search(r"vehicles' clock \(time_boot_ms; this side's clock \+ ([\d.]+)", out)
+    assert m and float(m.group(1)) == pytest.approx(offset, abs=0.5)  # fresher telemetry later
+
+
+def test_a_second_ctrl_c_while_serve_sums_up_gives_no_traceback(tmp_path):
+    """Two Ctrl-C a few milliseconds apart (the second while ``serve`` closes and prints its
+    summary, where it used to raise a KeyboardInterrupt traceback): the summary, no traceback."""
+    path = tmp_path / "pair.yaml"
+    path.write_text(PAIR)
+    for gap_s in (0.001, 0.002, 0.004):
+        proc, _ = start_serve(path, "--realtime", "5", "--gcs", f"udpout:127.0.0.1:{free_port()}")
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        time.sleep(gap_s)
+        code, out, _, err = stop(proc)
+        assert "Traceback" not in err, (gap_s, err)
+        # 130, or killed by the second SIGINT once Python's own handler is back at its exit
+        assert code in (130, -signal.SIGINT) and "served" in out, (gap_s, code, out, err)
+
+
+class _SlowRouter:
+    """A router that falls behind, on real UDP: datagrams from the vehicle are held 0.6 s
+    longer for every wall second it has run (MAVProxy at 5x falls behind by itself, docs/
+    mavlink.md); datagrams to the vehicle pass at once."""
+
+    def __init__(self, vehicle: tuple[str, int]) -> None:
+        import threading
+
+        self.vehicle = vehicle
+        self.front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.front.bind(("127.0.0.1", 0))
+        self.back = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.back.bind(("127.0.0.1", 0))
+        self.url = f"udpout:127.0.0.1:{self.front.getsockname()[1]}"
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        import select
+
+        t0 = time.monotonic()
+        planner = None
+        held: list[tuple[float, bytes]] = []
+        while not self.stop.is_set():
+            ready, _, _ = select.select([self.front, self.back], [], [], 0.01)
+            now = time.monotonic()
+            if self.front in ready:
+                data, planner = self.front.recvfrom(65535)
+                self.back.sendto(data, self.vehicle)
+            if self.back in ready:
+                data, _ = self.back.recvfrom(65535)
+                held.append((now + 0.6 * (now - t0), data))
+            while held and held[0][0] <= now and planner is not None:
+                self.front.sendto(held.pop(0)[1], planner)
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(5)
+        self.front.close()
+        self.back.close()
+
+
+def test_plan_says_when_telemetry_lags_its_clock(tmp_path):
+    path = tmp_path / "pair.yaml"
+    path.write_text(PAIR)
+    proc, endpoints = start_serve(path, "--backend", "kinematic", "--realtime", "5", "--gcs",
+                                  f"udpout:127.0.0.1:{free_port()}")  # fmt: skip
+    routers = {}
+    try:
+        for vid, url in endpoints.items():
+            _, host, port = url.split(":")
+            routers[vid] = _SlowRouter((host, int(port)))
+        planner = _plan(path, {v: r.url for v, r in routers.items()}, "--backend", "kinematic",
+                        "--realtime", "5")  # fmt: skip
+        assert planner.stdout is not None
+        for line in planner.stdout:
+            if line.startswith("clocks:"):
+                break
+        time.sleep(3.0)  # by then the router holds telemetry > 1 s of wall time (5 s simulated)
+        code, out, _, err = stop(planner)
+    finally:
+        for r in routers.values():
+            r.close()
+        stop(proc)
+    assert code == 130, err
+    assert "warning: telemetry lags the clock by" in out
+    m = re.search(r"telemetry lag: max ([\d.]+) s \((\d+) warnings?\)", out)
+    assert m and float(m.group(1)) > 1.0 and int(m.group(2)) >= 1, out  # measured: 5.6 s, 1

@@ -78,6 +78,8 @@ class _View:
     airspeed_mps: float | None = None
     heading_rate_dps: float = 0.0
     commands: dict[int, _Command] = field(default_factory=dict)
+    boot_s: float | None = None  # the latest GLOBAL_POSITION_INT's time_boot_ms, in s,
+    boot_heard_s: float = 0.0  # and when (this side's clock) it arrived
 
 
 @dataclass
@@ -238,7 +240,8 @@ class GroundStation:
                 self._implausible(vid, f"position ({why})")
                 return
             self.stats.positions += 1
-            stamp = f[_P["time_boot_ms"]] * 1e-3 if self.shared_clock else now
+            v.boot_s, v.boot_heard_s = f[_P["time_boot_ms"]] * 1e-3, now
+            stamp = v.boot_s if self.shared_clock else now
             v.gpi = (stamp, x, y, f[_P["relative_alt"]] * 1e-3, vn, ve)
         elif msgid == _VFR:
             airspeed = float(f[_V["airspeed"]])
