@@ -4,18 +4,38 @@ on the kinematic backend, with plain map (one core) and with a process pool (bot
 by side in one run; plus total time and worst spread beside the paper's.
 
     python benchmarks/bench_decisions.py [--repeats 3]
+
+Distribution mode (issue 16): scenarios nobody tuned for, each flown through the CLI
+(``sitl-bridge run``, kinematic, direct link) in a fresh process, the code under test and the
+code before it (``--before DIR``, e.g. main's checkout, put first on PYTHONPATH) alternated
+scenario by scenario in the same run:
+
+    python benchmarks/bench_decisions.py --distribution [--per-size 10] [--before /work/main]
+
+Scenarios come from ``sitl-bridge scenario random`` at 5x10, 10x15, 20x25 and 30x40 (m_j 1-4,
+fewer at 30x40), each seed's placement then varied in turn: as drawn, clustered (targets
+pulled to 0.4 of their distance), spread out (pushed to 2x), behind (every vehicle heading
+away from the targets) and close (targets at 0.25 of their distance, among the vehicles).
+Each run reports its largest decision, its first decision against the median of the later
+ones, the IPOPT solves inside decisions and replans (counted by wrapping the NLP solver in the
+measuring process), anything built during the run, its total time and worst spread.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
+import os
 import statistics
+import subprocess
+import sys
+import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
-
-from sitl_bridge.runner import run, worker_pool
-from sitl_bridge.scenario import load_scenario, parse_scenario
+import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = {"example1": (254.42, 0.18), "example2": (None, None), "example3": (290.11, 0.19)}
@@ -42,10 +62,200 @@ def random_scenario(n_vehicles: int = 30, n_targets: int = 40, seed: int = 3040)
     return "\n".join(lines) + "\n"
 
 
+SIZES = ((5, 10), (10, 15), (20, 25), (30, 40))
+PLACEMENTS = ("drawn", "clustered", "spread", "behind", "close")
+
+
+def place(text: str, placement: str) -> str:
+    """A random scenario's text with its placement varied (see the module's docstring)."""
+    doc = yaml.safe_load(text)
+    scale = {"clustered": 0.4, "spread": 2.0, "close": 0.25}.get(placement)
+    if scale is not None:
+        for t in doc["targets"]:
+            t["x_m"], t["y_m"] = round(t["x_m"] * scale, 1), round(t["y_m"] * scale, 1)
+    if placement == "behind":
+        cx = statistics.fmean(t["x_m"] for t in doc["targets"])
+        cy = statistics.fmean(t["y_m"] for t in doc["targets"])
+        for v in doc["vehicles"]:  # compass heading from the targets' centre to the vehicle
+            hdg = math.degrees(math.atan2(v["x_m"] - cx, v["y_m"] - cy)) % 360.0
+            v["heading_deg"] = round(hdg, 1)
+    doc["name"] = f"{doc['name']}-{placement}"
+    return yaml.safe_dump(doc, sort_keys=False)
+
+
+def one_run(scenario: str, out: str) -> None:
+    """``--one``: fly ``scenario`` through the CLI in this (fresh) process, measuring, and print
+    one JSON line. Works on the code before issue 16 too (it only wraps names both have)."""
+    import io
+    from contextlib import redirect_stdout
+
+    import casadi as ca
+
+    from planners import newton, nlp, strategy
+    from sitl_bridge import cli
+
+    state = {"in": "", "ipopt": {"decision": 0, "replan": 0}, "builds": 0, "decisions": []}
+    real_solver = nlp._default_nlp
+
+    class Counted:
+        def __init__(self, solver):
+            self.solver = solver
+
+        def __call__(self, *a, **k):
+            if state["in"]:
+                state["ipopt"][state["in"]] += 1
+            return self.solver(*a, **k)
+
+        def stats(self):
+            return self.solver.stats()
+
+    nlp._default_nlp = lambda *a, **k: Counted(real_solver(*a, **k))
+    real_nlpsol, real_ev = ca.nlpsol, newton._Evaluator.__init__
+
+    def nlpsol(*a, **k):
+        state["builds"] += bool(state["in"])
+        return real_nlpsol(*a, **k)
+
+    def ev_init(self, *a, **k):
+        state["builds"] += bool(state["in"])
+        real_ev(self, *a, **k)
+
+    ca.nlpsol, newton._Evaluator.__init__ = nlpsol, ev_init
+    allocate, resolve = strategy.Strategy._allocate, strategy.Strategy._resolve_member
+
+    def wrapped(kind, fn):
+        def inner(self, *a, **k):
+            state["in"], n = kind, len(self.decisions)
+            try:
+                return fn(self, *a, **k)
+            finally:
+                state["in"] = ""
+                if len(self.decisions) > n:
+                    state["decisions"].append(self.decisions[-1].compute_s)
+
+        return inner
+
+    strategy.Strategy._allocate = wrapped("decision", allocate)
+    strategy.Strategy._resolve_member = wrapped("replan", resolve)
+    with redirect_stdout(io.StringIO()):
+        rc = cli.main(["run", scenario, "--out", out, "--no-plot"])
+    summary = json.loads((Path(out) / "summary.json").read_text())
+    engaged = [e for e in summary["engagements"] if e["engaged"]]
+    decisions = state["decisions"]
+    print(json.dumps({
+        "rc": rc, "max_decision_s": summary["max_decision_compute_s"],
+        "decisions_s": decisions, "ipopt": state["ipopt"], "builds": state["builds"],
+        "all_engaged": summary["all_engaged"], "total_s": summary["total_time_s"],
+        "spread_s": max((e["spread_s"] for e in engaged), default=None),
+    }))  # fmt: skip
+
+
+def _fresh_run(code: str, scenario: Path, out: Path) -> dict:
+    env = dict(os.environ, PYTHONPATH=code)
+    cmd = [sys.executable, __file__, "--one", str(scenario), "--out", str(out)]
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+    lines = [ln for ln in res.stdout.splitlines() if ln.startswith("{")]
+    if res.returncode or not lines:
+        raise SystemExit(f"{scenario} with {code}: {res.stderr[-2000:]}")
+    return json.loads(lines[-1])
+
+
+def distribution(
+    per_size: int, before: str | None, seed0: int, sizes=SIZES, verbose: bool = False
+) -> None:
+    """The distribution mode (see the module's docstring)."""
+    codes = {"after": str(ROOT)}
+    if before:
+        codes["before"] = before
+    print(f"== distribution: {per_size} scenarios a size (30x40: {max(2, per_size // 3)}), "
+          f"placements {', '.join(PLACEMENTS)} in turn; fresh CLI processes; "
+          f"codes: {codes}")  # fmt: skip
+    head = (f"{'size':>6} {'code':>6} {'n':>3} {'max decision s: median':>23} {'p95':>7} "
+            f"{'max':>7} {'<=0.019':>8} {'first/later':>12} {'IPOPT dec/rep':>14} "
+            f"{'builds':>7} {'engaged':>8} {'total s med':>12} {'spread max':>11}")  # fmt: skip
+    print(head)
+    with tempfile.TemporaryDirectory() as tmp:
+        for m, q in sizes:
+            n = per_size if m < 30 else max(2, per_size // 3)
+            rows: dict[str, list[dict]] = {c: [] for c in codes}
+            for k in range(n):
+                seed = seed0 + 100 * m + k
+                text = subprocess.run(
+                    [sys.executable, "-m", "sitl_bridge.cli", "scenario", "random", "--vehicles",
+                     str(m), "--targets", str(q), "--required", "1:4", "--seed", str(seed)],
+                    env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True, text=True,
+                    check=True,
+                ).stdout  # fmt: skip
+                path = Path(tmp) / f"s{m}x{q}-{k}.yaml"
+                path.write_text(place(text, PLACEMENTS[k % len(PLACEMENTS)]))
+                for c, code in codes.items():  # alternated: drift hits both alike
+                    r = _fresh_run(code, path, Path(tmp) / f"out-{c}-{m}-{k}")
+                    rows[c].append(r)
+                    if verbose:
+                        print(f"   {path.stem} {PLACEMENTS[k % len(PLACEMENTS)]:>9} {c:>6}: "
+                              f"largest {r['max_decision_s']:.4f} s, first "
+                              f"{r['decisions_s'][0] if r['decisions_s'] else 0:.4f} s, IPOPT "
+                              f"{r['ipopt']['decision']}/{r['ipopt']['replan']}, builds "
+                              f"{r['builds']}, engaged {r['all_engaged']}, total "
+                              f"{r['total_s']}, spread {r['spread_s']}", flush=True)  # fmt: skip
+            for c, rs in rows.items():
+                mx = np.array([r["max_decision_s"] for r in rs])
+                firsts = [d[0] / statistics.median(d[1:])
+                          for d in (r["decisions_s"] for r in rs) if len(d) > 1]  # fmt: skip
+                first = f"{statistics.median(firsts):.2f}" if firsts else "-"
+                totals = [r["total_s"] for r in rs if r["total_s"] is not None]
+                spreads = [r["spread_s"] for r in rs if r["spread_s"] is not None]
+                print(f"{m}x{q:<3} {c:>6} {len(rs):>3} {np.median(mx):>23.4f} "
+                      f"{np.percentile(mx, 95):>7.4f} {mx.max():>7.4f} "
+                      f"{int((mx <= 0.019).sum()):>4}/{len(rs):<3} {first:>12} "
+                      f"{sum(r['ipopt']['decision'] for r in rs):>7}/"
+                      f"{sum(r['ipopt']['replan'] for r in rs):<6} "
+                      f"{sum(r['builds'] for r in rs):>7} "
+                      f"{sum(r['all_engaged'] for r in rs):>4}/{len(rs):<3} "
+                      f"{statistics.median(totals) if totals else float('nan'):>12.2f} "
+                      f"{max(spreads, default=float('nan')):>11.4f}", flush=True)  # fmt: skip
+            if "before" in rows:
+                same = sum(
+                    a["all_engaged"] >= b["all_engaged"]
+                    for a, b in zip(rows["after"], rows["before"], strict=True)
+                )
+                ratio = _ratio(rows, "total_s")
+                print(f"{'':>6} engaged no worse than before in {same}/{n}; totals after/"
+                      f"before (median ratio): {ratio:.4f}", flush=True)  # fmt: skip
+
+
+def _ratio(rows: dict[str, list[dict]], key: str) -> float:
+    r = [a[key] / b[key] for a, b in zip(rows["after"], rows["before"], strict=True)
+         if a[key] and b[key]]  # fmt: skip
+    return statistics.median(r) if r else float("nan")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--distribution", action="store_true", help="the distribution mode")
+    parser.add_argument("--per-size", type=int, default=10, help="scenarios a size")
+    parser.add_argument("--before", help="the code before, as a PYTHONPATH (e.g. /work/main)")
+    parser.add_argument("--seed", type=int, default=16000, help="first seed of the scenarios")
+    parser.add_argument("--sizes", help="e.g. 5x10,10x15 (default: all four)")
+    parser.add_argument("--verbose", action="store_true", help="a line per run too")
+    parser.add_argument("--one", metavar="SCENARIO", help=argparse.SUPPRESS)
+    parser.add_argument("--out", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.one:
+        one_run(args.one, args.out)
+        return
+    if args.distribution:
+        t0 = time.perf_counter()
+        sizes = SIZES
+        if args.sizes:
+            sizes = tuple(tuple(int(x) for x in sz.split("x")) for sz in args.sizes.split(","))
+        distribution(args.per_size, args.before, args.seed, sizes, args.verbose)
+        print(f"({time.perf_counter() - t0:.0f} s)")
+        return
+    from sitl_bridge.runner import run, worker_pool
+    from sitl_bridge.scenario import load_scenario, parse_scenario
+
     print(
         f"{'scenario':>11} {'total s':>8} {'paper s':>8} {'worst spread s':>14} "
         f"{'max miss m':>10} {'max decision s (1 core)':>24} {'(2 cores, pool)':>16} "

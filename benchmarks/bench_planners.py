@@ -34,6 +34,7 @@ import numpy as np
 from planners import cptd, newton
 from planners.allocation import TargetNow, VehicleNow, min_time_matrix
 from planners.model import TYPE1, TYPE2, State
+from planners.strategy import StrategyConfig
 from sitl_bridge import compiled as sitl_compiled
 
 
@@ -156,6 +157,89 @@ def bench_group_times(pairs, factors=(1.02, 1.3, 1.6, 2.0)) -> None:
         )
 
 
+def group_cases(n_cases: int, rng: np.random.Generator):
+    """Problem 2 cases over the whole range: groups of 1-5 vehicles (both types) placed
+    0.3-40 km from their target (log-uniform) at every bearing and heading (targets behind
+    the vehicles, beside them, close to them); each member a case, its time r x its own
+    minimum time with r uniform in [1, 3] (the waits group members have). Returns (state,
+    target, vtype, T, p1) tuples, at least ``n_cases`` of them."""
+    cases = []
+    while len(cases) < n_cases:
+        g = int(rng.integers(1, 6))
+        members = []
+        for _ in range(g):
+            vt = (TYPE1, TYPE2)[int(rng.integers(0, 2))]
+            dist = float(np.exp(rng.uniform(math.log(300.0), math.log(40000.0))))
+            bearing = rng.uniform(-math.pi, math.pi)
+            state = State(dist * math.cos(bearing), dist * math.sin(bearing),
+                          rng.uniform(-math.pi, math.pi), rng.uniform(121.0, 148.0))  # fmt: skip
+            p1 = cptd.solve_problem1(state, (0.0, 0.0), vt)
+            if p1.ok:
+                members.append((state, (0.0, 0.0), vt, p1))
+        if not members:
+            continue
+        cases += [(s, t, vt, float(rng.uniform(1.0, 3.0)) * p1.time_s, p1)
+                  for s, t, vt, p1 in members]  # fmt: skip
+    return cases
+
+
+DECISION_STARTS = StrategyConfig().decision_starts
+
+
+def bench_whole_range(n_cases: int, rng: np.random.Generator) -> None:
+    """Problem 2 over the whole range: the fast path as decisions run it (``ipopt`` False: a
+    verified feasible plan where Newton verifies no optimum), the fast path with the IPOPT
+    fallback (as before issue 16), and the NLP alone, interleaved case by case."""
+    cases = group_cases(n_cases, rng)
+    ratios = np.array([T / p1.time_s for _, _, _, T, p1 in cases])
+    lo, hi, med = ratios.min(), ratios.max(), np.median(ratios)
+    print(f"\n== Problem 2 over the whole range: {len(cases)} cases, groups of 1-5, "
+          f"T / T_min {lo:.2f}-{hi:.2f} (median {med:.2f})")  # fmt: skip
+    runs = {"decision": [], "no-ipopt": [], "ipopt-fallback": [], "nlp-alone": []}
+    for s, t, vt, T, p1 in cases:
+        runs["decision"].append(timed(cptd.solve_problem2, s, t, vt, T, min_time=p1, ipopt=False,
+                                      max_starts=DECISION_STARTS))  # fmt: skip
+        runs["no-ipopt"].append(timed(cptd.solve_problem2, s, t, vt, T, min_time=p1, ipopt=False))
+        runs["ipopt-fallback"].append(timed(cptd.solve_problem2, s, t, vt, T, min_time=p1))
+        runs["nlp-alone"].append(timed(cptd.solve_problem2, s, t, vt, T, min_time=p1,
+                                       use_fast=False))  # fmt: skip
+    ref = runs["nlp-alone"]
+    print(f"{'variant':>15} {'ok':>8} {'by Newton':>10} {'feasible':>9} {'IPOPT':>6} "
+          f"{'median ms':>10} {'p99 ms':>8} {'max ms':>8} "
+          f"{'energy / NLP alone: median, p95, max, # > 1.01':>48}")  # fmt: skip
+    for name, res in runs.items():
+        sols = [a for a, _ in res]
+        walls = np.array([w for _, w in res]) * 1000
+        methods = [a.method for a in sols]
+        r = np.array([a.energy / b.energy for a, (b, _) in zip(sols, ref, strict=True)
+                      if a.ok and b.ok and b.energy > 0])  # fmt: skip
+        print(f"{name:>15} {sum(a.ok for a in sols):>4}/{len(sols):<3} "
+              f"{methods.count('newton') + methods.count('min-time'):>10} "
+              f"{methods.count('feasible'):>9} {methods.count('nlp'):>6} "
+              f"{np.median(walls):>10.2f} {np.percentile(walls, 99):>8.1f} {walls.max():>8.1f} "
+              f"{np.median(r):>20.4f}, {np.percentile(r, 95):.4f}, {r.max():.3f}, "
+              f"{int((r > 1.01).sum())}")  # fmt: skip
+    fast = [a for a, _ in runs["decision"]]
+    bins = [(1.0, 1.1), (1.1, 1.2), (1.2, 1.4), (1.4, 2.0), (2.0, 3.0)]
+    print(f"{'T / T_min':>12} {'cases':>6} {'Newton':>7} {'feasible':>9} "
+          f"{'energy decision / NLP alone: median, max':>42} "
+          f"{'/ ipopt-fallback: max':>22}")  # fmt: skip
+    for lo, hi in bins:
+        idx = [k for k, x in enumerate(ratios) if lo <= x < hi]
+        if not idx:
+            continue
+        r = [fast[k].energy / ref[k][0].energy for k in idx
+             if fast[k].ok and ref[k][0].ok and ref[k][0].energy > 0]  # fmt: skip
+        rf = [fast[k].energy / runs["ipopt-fallback"][k][0].energy for k in idx
+              if fast[k].ok and runs["ipopt-fallback"][k][0].ok
+              and runs["ipopt-fallback"][k][0].energy > 0]  # fmt: skip
+        print(f"{lo:>5.1f}-{hi:<6.1f} {len(idx):>6} "
+              f"{sum(fast[k].method in ('newton', 'min-time') for k in idx):>7} "
+              f"{sum(fast[k].method == 'feasible' for k in idx):>9} "
+              f"{statistics.median(r) if r else float('nan'):>32.4f}, {max(r, default=0):.3f} "
+              f"{max(rf, default=0):>22.3f}")  # fmt: skip
+
+
 def _solve(problem: int, form: str, s, t, vt, p1):
     """One timed solve of ``problem`` by ``form`` (a formulation or a variant of the default)."""
     fast = form != "nlp-only"
@@ -246,12 +330,19 @@ def main() -> None:
     parser.add_argument("--pairs", type=int, default=50)
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--seed", type=int, default=2026)
+    parser.add_argument("--cases", type=int, default=500, help="Problem 2 whole-range cases")
+    parser.add_argument("--range-only", action="store_true", help="only the whole range")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
+    if args.range_only:
+        cptd.warm_up()
+        bench_whole_range(args.cases, rng)
+        return
     pairs = random_pairs(args.pairs, rng)
     bench_problems(pairs, compiler)
     bench_group_times(pairs)
     bench_matrix(args.repeats, rng)
+    bench_whole_range(args.cases, rng)
 
 
 if __name__ == "__main__":

@@ -67,12 +67,14 @@ def min_time_rows(
     targets_xy: np.ndarray,
     formulation: str = "default",
     with_plans: bool = False,
+    ipopt: bool = True,
 ):
     """Problem 1 times of some vehicles to every target (inf where no solution was found):
     the closed form for all pairs of each vehicle type at once, the NLP where it does not
     settle a pair. With ``with_plans``, also the minimum-time plans' pieces (omega, v_bar,
     tau tuples; None where unknown or for the paper's formulation), so that a decision reuses
-    them instead of solving Problem 1 again."""
+    them instead of solving Problem 1 again. ``ipopt`` False: the pairs the closed form does not
+    settle without IPOPT (Newton, or a verified feasible plan: ``solve_problem1``)."""
     times = np.full((len(vehicles), len(targets_xy)), np.inf)
     plans = np.full(times.shape, None, dtype=object)
     if formulation == "paper":
@@ -98,7 +100,7 @@ def min_time_rows(
         for r, j in zip(*np.nonzero(~cf.valid), strict=True):
             i = rows[r]
             sol = cptd.solve_problem1(
-                vehicles[i].state, tuple(targets_xy[j]), vtype, use_closed_form=False
+                vehicles[i].state, tuple(targets_xy[j]), vtype, use_closed_form=False, ipopt=ipopt
             )
             times[i, j] = sol.time_s if sol.ok else np.inf
             if sol.ok:
@@ -106,7 +108,7 @@ def min_time_rows(
     return (times, plans) if with_plans else times
 
 
-def _rows_task(args: tuple[Sequence[VehicleNow], np.ndarray, str, bool]):
+def _rows_task(args: tuple[Sequence[VehicleNow], np.ndarray, str, bool, bool]):
     return min_time_rows(*args)
 
 
@@ -117,6 +119,7 @@ def min_time_matrix(
     formulation: str = "default",
     tasks: int = 1,
     with_plans: bool = False,
+    ipopt: bool = True,
 ):
     """Step (i): minimum times, shape (len(vehicles), len(targets)). The vehicles are split
     into ``tasks`` independent tasks for ``map_fn`` (one per worker; every vehicle's row is
@@ -128,7 +131,7 @@ def min_time_matrix(
     xy = np.array([[t.x_m, t.y_m] for t in targets], dtype=float)
     tasks = max(1, min(tasks, len(vehicles)))
     chunks = [list(vehicles[k::tasks]) for k in range(tasks)]
-    rows = list(map_fn(_rows_task, [(c, xy, formulation, with_plans) for c in chunks]))
+    rows = list(map_fn(_rows_task, [(c, xy, formulation, with_plans, ipopt) for c in chunks]))
     out = np.empty((len(vehicles), len(targets)))
     plans = np.full(out.shape, None, dtype=object)
     for k, block in enumerate(rows):

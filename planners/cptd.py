@@ -20,7 +20,8 @@ Formulations: ``default`` (reaches the true optimum of model (1) under (2)-(3)) 
 from __future__ import annotations
 
 from planners.extremal import ClosedForm
-from planners.newton import _kkt_function
+from planners.model import TYPE1, State
+from planners.newton import _kkt_function, restore_feasibility
 from planners.nlp import (
     CASADI_OPS,
     FORMULATIONS,
@@ -29,6 +30,8 @@ from planners.nlp import (
     N_PIECES,
     T_SCALE_S,
     Solution,
+    _params,
+    _pieces_to_z,
     plan_energy,
 )
 from planners.nlp import _default_nlp as _nlp_solver
@@ -42,10 +45,35 @@ def _default_nlp(problem: int, n: int = N_PIECES):
     """The default formulation's IPOPT solver for ``problem`` (built once); building it also
     builds the CasADi functions of the Newton paths (Problem 2's for every number of pieces a
     warm replan may have left), so that warming the solvers before a run warms both."""
-    if problem in (2, 3) and n == N_PIECES:
+    if n == N_PIECES:
         for pieces in range(1, N_PIECES + 1) if problem == 2 else (N_PIECES,):
             _kkt_function(problem, pieces)
     return _nlp_solver(problem, n)
+
+
+def warm_up(formulation: str = "default", n_p: int = 5, p: int = 10) -> None:
+    """Everything a run can need, built and run once before its clock starts: the default
+    NLP's IPOPT solvers and Newton functions of Problems 1-3 for every number of pieces a
+    decision or replan can have (:func:`_default_nlp`), the paper's NLPs for ``n_p`` and
+    ``p`` with that formulation, and one solve along each path a decision takes (the closed
+    forms, Newton, the feasible fallbacks, IPOPT), so that the first decision of a fresh
+    process pays for nothing the later ones do not."""
+    for problem in (1, 2, 3):
+        _default_nlp(problem)
+    if formulation == "paper":
+        for problem in (1, 2, 3):
+            _paper_nlp(problem, n_p, p)
+    st, vt = State(0.0, 0.0, 0.0, 135.0), TYPE1
+    far, near = (9000.0, 4000.0), (300.0, 500.0)  # a closed-form pair, and one for the NLP
+    for ipopt in (False, True):
+        for target in (far, near):
+            p1 = solve_problem1(st, target, vt, ipopt=ipopt)
+            if p1.ok:
+                for ratio in (1.1, 1.6):
+                    solve_problem2(st, target, vt, ratio * p1.time_s, min_time=p1, ipopt=ipopt)
+            solve_problem3(st, target, 1500.0, vt, 0, ipopt=ipopt)
+    z = _pieces_to_z([(0.0, vt.v_max_mps, 60.0), (0.0, vt.v_min_mps, 60.0)], vt)
+    restore_feasibility(z, _params(st, far, vt, 120.0), 2)  # the fallback's own path
 
 
 __all__ = [
@@ -68,4 +96,5 @@ __all__ = [
     "solve_problem2_batch",
     "solve_problem3",
     "solve_problem3_batch",
+    "warm_up",
 ]

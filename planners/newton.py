@@ -62,9 +62,14 @@ def use_compiler(compiler: Compiler | None) -> None:
         ev.bind(compiler)
 
 
-@functools.cache
 def _kkt_function(problem: int = 2, n: int = N_PIECES) -> _Evaluator:
-    """The KKT parts of the default NLP of ``problem`` with ``n`` pieces (built once)."""
+    """The KKT parts of the default NLP of ``problem`` with ``n`` pieces (built once; one
+    cache key however the arguments are spelled)."""
+    return _build_kkt(int(problem), int(n))
+
+
+@functools.cache
+def _build_kkt(problem: int, n: int) -> _Evaluator:
     ev = _Evaluator(problem, n)
     ev.bind(_compiler)
     _built.append(ev)
@@ -412,3 +417,78 @@ def _active_from(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     rate = np.where(np.abs(d) >= s * (1 - 1e-9), np.sign(d), 0.0)
     qa = np.where(q <= 1e-12, 0.0, np.where(q >= 1 - 1e-12, 1.0, -1.0))
     return rate, qa
+
+
+FEASIBLE_ITERS = 30
+FEASIBLE_STALL = 5  # give up when the residual has not halved in this many steps
+
+
+def restore_feasibility(z0: np.ndarray, p: np.ndarray, problem: int = 2) -> np.ndarray | None:
+    """A point that meets the default NLP's constraints of ``problem`` (its terminal
+    conditions and, for Problem 2, the total time) to Newton's tolerance, near ``z0``, or None:
+    Gauss-Newton on the constraints alone, each step the least-norm move in the space that
+    keeps the bounds it would otherwise cross (the same active set as :func:`newton_kkt`), at
+    most ``FEASIBLE_ITERS`` steps. No optimality: the fast paths' last resort, a verified
+    feasible plan where Newton has not verified an optimum."""
+    n = len(z0) // 3
+    ev = _kkt_function(problem, n)
+    z = np.array(z0, dtype=float)
+    z[n : 2 * n] = np.clip(z[n : 2 * n], 0.0, 1.0)
+    z[2 * n :] = np.maximum(z[2 * n :], MIN_S)
+    z[:n] = np.clip(z[:n], -z[2 * n :], z[2 * n :])
+    lam = np.zeros(ev.nc)
+    history: list[float] = []
+    for _ in range(FEASIBLE_ITERS):
+        parts = ev(z, p, lam)
+        if parts is None:
+            return None
+        c, jac = parts[1], parts[2]
+        err = float(np.abs(c).max())
+        if err < FEAS_TOL:
+            return z
+        history.append(err)
+        if len(history) > FEASIBLE_STALL and err > 0.5 * history[-1 - FEASIBLE_STALL]:
+            return None  # not converging: give up early (a failure costs the most)
+        rate_act, q_act, s_act = [0.0] * n, [-1.0] * n, [False] * n
+        for _pass in range(4):  # hold the bounds the least-norm step would cross
+            basis = _free_basis(n, rate_act, q_act, s_act)
+            if basis.shape[1] == 0:
+                return None
+            y = np.linalg.lstsq(jac @ basis, -c, rcond=None)[0]
+            dz = basis @ y
+            if not _hold_crossed(z, dz, n, rate_act, q_act, s_act):
+                break
+        alpha, block = _step_length(z, dz, n, rate_act, q_act, s_act)
+        alpha = min(alpha, 0.5 / max(np.abs(dz).max(initial=0.0), 1e-300))
+        if alpha < 1e-12 and block is None:
+            return None
+        if block is not None:
+            kind, j, val = block
+            if kind == "q":
+                q_act[j] = val
+            elif kind == "rate":
+                rate_act[j] = val
+            else:
+                s_act[j] = True
+        z = z + max(alpha, 0.0) * dz
+        _project(z, n, rate_act, q_act, s_act)
+    return None
+
+
+def _hold_crossed(z, dz, n: int, rate_act, q_act, s_act) -> bool:
+    """Make active (in place) the bounds on which z sits and that step dz would cross; whether
+    any was."""
+    held = False
+    zl, dl = z.tolist(), dz.tolist()
+    for j in range(n):
+        d, q, s = zl[j], zl[n + j], zl[2 * n + j]
+        dd, dq, ds = dl[j], dl[n + j], dl[2 * n + j]
+        if q_act[j] < 0 and ((q <= 1e-12 and dq < 0) or (q >= 1 - 1e-12 and dq > 0)):
+            q_act[j], held = (0.0 if dq < 0 else 1.0), True
+        if not s_act[j] and s <= MIN_S * (1 + 1e-9) and ds < 0:
+            s_act[j], held = True, True
+        if rate_act[j] == 0:
+            for sign in (1.0, -1.0):
+                if sign * d >= s * (1 - 1e-9) and sign * dd - ds > 0:
+                    rate_act[j], held = sign, True
+    return held

@@ -63,9 +63,11 @@ N_PARAMS = 11
 
 @dataclass(frozen=True)
 class Solution:
-    """Answer to one time-optimal control problem. ``status`` is 'optimal', 'infeasible' or
-    'failed'; ``time_s`` is None unless optimal. ``plan`` starts at the time the problem was
-    posed (``RatePlan`` for the default formulation, ``CommandPlan`` for ``paper``)."""
+    """Answer to one time-optimal control problem. ``status`` is 'optimal', 'feasible' (a
+    verified feasible plan, not shown optimal: the fast paths' answer where IPOPT is not to
+    be waited on), 'infeasible' or 'failed'; ``time_s`` is None unless ``ok``. ``plan``
+    starts at the time the problem was posed (``RatePlan`` for the default formulation,
+    ``CommandPlan`` for ``paper``)."""
 
     problem: int
     status: str
@@ -80,7 +82,8 @@ class Solution:
 
     @property
     def ok(self) -> bool:
-        return self.status == "optimal"
+        """A plan to fly: optimal, or verified feasible."""
+        return self.status in ("optimal", "feasible")
 
 
 def _params(
@@ -146,15 +149,21 @@ def _default_expressions(problem: int, n: int = N_PIECES):
     return ca.vertcat(d, q, s), P, f, g, (d, q, s)
 
 
-@functools.cache
 def _default_nlp(problem: int, n: int = N_PIECES) -> ca.Function:
-    """The default formulation's IPOPT solver for one problem (built once)."""
+    """The default formulation's IPOPT solver for one problem (built once: ``(2)`` and
+    ``(2, 4)`` are the same solver, one cache key)."""
+    return _build_nlp(int(problem), int(n))
+
+
+@functools.cache
+def _build_nlp(problem: int, n: int) -> ca.Function:
     z, P, f, g, (d, _q, s) = _default_expressions(problem, n)
     g = [*g, s - d, s + d]  # constraint (3): |heading change| <= w_max * duration
     nlp = {"x": z, "p": P, "f": f, "g": ca.vertcat(*g)}
     return ca.nlpsol(f"default_p{problem}", "ipopt", nlp, _IPOPT_OPTS)
 
 
+ipopt_solves = 0  # IPOPT solves of the default NLP in this process, a count to read (tests)
 _TAU_EPS_S = 1e-6  # with tau clipped at 0 (IPOPT relaxes bounds slightly), never divides by 0
 
 
@@ -236,6 +245,7 @@ def _solve_default_nlp(
     message. For the minimum-time problems a start that is itself feasible (the closed-form
     extremals are) stays a candidate, so polishing never returns a slower plan than it began
     from."""
+    global ipopt_solves
     solver = _default_nlp(problem)
     lbx, ubx = _default_bounds()
     lbg, ubg = _constraint_bounds(problem)
@@ -248,6 +258,7 @@ def _solve_default_nlp(
             f0 = plan0.duration_s / T_SCALE_S
             if good0 and f0 < best[1]:
                 best = (plan0, f0, "start kept: the NLP found nothing faster")
+        ipopt_solves += 1
         res = solver(x0=np.clip(z0, lbx, ubx), p=P, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         stats = solver.stats()
         plan = _z_to_plan(np.asarray(res["x"]).ravel(), vt, t0_s)

@@ -18,7 +18,16 @@ import numpy as np
 
 from planners.extremal import ClosedForm, extremal_min_time, prefixed_time, turning_centres_clear
 from planners.model import TWO_PI, State, VehicleType
-from planners.nlp import Solution, _check_formulation, _pieces_to_z, _solve_default_nlp
+from planners.newton import _active_from, newton_kkt, restore_feasibility
+from planners.nlp import (
+    Solution,
+    _check_end,
+    _check_formulation,
+    _params,
+    _pieces_to_z,
+    _solve_default_nlp,
+    _z_to_plan,
+)
 from planners.paper import _solve_paper
 
 
@@ -63,6 +72,25 @@ def _problem1_starts(state: State, target: tuple[float, float], vt: VehicleType)
     return starts
 
 
+def _turn_back_starts(state: State, target: tuple[float, float], vt: VehicleType) -> list:
+    """More starts of the turn-away-then-back family for Newton (no IPOPT to explore from the
+    others): the turn back partly at v_min (tighter) and then at v_max, as the NLP's answers
+    near the turning circle have it, then a straight."""
+    w, vmin, vmax = vt.turn_rate_max_rps, vt.v_min_mps, vt.v_max_mps
+    dist = math.hypot(target[0] - state.x_m, target[1] - state.y_m)
+    if dist >= 4.0 * vmax / w:
+        return []
+    t_arc = math.pi / w
+    out = []
+    for turn in (1.0, -1.0):
+        for away, back in ((0.2, 1.0), (0.1, 0.6), (0.4, 1.3)):
+            straight = max(dist / vmax - 1.0, 0.5)
+            pieces = [(-turn * w, vmin, away * t_arc), (turn * w, vmin, back * t_arc),
+                      (turn * w, vmax, 0.3 * t_arc), (0.0, vmax, straight)]  # fmt: skip
+            out.append(_pieces_to_z(pieces, vt))
+    return out
+
+
 def _one_side(state: State, target: tuple[float, float], vt: VehicleType, turn: float):
     w, vmin, vmax = vt.turn_rate_max_rps, vt.v_min_mps, vt.v_max_mps
     args = (
@@ -97,8 +125,12 @@ def solve_problem1(
     t0_s: float = 0.0,
     use_closed_form: bool = True,
     initial_dt_s: float = 0.3,
+    ipopt: bool = True,
 ) -> Solution:
-    """Minimum time for one vehicle to reach ``target`` (x_m, y_m)."""
+    """Minimum time for one vehicle to reach ``target`` (x_m, y_m). ``ipopt`` False (default
+    formulation) never calls IPOPT: where the closed form does not settle the pair, Newton on
+    the NLP's KKT system from the same starts, or failing that the fastest verified feasible
+    plan (status 'feasible')."""
     _check_formulation(formulation)
     start = time.perf_counter()
     if formulation == "paper":
@@ -124,6 +156,10 @@ def solve_problem1(
                 method="closed-form",
                 wall_s=time.perf_counter() - start,
             )
+    if not ipopt:
+        starts = _problem1_starts(state, target, vt) + _turn_back_starts(state, target, vt)
+        sol = _without_ipopt(state, target, vt, starts, t0_s)
+        return _with_wall(sol, time.perf_counter() - start)
     plan, _f, msg = _solve_default_nlp(
         1, state, target, vt, _problem1_starts(state, target, vt), t0_s=t0_s
     )
@@ -133,3 +169,63 @@ def solve_problem1(
     return Solution(
         1, "optimal", formulation, plan.duration_s, plan, method="nlp", wall_s=wall, message=msg
     )
+
+
+def _without_ipopt(
+    state: State, target: tuple[float, float], vt: VehicleType, starts: list, t0_s: float
+) -> Solution:
+    """Problem 1 near the target without IPOPT (:func:`min_time_without_ipopt`)."""
+    return min_time_without_ipopt(1, state, target, vt, starts, t0_s=t0_s)
+
+
+def min_time_without_ipopt(
+    problem: int,
+    state: State,
+    center: tuple[float, float],
+    vt: VehicleType,
+    starts: list,
+    radius_m: float = 0.0,
+    circ: int = 0,
+    t0_s: float = 0.0,
+) -> Solution:
+    """A minimum-time problem (1, or 3 with ``radius_m`` and ``circ``) of the default NLP
+    without IPOPT: Newton on its KKT system from every start, the fastest answer that
+    verifies (or a start feasible as it is and faster still); if none verifies, the fastest
+    start that is feasible as it is or once restored to the terminal conditions (Gauss-Newton:
+    :func:`planners.newton.restore_feasibility`), status 'feasible'."""
+    P = _params(state, center, vt, radius_m, circ)
+    Z0 = np.stack(starts)
+    acts = [_active_from(z) for z in Z0]
+    Z, _f, ok = newton_kkt(
+        Z0, np.repeat(P[None], len(Z0), 0), np.stack([a[0] for a in acts]),
+        np.stack([a[1] for a in acts]), problem,
+    )  # fmt: skip
+
+    def verified(z: np.ndarray):
+        plan = _z_to_plan(z, vt, t0_s)
+        good, _ = _check_end(problem, plan.final_state(state, vt), center, radius_m, circ)
+        return plan if good else None
+
+    optimal = [pl for z, good in zip(Z, ok, strict=True) if good and (pl := verified(z))]
+    feasible = [pl for z in Z0 if (pl := verified(z)) is not None]
+    if optimal:
+        plan = min(optimal + feasible, key=lambda pl: pl.duration_s)
+        return Solution(problem, "optimal", "default", plan.duration_s, plan, method="newton",
+                        message="KKT conditions hold", circulation=circ)  # fmt: skip
+    for z in [*Z, *Z0]:
+        zf = restore_feasibility(z, P, problem) if np.isfinite(z).all() else None
+        if zf is not None and (pl := verified(zf)) is not None:
+            feasible.append(pl)
+    if not feasible:
+        return Solution(problem, "failed", "default", None, None,
+                        message="no verified plan without IPOPT")  # fmt: skip
+    plan = min(feasible, key=lambda pl: pl.duration_s)
+    return Solution(problem, "feasible", "default", plan.duration_s, plan, method="feasible",
+                    message="a feasible start (not shown optimal)", circulation=circ)  # fmt: skip
+
+
+def _with_wall(sol: Solution, wall_s: float) -> Solution:
+    return Solution(
+        sol.problem, sol.status, sol.formulation, sol.time_s, sol.plan, sol.energy, sol.method,
+        wall_s, sol.message, sol.circulation,
+    )  # fmt: skip

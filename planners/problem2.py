@@ -33,7 +33,13 @@ import numpy as np
 
 from planners.extremal import cs_turn_time, turn_then_straight
 from planners.model import TWO_PI, RatePlan, State, VehicleType, propagate_piece
-from planners.newton import _active_from, _kkt_function, _split_to_n, newton_kkt
+from planners.newton import (
+    _active_from,
+    _kkt_function,
+    _split_to_n,
+    newton_kkt,
+    restore_feasibility,
+)
 from planners.nlp import (
     N_PIECES,
     T_SCALE_S,
@@ -242,7 +248,7 @@ def _slow_pieces(
     return [(turn * w, vmin, loop), (turn * w, vmin, float(a1[0])), (0.0, vmin, float(a2[0]))]
 
 
-def _arc_starts(task: Problem2Task, p1: RatePlan) -> list[tuple[float, np.ndarray]]:
+def _arc_starts(task: Problem2Task, p1: RatePlan, loops: int = 0) -> list[tuple[float, np.ndarray]]:
     """Starts for the long group times, where even v_min is too fast and the path must be
     lengthened: at v_min, a full-rate turn toward the target stopped short of it or carried on
     past it by the half-angle phi of the circular arc (chord D, length L = v_min T_rest, phi /
@@ -252,7 +258,9 @@ def _arc_starts(task: Problem2Task, p1: RatePlan) -> list[tuple[float, np.ndarra
     often a gentle arc whose energy is a small fraction of the loop that the other starts lead
     to (measured on the 50 seeded pairs at 2 x the minimum time: IPOPT found loops of energy
     30-230 where arcs of 0.2-3 exist). Each start is feasible (it ends at the target at T), so
-    its objective bounds the optimum: (objective, z) pairs, lowest first."""
+    its objective bounds the optimum: (objective, z) pairs, lowest first. ``loops``: the turn
+    first goes that many times round at the full rate (a target close by with a long wait,
+    where the arc alone would need to turn tighter than the vehicle can)."""
     st, vt, T = task.state, task.vtype, task.time_s
     w, vmin = vt.turn_rate_max_rps, vt.v_min_mps
     # the minimum-time plan's first turn: its side and its duration (leading empty pieces and
@@ -268,7 +276,9 @@ def _arc_starts(task: Problem2Task, p1: RatePlan) -> list[tuple[float, np.ndarra
     for turn, t_al, sides in ((sign, t_align, (-1.0, 1.0)), (-sign, TWO_PI / w - t_align, (-1.0,))):
         for side in sides:  # stop short of the target's bearing, or carry on past it
             # the chord and the arc's half-angle after the turn (two passes: phi moves the turn)
-            t_turn, phi, chord = t_al, 0.0, 0.0
+            t_al_k = t_al + loops * TWO_PI / w
+            t_cap = 0.5 * T if loops == 0 else T - 1.0
+            t_turn, phi, chord = t_al_k, 0.0, 0.0
             for _ in range(2):
                 x, y, _, _ = propagate_piece(
                     st.x_m, st.y_m, st.theta_rad, st.speed_mps, turn * w, vmin, t_turn,
@@ -279,8 +289,8 @@ def _arc_starts(task: Problem2Task, p1: RatePlan) -> list[tuple[float, np.ndarra
                 if ratio <= 1.0:
                     break
                 phi = _half_angle(ratio)
-                t_turn = min(max(t_al + side * phi / w, 0.0), 0.5 * T)
-            if chord < 1.0 or phi <= 0.0:
+                t_turn = min(max(t_al_k + side * phi / w, 0.0), t_cap)
+            if chord < 1.0 or phi <= 0.0 or t_turn >= T - 1.0:
                 continue
             a0 = -side * turn * vmin * 2.0 * math.sin(phi) / (chord * w)
             # with hardly any turn, the arc alone, and the arc after an empty turn piece (each
@@ -363,11 +373,59 @@ NEAR_MIN_FACTOR = 1.05  # below this times the minimum time, the bang start goes
 STRETCH_FIRST_FACTOR = 1.01  # below this, the stretched minimum-time plan goes first
 
 
-def _newton(z0: np.ndarray, params: np.ndarray, rho0: float | None = None):
-    """Newton from one start: (objective, z) if the answer verifies, else None."""
+def _newton(
+    z0: np.ndarray, params: np.ndarray, rho0: float | None = None, failed: list | None = None
+):
+    """Newton from one start: (objective, z) if the answer verifies, else None (and Newton's
+    last iterate appended to ``failed``, a candidate for :func:`_feasible_fallback`)."""
     rate, q = _active_from(z0)
     Z, f, ok = newton_kkt(z0[None], params[None], rate[None], q[None], rho0=rho0)
-    return (float(f[0]), Z[0]) if ok[0] else None
+    if ok[0]:
+        return float(f[0]), Z[0]
+    if failed is not None and np.isfinite(Z[0]).all():
+        failed.append(Z[0])
+    return None
+
+
+FALLBACK_PROJECTIONS = 6  # at most this many points are restored to feasibility
+FALLBACK_LOOPS = 3  # arcs after up to this many full turns
+
+
+def _feasible_fallback(
+    t: Problem2Task,
+    params: np.ndarray,
+    held: tuple[float, RatePlan] | None,
+    arcs: list[tuple[float, np.ndarray]],
+    candidates: list[np.ndarray],
+    p1: RatePlan,
+) -> tuple[RatePlan, str] | None:
+    """A verified feasible plan without IPOPT, lowest energy first: Newton's held answer (a
+    verified local optimum) or the lowest feasible arc start; failing both, the points Newton
+    stopped at and the starts it began from (``candidates``, in order), each restored to the
+    constraints by Gauss-Newton (:func:`planners.newton.restore_feasibility`) and checked on
+    the exact end state."""
+    found: list[tuple[float, RatePlan, str]] = []
+    if held is not None:
+        found.append((held[0], held[1], "KKT conditions hold"))
+    if arcs and (plan := _accept(t, arcs[0][1])) is not None:
+        found.append((arcs[0][0], plan, "a feasible arc start (not shown optimal)"))
+    for loops in range(1, FALLBACK_LOOPS + 1) if not found else ():
+        # close by with a long wait: the arcs after going round first
+        arcs_k = _arc_starts(t, p1, loops)
+        if arcs_k and (plan := _accept(t, arcs_k[0][1])) is not None:
+            found.append((arcs_k[0][0], plan, "a feasible arc start (not shown optimal)"))
+            break
+    if not found:
+        for z in candidates[:FALLBACK_PROJECTIONS]:
+            zf = restore_feasibility(z, params, 2)
+            plan = None if zf is None else _accept(t, zf)
+            if plan is not None:
+                found.append((_objective(plan, t), plan, "a start restored to feasibility "
+                              "(not shown optimal)"))  # fmt: skip
+    if not found:
+        return None
+    _f, plan, msg = min(found, key=lambda c: c[0])
+    return plan, msg
 
 
 def _accept(task: Problem2Task, z: np.ndarray) -> RatePlan | None:
@@ -445,22 +503,32 @@ def _split_start(z: np.ndarray, t: Problem2Task) -> np.ndarray | None:
     return _pieces_to_z(pieces, t.vtype) if len(pieces) == N_PIECES else None
 
 
-def _solve_one(t: Problem2Task, params: np.ndarray, use_fast: bool) -> Solution:
+def _solve_one(
+    t: Problem2Task,
+    params: np.ndarray,
+    use_fast: bool,
+    ipopt: bool = True,
+    max_starts: int | None = None,
+) -> Solution:
     """One fixed-time problem: the warm start, then the cold starts in order, each by Newton;
     the first answer that verifies and is not above a feasible arc start's objective (Newton
     settled on a worse local optimum, a loop where a gentle arc exists: that one is held) is
     the answer; otherwise the NLP (IPOPT, the better of its answers from the arcs and from the
-    other starts) or the held answer, whichever has less energy."""
+    other starts) or the held answer, whichever has less energy. Without ``ipopt``, instead of
+    the NLP, the best verified feasible plan (:func:`_feasible_fallback`, status 'feasible'
+    unless it is the held Newton answer). ``max_starts``: Newton from at most that many cold
+    starts (a decision's budget; without IPOPT the fallback then settles the rest)."""
     if not (math.isfinite(t.time_s) and t.time_s > 0.0):
         return Solution(2, "infeasible", "default", None, None, message="time_s must be > 0")
+    candidates: list[np.ndarray] = []  # for the feasible fallback: Newton's ends, the starts
     if use_fast and (z := _warm_z(t)) is not None:
-        found = _newton(z, params, WARM_RHO0)  # most replans end here
+        found = _newton(z, params, WARM_RHO0, candidates)  # most replans end here
         plan = None if found is None else _accept(t, found[1])
         if plan is not None:
             return _solution(t, plan, "newton", "KKT conditions hold")
     mt = t.min_time
     if mt is None:
-        mt = solve_problem1(t.state, t.target, t.vtype, t0_s=t.t0_s)
+        mt = solve_problem1(t.state, t.target, t.vtype, t0_s=t.t0_s, ipopt=ipopt)
     if mt.ok and t.time_s < mt.time_s - 1e-6:
         return Solution(
             2, "infeasible", "default", None, None,
@@ -488,8 +556,12 @@ def _solve_one(t: Problem2Task, params: np.ndarray, use_fast: bool) -> Solution:
     held: tuple[float, RatePlan] | None = None
     if use_fast:
         bound = arcs[0][0] if arcs else math.inf
+        starts = []
         for z in _cold_starts(t, mt, slow, arcs, other_starts):
-            found = _newton(z, params)
+            if max_starts is not None and len(starts) >= max_starts:
+                break
+            starts.append(z)
+            found = _newton(z, params, None, candidates)
             plan = None if found is None else _accept(t, found[1])
             if plan is None:
                 continue
@@ -497,6 +569,15 @@ def _solve_one(t: Problem2Task, params: np.ndarray, use_fast: bool) -> Solution:
                 return _solution(t, plan, "newton", "KKT conditions hold")
             if held is None or found[0] < held[0]:
                 held = (found[0], plan)
+        if not ipopt:  # a verified feasible plan now; Newton refines it at the next replan
+            fb = _feasible_fallback(t, params, held, arcs, candidates + starts, mt.plan)
+            if fb is None:
+                return Solution(2, "failed", "default", None, None,
+                                message="no verified plan without IPOPT")  # fmt: skip
+            plan, msg = fb
+            if held is not None and plan is held[1]:
+                return _solution(t, plan, "newton", msg)
+            return _solution(t, plan, "feasible", msg, status="feasible")
     plan, msg = None, ""
     if t.warm is not None:
         start_z = [_pieces_to_z(_shift_plan(t.warm, t.t0_s, t.time_s), t.vtype)]
@@ -523,14 +604,22 @@ def _solve_one(t: Problem2Task, params: np.ndarray, use_fast: bool) -> Solution:
     return _solution(t, plan, "nlp", msg)
 
 
-def solve_problem2_batch(tasks: Sequence[Problem2Task], *, use_fast: bool = True) -> list[Solution]:
+def solve_problem2_batch(
+    tasks: Sequence[Problem2Task],
+    *,
+    use_fast: bool = True,
+    ipopt: bool = True,
+    max_starts: int | None = None,
+) -> list[Solution]:
     """Problem 2 (default formulation) for many vehicles, one after the other (each from its
-    warm start, then its cold starts, then the NLP: :func:`_solve_one`); ``wall_s`` of each
-    answer is its own time."""
+    warm start, then its cold starts, at most ``max_starts`` of them, then the NLP, or
+    without ``ipopt`` the best verified feasible plan: :func:`_solve_one`); ``wall_s`` of
+    each answer is its own time."""
     out = []
     for t in tasks:
         start = time.perf_counter()
-        sol = _solve_one(t, _params(t.state, t.target, t.vtype, t.time_s), use_fast)
+        P = _params(t.state, t.target, t.vtype, t.time_s)
+        sol = _solve_one(t, P, use_fast, ipopt, max_starts)
         out.append(_rewall(sol, time.perf_counter() - start))
     return out
 
@@ -552,9 +641,11 @@ def _lower(held: RatePlan, plan: RatePlan, t: Problem2Task) -> bool:
     return e_held is not None and e_nlp is not None and e_held <= e_nlp
 
 
-def _solution(t: Problem2Task, plan: RatePlan, method: str, msg: str) -> Solution:
+def _solution(
+    t: Problem2Task, plan: RatePlan, method: str, msg: str, status: str = "optimal"
+) -> Solution:
     return Solution(
-        2, "optimal", "default", t.time_s, plan, energy=plan_energy(plan, t.state, t.vtype),
+        2, status, "default", t.time_s, plan, energy=plan_energy(plan, t.state, t.vtype),
         method=method, message=msg,
     )  # fmt: skip
 
@@ -579,17 +670,22 @@ def solve_problem2(
     warm: RatePlan | None = None,
     min_time: Solution | None = None,
     use_fast: bool = True,
+    ipopt: bool = True,
+    max_starts: int | None = None,
 ) -> Solution:
     """Minimum energy for one vehicle to reach ``target`` exactly ``time_s`` after ``t0_s``.
 
     Infeasible when ``time_s`` is below the vehicle's minimum time (Problem 1). ``warm`` is a
     previous plan (e.g. the last replan), tried first; ``min_time`` a known Problem 1 answer.
-    ``use_fast`` False skips the Newton path (the NLP alone, as a reference)."""
+    ``use_fast`` False skips the Newton path (the NLP alone, as a reference); ``ipopt`` False
+    never calls IPOPT: where Newton verifies no optimum, the best verified feasible plan
+    (status 'feasible'); ``max_starts``: Newton from at most that many cold starts first. The
+    paper's formulation is IPOPT itself and ignores both."""
     _check_formulation(formulation)
     start = time.perf_counter()
     if formulation == "default":
         task = Problem2Task(state, target, vt, time_s, t0_s, warm, min_time)
-        sol = solve_problem2_batch([task], use_fast=use_fast)[0]
+        sol = solve_problem2_batch([task], use_fast=use_fast, ipopt=ipopt, max_starts=max_starts)[0]
         return _rewall(sol, time.perf_counter() - start)
     if not (math.isfinite(time_s) and time_s > 0.0):
         return Solution(2, "infeasible", formulation, None, None, message="time_s must be > 0")

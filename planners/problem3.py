@@ -41,6 +41,7 @@ from planners.nlp import (
     _z_to_plan,
 )
 from planners.paper import _solve_paper
+from planners.problem1 import min_time_without_ipopt
 
 CLEARANCE_FACTOR = 1.05  # the circle must clear both turning circles (radius at v_max) by 5 %
 
@@ -188,12 +189,16 @@ def solve_problem3(
     p: int = 10,
     t0_s: float = 0.0,
     use_closed_form: bool = True,
+    ipopt: bool = True,
 ) -> Solution:
     """Minimum time to reach the circle (``center``, ``radius_m``) tangentially, circulating
-    counter-clockwise (+1), clockwise (-1) or whichever is faster (0)."""
+    counter-clockwise (+1), clockwise (-1) or whichever is faster (0). ``ipopt`` False: as
+    :func:`solve_problem3_batch`."""
     _check_args(formulation, circulation, radius_m)
     if formulation == "default" and use_closed_form:
-        return solve_problem3_batch([state], [center], [radius_m], [vt], circulation, t0_s=t0_s)[0]
+        return solve_problem3_batch(
+            [state], [center], [radius_m], [vt], circulation, t0_s=t0_s, ipopt=ipopt
+        )[0]
     start = time.perf_counter()
     best = _solve_nlp(state, center, radius_m, vt, circulation, formulation, n_p, p, t0_s)
     return _with_wall(best, time.perf_counter() - start)
@@ -207,10 +212,13 @@ def solve_problem3_batch(
     circulation: int = 0,
     *,
     t0_s: float = 0.0,
+    ipopt: bool = True,
 ) -> list[Solution]:
     """Problem 3 (default formulation) for many vehicles at once: the extremal for all of them
     by one vectorised Newton per vehicle type (both circulations when ``circulation`` is 0),
-    the NLP for the entries it does not settle. ``wall_s`` of each answer is the batch's
+    the NLP for the entries it does not settle (without ``ipopt``: Newton from the NLP's
+    starts, or the fastest verified feasible plan:
+    :func:`planners.problem1.min_time_without_ipopt`). ``wall_s`` of each answer is the batch's
     wall time shared equally, plus its own NLP time."""
     start = time.perf_counter()
     for r in radii_m:
@@ -270,7 +278,14 @@ def solve_problem3_batch(
         )  # fmt: skip
     for i, c in pending:
         t_nlp = time.perf_counter()
-        sol = _solve_nlp(states[i], centers[i], radii_m[i], vtypes[i], c, "default", 5, 10, t0_s)
+        if ipopt:
+            sol = _solve_nlp(states[i], centers[i], radii_m[i], vtypes[i], c, "default", 5, 10,
+                             t0_s)  # fmt: skip
+        else:
+            starts = _problem3_start(states[i], centers[i], radii_m[i], c, vtypes[i])
+            sol = min_time_without_ipopt(
+                3, states[i], centers[i], vtypes[i], starts, radii_m[i], c, t0_s
+            )
         wall = shared + time.perf_counter() - t_nlp
         prev = results[i]
         if sol.ok and (prev is None or not prev.ok or sol.time_s < prev.time_s):

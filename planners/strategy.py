@@ -62,6 +62,14 @@ class StrategyConfig:
     early_pass_s: float = 10.0  # a pass this long before the group's time is not its arrival
     max_slip_s: float = 60.0  # an attempt whose group time moved later than this has failed
     parallel_tasks: int = 1  # how many tasks step (i) is split into for the map callable
+    # whether decisions and replans may wait on IPOPT (the default formulation's NLP) where
+    # Newton verifies no optimum; False (DESIGN.md: a decision never waits on IPOPT): the best
+    # verified feasible plan goes out, and Newton refines it from there at the next replan.
+    # (The paper's formulation is IPOPT itself, and ignores this.)
+    ipopt: bool = False
+    # Newton from at most this many cold starts in a decision's Problem 2 (then, without IPOPT,
+    # the best verified feasible plan); a replan tries them all
+    decision_starts: int = 2
 
 
 @dataclass(frozen=True)
@@ -188,11 +196,13 @@ class ControlTask:
     p: int = 10
     warm: RatePlan | None = None
     min_time: cptd.Solution | None = None  # the vehicle's Problem 1 answer, from step (i)
+    ipopt: bool = True  # StrategyConfig.ipopt
+    max_starts: int | None = None  # Problem 2's Newton budget (StrategyConfig.decision_starts)
 
 
 def run_control_task(task: ControlTask) -> cptd.Solution:
     """Top-level (picklable) so that process pools can run it."""
-    kw = {"n_p": task.n_p, "p": task.p, "t0_s": task.t0_s}
+    kw = {"n_p": task.n_p, "p": task.p, "t0_s": task.t0_s, "ipopt": task.ipopt}
     if task.problem == 1 and task.min_time is not None:
         return task.min_time  # the time matrix already holds it
     if task.problem == 1:
@@ -200,7 +210,7 @@ def run_control_task(task: ControlTask) -> cptd.Solution:
     if task.problem == 2:
         return cptd.solve_problem2(
             task.state, task.point, task.vtype, task.time_s, task.formulation,
-            warm=task.warm, **kw,
+            warm=task.warm, min_time=task.min_time, max_starts=task.max_starts, **kw,
         )  # fmt: skip
     return cptd.solve_problem3(
         task.state, task.point, task.radius_m, task.vtype, 0, task.formulation, **kw
@@ -225,7 +235,12 @@ def run_control_batch(tasks: Sequence[ControlTask]) -> list[cptd.Solution]:
                     tk.state, tk.point, tk.vtype, tk.time_s, tk.t0_s, tk.warm, tk.min_time
                 )
                 for tk in (tasks[k] for k in batched[2])
-            ]
+            ],
+            ipopt=all(tasks[k].ipopt for k in batched[2]),
+            max_starts=max(
+                (tasks[k].max_starts for k in batched[2] if tasks[k].max_starts is not None),
+                default=None,
+            ),
         )
         for k, sol in zip(batched[2], sols, strict=True):
             out[k] = sol
@@ -233,7 +248,7 @@ def run_control_batch(tasks: Sequence[ControlTask]) -> list[cptd.Solution]:
         sub = [tasks[k] for k in batched[3]]
         sols = cptd.solve_problem3_batch(
             [tk.state for tk in sub], [tk.point for tk in sub], [tk.radius_m for tk in sub],
-            [tk.vtype for tk in sub], 0, t0_s=sub[0].t0_s,
+            [tk.vtype for tk in sub], 0, t0_s=sub[0].t0_s, ipopt=all(tk.ipopt for tk in sub),
         )  # fmt: skip
         for k, sol in zip(batched[3], sols, strict=True):
             out[k] = sol
@@ -254,10 +269,12 @@ class _Vehicle:
     last_replan_s: float = -math.inf
     prev: tuple[float, float, float] | None = None  # (t, x, y) of the previous step
     seen: bool = False  # telemetry has come from it
+    refine: bool = False  # its plan is feasible, not shown optimal: re-solve at the next replan
 
     def release(self, mode: str = "straight") -> None:
         """Back to unallocated and non-cooperating (or inactive), with no plan."""
         self.mode, self.target, self.plan, self.circle = mode, None, None, None
+        self.refine = False
 
 
 @dataclass
@@ -463,8 +480,9 @@ class Strategy:
             for v in free
         ]
         times, p1_pieces = min_time_matrix(
-            now, targets, self._map, cfg.formulation, cfg.parallel_tasks, with_plans=True
-        )
+            now, targets, self._map, cfg.formulation, cfg.parallel_tasks, with_plans=True,
+            ipopt=cfg.ipopt,
+        )  # fmt: skip
         alloc = allocate(times, [v.vehicle for v in now], targets)
         if not alloc.assignments and not alloc.loiter and not self._attempts:
             # No free vehicle can reach any open target (only the paper's formulation, which
@@ -493,7 +511,7 @@ class Strategy:
                     ControlTask(
                         1 if vid == a.slowest else 2, vid, vn.state, vn.vtype, (tgt.x_m, tgt.y_m),
                         t, a.time_s, formulation=cfg.formulation, n_p=cfg.n_p, p=cfg.p,
-                        min_time=p1,
+                        min_time=p1, ipopt=cfg.ipopt, max_starts=cfg.decision_starts,
                     )
                 )  # fmt: skip
         loiter_new = []
@@ -508,7 +526,7 @@ class Strategy:
                 ControlTask(
                     3, vid, vn.state, vn.vtype, (tgt.x_m, tgt.y_m), t,
                     radius_m=cfg.loiter_radius_m, formulation=cfg.formulation,
-                    n_p=cfg.n_p, p=cfg.p,
+                    n_p=cfg.n_p, p=cfg.p, ipopt=cfg.ipopt,
                 )
             )  # fmt: skip
         n_chunks = max(1, min(cfg.parallel_tasks, len(tasks)))
@@ -530,6 +548,7 @@ class Strategy:
                 # A member whose solve failed has no plan: it re-solves at the next step.
                 v.plan = sol.plan if sol is not None and sol.ok else None
                 v.last_replan_s = t if v.plan is not None else -math.inf
+                v.refine = sol is not None and sol.status == "feasible"
         for vid, j in loiter_new:
             v = self._vehicles[vid]
             sol = solutions[(vid, 3)]
@@ -566,7 +585,7 @@ class Strategy:
             for v in due:
                 v.last_replan_s = t
                 st = _state(states[v.setup.vehicle])
-                if _on_track(
+                if not v.refine and _on_track(
                     v.plan, st, v.setup.vtype, t, att.group_time_s, point, cfg.replan_miss_m
                 ):
                     continue
@@ -584,24 +603,25 @@ class Strategy:
         becomes critical and the group's time moves to its minimum time."""
         cfg = self.config
         vt = v.setup.vtype
-        kw = {"n_p": cfg.n_p, "p": cfg.p, "t0_s": t}
+        kw = {"n_p": cfg.n_p, "p": cfg.p, "t0_s": t, "ipopt": cfg.ipopt}
         vid = v.setup.vehicle
         if vid == att.critical:
             p1 = cptd.solve_problem1(st, point, vt, cfg.formulation, **kw)
             if p1.ok and t + p1.time_s >= att.group_time_s - GROUP_TIME_TOL_S:
-                v.plan = p1.plan
+                v.plan, v.refine = p1.plan, p1.status == "feasible"
                 self._move_group_time(att, vid, t + p1.time_s)
                 return "optimal"
         warm = v.plan if isinstance(v.plan, RatePlan) else None
         sol = cptd.solve_problem2(
             st, point, vt, att.group_time_s - t, cfg.formulation, warm=warm, **kw
         )
+        v.refine = sol.status == "feasible"  # not shown optimal yet: again at the next replan
         if sol.ok:
             v.plan = sol.plan
         elif sol.status == "infeasible":
             p1 = cptd.solve_problem1(st, point, vt, cfg.formulation, **kw)
             if p1.ok:
-                v.plan = p1.plan
+                v.plan, v.refine = p1.plan, p1.status == "feasible"
                 att.critical = vid
                 self._move_group_time(att, vid, t + p1.time_s)
         return sol.status

@@ -50,9 +50,9 @@ def plan(
 ) -> PlanResult:
     """Plan until every target is settled or ``max_time_s``; ``signing_key``: sign the
     commands and believe only correctly signed telemetry."""
-    from sitl_bridge.runner import _warm_solvers
+    from sitl_bridge.runner import warm_up
 
-    _warm_solvers()  # build the CasADi problems before the clock runs
+    warm_up(scenario.planner)  # build the CasADi problems before the clock runs
     types = planning_types(scenario, backend)
     ground = GroundStation(
         FlatEarth(scenario.origin.lat_deg, scenario.origin.lon_deg), scenario.origin.alt_m,

@@ -21,7 +21,14 @@ from typing import Any
 
 from planners import cptd
 from planners.allocation import MapFn, TargetNow
-from planners.strategy import AttemptRecord, Decision, Replan, Strategy, VehicleSetup
+from planners.strategy import (
+    AttemptRecord,
+    Decision,
+    Replan,
+    Strategy,
+    StrategyConfig,
+    VehicleSetup,
+)
 from sitl_bridge import compiled
 from sitl_bridge.airframes import altitude_warnings, planning_types
 from sitl_bridge.link import Link, make_link
@@ -33,7 +40,7 @@ from sitl_bridge.world.world import BACKENDS, World, make_backend
 
 __all__ = [
     "BACKENDS", "RunResult", "altitude_warnings", "make_backend", "planning_types", "run",
-    "worker_pool",
+    "warm_up", "worker_pool",
 ]  # fmt: skip
 
 
@@ -100,13 +107,21 @@ class RunResult:
         return max((d.compute_s for d in self.decisions), default=0.0)
 
 
-def _warm_solvers() -> None:
-    """Build the CasADi problems once per process (the Newton functions compiled, from the
-    cache after the first time: :mod:`sitl_bridge.compiled`), so that decisions do not pay
-    for it."""
+def warm_up(config: StrategyConfig | None = None) -> None:
+    """Before a run's clock starts, once per process: the Newton functions compiled (from the
+    cache after the first time: :mod:`sitl_bridge.compiled`), and every CasADi problem the
+    planners of ``config`` can need built and run once (:func:`planners.cptd.warm_up`), so
+    that no decision pays for it, the first of a fresh process included."""
     compiled.install()
-    for problem in (1, 2, 3):
-        cptd._default_nlp(problem)
+    cfg = config or StrategyConfig()
+    key = (cfg.formulation, cfg.n_p, cfg.p)
+    if key not in _warmed:
+        cptd.warm_up(*key)
+        _warmed.add(key)
+
+
+_warmed: set[tuple[str, int, int]] = set()
+_warm_solvers = warm_up  # the old name
 
 
 @contextmanager
@@ -123,7 +138,7 @@ def worker_pool(workers: int | None):
 
 def _worker_start() -> None:
     ignore_sigint()  # Ctrl-C is the parent's: no traceback from every worker
-    _warm_solvers()
+    warm_up()
 
 
 def _noop(x: int) -> int:
@@ -169,7 +184,7 @@ def run(
     t take effect at t plus the decision's measured wall time, rounded up to whole frames
     (realistic, not bit-for-bit repeatable)."""
     wall0 = time.perf_counter()
-    _warm_solvers()
+    warm_up(scenario.planner)
     cfg = scenario.planner
     world = World(scenario, backend)
     link_name = link or default_link(world.name)
