@@ -16,7 +16,8 @@ Scenarios come from ``sitl-bridge scenario random`` at 5x10, 10x15, 20x25 and 30
 fewer at 30x40), each seed's placement then varied in turn: as drawn, clustered (targets
 pulled to 0.4 of their distance), spread out (pushed to 2x), behind (every vehicle heading
 away from the targets) and close (targets at 0.25 of their distance, among the vehicles).
-Each run reports its largest decision, its first decision against the median of the later
+Each run reports its largest decision (wall time, the paper's figure; and the thread's CPU
+time, which a loaded machine inflates less), its first decision against the median of the later
 ones, the IPOPT solves inside decisions and replans (counted by wrapping the NLP solver in the
 measuring process), anything built during the run, its total time and worst spread.
 """
@@ -94,7 +95,8 @@ def one_run(scenario: str, out: str) -> None:
     from planners import newton, nlp, strategy
     from sitl_bridge import cli
 
-    state = {"in": "", "ipopt": {"decision": 0, "replan": 0}, "builds": 0, "decisions": []}
+    state = {"in": "", "ipopt": {"decision": 0, "replan": 0}, "builds": 0, "decisions": [],
+             "cpu": []}  # fmt: skip
     real_solver = nlp._default_nlp
 
     class Counted:
@@ -125,13 +127,14 @@ def one_run(scenario: str, out: str) -> None:
 
     def wrapped(kind, fn):
         def inner(self, *a, **k):
-            state["in"], n = kind, len(self.decisions)
+            state["in"], n, cpu0 = kind, len(self.decisions), time.thread_time()
             try:
                 return fn(self, *a, **k)
             finally:
                 state["in"] = ""
                 if len(self.decisions) > n:
                     state["decisions"].append(self.decisions[-1].compute_s)
+                    state["cpu"].append(time.thread_time() - cpu0)
 
         return inner
 
@@ -144,7 +147,8 @@ def one_run(scenario: str, out: str) -> None:
     decisions = state["decisions"]
     print(json.dumps({
         "rc": rc, "max_decision_s": summary["max_decision_compute_s"],
-        "decisions_s": decisions, "ipopt": state["ipopt"], "builds": state["builds"],
+        "decisions_s": decisions, "max_decision_cpu_s": max(state["cpu"], default=0.0),
+        "ipopt": state["ipopt"], "builds": state["builds"],
         "all_engaged": summary["all_engaged"], "total_s": summary["total_time_s"],
         "spread_s": max((e["spread_s"] for e in engaged), default=None),
     }))  # fmt: skip
@@ -193,13 +197,15 @@ def distribution(
                     rows[c].append(r)
                     if verbose:
                         print(f"   {path.stem} {PLACEMENTS[k % len(PLACEMENTS)]:>9} {c:>6}: "
-                              f"largest {r['max_decision_s']:.4f} s, first "
+                              f"largest {r['max_decision_s']:.4f} s (CPU "
+                              f"{r['max_decision_cpu_s']:.4f} s), first "
                               f"{r['decisions_s'][0] if r['decisions_s'] else 0:.4f} s, IPOPT "
                               f"{r['ipopt']['decision']}/{r['ipopt']['replan']}, builds "
                               f"{r['builds']}, engaged {r['all_engaged']}, total "
                               f"{r['total_s']}, spread {r['spread_s']}", flush=True)  # fmt: skip
             for c, rs in rows.items():
                 mx = np.array([r["max_decision_s"] for r in rs])
+                cpu = np.array([r["max_decision_cpu_s"] for r in rs])
                 firsts = [d[0] / statistics.median(d[1:])
                           for d in (r["decisions_s"] for r in rs) if len(d) > 1]  # fmt: skip
                 first = f"{statistics.median(firsts):.2f}" if firsts else "-"
@@ -213,7 +219,9 @@ def distribution(
                       f"{sum(r['builds'] for r in rs):>7} "
                       f"{sum(r['all_engaged'] for r in rs):>4}/{len(rs):<3} "
                       f"{statistics.median(totals) if totals else float('nan'):>12.2f} "
-                      f"{max(spreads, default=float('nan')):>11.4f}", flush=True)  # fmt: skip
+                      f"{max(spreads, default=float('nan')):>11.4f}   CPU: median "
+                      f"{np.median(cpu):.4f}, p95 {np.percentile(cpu, 95):.4f}, max "
+                      f"{cpu.max():.4f}", flush=True)  # fmt: skip
             if "before" in rows:
                 same = sum(
                     a["all_engaged"] >= b["all_engaged"]
