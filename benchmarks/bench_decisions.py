@@ -17,9 +17,10 @@ fewer at 30x40), each seed's placement then varied in turn: as drawn, clustered 
 pulled to 0.4 of their distance), spread out (pushed to 2x), behind (every vehicle heading
 away from the targets) and close (targets at 0.25 of their distance, among the vehicles).
 Each run reports its largest decision (wall time, the paper's figure; and the thread's CPU
-time, which a loaded machine inflates less), its first decision against the median of the later
-ones, the IPOPT solves inside decisions and replans (counted by wrapping the NLP solver in the
-measuring process), anything built during the run, its total time and worst spread.
+time, which a loaded machine inflates less), its first decision against the same decision made
+again in that process once warm (a run cut at 0.1 s), the IPOPT solves inside decisions and
+replans (counted by wrapping the NLP solver in the measuring process), anything built during
+the run, its total time and worst spread.
 """
 
 from __future__ import annotations
@@ -142,13 +143,24 @@ def one_run(scenario: str, out: str) -> None:
     strategy.Strategy._resolve_member = wrapped("replan", resolve)
     with redirect_stdout(io.StringIO()):
         rc = cli.main(["run", scenario, "--out", out, "--no-plot"])
+    # the same first decision again, warm (this process has run it once): a fresh process
+    # should be as fast
+    from dataclasses import replace
+
+    from sitl_bridge.runner import run
+    from sitl_bridge.scenario import load_scenario
+
+    decisions, cpu, ipopt = list(state["decisions"]), list(state["cpu"]), dict(state["ipopt"])
+    sc = load_scenario(scenario)
+    again = run(replace(sc, planner=replace(sc.planner, max_time_s=0.1)))
+    warm_first = again.decisions[0].compute_s if again.decisions else None
     summary = json.loads((Path(out) / "summary.json").read_text())
     engaged = [e for e in summary["engagements"] if e["engaged"]]
-    decisions = state["decisions"]
     print(json.dumps({
         "rc": rc, "max_decision_s": summary["max_decision_compute_s"],
-        "decisions_s": decisions, "max_decision_cpu_s": max(state["cpu"], default=0.0),
-        "ipopt": state["ipopt"], "builds": state["builds"],
+        "decisions_s": decisions, "max_decision_cpu_s": max(cpu, default=0.0),
+        "first_warm_s": warm_first,
+        "ipopt": ipopt, "builds": state["builds"],
         "all_engaged": summary["all_engaged"], "total_s": summary["total_time_s"],
         "spread_s": max((e["spread_s"] for e in engaged), default=None),
     }))  # fmt: skip
@@ -175,7 +187,7 @@ def distribution(
           f"placements {', '.join(PLACEMENTS)} in turn; fresh CLI processes; "
           f"codes: {codes}")  # fmt: skip
     head = (f"{'size':>6} {'code':>6} {'n':>3} {'max decision s: median':>23} {'p95':>7} "
-            f"{'max':>7} {'<=0.019':>8} {'first/later':>12} {'IPOPT dec/rep':>14} "
+            f"{'max':>7} {'<=0.019':>8} {'first: fresh/warm':>12} {'IPOPT dec/rep':>14} "
             f"{'builds':>7} {'engaged':>8} {'total s med':>12} {'spread max':>11}")  # fmt: skip
     print(head)
     with tempfile.TemporaryDirectory() as tmp:
@@ -199,15 +211,16 @@ def distribution(
                         print(f"   {path.stem} {PLACEMENTS[k % len(PLACEMENTS)]:>9} {c:>6}: "
                               f"largest {r['max_decision_s']:.4f} s (CPU "
                               f"{r['max_decision_cpu_s']:.4f} s), first "
-                              f"{r['decisions_s'][0] if r['decisions_s'] else 0:.4f} s, IPOPT "
+                              f"{r['decisions_s'][0] if r['decisions_s'] else 0:.4f} s (warm "
+                              f"{r['first_warm_s'] or 0:.4f} s), IPOPT "
                               f"{r['ipopt']['decision']}/{r['ipopt']['replan']}, builds "
                               f"{r['builds']}, engaged {r['all_engaged']}, total "
                               f"{r['total_s']}, spread {r['spread_s']}", flush=True)  # fmt: skip
             for c, rs in rows.items():
                 mx = np.array([r["max_decision_s"] for r in rs])
                 cpu = np.array([r["max_decision_cpu_s"] for r in rs])
-                firsts = [d[0] / statistics.median(d[1:])
-                          for d in (r["decisions_s"] for r in rs) if len(d) > 1]  # fmt: skip
+                firsts = [r["decisions_s"][0] / r["first_warm_s"] for r in rs
+                          if r["decisions_s"] and r.get("first_warm_s")]  # fmt: skip
                 first = f"{statistics.median(firsts):.2f}" if firsts else "-"
                 totals = [r["total_s"] for r in rs if r["total_s"] is not None]
                 spreads = [r["spread_s"] for r in rs if r["spread_s"] is not None]

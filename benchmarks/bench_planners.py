@@ -203,11 +203,20 @@ def bench_whole_range(n_cases: int, rng: np.random.Generator) -> None:
         runs["ipopt-fallback"].append(timed(cptd.solve_problem2, s, t, vt, T, min_time=p1))
         runs["nlp-alone"].append(timed(cptd.solve_problem2, s, t, vt, T, min_time=p1,
                                        use_fast=False))  # fmt: skip
+    # what the next replan makes of a decision's plan (Newton from it, every cold start, no
+    # IPOPT), posed at the same instant: the energy once refined off the critical path
+    runs["refined"] = []
+    for (s, t, vt, T, _p1), (a, _) in zip(cases, runs["decision"], strict=True):
+        if a.status == "feasible":
+            runs["refined"].append(timed(cptd.solve_problem2, s, t, vt, T, warm=a.plan,
+                                         ipopt=False))  # fmt: skip
+        else:
+            runs["refined"].append((a, 0.0))
     ref = runs["nlp-alone"]
     print(f"{'variant':>15} {'ok':>8} {'by Newton':>10} {'feasible':>9} {'IPOPT':>6} "
           f"{'median ms':>10} {'p99 ms':>8} {'max ms':>8} "
           f"{'energy / NLP alone: median, p95, max, # > 1.01':>48}")  # fmt: skip
-    for name, res in runs.items():
+    for name, res in runs.items():  # (refined: the time is the replan's, 0 if none was needed)
         sols = [a for a, _ in res]
         walls = np.array([w for _, w in res]) * 1000
         methods = [a.method for a in sols]
@@ -223,7 +232,7 @@ def bench_whole_range(n_cases: int, rng: np.random.Generator) -> None:
     bins = [(1.0, 1.1), (1.1, 1.2), (1.2, 1.4), (1.4, 2.0), (2.0, 3.0)]
     print(f"{'T / T_min':>12} {'cases':>6} {'Newton':>7} {'feasible':>9} "
           f"{'energy decision / NLP alone: median, max':>42} "
-          f"{'/ ipopt-fallback: max':>22}")  # fmt: skip
+          f"{'/ ipopt-fallback: max':>22} {'refined / NLP alone: median, max':>34}")  # fmt: skip
     for lo, hi in bins:
         idx = [k for k, x in enumerate(ratios) if lo <= x < hi]
         if not idx:
@@ -233,11 +242,15 @@ def bench_whole_range(n_cases: int, rng: np.random.Generator) -> None:
         rf = [fast[k].energy / runs["ipopt-fallback"][k][0].energy for k in idx
               if fast[k].ok and runs["ipopt-fallback"][k][0].ok
               and runs["ipopt-fallback"][k][0].energy > 0]  # fmt: skip
+        rr = [runs["refined"][k][0].energy / ref[k][0].energy for k in idx
+              if runs["refined"][k][0].ok and ref[k][0].ok and ref[k][0].energy > 0]  # fmt: skip
         print(f"{lo:>5.1f}-{hi:<6.1f} {len(idx):>6} "
               f"{sum(fast[k].method in ('newton', 'min-time') for k in idx):>7} "
               f"{sum(fast[k].method == 'feasible' for k in idx):>9} "
               f"{statistics.median(r) if r else float('nan'):>32.4f}, {max(r, default=0):.3f} "
-              f"{max(rf, default=0):>22.3f}")  # fmt: skip
+              f"{max(rf, default=0):>22.3f} "
+              f"{statistics.median(rr) if rr else float('nan'):>26.4f}, "
+              f"{max(rr, default=0):.3f}")  # fmt: skip
 
 
 def _solve(problem: int, form: str, s, t, vt, p1):

@@ -51,13 +51,13 @@ def _default_nlp(problem: int, n: int = N_PIECES):
     return _nlp_solver(problem, n)
 
 
-def warm_up(formulation: str = "default", n_p: int = 5, p: int = 10) -> None:
+def warm_up(formulation: str = "default", n_p: int = 5, p: int = 10, ipopt: bool = True) -> None:
     """Everything a run can need, built and run once before its clock starts: the default
     NLP's IPOPT solvers and Newton functions of Problems 1-3 for every number of pieces a
     decision or replan can have (:func:`_default_nlp`), the paper's NLPs for ``n_p`` and
     ``p`` with that formulation, and one solve along each path a decision takes (the closed
-    forms, Newton, the feasible fallbacks, IPOPT), so that the first decision of a fresh
-    process pays for nothing the later ones do not."""
+    forms, Newton, the feasible fallbacks, and IPOPT's only with ``ipopt``), so that the
+    first decision of a fresh process pays for nothing the later ones do not."""
     for problem in (1, 2, 3):
         _default_nlp(problem)
     if formulation == "paper":
@@ -65,13 +65,13 @@ def warm_up(formulation: str = "default", n_p: int = 5, p: int = 10) -> None:
             _paper_nlp(problem, n_p, p)
     st, vt = State(0.0, 0.0, 0.0, 135.0), TYPE1
     far, near = (9000.0, 4000.0), (300.0, 500.0)  # a closed-form pair, and one for the NLP
-    for ipopt in (False, True):
+    for with_ipopt in (False, True) if ipopt else (False,):
         for target in (far, near):
-            p1 = solve_problem1(st, target, vt, ipopt=ipopt)
+            p1 = solve_problem1(st, target, vt, ipopt=with_ipopt)
             if p1.ok:
                 for ratio in (1.1, 1.6):
-                    solve_problem2(st, target, vt, ratio * p1.time_s, min_time=p1, ipopt=ipopt)
-            solve_problem3(st, target, 1500.0, vt, 0, ipopt=ipopt)
+                    solve_problem2(st, target, vt, ratio * p1.time_s, min_time=p1, ipopt=with_ipopt)
+            solve_problem3(st, target, 1500.0, vt, 0, ipopt=with_ipopt)
     z = _pieces_to_z([(0.0, vt.v_max_mps, 60.0), (0.0, vt.v_min_mps, 60.0)], vt)
     restore_feasibility(z, _params(st, far, vt, 120.0), 2)  # the fallback's own path
 

@@ -114,13 +114,13 @@ def warm_up(config: StrategyConfig | None = None) -> None:
     that no decision pays for it, the first of a fresh process included."""
     compiled.install()
     cfg = config or StrategyConfig()
-    key = (cfg.formulation, cfg.n_p, cfg.p)
+    key = (cfg.formulation, cfg.n_p, cfg.p, cfg.ipopt)
     if key not in _warmed:
         cptd.warm_up(*key)
         _warmed.add(key)
 
 
-_warmed: set[tuple[str, int, int]] = set()
+_warmed: set[tuple[str, int, int, bool]] = set()
 _warm_solvers = warm_up  # the old name
 
 
