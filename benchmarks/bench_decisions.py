@@ -6,7 +6,8 @@ by side in one run; plus total time and worst spread beside the paper's.
     python benchmarks/bench_decisions.py [--repeats 3]
 
 Distribution mode (issue 16): scenarios nobody tuned for, each flown through the CLI
-(``sitl-bridge run``, kinematic, direct link) in a fresh process, the code under test and the
+(``sitl-bridge run --workers 1``, kinematic, direct link: one core, as the goals are stated, and
+every solve in the measured process) in a fresh process, the code under test and the
 code before it (``--before DIR``, e.g. main's checkout, put first on PYTHONPATH) alternated
 scenario by scenario in the same run:
 
@@ -142,7 +143,7 @@ def one_run(scenario: str, out: str) -> None:
     strategy.Strategy._allocate = wrapped("decision", allocate)
     strategy.Strategy._resolve_member = wrapped("replan", resolve)
     with redirect_stdout(io.StringIO()):
-        rc = cli.main(["run", scenario, "--out", out, "--no-plot"])
+        rc = cli.main(["run", scenario, "--out", out, "--no-plot", "--workers", "1"])
     # the same first decision again, warm (this process has run it once): a fresh process
     # should be as fast
     from dataclasses import replace
