@@ -5,7 +5,8 @@ public API. Where each part lives:
   minimum time (constraint (7)); the closed-form extremal first, the NLP near the target.
 * :mod:`planners.problem2`: Problem 2, one vehicle to a target point at a given terminal time T
   (the group's), minimum energy; Newton on the NLP's KKT system from the extremal families,
-  the NLP when that does not verify.
+  the NLP when that does not verify (or, with ``ipopt=False``, as decisions run it, the best
+  verified feasible plan: no IPOPT).
 * :mod:`planners.problem3`: Problem 3, one vehicle to a circle of radius R around a target,
   tangentially, in a given direction of circulation (or the faster of the two), minimum time;
   the closed-form extremal first, the NLP near the circle.

@@ -17,7 +17,10 @@ when it satisfies the NLP's optimality conditions: stationarity, the multipliers
 bounds of the right sign, a positive semi-definite reduced Hessian, and the exact end state at
 the target at T; and, where the path must lengthen, only when it is not above the objective of
 a feasible arc start (else it is held for the NLP to beat). Otherwise the NLP (IPOPT) is
-solved from the starts. A replan starts from the previous plan (warm): Newton on the NLP of the
+solved from the starts; or, without IPOPT (``ipopt=False``, as a run's decisions and replans
+have it), the best verified feasible plan goes out instead (:func:`_feasible_fallback`: the
+held answer, a feasible arc, or a start restored to the constraints), for the next replan to
+refine by Newton. A replan starts from the previous plan (warm): Newton on the NLP of the
 pieces still to fly (fewer than four once some are flown), about ten iterations when the state
 has only drifted; the cold starts only if that does not verify.
 """
