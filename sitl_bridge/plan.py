@@ -98,14 +98,13 @@ def plan(
 ) -> PlanResult:
     """Plan until every target is settled or ``max_time_s``; ``signing_key``: sign the
     commands and believe only correctly signed telemetry."""
-    from sitl_bridge.runner import _warm_solvers
-
-    _warm_solvers()  # build the CasADi problems before the clock runs
+    from sitl_bridge.runner import warm_up
     from sitl_bridge.runspec import check_number  # the bounds every way in has
 
     realtime = check_number("realtime", realtime)
     discover_timeout_s = check_number("discover_timeout_s", discover_timeout_s)
     check_number("heartbeat_timeout_s", heartbeat_timeout_s)
+    warm_up(scenario.planner)  # build the CasADi problems before the clock runs
     types = planning_types(scenario, backend)
     ground = GroundStation(
         FlatEarth(scenario.origin.lat_deg, scenario.origin.lon_deg), scenario.origin.alt_m,
