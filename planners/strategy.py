@@ -25,7 +25,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
-from planners import cptd, guidance
+from planners import cptd, guidance, schedule
 from planners.allocation import MapFn, TargetNow, VehicleNow, allocate, min_time_matrix
 from planners.model import (
     CommandPlan,
@@ -46,6 +46,7 @@ class StrategyConfig:
     design's), plus internal knobs that the file does not expose."""
 
     formulation: str = "default"
+    allocation: str = "paper"  # planners.schedule.POLICIES: paper (steps 1-6), schedule-search
     n_p: int = 5
     p: int = 10
     loiter_radius_m: float = 1500.0
@@ -184,6 +185,7 @@ class ControlTask:
     time_s: float = 0.0
     radius_m: float = 0.0
     formulation: str = "default"
+    allocation: str = "paper"  # planners.schedule.POLICIES: paper (steps 1-6), schedule-search
     n_p: int = 5
     p: int = 10
     warm: RatePlan | None = None
@@ -465,7 +467,13 @@ class Strategy:
         times, p1_pieces = min_time_matrix(
             now, targets, self._map, cfg.formulation, cfg.parallel_tasks, with_plans=True
         )
-        alloc = allocate(times, [v.vehicle for v in now], targets)
+        if cfg.allocation == "paper":
+            alloc = allocate(times, [v.vehicle for v in now], targets)
+        else:
+            alloc = schedule.allocate_by_search(
+                times, schedule.arrival_headings(now, p1_pieces, times, targets),
+                [(v.vehicle, v.vtype) for v in now], targets, self._busy(states, t),
+            )  # fmt: skip
         if not alloc.assignments and not alloc.loiter and not self._attempts:
             # No free vehicle can reach any open target (only the paper's formulation, which
             # cannot turn a vehicle around, leaves such gaps): flying straight on cannot help.
@@ -549,6 +557,20 @@ class Strategy:
         )
         self.decisions.append(decision)
         events.append(decision)
+
+    def _busy(self, states: dict[int, Telemetry], t: float) -> list:
+        """The cooperating vehicles as the schedule model sees them: free at their group's
+        time, at its target, heading along the line from where they are now."""
+        out = []
+        for att in self._attempts.values():
+            tgt = self._targets[att.target]
+            for vid in att.members:
+                v, tm = self._vehicles[vid], states.get(vid)
+                if v.active and tm is not None:
+                    h = math.atan2(tgt.y_m - tm.y_m, tgt.x_m - tm.x_m)
+                    free_s = max(att.group_time_s - t, 0.0)
+                    out.append((vid, v.setup.vtype, free_s, tgt.x_m, tgt.y_m, h))
+        return out
 
     def _replan(self, states: dict[int, Telemetry], t: float, events: list) -> None:
         cfg = self.config

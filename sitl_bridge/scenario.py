@@ -30,6 +30,7 @@ from yaml.events import MappingStartEvent, ScalarEvent, SequenceStartEvent
 from yaml.nodes import MappingNode, Node, ScalarNode
 
 from planners.model import BUILTIN_TYPES, VehicleType
+from planners.schedule import POLICIES as ALLOCATION_POLICIES
 from planners.strategy import StrategyConfig as PlannerConfig
 from sitl_bridge.airframes import (
     AirframeError,
@@ -749,12 +750,21 @@ class _Validator:
             "max_time_s",
             "control_period_s",
         )
-        m = self.mapping(value, path, ("formulation", "n_p", "p", *positive))
+        m = self.mapping(value, path, ("formulation", "allocation", "n_p", "p", *positive))
         formulation = self.string(m, "formulation", path, d.formulation)
         if formulation not in FORMULATIONS:
             self.fail(
                 (*path, "formulation"),
                 f"must be one of {', '.join(FORMULATIONS)}, got {formulation!r}",
+            )
+        allocation = self.string(m, "allocation", path, d.allocation)
+        if allocation not in ALLOCATION_POLICIES:
+            hint = difflib.get_close_matches(allocation, ALLOCATION_POLICIES, n=1, cutoff=0.5)
+            self.fail(
+                (*path, "allocation"),
+                f"unknown allocation policy {allocation!r}"
+                + (f"; did you mean {hint[0]!r}?" if hint else "")
+                + f" (allowed: {', '.join(ALLOCATION_POLICIES)})",
             )
         n_p = self.integer(m, "n_p", path, d.n_p, ge=1, le=MAX_N_P)
         p = self.integer(m, "p", path, d.p, ge=1, le=MAX_P)
@@ -775,7 +785,7 @@ class _Validator:
                 f"must be <= replan_period_s ({floats['replan_period_s']:g}), "
                 f"got {floats['control_period_s']:g}",
             )
-        return PlannerConfig(formulation=formulation, n_p=n_p, p=p, **floats)
+        return PlannerConfig(formulation=formulation, allocation=allocation, n_p=n_p, p=p, **floats)
 
     def faults(self, value: Any, vehicles: tuple[VehicleSpec, ...]) -> tuple[FaultSpec, ...]:
         path: _Path = ("faults",)
