@@ -1,195 +1,316 @@
-"""Beyond the paper: how far is the paper's greedy allocation (Section III-C) from the best
-allocation, on small instances (3-6 vehicles, 2-5 targets, m_j 1-2)?
+"""Beyond the paper: the paper's greedy allocation (Section III-C) against the best schedule and
+against the schedule-search policy (`planner.allocation: schedule-search`).
 
-Both are scored in one abstract engagement model, so the comparison is of the allocation rule
-alone: a group engages its target at T = max over members of (member free time + its Problem 1
-time from its state then); a member then waits at the target, heading as it arrived (the
-final heading of its Problem 1 path), at v_max, until its next assignment. The total time is
-the last engagement's T.
+Three parts, each printing a table and a summary:
 
-* greedy: the paper's steps 2-6 at time 0 and at every engagement, over the free vehicles;
-* best: exhaustive branch and bound over all schedules (every target, every group of m_j
-  vehicles), generated in non-decreasing engagement time so that each schedule appears once.
+* ``--instances N`` (default 100): small seeded instances (3-7 vehicles, 2-6 targets, m_j 1-3)
+  scored in the abstract engagement model of :mod:`planners.schedule` (docs/planners.md, "The
+  engagement model"): the greedy (steps 2-6 at the start and after every engagement, over the
+  free vehicles), the schedule-search policy at time 0, and the exhaustive optimum (branch and
+  bound over all schedules). Also the policy run as it flies, re-deciding over the free vehicles
+  at every engagement ("closed loop").
+* ``--flown N``: N random scenarios (`sitl-bridge scenario random`, seeds 0..N-1) at each of
+  ``--sizes`` (default 5x10,10x15), flown on the kinematic backend with both policies one after
+  the other in this run: totals, ratio, spreads, every target engaged, largest decision.
+* ``--decisions``: the policy's own time (one core) at the first decision of random scenarios
+  at 5x10, 10x15 and 30x40 (the largest decision is the first, with every vehicle free).
 
-The greedy allocation flown by the real strategy on model (1) (the kinematic backend) is
-printed beside, for scale.
-
-    python benchmarks/bench_allocation.py [--instances 20]
+    python benchmarks/bench_allocation.py [--instances 100] [--flown 0] [--decisions]
 """
 
 from __future__ import annotations
 
 import argparse
-import functools
-import itertools
 import math
 import statistics
 import time
 
 import numpy as np
 
-from planners import cptd
-from planners.allocation import TargetNow, allocate
-from planners.model import TYPE1, TYPE2, State, VehicleType
-from sitl_bridge.runner import run
-from sitl_bridge.scenario import parse_scenario
+from planners import schedule
+from planners.allocation import TargetNow, VehicleNow, min_time_matrix
+from planners.model import TYPE1, TYPE2, State, compass_deg_to_theta
 
-
-@functools.cache
-def p1(pose: tuple[float, float, float, float], vt: VehicleType, target: tuple[float, float]):
-    """(time, final heading) of Problem 1 from a pose (x, y, theta, v)."""
-    sol = cptd.solve_problem1(State(*pose), target, vt)
-    if not sol.ok:
-        return math.inf, pose[2]
-    end = sol.plan.final_state(State(*pose), vt)
-    return sol.time_s, end.theta_rad
-
-
-def _key(pose) -> tuple[float, float, float, float]:
-    return tuple(round(float(a), 6) for a in pose)
-
-
-def greedy(poses, types, targets) -> float:
-    free_at = [0.0] * len(poses)
-    state = [_key(p) for p in poses]
-    remaining = {t.target: t for t in targets}
-    pending: list[tuple[float, int, tuple[int, ...]]] = []  # (T, target, members)
-    busy: set[int] = set()
-    t_now, makespan = 0.0, 0.0
-    while remaining or pending:
-        free = [i for i in range(len(poses)) if i not in busy]
-        open_targets = [t for t in remaining.values()]
-        if free and open_targets:
-            times = np.array(
-                [
-                    [
-                        max(free_at[i], t_now) - t_now + p1(state[i], types[i], (t.x_m, t.y_m))[0]
-                        for t in open_targets
-                    ]
-                    for i in free
-                ]
-            )
-            alloc = allocate(times, free, open_targets)
-            for a in alloc.assignments:
-                pending.append((t_now + a.time_s, a.target, a.vehicles))
-                busy.update(a.vehicles)
-                del remaining[a.target]
-        if not pending:
-            return math.inf  # nothing can be engaged any more
-        pending.sort()
-        T, j, members = pending.pop(0)
-        tgt = next(t for t in targets if t.target == j)
-        for i in members:
-            _, heading = p1(state[i], types[i], (tgt.x_m, tgt.y_m))
-            state[i] = _key((tgt.x_m, tgt.y_m, heading, types[i].v_max_mps))
-            free_at[i] = T
-            busy.discard(i)
-        t_now, makespan = T, max(makespan, T)
-    return makespan
-
-
-def exhaustive(poses, types, targets) -> float:
-    best = [math.inf]
-    n = len(poses)
-    start = tuple((_key(p), 0.0) for p in poses)
-
-    def engage_time(states, members, tgt):
-        return max(
-            states[i][1] + p1(states[i][0], types[i], (tgt.x_m, tgt.y_m))[0] for i in members
-        )
-
-    def search(states, remaining, t_last, makespan):
-        if not remaining:
-            best[0] = min(best[0], makespan)
-            return
-        # bound: every remaining target needs at least its best group's time
-        for tgt in remaining:
-            lb = min(
-                engage_time(states, g, tgt) for g in itertools.combinations(range(n), tgt.required)
-            )
-            if max(makespan, lb) >= best[0]:
-                return
-        options = []
-        for k, tgt in enumerate(remaining):
-            for g in itertools.combinations(range(n), tgt.required):
-                T = engage_time(states, g, tgt)
-                if t_last - 1e-9 <= T and best[0] > T:
-                    options.append((T, k, g))
-        for T, k, g in sorted(options):
-            tgt = remaining[k]
-            new = list(states)
-            for i in g:
-                _, heading = p1(states[i][0], types[i], (tgt.x_m, tgt.y_m))
-                new[i] = (_key((tgt.x_m, tgt.y_m, heading, types[i].v_max_mps)), T)
-            search(tuple(new), remaining[:k] + remaining[k + 1 :], T, max(makespan, T))
-
-    search(start, tuple(targets), 0.0, 0.0)
-    return best[0]
+SMALL_VEHICLES = (3, 7)
+SMALL_TARGETS = (2, 6)
+SMALL_REQUIRED = (1, 3)
 
 
 def instance(rng: np.random.Generator):
-    n_v = int(rng.integers(3, 7))
-    n_t = int(rng.integers(2, 6))
+    """One small instance: vehicles within 6 km of the origin at 135 m/s, targets within 12 km."""
+    n_v = int(rng.integers(SMALL_VEHICLES[0], SMALL_VEHICLES[1] + 1))
+    n_t = int(rng.integers(SMALL_TARGETS[0], SMALL_TARGETS[1] + 1))
     types = [(TYPE1, TYPE2)[int(rng.integers(0, 2))] for _ in range(n_v)]
-    poses = [
-        (rng.uniform(-6000, 6000), rng.uniform(-6000, 6000), rng.uniform(-math.pi, math.pi), 135.0)
-        for _ in range(n_v)
+    vehicles = [
+        VehicleNow(
+            i + 1,
+            types[i],
+            State(
+                rng.uniform(-6000, 6000),
+                rng.uniform(-6000, 6000),
+                rng.uniform(-math.pi, math.pi),
+                135.0,
+            ),
+        )
+        for i in range(n_v)
     ]
     targets = [
         TargetNow(
-            j + 1, rng.uniform(-12000, 12000), rng.uniform(-12000, 12000), int(rng.integers(1, 3))
+            j + 1,
+            rng.uniform(-12000, 12000),
+            rng.uniform(-12000, 12000),
+            int(rng.integers(SMALL_REQUIRED[0], SMALL_REQUIRED[1] + 1)),
         )
         for j in range(n_t)
     ]
-    return poses, types, targets
+    return vehicles, targets
 
 
-def as_scenario(k, poses, types, targets) -> str:
-    lines = [f"name: alloc{k}", "seed: 0", "vehicles:"]
-    for i, ((x, y, th, v), vt) in enumerate(zip(poses, types, strict=True)):
-        hdg = (90.0 - math.degrees(th)) % 360.0
-        lines.append(
-            f"  - {{id: {i + 1}, type: {vt.name}, x_m: {x:.3f}, y_m: {y:.3f}, "
-            f"heading_deg: {hdg:.4f}, speed_mps: {v}}}"
+def build_model(vehicles, targets) -> schedule.Model:
+    """The model of a decision at time 0: step (i)'s matrix (Problem 1 from every vehicle to
+    every target) and its paths' arrival headings."""
+    times, pieces = min_time_matrix(vehicles, targets, with_plans=True)
+    heads = schedule.arrival_headings(vehicles, pieces, times, targets)
+    return schedule.model_from_matrix(times, heads, [(v.vehicle, v.vtype) for v in vehicles],
+                                      targets)  # fmt: skip
+
+
+def _legs_from(model: schedule.Model, i: int, j: int, heading: float):
+    """Vehicle ``i``'s legs to every target from target ``j``, arrived there with ``heading``."""
+    vt = model.vehicles[i].vtype
+    x, y = model.xy[j]
+    rows = [
+        schedule.dubins_leg(x, y, heading, vt.v_max_mps, vt.turn_rate_max_rps, *model.xy[q])
+        for q in range(len(model.targets))
+    ]
+    return [r[0] for r in rows], [r[1] for r in rows]
+
+
+def closed_loop(model: schedule.Model, policy) -> float:
+    """The total time when ``policy`` (model -> plan) decides at the start and after every
+    engagement over the vehicles free then (the others: busy until their engagement), as the
+    strategy does, committing only the first wave of its schedule each time; a vehicle told
+    to wait flies to that target and waits there (as the strategy's loiter does)."""
+    n = model.n
+    free = list(model.free)
+    first = [list(r) for r in model.first]
+    first_h = [list(r) for r in model.first_h]
+    open_t = list(range(len(model.targets)))
+    pending: list[tuple[float, int, tuple[int, ...]]] = []
+    busy: set[int] = set()
+    makespan = 0.0
+    t_now = 0.0
+    while open_t:
+        # a vehicle that waited is told to go now: it leaves no earlier than now
+        free = [f if i in busy else max(f, t_now) for i, f in enumerate(free)]
+        sub = schedule.Model(
+            [
+                schedule.ModelVehicle(
+                    i,
+                    model.vehicles[i].vtype,
+                    free[i],
+                    tuple(first[i][j] for j in open_t),
+                    tuple(first_h[i][j] for j in open_t),
+                )
+                for i in range(n)
+            ],
+            [model.targets[j] for j in open_t],
         )
-    lines.append("targets:")
-    for t in targets:
-        lines.append(
-            f"  - {{id: {t.target}, x_m: {t.x_m:.3f}, y_m: {t.y_m:.3f}, required: {t.required}}}"
+        idle = [i for i in range(n) if i not in busy]
+        plan = policy(sub)
+        alloc = schedule.first_wave(sub, plan, idle)
+        for a in alloc.assignments:
+            k = next(q for q, j in enumerate(open_t) if model.targets[j].target == a.target)
+            j = open_t[k]
+            legs = [sub.leg(i, -1, 0.0, k) for i in a.vehicles]
+            t = max(free[i] + lg[0] for i, lg in zip(a.vehicles, legs, strict=True))
+            pending.append((t, j, a.vehicles))
+            for i, lg in zip(a.vehicles, legs, strict=True):
+                busy.add(i)
+                first[i], first_h[i] = _legs_from(model, i, j, lg[1])
+                free[i] = t
+            open_t.remove(j)
+        for i, target in alloc.loiter:
+            # a vehicle told to wait flies to that target and waits there
+            k = next(q for q, tg in enumerate(sub.targets) if tg.target == target)
+            j = next(q for q, tg in enumerate(model.targets) if tg.target == target)
+            leg_s, heading = sub.leg(i, -1, 0.0, k)
+            free[i] += leg_s
+            first[i], first_h[i] = _legs_from(model, i, j, heading)
+        if not pending:
+            return math.inf
+        pending.sort()
+        t, j, members = pending.pop(0)
+        busy.difference_update(members)
+        makespan = max(makespan, t)
+        t_now = t
+    while pending:
+        makespan = max(makespan, pending.pop()[0])
+    return makespan
+
+
+def small(n_instances: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    print(
+        f"{'#':>3} {'veh':>3} {'tgt':>3} {'greedy s':>9} {'policy s':>9} {'best s':>9} "
+        f"{'greedy gap %':>12} {'policy gap %':>12} {'closed loop s':>13} {'policy ms':>9} "
+        f"{'b&b s':>6}"
+    )
+    rows = []
+    for k in range(n_instances):
+        vehicles, targets = instance(rng)
+        model = build_model(vehicles, targets)
+        g = model.total_s(schedule.greedy_plan(model))
+        model._legs.clear()
+        t0 = time.process_time()
+        p = model.total_s(schedule.search_plan(model))
+        dt = time.process_time() - t0
+        t0 = time.process_time()
+        opt = schedule.optimal_plan(model, g + 1e-6)
+        dt_opt = time.process_time() - t0
+        b = opt[0] if opt is not None else g
+        loop = closed_loop(model, schedule.search_plan)
+        loop_g = closed_loop(model, schedule.greedy_plan)
+        rows.append((g, p, b, loop, loop_g, dt))
+        print(
+            f"{k:>3} {len(vehicles):>3} {len(targets):>3} {g:>9.1f} {p:>9.1f} {b:>9.1f} "
+            f"{100 * (g - b) / b:>12.2f} {100 * (p - b) / b:>12.2f} {loop:>13.1f} "
+            f"{1e3 * dt:>9.2f} {dt_opt:>6.2f}",
+            flush=True,
         )
-    return "\n".join(lines) + "\n"
+    n = len(rows)
+    gaps_g = [100 * (g - b) / b for g, _, b, *_ in rows]
+    gaps_p = [100 * (p - b) / b for _, p, b, *_ in rows]
+    print(
+        f"greedy: optimal in {sum(x < 1e-6 for x in gaps_g)} of {n}, within 2 % in "
+        f"{sum(x <= 2.0 for x in gaps_g)}, gap median {statistics.median(gaps_g):.2f} %, "
+        f"mean {statistics.mean(gaps_g):.2f} %, max {max(gaps_g):.2f} %"
+    )
+    print(
+        f"schedule-search: optimal in {sum(x < 1e-6 for x in gaps_p)} of {n}, within 2 % in "
+        f"{sum(x <= 2.0 for x in gaps_p)}, gap median {statistics.median(gaps_p):.2f} %, "
+        f"mean {statistics.mean(gaps_p):.2f} %, max {max(gaps_p):.2f} %; worse than the greedy "
+        f"in {sum(p > g + 1e-9 for g, p, *_ in rows)}; policy time median "
+        f"{1e3 * statistics.median(r[5] for r in rows):.2f} ms, "
+        f"max {1e3 * max(r[5] for r in rows):.2f} ms (CPU time)"
+    )
+    ratio = [lp / lg for *_, lp, lg, _ in rows]
+    print(
+        f"closed loop (re-deciding at every engagement): schedule-search / greedy median "
+        f"{statistics.median(ratio):.4f}, worst {max(ratio):.4f}, worse than the greedy in "
+        f"{sum(r > 1 + 1e-9 for r in ratio)} of {n}"
+    )
+
+
+def _with_policy(text: str, policy: str) -> str:
+    import yaml
+
+    doc = yaml.safe_load(text)
+    doc.setdefault("planner", {})["allocation"] = policy
+    return yaml.safe_dump(doc, sort_keys=False)
+
+
+def flown(n: int, sizes: list[tuple[int, int]]) -> None:
+    from sitl_bridge.runner import run
+    from sitl_bridge.scenario import parse_scenario
+    from sitl_bridge.scenario_gen import random_scenario
+
+    for nv, nt in sizes:
+        print(f"--- {nv} x {nt}, kinematic: paper | schedule-search")
+        print(
+            f"{'seed':>4} {'paper s':>8} {'search s':>8} {'ratio':>6} {'spread p':>8} "
+            f"{'spread s':>8} {'engaged':>7} {'maxdec p':>8} {'maxdec s':>8} {'failed att':>10}"
+        )
+        rows = []
+        for seed in range(n):
+            text = random_scenario(nv, nt, seed=seed)
+            out = []
+            for policy in ("paper", "schedule-search"):
+                r = run(parse_scenario(_with_policy(text, policy), f"random-{nv}x{nt}-{seed}"))
+                spreads = [a.spread_s for a in r.attempts if a.engaged and a.spread_s is not None]
+                out.append(
+                    (r.total_time_s, max(spreads, default=0.0), r.all_engaged,
+                     r.max_decision_compute_s, sum(not a.engaged for a in r.attempts))
+                )  # fmt: skip
+            (tp, sp, ep, dp, fp), (ts, ss, es, ds, fs) = out
+            ratio = ts / tp if tp and ts else math.nan
+            rows.append((tp, ts, ratio, sp, ss, ep, es, dp, ds))
+            print(
+                f"{seed:>4} {tp or math.nan:>8.1f} {ts or math.nan:>8.1f} {ratio:>6.3f} "
+                f"{sp:>8.4f} {ss:>8.4f} {str(ep)[0]}/{str(es)[0]:>5} {dp:>8.4f} {ds:>8.4f} "
+                f"{fp:>4}/{fs:<4}",
+                flush=True,
+            )
+        ratios = [r[2] for r in rows if not math.isnan(r[2])]
+        print(
+            f"{nv} x {nt}: {len(rows)} scenarios; all engaged: paper {sum(r[5] for r in rows)}, "
+            f"schedule-search {sum(r[6] for r in rows)}; total time ratio (search / paper) "
+            f"median {statistics.median(ratios):.4f}, best {min(ratios):.4f}, worst "
+            f"{max(ratios):.4f}, longer in {sum(x > 1 for x in ratios)}; worst spread paper "
+            f"{max(r[3] for r in rows):.4f} s, search {max(r[4] for r in rows):.4f} s; median "
+            f"worst spread paper {statistics.median(r[3] for r in rows):.4f} s, search "
+            f"{statistics.median(r[4] for r in rows):.4f} s; largest decision <= 0.019 s: paper "
+            f"{sum(r[7] <= 0.019 for r in rows)}, search {sum(r[8] <= 0.019 for r in rows)} of "
+            f"{len(rows)} (median largest: {statistics.median(r[7] for r in rows):.4f} s, "
+            f"{statistics.median(r[8] for r in rows):.4f} s)",
+            flush=True,
+        )
+
+
+def decisions(n: int) -> None:
+    from sitl_bridge.scenario import parse_scenario
+    from sitl_bridge.scenario_gen import random_scenario
+
+    for nv, nt in ((5, 10), (10, 15), (30, 40)):
+        alloc_s, search_s = [], []
+        for seed in range(n):
+            sc = parse_scenario(random_scenario(nv, nt, seed=seed), "r")
+            vehicles = [
+                VehicleNow(v.id, sc.vehicle_type(v), State(v.x_m, v.y_m,
+                           compass_deg_to_theta(v.heading_deg), v.speed_mps))
+                for v in sc.vehicles
+            ]  # fmt: skip
+            targets = [TargetNow(t.id, t.x_m, t.y_m, t.required) for t in sc.targets]
+            times, pieces = min_time_matrix(vehicles, targets, with_plans=True)
+            best_a, best_s = math.inf, math.inf
+            for _ in range(3):  # the least of 3 (the machine is shared)
+                t0 = time.process_time()
+                from planners.allocation import allocate
+
+                allocate(times, [v.vehicle for v in vehicles], targets)
+                t1 = time.process_time()
+                heads = schedule.arrival_headings(vehicles, pieces, times, targets)
+                schedule.allocate_by_search(
+                    times, heads, [(v.vehicle, v.vtype) for v in vehicles], targets
+                )
+                t2 = time.process_time()
+                best_a, best_s = min(best_a, t1 - t0), min(best_s, t2 - t1)
+            alloc_s.append(best_a)
+            search_s.append(best_s)
+        print(
+            f"{nv} x {nt}, first decision, {n} scenarios: paper's allocate median "
+            f"{1e3 * statistics.median(alloc_s):.2f} ms, max {1e3 * max(alloc_s):.2f} ms; "
+            f"schedule-search median {1e3 * statistics.median(search_s):.2f} ms, max "
+            f"{1e3 * max(search_s):.2f} ms",
+            flush=True,
+        )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--instances", type=int, default=20)
+    parser.add_argument("--instances", type=int, default=100, help="small instances (0: none)")
     parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument("--flown", type=int, default=0, help="random scenarios per size")
+    parser.add_argument("--sizes", default="5x10,10x15")
+    parser.add_argument("--decisions", type=int, default=0, help="scenarios per size")
     args = parser.parse_args()
-    rng = np.random.default_rng(args.seed)
-    print(
-        f"{'#':>3} {'veh':>3} {'tgt':>3} {'greedy s':>9} {'best s':>9} {'gap %':>7} "
-        f"{'search s':>8} {'greedy flown s':>14}"
-    )
-    gaps = []
-    for k in range(args.instances):
-        poses, types, targets = instance(rng)
-        g = greedy(poses, types, targets)
-        t0 = time.perf_counter()
-        b = exhaustive(poses, types, targets)
-        dt = time.perf_counter() - t0
-        flown = run(parse_scenario(as_scenario(k, poses, types, targets), f"alloc{k}"))
-        gap = 100.0 * (g - b) / b
-        gaps.append(gap)
-        flown_s = "-" if flown.total_time_s is None else f"{flown.total_time_s:.1f}"
-        print(
-            f"{k:>3} {len(poses):>3} {len(targets):>3} {g:>9.1f} {b:>9.1f} {gap:>7.2f} "
-            f"{dt:>8.2f} {flown_s:>14}"
-        )
-    print(
-        f"gap of the greedy allocation over the best: median {statistics.median(gaps):.2f} %, "
-        f"mean {statistics.mean(gaps):.2f} %, max {max(gaps):.2f} %, "
-        f"optimal in {sum(g < 1e-6 for g in gaps)} of {len(gaps)}"
-    )
+    if args.instances:
+        small(args.instances, args.seed)
+    if args.flown:
+        sizes = [tuple(int(a) for a in s.split("x")) for s in args.sizes.split(",")]
+        flown(args.flown, sizes)
+    if args.decisions:
+        decisions(args.decisions)
 
 
 if __name__ == "__main__":

@@ -55,6 +55,8 @@ def dubins_leg(
     ``rate_rps``, to a point (free final heading): a turn on the better side, then straight.
     Of the two turning circles at most one can hold the point (they touch only at the pose),
     so one side always reaches it."""
+    if math.hypot(tx - x_m, ty - y_m) < 1e-6:
+        return 0.0, theta_rad  # already there
     r = speed_mps / rate_rps
     c, s = math.cos(theta_rad), math.sin(theta_rad)
     best_t, best_h = math.inf, theta_rad
@@ -203,7 +205,7 @@ def greedy_plan(model: Model) -> Plan:
     pending: list[tuple[float, int, int, tuple[int, ...]]] = []  # (T, seq, target, members)
     plan: list[tuple[int, tuple[int, ...]]] = []
     committed: set[int] = set()
-    t_now = 0.0
+    t_now = min(model.free, default=0.0)  # now: the free vehicles' time
     while open_t or pending:
         idle = [i for i in range(n) if i not in committed and busy_until[i] <= t_now + 1e-9]
         cols = sorted(open_t, key=lambda j: targets[j].target)
