@@ -120,8 +120,8 @@ def closed_loop(model: schedule.Model, policy) -> float:
         plan = policy(sub)
         alloc = schedule.first_wave(sub, plan, idle)
         for a in alloc.assignments:
-            k = next(q for q, j in enumerate(open_t) if model.targets[j].target == a.target)
-            j = open_t[k]
+            k = next(q for q, tg in enumerate(sub.targets) if tg.target == a.target)
+            j = next(q for q, tg in enumerate(model.targets) if tg.target == a.target)
             legs = [sub.leg(i, -1, 0.0, k) for i in a.vehicles]
             t = max(free[i] + lg[0] for i, lg in zip(a.vehicles, legs, strict=True))
             pending.append((t, j, a.vehicles))
@@ -169,7 +169,7 @@ def small(n_instances: int, seed: int) -> None:
         opt = schedule.optimal_plan(model, g + 1e-6)
         dt_opt = time.process_time() - t0
         b = opt[0] if opt is not None else g
-        loop = closed_loop(model, schedule.search_plan)
+        loop = closed_loop(model, schedule.ScheduleSearch().plan)
         loop_g = closed_loop(model, schedule.greedy_plan)
         rows.append((g, p, b, loop, loop_g, dt))
         print(

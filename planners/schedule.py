@@ -589,12 +589,13 @@ def _key(model: Model, plan: Plan) -> tuple[float, float, float]:
     return (-float(len(plan)), max(ts), sum(ts))
 
 
-def search_plan(model: Model, legs_budget: int | None = None) -> Plan:
+def search_plan(model: Model, legs_budget: int | None = None, seeds: Sequence[Plan] = ()) -> Plan:
     """The schedule-search policy's schedule: the paper's greedy in the model, then branch and
     bound over target orders (pruned by the best total so far), then local search over orders
     and over groups (swap and move members) while the budget lasts; the best of them in the
-    model, so never worse than the greedy there. Deterministic (the budget counts legs, not
-    seconds)."""
+    model, so never worse than the greedy there (nor than any of the ``seeds``, schedules of
+    this model, such as the rest of the last decision's). Deterministic (the budget counts
+    legs, not seconds)."""
     greedy = greedy_plan(model)
     n, n_t = model.n, len(model.targets)
     if n == 0 or n_t == 0:
@@ -605,6 +606,9 @@ def search_plan(model: Model, legs_budget: int | None = None) -> Plan:
     cols = [j for j in range(n_t) if model.required[j] <= n]
     if len(cols) < n_t:
         return best  # a target no group of the model can serve: the greedy's rules decide
+    for seed in seeds:
+        if _key(model, seed) < best_key:
+            best, best_key = seed, _key(model, seed)
     steps = max(legs_budget // n, 2 * n_t)
     bound = best_key[1] + 1e-6 if -best_key[0] == n_t else math.inf
     found, _done = branch_orders(model, bound, int(0.6 * steps))
@@ -622,6 +626,39 @@ def search_plan(model: Model, legs_budget: int | None = None) -> Plan:
     return best
 
 
+class ScheduleSearch:
+    """The schedule-search policy with its memory: the rest of the last decision's schedule
+    (by vehicle and target ids) is a candidate at the next decision, so that re-deciding never
+    loses a schedule already found (in the model, the rest scores no worse than it did)."""
+
+    def __init__(self, legs_budget: int | None = None) -> None:
+        self.legs_budget = legs_budget
+        self.last: tuple[tuple[int, tuple[int, ...]], ...] = ()
+
+    def _seed(self, model: Model) -> Plan | None:
+        col = {t.target: j for j, t in enumerate(model.targets)}
+        row = {v.vehicle: i for i, v in enumerate(model.vehicles)}
+        plan = []
+        for target, vids in self.last:
+            if target not in col:
+                continue  # engaged, or under way
+            if any(v not in row for v in vids) or len(vids) != model.required[col[target]]:
+                return None
+            plan.append((col[target], tuple(sorted(row[v] for v in vids))))
+        if sorted(j for j, _ in plan) != list(range(len(model.targets))):
+            return None  # a target re-opened or a vehicle lost: the old schedule does not fit
+        return tuple(plan)
+
+    def plan(self, model: Model) -> Plan:
+        seed = self._seed(model)
+        plan = search_plan(model, self.legs_budget, () if seed is None else (seed,))
+        self.last = tuple(
+            (model.targets[j].target, tuple(model.vehicles[i].vehicle for i in members))
+            for j, members in plan
+        )
+        return plan
+
+
 def allocate_by_search(
     times: np.ndarray,
     headings_rad: np.ndarray,
@@ -629,11 +666,15 @@ def allocate_by_search(
     targets: Sequence[TargetNow],
     busy: Sequence[tuple[int, VehicleType, float, float, float, float]] = (),
     legs_budget: int | None = None,
+    memory: ScheduleSearch | None = None,
 ) -> Allocation:
     """A decision of the schedule-search policy over the free ``vehicles`` (step (i)'s
     ``times`` and arrival headings) and the ``busy`` ones (see :func:`model_from_matrix`):
     the first wave of :func:`search_plan`'s schedule. The same record as
-    :func:`planners.allocation.allocate` returns."""
+    :func:`planners.allocation.allocate` returns. With ``memory``, the rest of its last
+    schedule is a candidate too (and this one is remembered)."""
     model = model_from_matrix(times, headings_rad, vehicles, targets, busy)
-    plan = search_plan(model, legs_budget)
+    if memory is None:
+        memory = ScheduleSearch(legs_budget)
+    plan = memory.plan(model)
     return first_wave(model, plan, range(len(vehicles)))

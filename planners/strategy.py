@@ -294,6 +294,7 @@ class Strategy:
         self.decisions: list[Decision] = []
         self.unengageable: dict[int, str] = {}
         self._need_allocation = True
+        self._schedule = schedule.ScheduleSearch()  # planner.allocation: schedule-search
         self.done = False
 
     # ------------------------------------------------------------------ views
@@ -473,6 +474,7 @@ class Strategy:
             alloc = schedule.allocate_by_search(
                 times, schedule.arrival_headings(now, p1_pieces, times, targets),
                 [(v.vehicle, v.vtype) for v in now], targets, self._busy(states, t),
+                memory=self._schedule,
             )  # fmt: skip
         if not alloc.assignments and not alloc.loiter and not self._attempts:
             # No free vehicle can reach any open target (only the paper's formulation, which
