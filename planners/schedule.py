@@ -36,6 +36,7 @@ import numpy as np
 
 from planners.allocation import Allocation, Assignment, TargetNow, VehicleNow, allocate
 from planners.model import VehicleType
+from planners.records import ALLOCATION_POLICIES
 
 TWO_PI = 2.0 * math.pi
 
@@ -572,7 +573,7 @@ def first_wave(model: Model, plan: Plan, free_now: Sequence[int]) -> Allocation:
 
 # --------------------------------------------------------------------------- the policy
 
-POLICIES = ("paper", "schedule-search")
+POLICIES = ALLOCATION_POLICIES
 # The search's budget, in legs evaluated (one vehicle's time to one target): this many per
 # vehicle-target pair of the decision, and never fewer than MIN_LEGS (what 10 x 15 gets).
 # Measured times: docs/planners.md (benchmarks/bench_allocation.py --decisions).

@@ -31,8 +31,8 @@ from yaml.events import MappingStartEvent, ScalarEvent, SequenceStartEvent
 from yaml.nodes import MappingNode, Node, ScalarNode
 
 from planners.model import BUILTIN_TYPES, VehicleType
-from planners.schedule import POLICIES as ALLOCATION_POLICIES
-from planners.strategy import StrategyConfig as PlannerConfig
+from planners.records import ALLOCATION_POLICIES
+from planners.records import StrategyConfig as PlannerConfig
 from sitl_bridge.airframes import (
     AirframeError,
     configurations,

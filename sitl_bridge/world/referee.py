@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planners.strategy import AttemptRecord
+from planners.records import AttemptRecord
 
 
 @dataclass(frozen=True)
