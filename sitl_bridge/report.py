@@ -22,7 +22,7 @@ TRAJECTORY_COLUMNS = (
 
 
 def summary(result: RunResult) -> dict[str, Any]:
-    """The ``summary.json`` contract of DESIGN.md (plus a few extra fields)."""
+    """The ``summary.json`` contract (docs/cli.md, "Output files"), plus a few extra fields."""
     return {
         "scenario": result.scenario,
         "backend": result.backend,

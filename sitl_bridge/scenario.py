@@ -1,6 +1,6 @@
 """Scenario files: strict YAML loading and validation into typed, frozen records.
 
-The file format is the "Scenario file" contract of the design (see ``DESIGN.md``). Loading is
+The file format is the scenario-file contract that docs/scenario.md documents. Loading is
 strict, because a batch of hundreds of runs must not silently fly a typo:
 
 * YAML is read with a loader derived from :class:`yaml.SafeLoader` that rejects every explicit
