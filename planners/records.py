@@ -65,8 +65,8 @@ class StrategyConfig:
     max_slip_s: float = 60.0  # an attempt whose group time moved later than this has failed
     parallel_tasks: int = 1  # how many tasks step (i) is split into for the map callable
     # whether decisions and replans may wait on IPOPT (the default formulation's NLP) where
-    # Newton verifies no optimum; False (a decision never waits on IPOPT; docs/planners.md): the best
-    # verified feasible plan goes out, and Newton refines it from there at the next replan.
+    # Newton verifies no optimum; False (a decision never waits on IPOPT; docs/planners.md):
+    # the best verified feasible plan goes out, and Newton refines it at the next replan.
     # (The paper's formulation is IPOPT itself, and ignores this.)
     ipopt: bool = False
     # Newton from at most this many cold starts in a decision's Problem 2 (then, without IPOPT,

@@ -6,8 +6,8 @@ the setpoints for every vehicle and the events of that step. It never knows whic
 link is behind the telemetry. Per-vehicle work (step (i), Problem 1 rows; step (iii), Problems 2
 and 3) goes through the ``map``-like callable handed in (a process pool, or plain ``map``).
 
-Arrival (docs/cli.md, "Output files"): a vehicle arrives at its target at the time of its closest horizontal
-approach during the pass that comes within ``capture_radius_m`` (passes more than
+Arrival (docs/cli.md, "Output files"): a vehicle arrives at its target at the time of its
+closest horizontal approach during the pass that comes within ``capture_radius_m`` (passes more than
 ``early_pass_s`` before the group's time do not count); the miss is that distance. An
 attempt engages its target when every cooperating vehicle has arrived and the spread (latest
 minus earliest arrival) is within ``simultaneity_tolerance_s``; otherwise it fails and the target
