@@ -11,6 +11,7 @@ import pytest
 from sitl_bridge.batch import batch_figure, run_batch, run_file
 from sitl_bridge.report import SYMBOL_KEY, trajectory_figure
 from sitl_bridge.runner import run
+from sitl_bridge.runspec import BatchJob, RunSpec
 from sitl_bridge.scenario import parse_scenario
 
 SMALL = """name: small
@@ -56,9 +57,9 @@ def test_batch_png_names_the_scenario_draws_the_goals_and_leaves_out_single_vehi
     import matplotlib.pyplot as plt
 
     sc = parse_scenario(SMALL, "small")
-    jobs = [(sc.with_seed(s), "kinematic") for s in (1, 2)]
+    jobs = [BatchJob(RunSpec(sc.with_seed(s))) for s in (1, 2)]
     rows = run_batch(jobs, tmp_path, workers=1)
-    summaries = [json.loads((tmp_path / run_file(*r.key)).read_text()) for r in rows]
+    summaries = [json.loads((tmp_path / run_file(*r.identity)).read_text()) for r in rows]
     goals = {"small": (sc.planner.simultaneity_tolerance_s, sc.planner.capture_radius_m)}
     fig = batch_figure(rows, summaries, goals)
     try:

@@ -8,6 +8,7 @@ import math
 import os
 import selectors
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -91,8 +92,14 @@ def serve(tmp_path: Path, backend: str = "kinematic", vtype: str = "type1", extr
           realtime: float = REALTIME) -> tuple[Proc, str]:  # fmt: skip
     scen = tmp_path / "one.yaml"
     scen.write_text(ONE_PLANE.format(vtype=vtype, extra=extra))
+    # a ground-station port of its own (the command line refuses port 0 there: nobody would
+    # know where to send), so that nothing goes to a real ground station's 14550
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        gcs_port = probe.getsockname()[1]
     proc = Proc(["serve", str(scen), "--backend", backend, "--realtime", f"{realtime:g}",
-                 "--base-port", "0", "--gcs", "udpin:127.0.0.1:0"], tmp_path)  # fmt: skip
+                 "--base-port", "0", "--gcs", f"udpin:127.0.0.1:{gcs_port}"],
+                tmp_path)  # fmt: skip
     line = proc.wait_for("connect with udpout:", 60.0)
     return proc, line.split("connect with ")[1].rstrip(")")
 
