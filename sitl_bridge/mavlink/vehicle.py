@@ -411,16 +411,22 @@ class VehicleSystem:
         self._setpoint()
         return ACCEPTED
 
-    def _altitude(self, z: float, frame: int | None) -> int:
-        if not finite(z):
-            return DENIED
+    def _above_home(self, z: float, frame: int | None) -> float | None:
+        """A command's altitude as the vehicle flies it (above home), or None for a frame it
+        does not take or an altitude outside its band (NaN included)."""
         if frame in (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT):
             z -= self.origin_alt_m
         elif frame not in (None, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
                            mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):  # fmt: skip
-            return DENIED
+            return None
         lo, hi = self.altitude_band_m
-        if not lo <= z <= hi:
+        return z if lo <= z <= hi else None
+
+    def _altitude(self, z: float, frame: int | None) -> int:
+        if not finite(z):
+            return DENIED
+        z = self._above_home(z, frame)
+        if z is None:
             return DENIED
         if self.mode != MODE_GUIDED:
             return FAILED
@@ -444,17 +450,9 @@ class VehicleSystem:
         x, y = self.frame.to_xy(lat_deg, lon_deg)
         if math.hypot(x, y) > MAX_GOTO_M:
             return DENIED
-        z = self.altitude_m
-        if alt_m is not None:
-            z = alt_m
-            if frame in (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT):
-                z -= self.origin_alt_m
-            elif frame not in (None, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                               mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):  # fmt: skip
-                return DENIED
-            lo, hi = self.altitude_band_m
-            if not lo <= z <= hi:
-                return DENIED
+        z = self.altitude_m if alt_m is None else self._above_home(alt_m, frame)
+        if z is None:
+            return DENIED
         self._goto_xy = (x, y, z)
         return ACCEPTED
 
