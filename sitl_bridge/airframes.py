@@ -11,21 +11,21 @@ scenario names by path (``vehicle_types: {plane: {identified: plane.yaml}}``, re
 scenario file, else in :func:`user_types_dir`, where ``identify --connect`` writes by default):
 :func:`load_identified_type`.
 
-No JSBSim import here: the scenario loader and the planners' side read these files too."""
+A leaf: it loads and checks these files and makes the identified :class:`VehicleType`; what a
+backend makes of them (which type the planners fly, which altitudes a scenario may use) is the
+backend's (:mod:`sitl_bridge.world.jsbsim_backend`). No JSBSim import here: the scenario loader
+and the planners' side read these files too."""
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import yaml
 
-from planners.model import BUILTIN_TYPES, VehicleType
-
-if TYPE_CHECKING:
-    from sitl_bridge.scenario import Scenario
+from planners.model import VehicleType
 
 _HERE = Path(__file__).resolve().parent
 # a wheel carries them as sitl_bridge/aircraft/; a checkout (and an editable install) has them
@@ -193,52 +193,3 @@ def identified_vehicle_type(
         sustained_turn_dps(d, band_m),
         airframe=config,
     )
-
-
-def planning_types(scenario: Scenario, backend: str) -> dict[int, VehicleType]:
-    """The vehicle type each vehicle's planner uses. On the kinematic backend: the scenario's.
-    On JSBSim: the envelope identified for the vehicle's airframe (``aircraft/<airframe>.yaml``)
-    over the altitude band the vehicles of its type fly at, unless the scenario file gives that
-    type's values (then they are what it asks for)."""
-    types: dict[int, VehicleType] = {}
-    bands: dict[str, tuple[float, float]] = {}
-    for v in scenario.vehicles:
-        lo, hi = bands.get(v.type, (v.altitude_m, v.altitude_m))
-        bands[v.type] = (min(lo, v.altitude_m), max(hi, v.altitude_m))
-    for v in scenario.vehicles:
-        vt = scenario.vehicle_type(v)
-        if backend == "jsbsim":
-            if BUILTIN_TYPES.get(vt.name) == vt:
-                vt = identified_vehicle_type(vt.airframe, band_m=bands[v.type])
-            elif v.type in scenario.identified_types:
-                vt = identified_vehicle_type(vt.airframe, vt.name, band_m=bands[v.type])
-        types[v.id] = vt
-    return types
-
-
-def altitude_warnings(scenario: Scenario, backend: str) -> list[str]:
-    """On JSBSim: one line per airframe configuration some of whose vehicles fly outside the
-    altitude band it was identified over (its envelope is extrapolated there)."""
-    if backend != "jsbsim":
-        return []
-    out: dict[str, list[tuple[int, float]]] = {}
-    for v in scenario.vehicles:
-        out.setdefault(scenario.vehicle_type(v).airframe, []).append((v.id, v.altitude_m))
-    lines = []
-    for airframe, vehicles in sorted(out.items()):
-        band = [float(a) for a in load_identified(airframe).get("altitudes_m", ())]
-        if not band:
-            continue
-        lo, hi = min(band), max(band)
-        outside = [(i, h) for i, h in vehicles if not lo - 50.0 <= h <= hi + 50.0]
-        if outside:
-            ids = ", ".join(str(i) for i, _ in outside)
-            alts = [h for _, h in outside]
-            lines.append(
-                f"vehicles {ids} fly at {min(alts):g}-{max(alts):g} m, outside the "
-                f"{lo:g}-{hi:g} m band {describe_path(airframe)} was identified over (its turn "
-                f"envelope is extrapolated there); to identify it there (written to "
-                f"{user_aircraft_dir()}, which the backend reads first): sitl-bridge identify "
-                f"f16 --altitudes ... --out {user_aircraft_dir() / (airframe + '.yaml')}"
-            )
-    return lines

@@ -250,7 +250,8 @@ def _run_spec(args: argparse.Namespace) -> RunSpec:
     """The :class:`~sitl_bridge.runspec.RunSpec` of ``run``'s options (every number checked
     there, once); a bad scenario or setting is a :class:`UsageError`."""
     from sitl_bridge.runspec import RunSpec, RunSpecError, default_link
-    from sitl_bridge.scenario import ScenarioError, check_backend
+    from sitl_bridge.scenario import ScenarioError
+    from sitl_bridge.world.backends import check_scenario
 
     mavlink_only = [
         name for name, given in (
@@ -284,7 +285,7 @@ def _run_spec(args: argparse.Namespace) -> RunSpec:
             allow_sysids=tuple(args.allow_sysid or ()),
             signing_key=_signing_key(args) if link == "mavlink" else args.signing_key,
         )  # fmt: skip
-        check_backend(spec.scenario, args.backend)
+        check_scenario(spec.scenario, args.backend)
     except ScenarioError as exc:
         raise UsageError(str(exc)) from None
     except RunSpecError as exc:
@@ -480,7 +481,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
         stopped_status,
         watch_signals,
     )
-    from sitl_bridge.scenario import ScenarioError, check_backend
+    from sitl_bridge.scenario import ScenarioError
+    from sitl_bridge.world.backends import check_scenario
 
     try:
         seeds = parse_seeds(args.seeds) if args.seeds is not None else None
@@ -512,7 +514,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
         files[real] = path
         try:
             sc, sha = read_scenario(path)
-            check_backend(sc, args.backend)
+            check_scenario(sc, args.backend)
         except ScenarioError as exc:
             raise UsageError(str(exc)) from None
         _check_airframes(sc, args.backend)

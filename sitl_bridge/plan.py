@@ -22,13 +22,13 @@ from dataclasses import dataclass
 
 from planners.allocation import TargetNow
 from planners.strategy import AttemptRecord, Strategy, VehicleSetup
-from sitl_bridge.airframes import planning_types
 from sitl_bridge.frames import FlatEarth
 from sitl_bridge.mavlink.codec import wait_readable
 from sitl_bridge.mavlink.ground import GroundStation
 from sitl_bridge.mavlink.signing import Signing, describe_refusals
 from sitl_bridge.safety import sigints
 from sitl_bridge.scenario import AREA_MARGIN_M, Scenario, area_radius_m
+from sitl_bridge.world.backends import planning_types
 
 
 class DiscoveryError(RuntimeError):

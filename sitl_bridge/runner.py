@@ -30,11 +30,11 @@ from planners.strategy import (
     VehicleSetup,
 )
 from sitl_bridge import compiled
-from sitl_bridge.airframes import altitude_warnings, planning_types
 from sitl_bridge.link import Link, make_link
 from sitl_bridge.runspec import DEFAULT_LATENCY_S, DEFAULT_RECORD_EVERY_S, RunSpec, default_link
 from sitl_bridge.safety import ignore_sigint
 from sitl_bridge.scenario import Scenario
+from sitl_bridge.world.backends import altitude_warnings, planning_types
 from sitl_bridge.world.base import Backend, VehicleInit
 from sitl_bridge.world.referee import Judgement
 from sitl_bridge.world.world import BACKENDS, Takeover, World, make_backend

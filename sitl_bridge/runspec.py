@@ -107,7 +107,9 @@ def check_altitudes(values: Any) -> tuple[float, ...]:
 def default_link(backend: str) -> str:
     """``mavlink`` on JSBSim (the project's purpose: real aircraft, real link), ``direct`` on the
     kinematic backend."""
-    return "mavlink" if backend == "jsbsim" else "direct"
+    from sitl_bridge.world.backends import default_link as of  # here: stays light to import
+
+    return of(backend)
 
 
 _LINK_EXTRAS = ("lockstep", "heartbeat_timeout_s", "base_port", "outages")

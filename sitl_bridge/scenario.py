@@ -55,7 +55,6 @@ __all__ = [
     "TargetSpec",
     "VehicleSpec",
     "area_radius_m",
-    "check_backend",
     "load_scenario",
     "parse_scenario",
 ]
@@ -96,7 +95,7 @@ MAX_TURN_RATE_DPS = 180.0
 FRAME_S = 1.0 / 120.0  # one simulation frame (JSBSim steps at 120 Hz)
 MAX_TIME_S = 86_400.0  # one day of simulated time
 MAX_RADIUS_M = 100_000.0
-_DEFAULT_ALTITUDE = (
+DEFAULT_ALTITUDE_NOTE = (
     f" (the default: {DEFAULT_ALTITUDE_M:g} m plus {ALTITUDE_STEP_M:g} m per vehicle listed "
     "before it; give altitude_m)"
 )
@@ -109,7 +108,7 @@ def area_radius_m(vehicles: Iterable[VehicleSpec], targets: Iterable[TargetSpec]
     return far + AREA_MARGIN_M
 
 
-def _default_altitude(index: int) -> float:
+def default_altitude_m(index: int) -> float:
     """The altitude of the vehicle listed at ``index`` when the file gives none."""
     return DEFAULT_ALTITUDE_M + ALTITUDE_STEP_M * index
 
@@ -238,7 +237,9 @@ class Scenario:
         if isinstance(seed, bool) or not isinstance(seed, int):
             raise ScenarioError(self.source, "seed", f"expected an integer, got {_describe(seed)}")
         if not 0 <= seed <= MAX_SEED:
-            raise ScenarioError(self.source, "seed", f"must be 0..{MAX_SEED}, got {_short(seed)}")
+            raise ScenarioError(
+                self.source, "seed", f"must be 0..{MAX_SEED}, got {short_repr(seed)}"
+            )
         return dataclasses.replace(self, seed=seed)
 
 
@@ -394,7 +395,7 @@ def _load_yaml(text: str, source: str) -> Any:
 # --------------------------------------------------------------------------- validation
 
 
-def _short(value: Any, limit: int = 40) -> str:
+def short_repr(value: Any, limit: int = 40) -> str:
     """``repr(value)``, shortened in the middle when long (an error line stays one short line;
     a 400-digit number is not echoed whole)."""
     text = repr(value)
@@ -410,14 +411,14 @@ def _describe(value: Any) -> str:
     if isinstance(value, bool):
         return f"boolean {str(value).lower()}"
     if isinstance(value, str):
-        return f"string {_short(value)}"
+        return f"string {short_repr(value)}"
     if isinstance(value, int | float):
-        return f"{type(value).__name__} {_short(value)}"
+        return f"{type(value).__name__} {short_repr(value)}"
     if isinstance(value, Mapping):
         return "a mapping"
     if isinstance(value, list | tuple):
         return "a list"
-    return f"{type(value).__name__} {_short(value)}"
+    return f"{type(value).__name__} {short_repr(value)}"
 
 
 _MISSING = object()
@@ -496,15 +497,15 @@ class _Validator:
         try:
             x = float(value)
         except OverflowError:
-            self.fail(p, f"number too large: {_short(value)}")
+            self.fail(p, f"number too large: {short_repr(value)}")
         if not math.isfinite(x):
-            self.fail(p, f"must be a finite number, got {_short(value)}")
+            self.fail(p, f"must be a finite number, got {short_repr(value)}")
         if gt is not None and not x > gt:
-            self.fail(p, f"must be > {gt:g}{why}, got {_short(value)}")
+            self.fail(p, f"must be > {gt:g}{why}, got {short_repr(value)}")
         if ge is not None and not x >= ge:
-            self.fail(p, f"must be >= {ge:g}{why}, got {_short(value)}")
+            self.fail(p, f"must be >= {ge:g}{why}, got {short_repr(value)}")
         if le is not None and not x <= le:
-            self.fail(p, f"must be <= {le:g}{why}, got {_short(value)}")
+            self.fail(p, f"must be <= {le:g}{why}, got {short_repr(value)}")
         return x
 
     def integer(
@@ -525,9 +526,9 @@ class _Validator:
         if isinstance(value, bool) or not isinstance(value, int):
             self.fail(p, f"expected an integer, got {_describe(value)}")
         if ge is not None and value < ge:
-            self.fail(p, f"must be >= {ge}{why}, got {_short(value)}")
+            self.fail(p, f"must be >= {ge}{why}, got {short_repr(value)}")
         if le is not None and value > le:
-            self.fail(p, f"must be <= {le}{why}, got {_short(value)}")
+            self.fail(p, f"must be <= {le}{why}, got {short_repr(value)}")
         return value
 
     def string(self, m: Mapping[str, Any], key: str, path: _Path, default: Any = _MISSING) -> str:
@@ -565,7 +566,7 @@ class _Validator:
         name = self.string(root, "name", ())
         if not _SAFE_NAME.fullmatch(name):
             self.fail(("name",), f"use letters, digits, '.', '_' or '-' (it names output files), "
-                      f"got {_short(name)}")  # fmt: skip
+                      f"got {short_repr(name)}")  # fmt: skip
         if len(name) > MAX_NAME_CHARS:
             self.fail(("name",), f"at most {MAX_NAME_CHARS} characters (it names output files), "
                       f"got {len(name)}")  # fmt: skip
@@ -682,7 +683,7 @@ class _Validator:
         v_min = self.number(m, "v_min_mps", p, gt=0.0, le=MAX_SPEED_MPS, why=_ENCODABLE)
         if v_min < MIN_SPEED_MPS:
             self.fail((*p, "v_min_mps"), f"must be >= {MIN_SPEED_MPS:g}{_FIXED_WING}, "
-                      f"got {_short(v_min)}")  # fmt: skip
+                      f"got {short_repr(v_min)}")  # fmt: skip
         v_max = self.number(m, "v_max_mps", p, gt=0.0, le=MAX_SPEED_MPS, why=_ENCODABLE)
         if not v_max > v_min:
             self.fail((*p, "v_max_mps"), f"must be > v_min_mps ({v_min:g}), got {v_max:g}")
@@ -773,11 +774,11 @@ class _Validator:
                     f"{speed:g} m/s is outside the speed range of type {type_name!r} "
                     f"([{vtype.v_min_mps:g}, {vtype.v_max_mps:g}] m/s)",
                 )
-            altitude = self.number(m, "altitude_m", p, _default_altitude(i), gt=0.0)
+            altitude = self.number(m, "altitude_m", p, default_altitude_m(i), gt=0.0)
             if not MIN_ALTITUDE_M <= altitude <= MAX_ALTITUDE_M:
                 self.fail((*p, "altitude_m"), f"must be {MIN_ALTITUDE_M:g}..{MAX_ALTITUDE_M:g} m"
-                          f"{_FIXED_WING}, got {_short(altitude)}"
-                          + ("" if "altitude_m" in m else _DEFAULT_ALTITUDE))  # fmt: skip
+                          f"{_FIXED_WING}, got {short_repr(altitude)}"
+                          + ("" if "altitude_m" in m else DEFAULT_ALTITUDE_NOTE))  # fmt: skip
             fault_p = self.number(m, "fault_probability", p, 0.0, ge=0.0, le=1.0)
             specs.append(VehicleSpec(vid, type_name, x_m, y_m, heading, speed, altitude, fault_p))
         return tuple(specs)
@@ -840,13 +841,15 @@ class _Validator:
         for key in ("control_period_s", "replan_period_s"):
             if floats[key] < FRAME_S * (1 - 1e-6):
                 self.fail((*path, key), f"must be at least one simulation frame (1/120 s = "
-                          f"{FRAME_S:.6g} s), got {_short(floats[key])}")  # fmt: skip
+                          f"{FRAME_S:.6g} s), got {short_repr(floats[key])}")  # fmt: skip
         limits = {"max_time_s": (MAX_TIME_S, " (one day)"), "loiter_radius_m": (MAX_RADIUS_M, ""),
                   "capture_radius_m": (MAX_RADIUS_M, ""),
                   "simultaneity_tolerance_s": (MAX_TIME_S, " (one day)")}  # fmt: skip
         for key, (limit, note) in limits.items():
             if floats[key] > limit:
-                self.fail((*path, key), f"must be <= {limit:g}{note}, got {_short(floats[key])}")
+                self.fail(
+                    (*path, key), f"must be <= {limit:g}{note}, got {short_repr(floats[key])}"
+                )
         if floats["control_period_s"] > floats["replan_period_s"]:
             self.fail(
                 (*path, "control_period_s"),
@@ -879,57 +882,6 @@ class _Validator:
             time_s = self.number(m, "time_s", p, ge=0.0, le=MAX_TIME_S)
             specs.append(FaultSpec(vid, time_s))
         return tuple(specs)
-
-
-# --------------------------------------------------------------------------- backends
-
-JSBSIM_MARGIN_BELOW_M = 500.0  # below the identified altitude band
-JSBSIM_MARGIN_ABOVE_M = 1500.0  # above it (the default altitudes of 15 vehicles fit)
-JSBSIM_MIN_ALTITUDE_M = 300.0  # the autopilot holds altitude within ~30 m; keep clear of terrain
-
-
-def jsbsim_altitude_limits(airframe: str) -> tuple[float, float] | None:
-    """The altitudes (m) a vehicle of ``airframe`` may start at on JSBSim: the band its
-    configuration was identified over (``altitudes_m`` of ``aircraft/<airframe>.yaml``) widened
-    by :data:`JSBSIM_MARGIN_BELOW_M` below and :data:`JSBSIM_MARGIN_ABOVE_M` above, never below
-    :data:`JSBSIM_MIN_ALTITUDE_M`. None when the file gives no band."""
-    band = [float(a) for a in load_identified(airframe).get("altitudes_m", ()) or ()]
-    if not band:
-        return None
-    low = max(min(band) - JSBSIM_MARGIN_BELOW_M, JSBSIM_MIN_ALTITUDE_M)
-    return low, max(band) + JSBSIM_MARGIN_ABOVE_M
-
-
-def check_backend(scenario: Scenario, backend: str) -> None:
-    """What a valid scenario must also satisfy on ``backend`` (:class:`ScenarioError`
-    otherwise). On JSBSim: the control period is a whole number of 120 Hz frames, and every
-    vehicle starts within its airframe's altitude limits (:func:`jsbsim_altitude_limits`)."""
-    if backend != "jsbsim":
-        return
-    period = scenario.planner.control_period_s
-    frames = period / FRAME_S
-    if abs(frames - round(frames)) > 1e-6 * max(1.0, frames):
-        raise ScenarioError(
-            scenario.source,
-            "planner.control_period_s",
-            f"on jsbsim must be a whole number of 1/120 s frames (e.g. {max(1, round(frames))}"
-            f" frames = {max(1, round(frames)) * FRAME_S:.6g} s), got {_short(period)}",
-        )
-    for i, v in enumerate(scenario.vehicles):
-        airframe = scenario.vehicle_type(v).airframe
-        try:
-            limits = jsbsim_altitude_limits(airframe)
-        except AirframeError:
-            continue  # reported by the airframe checks
-        if limits is not None and not limits[0] <= v.altitude_m <= limits[1]:
-            raise ScenarioError(
-                scenario.source,
-                f"vehicles[{i}].altitude_m",
-                f"on jsbsim must be {limits[0]:g}..{limits[1]:g} m (aircraft/{airframe}.yaml's "
-                f"identified band, {JSBSIM_MARGIN_BELOW_M:g} m below to "
-                f"{JSBSIM_MARGIN_ABOVE_M:g} m above it), got {_short(v.altitude_m)}"
-                + (_DEFAULT_ALTITUDE if v.altitude_m == _default_altitude(i) else ""),
-            )
 
 
 # --------------------------------------------------------------------------- public API

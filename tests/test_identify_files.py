@@ -10,9 +10,10 @@ from pathlib import Path
 import pytest
 
 from sitl_bridge import airframes
-from sitl_bridge.airframes import altitude_warnings, load_identified, user_aircraft_dir
+from sitl_bridge.airframes import load_identified, user_aircraft_dir
 from sitl_bridge.scenario import parse_scenario
 from sitl_bridge.scenario_gen import altitudes_m, random_scenario
+from sitl_bridge.world.backends import altitude_warnings
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -146,9 +146,9 @@ def test_jsbsim_bounds_altitudes_to_the_band_and_periods_to_whole_frames(tmp_pat
     _one_error_line(proc, f"{path}: {key}: on jsbsim must be")
     assert not out.exists()
     # the same file is valid on the kinematic backend (model (1) is planar)
-    from sitl_bridge.scenario import check_backend
+    from sitl_bridge.world.backends import check_scenario
 
-    check_backend(load_scenario(path), "kinematic")
+    check_scenario(load_scenario(path), "kinematic")
 
 
 def test_jsbsim_advance_always_advances_time():

@@ -14,13 +14,13 @@ from collections.abc import Sequence
 from typing import Any
 
 from planners.records import Setpoint, Telemetry
-from sitl_bridge.airframes import planning_types
 from sitl_bridge.frames import FlatEarth
 from sitl_bridge.mavlink.codec import PLANNER_SYSID, TlogWriter, wait_readable
 from sitl_bridge.mavlink.ground import GroundStation
 from sitl_bridge.mavlink.impair import Impairment, ImpairSpec
 from sitl_bridge.mavlink.signing import Signing
 from sitl_bridge.mavlink.vehicle import VehicleServer
+from sitl_bridge.world.backends import planning_types
 from sitl_bridge.world.world import World
 
 LOCKSTEP_TIMEOUT_S = 5.0  # wall time to wait for a datagram in lockstep before giving up

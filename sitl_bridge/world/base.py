@@ -4,7 +4,15 @@ A backend owns the simulated aircraft and nothing else: no planner, no sockets, 
 The world (:mod:`sitl_bridge.world.world`) drives it: ``reset`` once, then repeatedly ``apply``
 setpoints, ``advance`` simulated time (which returns every frame's ground-truth positions, for
 the referee) and read ``truth``; ``fail`` makes a vehicle inactive (it stops answering
-commands). :func:`check_backend` is the conformance check every backend passes."""
+commands). :func:`check_backend` is the conformance check every backend passes.
+
+A backend also owns its capabilities, so that nothing compares backend names: what a scenario
+must satisfy to fly on it (``check``, ``warnings``), and the envelope its planners plan in and
+its setpoints are clamped to (``planning_types`` of a scenario; on a backend made for a
+scenario, ``envelope()`` and ``planning_type(vehicle)``). :class:`ScenarioBound` gives those
+two from ``planning_types``; :mod:`sitl_bridge.world.backends` is the one registry of backends
+by name (a new backend is one module and one line there). :func:`check_capabilities` is the
+conformance check of the capabilities, :func:`check_envelope` of the clamp."""
 
 from __future__ import annotations
 
@@ -17,6 +25,7 @@ import numpy as np
 
 from planners.model import VehicleType
 from planners.records import Setpoint, Telemetry
+from sitl_bridge.scenario import Scenario, ScenarioError
 
 
 @dataclass(frozen=True)
@@ -73,6 +82,37 @@ class VehicleTruth:
 
 class Backend(Protocol):
     name: str
+    default_link: str  # the link a run on this backend takes when none is given
+
+    # ---------------------------------------------------------------- capabilities
+    @classmethod
+    def for_scenario(cls, scenario: Scenario) -> Backend:
+        """A backend made for ``scenario`` (its origin, its vehicles' envelopes)."""
+
+    @staticmethod
+    def check(scenario: Scenario) -> None:
+        """What a valid scenario must also satisfy on this backend (:class:`ScenarioError`,
+        ``FILE: key.path: reason``, otherwise)."""
+
+    @staticmethod
+    def warnings(scenario: Scenario) -> list[str]:
+        """One line per thing worth knowing before flying ``scenario`` here (it flies)."""
+
+    @staticmethod
+    def planning_types(scenario: Scenario) -> dict[int, VehicleType]:
+        """The vehicle type (model (1) envelope: speed range, turn rate, lags) each vehicle's
+        planner plans in on this backend, by vehicle id; setpoints are clamped to it."""
+
+    def bind(self, scenario: Scenario) -> Backend:
+        """This backend, made for ``scenario`` if it was made without one; returns itself."""
+
+    def envelope(self) -> dict[int, VehicleType]:
+        """``planning_types`` of the scenario this backend was made for."""
+
+    def planning_type(self, vehicle: int) -> VehicleType:
+        """``envelope()[vehicle]``."""
+
+    # ---------------------------------------------------------------- simulation
 
     def reset(self, vehicles: Sequence[VehicleInit]) -> None:
         """Place the vehicles at their initial conditions; simulated time becomes 0."""
@@ -105,6 +145,86 @@ class Backend(Protocol):
     @property
     def frame_s(self) -> float:
         """The simulation step: ``advance`` moves time by whole frames."""
+
+
+class ScenarioBound:
+    """``bind``, ``envelope`` and ``planning_type`` of a backend from its ``planning_types``
+    and the scenario it was made for (``self.scenario``; ``None``: not made for one yet)."""
+
+    scenario: Scenario | None = None
+    _envelope: dict[int, VehicleType] | None = None
+
+    @staticmethod
+    def planning_types(scenario: Scenario) -> dict[int, VehicleType]:
+        raise NotImplementedError
+
+    def bind(self, scenario: Scenario) -> ScenarioBound:
+        if self.scenario is not scenario:
+            self.scenario = scenario
+            self._envelope = None
+        return self
+
+    def envelope(self) -> dict[int, VehicleType]:
+        if self.scenario is None:
+            raise RuntimeError(
+                f"{type(self).__name__} was made without a scenario: make it with "
+                "for_scenario(scenario) or bind(scenario) before asking for its envelope"
+            )
+        if self._envelope is None:
+            self._envelope = type(self).planning_types(self.scenario)
+        return dict(self._envelope)
+
+    def planning_type(self, vehicle: int) -> VehicleType:
+        env = self.envelope()
+        if vehicle not in env:
+            raise KeyError(f"no vehicle {vehicle} in the scenario (vehicles: {sorted(env)})")
+        return env[vehicle]
+
+
+def check_capabilities(cls: type[Backend], scenario: Scenario) -> None:
+    """Conformance check of a backend's capabilities on ``scenario`` (which the backend must
+    accept): raises ``AssertionError`` naming the broken rule. Flies nothing."""
+    for attr in ("name", "default_link"):
+        if not isinstance(getattr(cls, attr, None), str):
+            raise AssertionError(f"{cls.__name__}.{attr} is not a string")
+    if cls.default_link not in ("direct", "mavlink"):
+        raise AssertionError(f"default_link {cls.default_link!r} is not a link")
+    try:
+        result = cls.check(scenario)
+    except ScenarioError as exc:
+        raise AssertionError(f"check() refused the scenario given: {exc}") from None
+    if result is not None:
+        raise AssertionError("check() returns nothing (it raises ScenarioError)")
+    lines = cls.warnings(scenario)
+    if not isinstance(lines, list) or not all(isinstance(x, str) and x for x in lines):
+        raise AssertionError("warnings() is not a list of lines")
+    types = cls.planning_types(scenario)
+    ids = [v.id for v in scenario.vehicles]
+    if list(types) != ids:
+        raise AssertionError("planning_types() is not one type per vehicle, in scenario order")
+    for v in scenario.vehicles:
+        vt = types[v.id]
+        if not isinstance(vt, VehicleType):
+            raise AssertionError(f"vehicle {v.id}: planning type is not a VehicleType")
+        if not 0.0 < vt.v_min_mps < vt.v_max_mps or not vt.turn_rate_max_dps > 0.0:
+            raise AssertionError(f"vehicle {v.id}: planning type {vt} is not an envelope")
+        if not (vt.alpha_theta > 0.0 and vt.alpha_v > 0.0):
+            raise AssertionError(f"vehicle {v.id}: planning type {vt} has no lags")
+        if vt.airframe != scenario.vehicle_type(v).airframe:
+            raise AssertionError(f"vehicle {v.id}: planning type flies another airframe")
+    backend = cls.for_scenario(scenario)
+    if backend.name != cls.name or backend.scenario is not scenario:  # type: ignore[attr-defined]
+        raise AssertionError("for_scenario() did not make a backend for the scenario")
+    if backend.envelope() != types:
+        raise AssertionError("envelope() is not planning_types() of its scenario")
+    if any(backend.planning_type(i) != types[i] for i in ids):
+        raise AssertionError("planning_type(vehicle) is not envelope()[vehicle]")
+    env = backend.envelope()
+    env.clear()  # a copy: the caller cannot change the backend's envelope
+    if backend.envelope() != types:
+        raise AssertionError("envelope() hands out its own dictionary")
+    if cls().bind(scenario).envelope() != types:  # type: ignore[call-arg]
+        raise AssertionError("bind(scenario) does not give the scenario's envelope")
 
 
 def check_backend(backend: Backend, vehicles: Sequence[VehicleInit]) -> None:
@@ -158,3 +278,23 @@ def check_backend(backend: Backend, vehicles: Sequence[VehicleInit]) -> None:
     if backend.truth()[0].active:
         raise AssertionError("a failed vehicle is still active")
     backend.apply([Setpoint(turn.vehicle, turn.heading_deg, turn.speed_mps, turn.altitude_m)])
+
+
+def check_envelope(backend: Backend, vehicles: Sequence[VehicleInit], hold_s: float = 20.0) -> None:
+    """Conformance check of the clamp: a backend made for a scenario (``vehicles`` its starts)
+    holds every vehicle's speed within its ``envelope()`` (2 % margin) however far outside it
+    the setpoints ask; raises ``AssertionError`` naming the vehicle. Flies ``2 * hold_s``."""
+    env = backend.envelope()
+    backend.reset(vehicles)
+    for factor, bound in ((3.0, "v_max_mps"), (0.3, "v_min_mps")):
+        backend.apply([Setpoint(v.vehicle, v.heading_deg, factor * getattr(env[v.vehicle], bound),
+                                v.altitude_m) for v in vehicles])  # fmt: skip
+        backend.advance(hold_s)
+        for t in backend.truth():
+            vt = env[t.vehicle]
+            if not 0.98 * vt.v_min_mps <= t.airspeed_mps <= 1.02 * vt.v_max_mps:
+                raise AssertionError(
+                    f"vehicle {t.vehicle} flies {t.airspeed_mps:.1f} m/s after {hold_s:g} s of a "
+                    f"{factor:g} x {bound} setpoint, outside its envelope "
+                    f"[{vt.v_min_mps:g}, {vt.v_max_mps:g}] m/s"
+                )

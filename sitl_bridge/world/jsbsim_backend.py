@@ -11,27 +11,75 @@ Configuration. The autopilot follows model (1) as a reference model (see
 ``aircraft/<airframe>.yaml`` of each vehicle's type (section ``reference_model``, written by
 ``sitl-bridge identify``), so every vehicle flies exactly the configuration that was identified.
 :func:`~sitl_bridge.airframes.identified_vehicle_type` gives the identified model (1) parameters
-as a :class:`~planners.model.VehicleType` for planners flying this backend."""
+as a :class:`~planners.model.VehicleType` for planners flying this backend.
+
+Capabilities (:mod:`sitl_bridge.world.base`): planners fly the envelope identified for each
+vehicle's airframe over the altitude band its type flies at (:meth:`JSBSimBackend.planning_types`);
+a scenario must start its vehicles within their airframe's altitude limits and have a control
+period of whole frames (:meth:`JSBSimBackend.check`). ``jsbsim`` itself is imported only when an
+aircraft is made, so the planner side can ask for the envelope without loading it."""
 
 from __future__ import annotations
 
 import math
 import os
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
-import jsbsim
 import numpy as np
 
+from planners.model import BUILTIN_TYPES, VehicleType
 from planners.records import Setpoint, Telemetry
-from sitl_bridge.airframes import AirframeError, identified_vehicle_type, load_identified
+from sitl_bridge.airframes import (
+    AirframeError,
+    describe_path,
+    identified_vehicle_type,
+    load_identified,
+    user_aircraft_dir,
+)
 from sitl_bridge.frames import FlatEarth
+from sitl_bridge.scenario import (
+    DEFAULT_ALTITUDE_NOTE,
+    FRAME_S,
+    Scenario,
+    ScenarioError,
+    default_altitude_m,
+    short_repr,
+)
 from sitl_bridge.world.autopilot import FT, AutopilotGains, F16Autopilot, ReferenceModel
-from sitl_bridge.world.base import VehicleInit, VehicleTruth
+from sitl_bridge.world.base import ScenarioBound, VehicleInit, VehicleTruth
 
-__all__ = ["JSBSimBackend", "identified_vehicle_type", "load_fuel_lbs", "load_reference"]
+if TYPE_CHECKING:
+    import jsbsim
+
+__all__ = [
+    "JSBSIM_MARGIN_ABOVE_M",
+    "JSBSIM_MARGIN_BELOW_M",
+    "JSBSIM_MIN_ALTITUDE_M",
+    "JSBSimBackend",
+    "altitude_limits",
+    "identified_vehicle_type",
+    "load_fuel_lbs",
+    "load_reference",
+]
 
 RATE_HZ = 120
 FUEL_EMPTY_LBS = 5.0  # below this the engine is about to starve: the vehicle is lost
+JSBSIM_MARGIN_BELOW_M = 500.0  # below the identified altitude band
+JSBSIM_MARGIN_ABOVE_M = 1500.0  # above it (the default altitudes of 15 vehicles fit)
+JSBSIM_MIN_ALTITUDE_M = 300.0  # the autopilot holds altitude within ~30 m; keep clear of terrain
+
+
+def altitude_limits(airframe: str) -> tuple[float, float] | None:
+    """The altitudes (m) a vehicle of ``airframe`` may start at on JSBSim: the band its
+    configuration was identified over (``altitudes_m`` of ``aircraft/<airframe>.yaml``) widened
+    by :data:`JSBSIM_MARGIN_BELOW_M` below and :data:`JSBSIM_MARGIN_ABOVE_M` above, never below
+    :data:`JSBSIM_MIN_ALTITUDE_M`. None when the file gives no band."""
+    band = [float(a) for a in load_identified(airframe).get("altitudes_m", ()) or ()]
+    if not band:
+        return None
+    low = max(min(band) - JSBSIM_MARGIN_BELOW_M, JSBSIM_MIN_ALTITUDE_M)
+    return low, max(band) + JSBSIM_MARGIN_ABOVE_M
 
 
 def load_reference(config: str = "f16") -> ReferenceModel:
@@ -68,6 +116,8 @@ def load_fuel_lbs(config: str = "f16") -> float | None:
 def new_f16(root_dir: str | None = None) -> jsbsim.FGFDMExec:
     """A headless FGFDMExec with the wheel's F-16 loaded, 120 Hz."""
     os.environ.setdefault("JSBSIM_DEBUG", "0")  # no start-up banner
+    import jsbsim  # here: the capabilities above do not need it
+
     fdm = jsbsim.FGFDMExec(root_dir or jsbsim.get_default_root_dir())
     fdm.set_debug_level(0)
     fdm.load_model("f16")
@@ -104,6 +154,8 @@ def init_f16(
     fdm.get_propulsion().init_running(-1)
     fdm["fcs/throttle-cmd-norm"] = 0.2
     fdm["fcs/fbw-override"] = 1.0
+    import jsbsim
+
     try:
         fdm["simulation/do_simple_trim"] = 1  # longitudinal trim: alpha, pitch trim, throttle
     except jsbsim.TrimFailureError:
@@ -147,7 +199,7 @@ class _Vehicle:
         self.fuel0_lbs = max(self.nodes[6].get_double_value(), 1e-9)
 
 
-class JSBSimBackend:
+class JSBSimBackend(ScenarioBound):
     """The Backend protocol (:mod:`sitl_bridge.world.base`) over JSBSim F-16s.
 
     Each vehicle flies the identified configuration named by its type's ``airframe``
@@ -157,6 +209,7 @@ class JSBSimBackend:
     setpoints are clipped to the vehicle's reference speed range."""
 
     name = "jsbsim"
+    default_link = "mavlink"  # the project's purpose: real aircraft behind a real link
 
     def __init__(
         self,
@@ -166,7 +219,9 @@ class JSBSimBackend:
         reference: ReferenceModel | None = None,
         fuel_lbs: float | None = None,
         root_dir: str | None = None,
+        scenario: Scenario | None = None,
     ) -> None:
+        self.scenario = scenario
         self.frame = FlatEarth(origin_lat_deg, origin_lon_deg)
         self.gains = gains or AutopilotGains()
         self.reference = reference
@@ -175,6 +230,87 @@ class JSBSimBackend:
         self._vehicles: list[_Vehicle] = []
         self._by_id: dict[int, _Vehicle] = {}
         self._frames = 0
+
+    # ------------------------------------------------------------------ capabilities
+    @classmethod
+    def for_scenario(cls, scenario: Scenario) -> JSBSimBackend:
+        return cls(scenario.origin.lat_deg, scenario.origin.lon_deg, scenario=scenario)
+
+    @staticmethod
+    def check(scenario: Scenario) -> None:
+        """The control period is a whole number of 120 Hz frames, and every vehicle starts
+        within its airframe's altitude limits (:func:`altitude_limits`)."""
+        period = scenario.planner.control_period_s
+        frames = period / FRAME_S
+        if abs(frames - round(frames)) > 1e-6 * max(1.0, frames):
+            raise ScenarioError(
+                scenario.source,
+                "planner.control_period_s",
+                f"on jsbsim must be a whole number of 1/120 s frames (e.g. "
+                f"{max(1, round(frames))} frames = {max(1, round(frames)) * FRAME_S:.6g} s), "
+                f"got {short_repr(period)}",
+            )
+        for i, v in enumerate(scenario.vehicles):
+            airframe = scenario.vehicle_type(v).airframe
+            try:
+                limits = altitude_limits(airframe)
+            except AirframeError:
+                continue  # reported by the airframe checks
+            if limits is not None and not limits[0] <= v.altitude_m <= limits[1]:
+                raise ScenarioError(
+                    scenario.source,
+                    f"vehicles[{i}].altitude_m",
+                    f"on jsbsim must be {limits[0]:g}..{limits[1]:g} m (aircraft/{airframe}"
+                    f".yaml's identified band, {JSBSIM_MARGIN_BELOW_M:g} m below to "
+                    f"{JSBSIM_MARGIN_ABOVE_M:g} m above it), got {short_repr(v.altitude_m)}"
+                    + (DEFAULT_ALTITUDE_NOTE if v.altitude_m == default_altitude_m(i) else ""),
+                )
+
+    @staticmethod
+    def warnings(scenario: Scenario) -> list[str]:
+        """One line per airframe configuration some of whose vehicles fly outside the altitude
+        band it was identified over (its envelope is extrapolated there)."""
+        out: dict[str, list[tuple[int, float]]] = {}
+        for v in scenario.vehicles:
+            out.setdefault(scenario.vehicle_type(v).airframe, []).append((v.id, v.altitude_m))
+        lines = []
+        for airframe, vehicles in sorted(out.items()):
+            band = [float(a) for a in load_identified(airframe).get("altitudes_m", ())]
+            if not band:
+                continue
+            lo, hi = min(band), max(band)
+            outside = [(i, h) for i, h in vehicles if not lo - 50.0 <= h <= hi + 50.0]
+            if outside:
+                ids = ", ".join(str(i) for i, _ in outside)
+                alts = [h for _, h in outside]
+                lines.append(
+                    f"vehicles {ids} fly at {min(alts):g}-{max(alts):g} m, outside the "
+                    f"{lo:g}-{hi:g} m band {describe_path(airframe)} was identified over (its "
+                    f"turn envelope is extrapolated there); to identify it there (written to "
+                    f"{user_aircraft_dir()}, which the backend reads first): sitl-bridge "
+                    f"identify f16 --altitudes ... --out "
+                    f"{user_aircraft_dir() / (airframe + '.yaml')}"
+                )
+        return lines
+
+    @staticmethod
+    def planning_types(scenario: Scenario) -> dict[int, VehicleType]:
+        """The envelope identified for the vehicle's airframe (``aircraft/<airframe>.yaml``) over
+        the altitude band the vehicles of its type fly at, unless the scenario file gives that
+        type's values (then they are what it asks for)."""
+        bands: dict[str, tuple[float, float]] = {}
+        for v in scenario.vehicles:
+            lo, hi = bands.get(v.type, (v.altitude_m, v.altitude_m))
+            bands[v.type] = (min(lo, v.altitude_m), max(hi, v.altitude_m))
+        types: dict[int, VehicleType] = {}
+        for v in scenario.vehicles:
+            vt = scenario.vehicle_type(v)
+            if BUILTIN_TYPES.get(vt.name) == vt:
+                vt = identified_vehicle_type(vt.airframe, band_m=bands[v.type])
+            elif v.type in scenario.identified_types:
+                vt = identified_vehicle_type(vt.airframe, vt.name, band_m=bands[v.type])
+            types[v.id] = vt
+        return types
 
     def configuration(self, airframe: str) -> tuple[ReferenceModel, float | None]:
         """The reference model and fuel load (per internal tank) a vehicle of ``airframe``

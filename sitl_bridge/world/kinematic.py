@@ -13,20 +13,41 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from planners.model import compass_deg_to_theta, model1_rates, theta_to_compass_deg
+from planners.model import VehicleType, compass_deg_to_theta, model1_rates, theta_to_compass_deg
 from planners.records import Setpoint, Telemetry
-from sitl_bridge.world.base import VehicleInit, VehicleTruth
+from sitl_bridge.scenario import Scenario
+from sitl_bridge.world.base import ScenarioBound, VehicleInit, VehicleTruth
 
 MAX_SUBSTEP_S = 0.025
 GRAVITY_MPS2 = 9.80665
 
 
-class KinematicBackend:
+class KinematicBackend(ScenarioBound):
     name = "kinematic"
+    default_link = "direct"  # model (1) in process: nothing to send over a link by default
 
-    def __init__(self) -> None:
+    def __init__(self, scenario: Scenario | None = None) -> None:
+        self.scenario = scenario
         self._ids: list[int] = []
         self._t = 0.0
+
+    # ------------------------------------------------------------------ capabilities
+    @classmethod
+    def for_scenario(cls, scenario: Scenario) -> KinematicBackend:
+        return cls(scenario)
+
+    @staticmethod
+    def check(scenario: Scenario) -> None:
+        """Every valid scenario flies on model (1)."""
+
+    @staticmethod
+    def warnings(scenario: Scenario) -> list[str]:
+        return []
+
+    @staticmethod
+    def planning_types(scenario: Scenario) -> dict[int, VehicleType]:
+        """The scenario's own types: the backend integrates exactly the model they describe."""
+        return {v.id: scenario.vehicle_type(v) for v in scenario.vehicles}
 
     def reset(self, vehicles: Sequence[VehicleInit]) -> None:
         self._ids = [v.vehicle for v in vehicles]

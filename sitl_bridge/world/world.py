@@ -26,10 +26,11 @@ from planners import guidance
 from planners.model import State, compass_deg_to_theta, theta_to_compass_deg
 from planners.records import Setpoint
 from sitl_bridge.scenario import Scenario
+from sitl_bridge.world.backends import BACKENDS, make_backend
 from sitl_bridge.world.base import Backend, VehicleInit, VehicleTruth
 from sitl_bridge.world.referee import Pass, Referee, RefereeRules
 
-BACKENDS = ("kinematic", "jsbsim")
+__all__ = ["BACKENDS", "Fault", "Takeover", "World", "make_backend", "starts"]
 
 
 @dataclass(frozen=True)
@@ -54,20 +55,6 @@ class Fault:
     cause: str  # scheduled | arrival | backend
 
 
-def make_backend(name: str, scenario: Scenario) -> Backend:
-    if name == "kinematic":
-        from sitl_bridge.world.kinematic import KinematicBackend
-
-        return KinematicBackend()
-    if name == "jsbsim":
-        from sitl_bridge.world.jsbsim_backend import JSBSimBackend
-
-        return JSBSimBackend(
-            origin_lat_deg=scenario.origin.lat_deg, origin_lon_deg=scenario.origin.lon_deg
-        )
-    raise ValueError(f"unknown backend {name!r}; choose from {BACKENDS}")
-
-
 def starts(scenario: Scenario) -> tuple[VehicleInit, ...]:
     return tuple(
         VehicleInit(v.id, scenario.vehicle_type(v), v.x_m, v.y_m, v.heading_deg, v.speed_mps,
@@ -86,7 +73,9 @@ class World:
         on_fault: Callable[[Fault], None] | None = None,
     ) -> None:
         self.scenario = scenario
-        self.backend = make_backend(backend, scenario) if isinstance(backend, str) else backend
+        self.backend = (
+            make_backend(backend, scenario) if isinstance(backend, str) else backend.bind(scenario)
+        )
         self.name = self.backend.name
         self.starts = starts(scenario)
         self.backend.reset(self.starts)
