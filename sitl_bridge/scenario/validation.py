@@ -40,16 +40,7 @@ from sitl_bridge.scenario.limits import (
     MAX_AREA_LAT_DEG,
     MAX_DISTANCE_M,
     MAX_LEAD_DEG,
-    MAX_N_P,
     MAX_NAME_CHARS,
-    MAX_ORIGIN_ALT_M,
-    MAX_P,
-    MAX_RADIUS_M,
-    MAX_SEED,
-    MAX_SPEED_MPS,
-    MAX_SYSTEM_ID,
-    MAX_TIME_S,
-    MAX_TURN_RATE_DPS,
     MIN_ALTITUDE_M,
     MIN_MERIDIAN_RADIUS_M,
     MIN_SPEED_MPS,
@@ -64,13 +55,10 @@ from sitl_bridge.scenario.records import (
     VehicleSpec,
     area_radius_m,
 )
+from sitl_bridge.scenario.schema import FIXED_WING, NO_DEFAULT, allowed, required
+from sitl_bridge.scenario.schema import key as schema_key
 from sitl_bridge.scenario.strict_yaml import load_yaml
 
-_FIXED_WING = " (what a fixed-wing aircraft flies)"
-_ENCODABLE = (" (what a fixed-wing aircraft flies, and MAVLink's GLOBAL_POSITION_INT velocity, "
-              "int16 cm/s, can carry with room for overshoot)")  # fmt: skip
-_WITHIN = f" (within {MAX_DISTANCE_M / 1000:g} km of the origin)"
-_TARGET_IDS = f" (target ids share the 1..{MAX_SYSTEM_ID} range of MAVLink ids, as vehicle ids do)"
 _SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
 
 
@@ -195,35 +183,40 @@ class Validator:
             self.fail(p, "must be a non-empty string")
         return value
 
+    def keys(
+        self, value: Any, path: KeyPath, section: str, what: str = "a mapping"
+    ) -> Mapping[str, Any]:
+        """``value`` as a mapping of the keys :mod:`~sitl_bridge.scenario.schema` allows and
+        requires in ``section``."""
+        return self.mapping(value, path, allowed(section), required(section), what)
+
+    def read(self, m: Mapping[str, Any], section: str, name: str, path: KeyPath,
+             default: Any = _MISSING) -> Any:  # fmt: skip
+        """The value of key ``name`` of ``section`` (a number, integer or string), read with
+        the schema's default (unless ``default`` is given) and bounds."""
+        k = schema_key(section, name)
+        if default is _MISSING and not k.required and k.default is not NO_DEFAULT:
+            default = k.default
+        if k.kind == "number":
+            return self.number(m, name, path, default, **k.bounds)
+        if k.kind == "integer":
+            return self.integer(m, name, path, default, **k.bounds)
+        return self.string(m, name, path, default)
+
     # ---------------------------------------------------------------- sections
 
     def scenario(self, doc: Any) -> Scenario:
         if doc is None:
             self.fail((), "the document is empty; expected a mapping with a scenario")
-        root = self.mapping(
-            doc,
-            (),
-            (
-                "name",
-                "seed",
-                "origin",
-                "vehicle_types",
-                "vehicles",
-                "targets",
-                "planner",
-                "faults",
-            ),
-            required=("name", "vehicles", "targets"),
-            what="a mapping at the top of the document",
-        )
-        name = self.string(root, "name", ())
+        root = self.keys(doc, (), "root", what="a mapping at the top of the document")
+        name = self.read(root, "root", "name", ())
         if not _SAFE_NAME.fullmatch(name):
             self.fail(("name",), f"use letters, digits, '.', '_' or '-' (it names output files), "
                       f"got {short_repr(name)}")  # fmt: skip
         if len(name) > MAX_NAME_CHARS:
             self.fail(("name",), f"at most {MAX_NAME_CHARS} characters (it names output files), "
                       f"got {len(name)}")  # fmt: skip
-        seed = self.integer(root, "seed", (), 0, ge=0, le=MAX_SEED)
+        seed = self.read(root, "root", "seed", ())
         origin = self.origin(root.get("origin"))
         types = self.vehicle_types(root.get("vehicle_types"))
         vehicles = self.vehicles(root.get("vehicles"), types)
@@ -263,12 +256,8 @@ class Validator:
         path: KeyPath = ("origin",)
         if value is None:
             return Origin()
-        m = self.mapping(value, path, ("lat_deg", "lon_deg", "alt_m"), ("lat_deg", "lon_deg"))
-        return Origin(
-            lat_deg=self.number(m, "lat_deg", path, ge=-90.0, le=90.0),
-            lon_deg=self.number(m, "lon_deg", path, ge=-180.0, le=180.0),
-            alt_m=self.number(m, "alt_m", path, 0.0, ge=-500.0, le=MAX_ORIGIN_ALT_M),
-        )
+        m = self.keys(value, path, "origin")
+        return Origin(**{k: self.read(m, "origin", k, path) for k in allowed("origin")})
 
     def vehicle_types(self, value: Any) -> FrozenMapping:
         path: KeyPath = ("vehicle_types",)
@@ -277,7 +266,6 @@ class Validator:
             return FrozenMapping(types)
         if not isinstance(value, Mapping):
             self.fail(path, f"expected a mapping of type names to types, got {describe(value)}")
-        keys = ("alpha_theta", "alpha_v", "v_min_mps", "v_max_mps", "turn_rate_max_dps")
         for name, entry in value.items():
             if not isinstance(name, str) or not name.strip():
                 self.fail((*path, str(name)), "a type name must be a non-empty string")
@@ -301,10 +289,10 @@ class Validator:
             self.identified.discard(name)
             if isinstance(entry, Mapping) and "identified" in entry:
                 # a type identified over MAVLink (sitl-bridge identify --connect): its file
-                m = self.mapping(entry, p, ("identified",), ("identified",))
+                m = self.mapping(entry, p, ("identified",), ("identified",))  # alone
                 types[name] = self.identified_type(name, m["identified"], (*p, "identified"))
                 continue
-            m = self.mapping(entry, p, (*keys, "airframe", "identified"), keys)
+            m = self.keys(entry, p, "vehicle_type")
             types[name] = self.explicit_type(name, m, p)
         return FrozenMapping(types)
 
@@ -331,18 +319,16 @@ class Validator:
     def explicit_type(self, name: str, m: Mapping[str, Any], p: KeyPath) -> VehicleType:
         """A vehicle type whose model (1) parameters are written out in ``m``."""
         # Lags faster than 0.05 s are not modelled: the kinematic backend steps at 25 ms.
-        alpha_theta = self.number(m, "alpha_theta", p, gt=0.0, le=MAX_ALPHA)
-        alpha_v = self.number(m, "alpha_v", p, gt=0.0, le=MAX_ALPHA)
-        v_min = self.number(m, "v_min_mps", p, gt=0.0, le=MAX_SPEED_MPS, why=_ENCODABLE)
+        alpha_theta = self.read(m, "vehicle_type", "alpha_theta", p)
+        alpha_v = self.read(m, "vehicle_type", "alpha_v", p)
+        v_min = self.read(m, "vehicle_type", "v_min_mps", p)
         if v_min < MIN_SPEED_MPS:
-            self.fail((*p, "v_min_mps"), f"must be >= {MIN_SPEED_MPS:g}{_FIXED_WING}, "
+            self.fail((*p, "v_min_mps"), f"must be >= {MIN_SPEED_MPS:g}{FIXED_WING}, "
                       f"got {short_repr(v_min)}")  # fmt: skip
-        v_max = self.number(m, "v_max_mps", p, gt=0.0, le=MAX_SPEED_MPS, why=_ENCODABLE)
+        v_max = self.read(m, "vehicle_type", "v_max_mps", p)
         if not v_max > v_min:
             self.fail((*p, "v_max_mps"), f"must be > v_min_mps ({v_min:g}), got {v_max:g}")
-        turn_rate = self.number(
-            m, "turn_rate_max_dps", p, gt=0.0, le=MAX_TURN_RATE_DPS, why=_FIXED_WING
-        )
+        turn_rate = self.read(m, "vehicle_type", "turn_rate_max_dps", p)
         # theta_bar leads theta by rate / alpha_theta: past 90 deg a heading command would
         # wrap round the compass and turn the vehicle the wrong way.
         if turn_rate / alpha_theta >= MAX_LEAD_DEG:
@@ -356,7 +342,7 @@ class Validator:
 
     def airframe(self, m: Mapping[str, Any], p: KeyPath) -> str:
         """An identified airframe configuration (``aircraft/<name>.yaml``), default ``f16``."""
-        airframe = self.string(m, "airframe", p, "f16")
+        airframe = self.read(m, "vehicle_type", "airframe", p)
         known = configurations()
         if airframe not in known:
             self.fail(
@@ -370,10 +356,10 @@ class Validator:
             self.fail((*p, "airframe"), str(exc))
         return airframe
 
-    def position(self, m: Mapping[str, Any], p: KeyPath) -> tuple[float, float]:
+    def position(self, m: Mapping[str, Any], p: KeyPath, section: str) -> tuple[float, float]:
         """``x_m`` and ``y_m``, within :data:`MAX_DISTANCE_M` of the origin."""
-        x_m = self.number(m, "x_m", p, ge=-MAX_DISTANCE_M, le=MAX_DISTANCE_M, why=_WITHIN)
-        y_m = self.number(m, "y_m", p, ge=-MAX_DISTANCE_M, le=MAX_DISTANCE_M, why=_WITHIN)
+        x_m = self.read(m, section, "x_m", p)
+        y_m = self.read(m, section, "y_m", p)
         if math.hypot(x_m, y_m) > MAX_DISTANCE_M:
             self.fail((*p, "x_m"), f"({x_m:g}, {y_m:g}) is {math.hypot(x_m, y_m) / 1000:.0f} km "
                       f"from the origin; positions are within {MAX_DISTANCE_M / 1000:g} km of it "
@@ -385,23 +371,12 @@ class Validator:
         items = self.sequence(value, path, "vehicles")
         if not items:
             self.fail(path, "at least one vehicle is required")
-        allowed = (
-            "id",
-            "type",
-            "x_m",
-            "y_m",
-            "heading_deg",
-            "speed_mps",
-            "altitude_m",
-            "fault_probability",
-        )
-        required = ("id", "type", "x_m", "y_m", "heading_deg", "speed_mps")
         first_index: dict[int, int] = {}
         specs = []
         for i, item in enumerate(items):
             p = (*path, i)
-            m = self.mapping(item, p, allowed, required)
-            vid = self.integer(m, "id", p, ge=1, le=MAX_SYSTEM_ID)
+            m = self.keys(item, p, "vehicle")
+            vid = self.read(m, "vehicle", "id", p)
             if vid in first_index:
                 self.fail(
                     (*p, "id"),
@@ -409,30 +384,30 @@ class Validator:
                     "ids are MAVLink system ids and must be unique",
                 )
             first_index[vid] = i
-            type_name = self.string(m, "type", p)
+            type_name = self.read(m, "vehicle", "type", p)
             if type_name not in types:
                 self.fail(
                     (*p, "type"),
                     f"unknown vehicle type {type_name!r} (known: {', '.join(types)})",
                 )
             vtype = types[type_name]
-            x_m, y_m = self.position(m, p)
-            heading = self.number(m, "heading_deg", p) % 360.0
+            x_m, y_m = self.position(m, p, "vehicle")
+            heading = self.read(m, "vehicle", "heading_deg", p) % 360.0
             if heading >= 360.0:  # a tiny negative heading rounds up to 360
                 heading = 0.0
-            speed = self.number(m, "speed_mps", p, gt=0.0)
+            speed = self.read(m, "vehicle", "speed_mps", p)
             if not vtype.v_min_mps <= speed <= vtype.v_max_mps:
                 self.fail(
                     (*p, "speed_mps"),
                     f"{speed:g} m/s is outside the speed range of type {type_name!r} "
                     f"([{vtype.v_min_mps:g}, {vtype.v_max_mps:g}] m/s)",
                 )
-            altitude = self.number(m, "altitude_m", p, default_altitude_m(i), gt=0.0)
+            altitude = self.read(m, "vehicle", "altitude_m", p, default_altitude_m(i))
             if not MIN_ALTITUDE_M <= altitude <= MAX_ALTITUDE_M:
                 self.fail((*p, "altitude_m"), f"must be {MIN_ALTITUDE_M:g}..{MAX_ALTITUDE_M:g} m"
-                          f"{_FIXED_WING}, got {short_repr(altitude)}"
+                          f"{FIXED_WING}, got {short_repr(altitude)}"
                           + ("" if "altitude_m" in m else DEFAULT_ALTITUDE_NOTE))  # fmt: skip
-            fault_p = self.number(m, "fault_probability", p, 0.0, ge=0.0, le=1.0)
+            fault_p = self.read(m, "vehicle", "fault_probability", p)
             specs.append(VehicleSpec(vid, type_name, x_m, y_m, heading, speed, altitude, fault_p))
         return tuple(specs)
 
@@ -445,41 +420,32 @@ class Validator:
         specs = []
         for i, item in enumerate(items):
             p = (*path, i)
-            m = self.mapping(item, p, ("id", "x_m", "y_m", "required"), ("id", "x_m", "y_m"))
-            tid = self.integer(m, "id", p, ge=1, le=MAX_SYSTEM_ID, why=_TARGET_IDS)
+            m = self.keys(item, p, "target")
+            tid = self.read(m, "target", "id", p)
             if tid in first_index:
                 self.fail(
                     (*p, "id"), f"duplicate target id {tid} (also targets[{first_index[tid]}])"
                 )
             first_index[tid] = i
-            x_m, y_m = self.position(m, p)
+            x_m, y_m = self.position(m, p, "target")
             # A target needing more vehicles than the scenario has is valid input: the run
             # lists it among the unengaged targets, with the reason.
-            required = self.integer(m, "required", p, 1, ge=1)
-            specs.append(TargetSpec(tid, x_m, y_m, required))
+            needed = self.read(m, "target", "required", p)
+            specs.append(TargetSpec(tid, x_m, y_m, needed))
         return tuple(specs)
 
     def planner(self, value: Any) -> PlannerConfig:
         path: KeyPath = ("planner",)
-        d = PlannerConfig()
         if value is None:
-            return d
-        positive = (
-            "loiter_radius_m",
-            "capture_radius_m",
-            "simultaneity_tolerance_s",
-            "replan_period_s",
-            "max_time_s",
-            "control_period_s",
-        )
-        m = self.mapping(value, path, ("formulation", "allocation", "n_p", "p", *positive))
-        formulation = self.string(m, "formulation", path, d.formulation)
+            return PlannerConfig()
+        m = self.keys(value, path, "planner")
+        formulation = self.read(m, "planner", "formulation", path)
         if formulation not in FORMULATIONS:
             self.fail(
                 (*path, "formulation"),
                 f"must be one of {', '.join(FORMULATIONS)}, got {formulation!r}",
             )
-        allocation = self.string(m, "allocation", path, d.allocation)
+        allocation = self.read(m, "planner", "allocation", path)
         if allocation not in ALLOCATION_POLICIES:
             hint = difflib.get_close_matches(allocation, ALLOCATION_POLICIES, n=1, cutoff=0.5)
             self.fail(
@@ -488,21 +454,23 @@ class Validator:
                 + (f"; did you mean {hint[0]!r}?" if hint else "")
                 + f" (allowed: {', '.join(ALLOCATION_POLICIES)})",
             )
-        n_p = self.integer(m, "n_p", path, d.n_p, ge=1, le=MAX_N_P)
-        p = self.integer(m, "p", path, d.p, ge=1, le=MAX_P)
-        floats = {k: self.number(m, k, path, getattr(d, k), gt=0.0) for k in positive}
-        for key in ("control_period_s", "replan_period_s"):
-            if floats[key] < FRAME_S * (1 - 1e-6):
-                self.fail((*path, key), f"must be at least one simulation frame (1/120 s = "
-                          f"{FRAME_S:.6g} s), got {short_repr(floats[key])}")  # fmt: skip
-        limits = {"max_time_s": (MAX_TIME_S, " (one day)"), "loiter_radius_m": (MAX_RADIUS_M, ""),
-                  "capture_radius_m": (MAX_RADIUS_M, ""),
-                  "simultaneity_tolerance_s": (MAX_TIME_S, " (one day)")}  # fmt: skip
-        for key, (limit, note) in limits.items():
-            if floats[key] > limit:
-                self.fail(
-                    (*path, key), f"must be <= {limit:g}{note}, got {short_repr(floats[key])}"
-                )
+        n_p = self.read(m, "planner", "n_p", path)
+        p = self.read(m, "planner", "p", path)
+        positive = [k for k in allowed("planner") if schema_key("planner", k).kind == "number"]
+        # every one positive first, then at least a frame, then the upper bounds
+        floats = {
+            k: self.number(m, k, path, schema_key("planner", k).default, gt=0.0) for k in positive
+        }
+        for name in ("control_period_s", "replan_period_s"):
+            if floats[name] < FRAME_S * (1 - 1e-6):
+                self.fail((*path, name), f"must be at least one simulation frame (1/120 s = "
+                          f"{FRAME_S:.6g} s), got {short_repr(floats[name])}")  # fmt: skip
+        for name in ("max_time_s", "loiter_radius_m", "capture_radius_m",
+                     "simultaneity_tolerance_s"):  # fmt: skip
+            limit = schema_key("planner", name).le
+            if limit is not None and floats[name] > limit:
+                self.fail((*path, name), f"must be <= {limit:g}{schema_key('planner', name).why}, "
+                          f"got {short_repr(floats[name])}")  # fmt: skip
         if floats["control_period_s"] > floats["replan_period_s"]:
             self.fail(
                 (*path, "control_period_s"),
@@ -519,8 +487,8 @@ class Validator:
         specs = []
         for i, item in enumerate(items):
             p = (*path, i)
-            m = self.mapping(item, p, ("vehicle", "time_s"), ("vehicle", "time_s"))
-            vid = self.integer(m, "vehicle", p)
+            m = self.keys(item, p, "fault")
+            vid = self.read(m, "fault", "vehicle", p)
             if vid not in ids:
                 self.fail(
                     (*p, "vehicle"),
@@ -532,7 +500,7 @@ class Validator:
                     f"vehicle {vid} already has a fault (faults[{first_index[vid]}])",
                 )
             first_index[vid] = i
-            time_s = self.number(m, "time_s", p, ge=0.0, le=MAX_TIME_S)
+            time_s = self.read(m, "fault", "time_s", p)
             specs.append(FaultSpec(vid, time_s))
         return tuple(specs)
 
