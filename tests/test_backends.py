@@ -6,6 +6,8 @@ nothing outside the registry tells backends apart by their names."""
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -107,3 +109,16 @@ def test_no_module_tells_backends_apart_by_name():
         if pattern.search(line)
     ]
     assert not found, found
+
+
+def test_the_planner_side_learns_the_jsbsim_envelope_without_loading_jsbsim():
+    code = (
+        "import sys; from sitl_bridge.scenario import load_scenario; "
+        "from sitl_bridge.world.backends import planning_types; "
+        "t = planning_types(load_scenario('scenarios/example1.yaml'), 'jsbsim'); "
+        "assert t[1].airframe == 'f16' and t[1].turn_rate_max_dps < 20, t; "
+        "assert 'jsbsim' not in sys.modules, 'jsbsim loaded'"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]

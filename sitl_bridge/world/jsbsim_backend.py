@@ -40,7 +40,6 @@ from sitl_bridge.airframes import (
 from sitl_bridge.frames import FlatEarth
 from sitl_bridge.scenario import (
     DEFAULT_ALTITUDE_NOTE,
-    FRAME_S,
     Scenario,
     ScenarioError,
     default_altitude_m,
@@ -241,13 +240,14 @@ class JSBSimBackend(ScenarioBound):
         """The control period is a whole number of 120 Hz frames, and every vehicle starts
         within its airframe's altitude limits (:func:`altitude_limits`)."""
         period = scenario.planner.control_period_s
-        frames = period / FRAME_S
+        frame_s = 1.0 / RATE_HZ
+        frames = period / frame_s
         if abs(frames - round(frames)) > 1e-6 * max(1.0, frames):
             raise ScenarioError(
                 scenario.source,
                 "planner.control_period_s",
                 f"on jsbsim must be a whole number of 1/120 s frames (e.g. "
-                f"{max(1, round(frames))} frames = {max(1, round(frames)) * FRAME_S:.6g} s), "
+                f"{max(1, round(frames))} frames = {max(1, round(frames)) * frame_s:.6g} s), "
                 f"got {short_repr(period)}",
             )
         for i, v in enumerate(scenario.vehicles):
