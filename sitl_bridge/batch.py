@@ -25,14 +25,16 @@ import numpy as np
 from sitl_bridge.outputs import (
     append_regular,
     check_destination,
+    json_safe,
     lock_directory,
     read_regular,
     write_atomic,
 )
+from sitl_bridge.parallel import ignore_sigint, terminate_pool
 from sitl_bridge.report import summary
 from sitl_bridge.runner import run
 from sitl_bridge.runspec import BatchJob
-from sitl_bridge.safety import ignore_sigint, json_safe, sigints, terminate_pool
+from sitl_bridge.signals import sigints
 
 BATCH_COLUMNS = (
     "scenario", "seed", "backend", "link", "key", "all_engaged", "total_time_s",

@@ -17,20 +17,23 @@ The rules, in one place:
 :func:`append_regular` opens a file for appending (``batch.csv`` as runs finish) under the same
 rules, without blocking on a FIFO. :func:`read_regular` reads a file back the same way.
 :func:`lock_directory` takes an exclusive ``flock`` on a lock file of a directory, so that two
-processes never write into one output directory at once. This module imports only the standard
-library."""
+processes never write into one output directory at once. :func:`check_output_dir` checks,
+before a run flies, that its directory can be made and its files written (leaving nothing
+behind); :func:`json_safe` makes values JSON can carry (no NaN, no infinity). This module
+imports only the standard library."""
 
 from __future__ import annotations
 
 import contextlib
 import errno
 import fcntl
+import math
 import os
 import stat
 import tempfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 _NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
 _CLOEXEC = getattr(os, "O_CLOEXEC", 0)
@@ -301,3 +304,94 @@ def lock_directory(directory: str | os.PathLike[str], what: str = "process") -> 
         yield lock
     finally:
         os.close(fd)  # releases the lock
+
+
+def _strerror(exc: OSError) -> str:
+    return exc.strerror or type(exc).__name__
+
+
+def check_output_dir(out_dir: str | os.PathLike[str], files: Iterable[str] = ()) -> None:
+    """Check that ``out_dir`` can be made (parents too) and that each of ``files`` (names, may
+    hold one ``sub/`` directory level) can be written there, by making the directories and a
+    temporary file of the longest name, then removing what it made. :class:`OutputError` with
+    a one-line reason naming the path otherwise."""
+    text = os.fspath(out_dir)
+    if not text.strip():
+        raise OutputError(0, "must not be empty")
+    out = Path(text)
+    files = list(files)
+    made: list[Path] = []
+    try:
+        _check_output_dir(out, files, made)
+    except OutputError:
+        raise
+    except OSError as exc:  # e.g. a name too long, a loop of links
+        raise OutputError(0, f"cannot use {exc.filename or out}: {_strerror(exc)}") from None
+    finally:
+        for d in reversed(made):
+            with contextlib.suppress(OSError):
+                d.rmdir()
+
+
+def _check_output_dir(out: Path, files: list[str], made: list[Path]) -> None:
+    _make_dirs(out, made)
+    probe_dirs = {out}
+    for name in files:
+        target = out / name
+        probe_dirs.add(target.parent)
+        if target.is_dir():
+            raise OutputError(0, f"{target} is a directory (it would be overwritten)")
+        if target.parent != out:
+            _make_dirs(target.parent, made)
+    for d in sorted(probe_dirs):
+        names = [Path(n).name for n in files if (out / n).parent == d] or ["probe"]
+        longest = max(names, key=len)
+        _probe(d / f".{longest}.tmp")
+
+
+def _make_dirs(path: Path, made: list[Path]) -> None:
+    missing = []
+    p = path
+    while not p.exists():
+        if p.is_symlink():  # a dangling link
+            raise OutputError(0, f"{p} is a broken symbolic link")
+        missing.append(p)
+        if p.parent == p:
+            break
+        p = p.parent
+    if p.exists() and not p.is_dir():
+        raise OutputError(0, f"{p} exists and is not a directory")
+    for d in reversed(missing):
+        try:
+            d.mkdir()
+        except OSError as exc:
+            raise OutputError(0, f"cannot create {d}: {_strerror(exc)}") from None
+        made.append(d)
+
+
+def _probe(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+    except FileExistsError:  # a stale temporary file of ours: writable if replaceable
+        fd = None
+    except OSError as exc:
+        raise OutputError(0, f"cannot write in {path.parent}: {_strerror(exc)}") from None
+    if fd is not None:
+        try:
+            os.write(fd, b"x")
+        except OSError as exc:
+            raise OutputError(0, f"cannot write in {path.parent}: {_strerror(exc)}") from None
+        finally:
+            os.close(fd)
+            path.unlink(missing_ok=True)
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` with every non-finite float replaced by ``None`` (JSON has no NaN)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, Mapping):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    return value

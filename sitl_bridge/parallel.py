@@ -1,5 +1,7 @@
-"""When a process pool pays for a decision's parallel work, and when plain ``map`` is faster
-(issue 9, item 4). Pure: the caller passes the scenario's size and the machine's core count.
+"""Worker processes: when a process pool pays for a decision's parallel work, and when plain
+``map`` is faster (issue 9, item 4; pure: the caller passes the scenario's size and the
+machine's core count), how many workers a command may start, and how a pool's workers are
+started and ended (Ctrl-C is the parent's; it ends them).
 
 A decision's parallel work is step (i) (Problem 1 for every free vehicle-target pair: the
 vectorised closed form, about ``per_pair_s`` a pair, the NLP for the pairs it does not settle)
@@ -11,7 +13,11 @@ than what it costs, with a margin.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import signal
 from dataclasses import dataclass
+from typing import Any
 
 # Measured on the 2-core development machine (kinematic backend, default formulation):
 # step (i) costs about 0.1 ms per vehicle-target pair on one core (bench_planners: 150 pairs in
@@ -70,3 +76,30 @@ def choose_map(
         f"{work_s * 1e3:.0f} ms of parallel work: the pool would save {saving_s * 1e3:.0f} ms "
         f"and cost {cost_s * 1e3:.0f} ms",
     )  # fmt: skip
+
+
+def max_workers() -> int:
+    """The most worker processes a command starts: 4 per core (more only costs memory)."""
+    return 4 * (os.cpu_count() or 1)
+
+
+def ignore_sigint() -> None:
+    """Pool worker initializer: Ctrl-C goes to the whole foreground process group; the parent
+    handles it (ends the workers), the workers ignore it (no traceback from each). SIGTERM, the
+    parent's way to end them, kills a worker at once (a forked worker would otherwise inherit
+    the parent's handler and take it as an interrupt of its run)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def terminate_pool(pool: Any) -> None:
+    """End a :class:`concurrent.futures.ProcessPoolExecutor` now: cancel what has not started
+    and terminate the workers (which ignore SIGINT) instead of waiting for their runs."""
+    processes = list(getattr(pool, "_processes", {}).values())  # before shutdown clears it
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in processes:
+        with contextlib.suppress(OSError, ValueError):
+            p.terminate()
+    for p in processes:
+        with contextlib.suppress(OSError, ValueError, AssertionError):
+            p.join(timeout=5)

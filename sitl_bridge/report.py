@@ -12,9 +12,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from sitl_bridge.outputs import OutputError, write_atomic, write_files_together
+from sitl_bridge.outputs import OutputError, json_safe, write_atomic, write_files_together
 from sitl_bridge.runner import RunResult
-from sitl_bridge.safety import json_safe
 
 TRAJECTORY_COLUMNS = (
     "time_s", "vehicle", "x_m", "y_m", "altitude_m", "heading_deg", "speed_mps", "state", "target",

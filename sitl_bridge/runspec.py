@@ -62,6 +62,11 @@ class Bound:
 
 
 MAX_TIME_S = 86_400.0  # one day of simulated time
+# the scenario's own limits (sitl_bridge.scenario: MAX_RADIUS_M, MAX_N_P, MAX_P), for the
+# numbers that reach a problem from the command line (solve); tests/test_cli.py checks they agree
+MAX_RADIUS_M = 100_000.0
+MAX_N_P = 20
+MAX_P = 50
 BOUNDS: dict[str, Bound] = {
     # 0.01: a hundred wall seconds per simulated second, already slow motion; below it a run
     # never visibly moves (1e-9 would take 30 years for one second)
@@ -77,6 +82,10 @@ BOUNDS: dict[str, Bound] = {
     "impair.delay": Bound(0.0, 10.0, "seconds"),
     "impair.jitter": Bound(0.0, 10.0, "seconds"),
     "heading_deg": Bound(-360.0, 360.0, "compass degrees"),
+    "time_s": Bound(0.0, MAX_TIME_S, "terminal time of problem 2, seconds", low_open=True),
+    "radius_m": Bound(0.0, MAX_RADIUS_M, "loiter radius of problem 3, metres", low_open=True),
+    "n_p": Bound(1, MAX_N_P, "pieces of the paper formulation"),
+    "p": Bound(1, MAX_P, "integration steps a piece"),
 }
 MAX_ALTITUDES = 12  # identify --altitudes: each one is a set of flights of several minutes
 

@@ -8,8 +8,10 @@ the session (pytest's "Interrupted") however the test in flight took the signal.
 
 import signal
 import threading
+from pathlib import Path
 
 import pytest
+from scenario_texts import SMALL
 
 pytest_plugins = ("pytester",)
 
@@ -34,3 +36,19 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):
     if _stopped_by is not None:
         raise KeyboardInterrupt(f"stopped by {signal.Signals(_stopped_by).name}")
     return report
+
+
+@pytest.fixture(scope="session")
+def small_scenario():
+    """:data:`scenario_texts.SMALL` parsed (a frozen record: one for the session)."""
+    from sitl_bridge.scenario import parse_scenario
+
+    return parse_scenario(SMALL, "small")
+
+
+@pytest.fixture
+def small_yaml(tmp_path: Path) -> Path:
+    """:data:`scenario_texts.SMALL` written to ``tmp_path/small.yaml``."""
+    path = tmp_path / "small.yaml"
+    path.write_text(SMALL)
+    return path

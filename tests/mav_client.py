@@ -62,3 +62,35 @@ class Client:
         replies = self.exchange(msg)
         acks = [m for m in replies if m.get_type() == "COMMAND_ACK" and m.command == cmd]
         return acks[0].result if acks else None, replies
+
+
+def run_with_mode_switches(
+    scenario, switches=((12, 20.0), (15, 60.0)), vehicle: int = 1, sysid: int = 250, **run_kw
+):
+    """Fly ``scenario`` on kinematic over mavlink while a ground station (its own UDP socket,
+    ``sysid``, allowed) switches ``vehicle``'s mode at simulated times: ``switches`` are
+    ``(custom_mode, time_s)``, by default LOITER at 20 s and GUIDED again at 60 s, as
+    QGroundControl would. Returns the run's result and ``{mode: simulated time sent}``."""
+    from sitl_bridge.runner import run
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    mav = mavlink.MAVLink(None, sysid, 190)
+    sent: dict[int, float] = {}
+
+    def at(t: float) -> None:
+        for mode, when in switches:
+            if t >= when and mode not in sent:
+                sent[mode] = t
+                msg = mav.set_mode_encode(vehicle, 1, mode)
+                gcs.sendto(msg.pack(mav), ("127.0.0.1", port))
+
+    try:
+        options = {"gcs": [f"udpin:127.0.0.1:{port}"], "allow_sysids": (sysid,)}
+        result = run(scenario, "kinematic", link="mavlink", progress=at, link_options=options,
+                     **run_kw)  # fmt: skip
+    finally:
+        gcs.close()
+    return result, sent

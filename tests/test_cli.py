@@ -9,20 +9,11 @@ import sys
 from pathlib import Path
 
 import pytest
+from scenario_texts import SMALL
 
 from sitl_bridge.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
-
-SMALL = """name: small
-seed: 4
-vehicles:
-  - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 90, speed_mps: 135}
-  - {id: 2, type: type1, x_m: 0, y_m: 3000, heading_deg: 90, speed_mps: 135}
-targets:
-  - {id: 1, x_m: 9000, y_m: 2000, required: 2}
-  - {id: 2, x_m: -4000, y_m: 6000, required: 1}
-"""
 
 
 def test_solve_prints_one_json_object(capsys):
@@ -69,9 +60,8 @@ def test_solve_bad_input_exit_2_one_line(capsys, argv):
 
 
 @pytest.mark.slow
-def test_run_writes_outputs_and_prints_a_table(tmp_path, capsys):
-    path = tmp_path / "small.yaml"
-    path.write_text(SMALL)
+def test_run_writes_outputs_and_prints_a_table(small_yaml, tmp_path, capsys):
+    path = small_yaml
     out = tmp_path / "out"
     assert main(["run", str(path), "--out", str(out), "--workers", "1"]) == 0
     printed = capsys.readouterr().out
@@ -114,9 +104,8 @@ def test_run_bad_scenario_exit_2_one_line_no_outputs(tmp_path, case, text, key):
 
 
 @pytest.mark.slow
-def test_batch_runs_seeds_in_parallel_and_writes_batch_csv(tmp_path, capsys):
-    path = tmp_path / "small.yaml"
-    path.write_text(SMALL)
+def test_batch_runs_seeds_in_parallel_and_writes_batch_csv(small_yaml, tmp_path, capsys):
+    path = small_yaml
     out = tmp_path / "batch"
     argv = ["batch", str(path), "--seeds", "3:6", "--workers", "2", "--out", str(out)]
     assert main(argv) == 0
@@ -134,9 +123,8 @@ def test_batch_runs_seeds_in_parallel_and_writes_batch_csv(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("seeds", ["5:2", "x", "-1:3"])
-def test_batch_bad_seeds(tmp_path, capsys, seeds):
-    path = tmp_path / "small.yaml"
-    path.write_text(SMALL)
+def test_batch_bad_seeds(small_yaml, tmp_path, capsys, seeds):
+    path = small_yaml
     assert main(["batch", str(path), "--seeds", seeds, "--out", str(tmp_path / "b")]) == 2
     assert capsys.readouterr().err.startswith("error: --seeds")
     assert not (tmp_path / "b").exists()
@@ -176,9 +164,8 @@ def test_solve_rejects_bad_numbers_with_one_line(capsys, extra):
     assert len(err) == 1 and err[0].startswith("error: --")
 
 
-def test_run_out_must_be_a_directory(tmp_path, capsys):
-    path = tmp_path / "small.yaml"
-    path.write_text(SMALL)
+def test_run_out_must_be_a_directory(small_yaml, tmp_path, capsys):
+    path = small_yaml
     (tmp_path / "file").write_text("x")
     assert main(["run", str(path), "--out", str(tmp_path / "file")]) == 2
     assert "is not a directory" in capsys.readouterr().err
@@ -213,11 +200,12 @@ def test_run_out_must_be_a_directory(tmp_path, capsys):
          "error: identify: altitudes: 1..12 altitudes"),
     ],
 )  # fmt: skip
-def test_every_number_has_the_same_bounds_wherever_it_enters(tmp_path, capsys, argv, start):
+def test_every_number_has_the_same_bounds_wherever_it_enters(
+    small_yaml, tmp_path, capsys, argv, start
+):
     """These hung (realtime 1e-9, 5e-324, a nan discovery timeout) or were taken as they came
     (5,701 identification altitudes, a heading of 1e300): now one line, exit 2, nothing run."""
-    path = tmp_path / "small.yaml"
-    path.write_text(SMALL)
+    path = small_yaml
     out = tmp_path / "never"
     argv = [a.replace("{s}", str(path)) for a in argv]
     if argv[0] in ("run", "batch"):
@@ -228,11 +216,10 @@ def test_every_number_has_the_same_bounds_wherever_it_enters(tmp_path, capsys, a
     assert not out.exists()
 
 
-def test_a_run_spec_key_changes_with_every_setting_and_the_file(tmp_path):
+def test_a_run_spec_key_changes_with_every_setting_and_the_file(small_yaml, tmp_path):
     from sitl_bridge.runspec import RunSpec, RunSpecError
 
-    path = tmp_path / "small.yaml"
-    path.write_text(SMALL)
+    path = small_yaml
     base = RunSpec.from_file(path)
     assert base.link == "direct" and base.latency_s == 0.0 and base.seed == 4
     assert RunSpec.from_file(path).key == base.key  # the same run, the same key
@@ -256,13 +243,12 @@ def test_a_run_spec_key_changes_with_every_setting_and_the_file(tmp_path):
         RunSpec(base.scenario, realtime=float("nan"))
 
 
-def test_the_api_of_serve_plan_and_run_has_the_same_bounds(tmp_path):
+def test_the_api_of_serve_plan_and_run_has_the_same_bounds(tmp_path, small_scenario):
     from sitl_bridge import plan, serve
     from sitl_bridge.runner import run
     from sitl_bridge.runspec import RunSpecError
-    from sitl_bridge.scenario import parse_scenario
 
-    sc = parse_scenario(SMALL, "small")
+    sc = small_scenario
     with pytest.raises(RunSpecError, match=r"^realtime: "):
         serve.serve(sc, "kinematic", realtime=5e-324)
     with pytest.raises(RunSpecError, match=r"^max_time_s: "):
@@ -273,3 +259,27 @@ def test_the_api_of_serve_plan_and_run_has_the_same_bounds(tmp_path):
         run(sc, record_every_s=float("nan"))
     with pytest.raises(RunSpecError, match=r"^latency_s: "):
         run(sc, link="mavlink", latency_s=-3)
+
+
+def test_the_command_lines_limits_are_the_scenarios():
+    """solve's numbers are checked by runspec's table; its limits are the scenario file's."""
+    from sitl_bridge import runspec, scenario
+
+    assert runspec.BOUNDS["radius_m"].high == scenario.MAX_RADIUS_M
+    assert runspec.BOUNDS["n_p"].high == scenario.MAX_N_P
+    assert runspec.BOUNDS["p"].high == scenario.MAX_P
+    assert runspec.BOUNDS["time_s"].high == scenario.MAX_TIME_S == runspec.MAX_TIME_S
+
+
+@pytest.mark.parametrize(
+    ("extra", "line"),
+    [
+        (["--n-p", "21"], "error: --n-p: pieces of the paper formulation: a number in 1..20, "
+         "got 21"),
+        (["--problem", "3", "--radius-m", "0"], "error: --radius-m: loiter radius of problem 3, "
+         "metres: a number > 0 and at most 100000, got 0.0"),
+    ],
+)  # fmt: skip
+def test_solve_says_the_bound_a_number_broke(capsys, extra, line):
+    assert main(["solve", "--pose", "0,0,90,135", "--target", "5000,0", *extra]) == 2
+    assert capsys.readouterr().err.strip() == line

@@ -7,22 +7,13 @@ import json
 import re
 
 import pytest
+from scenario_texts import SMALL
 
 from sitl_bridge.batch import batch_figure, run_batch, run_file
 from sitl_bridge.report import SYMBOL_KEY, trajectory_figure
 from sitl_bridge.runner import run
 from sitl_bridge.runspec import BatchJob, RunSpec
 from sitl_bridge.scenario import parse_scenario
-
-SMALL = """name: small
-seed: 4
-vehicles:
-  - {id: 1, type: type1, x_m: 0, y_m: 0, heading_deg: 90, speed_mps: 135}
-  - {id: 2, type: type1, x_m: 0, y_m: 3000, heading_deg: 90, speed_mps: 135}
-targets:
-  - {id: 1, x_m: 9000, y_m: 2000, required: 2}
-  - {id: 2, x_m: -4000, y_m: 6000, required: 1}
-"""
 
 
 @pytest.fixture(scope="module")
@@ -53,10 +44,12 @@ def test_trajectory_png_has_a_key_and_labels_targets_apart_from_vehicles(small_r
 
 
 @pytest.mark.slow
-def test_batch_png_names_the_scenario_draws_the_goals_and_leaves_out_single_vehicles(tmp_path):
+def test_batch_png_names_the_scenario_draws_the_goals_and_leaves_out_single_vehicles(
+    tmp_path, small_scenario
+):
     import matplotlib.pyplot as plt
 
-    sc = parse_scenario(SMALL, "small")
+    sc = small_scenario
     jobs = [BatchJob(RunSpec(sc.with_seed(s))) for s in (1, 2)]
     rows = run_batch(jobs, tmp_path, workers=1)
     summaries = [json.loads((tmp_path / run_file(*r.identity)).read_text()) for r in rows]

@@ -7,12 +7,11 @@ from __future__ import annotations
 import csv
 import io
 import json
-import socket
 
 import pytest
+from mav_client import run_with_mode_switches
 
 from sitl_bridge.report import SYMBOL_KEY, summary_json, trajectory_csv, trajectory_figure
-from sitl_bridge.runner import run
 from sitl_bridge.scenario import parse_scenario
 
 FAR = """name: far
@@ -31,28 +30,7 @@ targets:
 def taken_run():
     """Vehicle 1 to LOITER at 20 s and back to GUIDED at 60 s, by a ground station's own
     socket (sysid 250) on the run's --gcs endpoint."""
-    from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    mav = mavlink.MAVLink(None, 250, 190)
-    sent: dict[int, float] = {}
-
-    def at(t: float) -> None:
-        for mode, when in ((12, 20.0), (15, 60.0)):
-            if t >= when and mode not in sent:
-                sent[mode] = t
-                gcs.sendto(mav.set_mode_encode(1, 1, mode).pack(mav), ("127.0.0.1", port))
-
-    try:
-        options = {"gcs": [f"udpin:127.0.0.1:{port}"], "allow_sysids": (250,)}
-        result = run(parse_scenario(FAR, "far"), "kinematic", link="mavlink", progress=at,
-                     link_options=options)  # fmt: skip
-    finally:
-        gcs.close()
-    return result, sent
+    return run_with_mode_switches(parse_scenario(FAR, "far"))
 
 
 @pytest.mark.slow

@@ -34,10 +34,10 @@ def test_user_folder_follows_the_environment(tmp_path, monkeypatch):
 
 
 def test_identify_writes_to_the_user_folder_by_default(user_dir):
-    from sitl_bridge.identify import flights
+    from sitl_bridge.cli.identify import build_flights_parser, check_flights_args
 
-    args = flights.build_parser().parse_args([])
-    flights.check_args(args)
+    args = build_flights_parser().parse_args([])
+    check_flights_args(args)
     assert Path(args.out) == user_dir / "f16.yaml"
     assert airframes.AIRCRAFT_DIR not in Path(args.out).parents
 

@@ -148,29 +148,9 @@ def test_a_vehicle_a_ground_station_takes_out_of_guided_is_replanned_around():
     """A ground station switches vehicle 1 to LOITER at 20 s and back to GUIDED at 60 s (over
     its own UDP socket, as QGroundControl would): the planner side treats it as unavailable,
     re-allocates its target to the others, and takes it back as free."""
-    import socket
+    from mav_client import run_with_mode_switches
 
-    from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    mav = mavlink.MAVLink(None, 250, 190)
-    sent: dict[int, float] = {}
-
-    def at(t: float) -> None:
-        for mode, when in ((12, 20.0), (15, 60.0)):
-            if t >= when and mode not in sent:
-                sent[mode] = t
-                gcs.sendto(mav.set_mode_encode(1, 1, mode).pack(mav), ("127.0.0.1", port))
-
-    try:
-        options = {"gcs": [f"udpin:127.0.0.1:{port}"], "allow_sysids": (250,)}
-        result = run(parse_scenario(FAR, "far"), "kinematic", link="mavlink", progress=at,
-                     link_options=options)  # fmt: skip
-    finally:
-        gcs.close()
+    result, sent = run_with_mode_switches(parse_scenario(FAR, "far"))
     first = result.decisions[0]
     assert any(1 in vs for _, vs, _ in first.assignments)
     out, back = sent[12], sent[15]

@@ -1,6 +1,7 @@
-"""``python -m sitl_bridge.identify``: the in-process identification of the F-16."""
+"""``python -m sitl_bridge.identify``: the in-process identification of the F-16 (the options of
+``sitl-bridge identify f16``)."""
 
-from sitl_bridge.identify.flights import main
+from sitl_bridge.cli.identify import flights_main
 
 if __name__ == "__main__":
-    main()
+    flights_main()

@@ -28,16 +28,13 @@ aircraft folder, :func:`~sitl_bridge.airframes.user_aircraft_dir`, read before t
 (:class:`~sitl_bridge.world.jsbsim_backend.JSBSimBackend`) reads the reference model back
 from the YAML, so it flies exactly the identified configuration.
 
-Run: ``sitl-bridge identify f16 [--out FILE] [--fuel-lbs 500] [--turn-fraction F] [--scheduled]``.
+Run: ``sitl-bridge identify f16 [--out FILE] [--fuel-lbs 500] [--turn-fraction F] [--scheduled]``
+(its options are :mod:`sitl_bridge.cli.identify`'s).
 """
 
 from __future__ import annotations
 
-import argparse
 import math
-import os
-import shlex
-import sys
 from collections.abc import Sequence
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -47,8 +44,6 @@ import jsbsim
 import numpy as np
 import yaml
 
-from planners.model import BUILTIN_TYPES
-from sitl_bridge.airframes import user_aircraft_dir
 from sitl_bridge.identify.fitting import (
     HEADING_STEPS_DEG,
     SAMPLE_HZ,
@@ -424,108 +419,3 @@ def write_identified(result: dict[str, Any], path: str | Path, command: str = ""
     header = "# Model (1) identified for JSBSim's F-16 under our autopilot"
     header += f": {command}\n" if command else ".\n"
     write_text(Path(path), header + yaml.safe_dump(result, sort_keys=False))
-
-
-def build_parser(
-    parser_class: type[argparse.ArgumentParser] = argparse.ArgumentParser,
-) -> argparse.ArgumentParser:
-    """The options of ``sitl-bridge identify f16``."""
-    ap = parser_class(prog="sitl-bridge identify f16", description=__doc__.splitlines()[0])
-    ap.add_argument(
-        "--out",
-        default=None,
-        help="YAML file to write (default: f16.yaml in the user's aircraft folder, "
-        "$SITL_BRIDGE_AIRCRAFT_DIR or ~/.config/sitl-bridge/aircraft, which the jsbsim backend "
-        "reads before the shipped aircraft/; it never writes into the installed package)",
-    )
-    ap.add_argument(
-        "--fuel-lbs", type=float, default=None, help="fuel per internal tank (file: 1500)"
-    )
-    ap.add_argument(
-        "--altitudes",
-        type=float,
-        nargs="+",
-        default=[1000.0, 1600.0],
-        help="altitudes (m) of the steps and turns (default: 1000 1600)",
-    )
-    ap.add_argument(
-        "--turn-fraction",
-        type=float,
-        default=TURN_FRACTION,
-        help=(
-            "reference turn-rate limit as a fraction of the best sustained turn at each speed "
-            "(the lowest over the band, or each one with --scheduled), in (0, 1] "
-            f"(default {TURN_FRACTION}: a close model (1) fit; 0.92 --scheduled: turns near the "
-            "airframe's best everywhere, a looser fit)"
-        ),
-    )
-    ap.add_argument(
-        "--type",
-        default="type1",
-        help="vehicle type whose speed range to identify over (type1, type2: both 121-148 m/s)",
-    )
-    ap.add_argument(
-        "--scheduled",
-        action="store_true",
-        help="schedule the turn-rate limit on airspeed and altitude (the best turn at each point)",
-    )
-    return ap
-
-
-def check_args(args: argparse.Namespace) -> None:
-    """:class:`ValueError` for option values the identification cannot fly."""
-    if not 0.0 < args.turn_fraction <= 1.0:
-        raise ValueError(f"--turn-fraction must be in (0, 1], not {args.turn_fraction:g}")
-    if args.fuel_lbs is not None and not 0.0 < args.fuel_lbs <= 1500.0:
-        raise ValueError(
-            f"--fuel-lbs must be in (0, 1500] per internal tank, not {args.fuel_lbs:g}"
-        )
-    if args.type not in BUILTIN_TYPES:
-        raise ValueError(f"--type must be one of {', '.join(BUILTIN_TYPES)}, not {args.type!r}")
-    for h in args.altitudes:
-        if not 300.0 <= h <= 6000.0:
-            raise ValueError(f"--altitudes must be within 300..6000 m, not {h:g}")
-    rounded = [round(h) for h in args.altitudes]
-    if len(set(rounded)) != len(rounded):
-        raise ValueError(f"--altitudes must differ by at least a metre, not {args.altitudes}")
-    if args.out is None:
-        args.out = str(user_aircraft_dir() / "f16.yaml")
-    out = Path(args.out)
-    if out.is_dir():
-        raise ValueError(f"--out: {out} is a directory")
-    parent = next((q for q in out.absolute().parents if q.exists()), None)
-    if parent is None or not parent.is_dir() or not os.access(parent, os.W_OK):
-        raise ValueError(f"--out: cannot write {out}")
-
-
-def run_identify(args: argparse.Namespace, command: str) -> None:
-    """Identify with checked ``args``, write the YAML (``command`` in its header), print it."""
-    vt = BUILTIN_TYPES[args.type]
-    res = identify(
-        altitudes_m=args.altitudes,
-        v_min_mps=vt.v_min_mps,
-        v_max_mps=vt.v_max_mps,
-        fuel_lbs=args.fuel_lbs,
-        turn_fraction=args.turn_fraction,
-        scheduled=args.scheduled,
-    )
-    write_identified(res, args.out, command)
-    for k, val in res.items():
-        if k != "tracks":
-            print(f"{k}: {val}")
-    print(f"wrote {args.out}")
-
-
-def main(argv: Sequence[str] | None = None) -> None:
-    ap = build_parser()
-    opts = sys.argv[1:] if argv is None else list(argv)
-    args = ap.parse_args(opts)
-    try:
-        check_args(args)
-    except ValueError as exc:
-        ap.error(str(exc))
-    run_identify(args, shlex.join(["sitl-bridge", "identify", "f16", *opts]))
-
-
-if __name__ == "__main__":
-    main()
