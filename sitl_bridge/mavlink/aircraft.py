@@ -107,6 +107,16 @@ STREAMS = {
     mavlink.MAVLINK_MSG_ID_SYS_STATUS: 0.5,
     mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 0.5,
 }
+_HB = mavlink.MAVLINK_MSG_ID_HEARTBEAT
+_GPI = mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+_ATT = mavlink.MAVLINK_MSG_ID_ATTITUDE
+_VFR = mavlink.MAVLINK_MSG_ID_VFR_HUD
+_SYS = mavlink.MAVLINK_MSG_ID_SYS_STATUS
+_GPS = mavlink.MAVLINK_MSG_ID_GPS_RAW_INT
+_PACK = {
+    m: fast.packer(m)
+    for m in (_HB, _GPI, _ATT, _VFR, _SYS, _GPS, mavlink.MAVLINK_MSG_ID_COMMAND_ACK)
+}
 ON_REQUEST = {mavlink.MAVLINK_MSG_ID_HOME_POSITION, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION}
 # what changes a vehicle: only allowed systems may send it (requests to read are anyone's)
 
@@ -145,6 +155,7 @@ class VehicleSystem:
 
     def __post_init__(self) -> None:
         self.mav = new_mav(self.vehicle, 1)
+        self._earliest = -math.inf  # the earliest time a stream is due (due() skips before)
         self.altitude_band_m = (
             max(100.0, self.altitude_m - ALTITUDE_MARGIN_M),
             self.altitude_m + ALTITUDE_MARGIN_M,
@@ -163,16 +174,23 @@ class VehicleSystem:
 
     # ------------------------------------------------------------------ telemetry
     def due(self, t: float, truth: VehicleTruth) -> list[bytes]:
+        """The frames of the streams due at ``t`` (each stream's next time then moves on)."""
+        if t + 1e-9 < self._earliest:  # nothing is due (most steps of a fast lockstep run)
+            return []
         out = []
         common = None
+        earliest = math.inf
+        next_due = self.next_due
         for msgid, interval in self.intervals.items():
             if interval <= 0:
                 continue
-            nxt = self.next_due.get(msgid, 0.0)
+            nxt = next_due.get(msgid, 0.0)
             if t + 1e-9 >= nxt:
-                self.next_due[msgid] = max(nxt + interval, t + 0.5 * interval)
+                nxt = next_due[msgid] = max(nxt + interval, t + 0.5 * interval)
                 common = common or self._common(truth)
                 out.append(self.message(msgid, truth, common))
+            earliest = min(earliest, nxt)
+        self._earliest = earliest
         return out
 
     def _common(self, tr: VehicleTruth) -> tuple[int, int, int, int]:
@@ -189,43 +207,43 @@ class VehicleSystem:
         """One packed frame of ``msgid`` from this vehicle's state."""
         mav = self.mav
         ms, lat_e7, lon_e7, alt_amsl_mm = common or self._common(tr)
-        if msgid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
-            return fast.pack(
-                mav, msgid, mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+        if msgid == _HB:
+            return _PACK[_HB](
+                mav, mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                 BASE_MODE, self.mode, mavlink.MAV_STATE_ACTIVE, 3,
             )  # fmt: skip
-        if msgid == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+        if msgid == _GPI:
             yaw_cdeg = round(math.degrees(tr.yaw_rad) % 360.0 * 100.0) % 36000
-            return fast.pack(
-                mav, msgid, ms, lat_e7, lon_e7, alt_amsl_mm, _i32(tr.altitude_m * 1000.0),
+            return _PACK[_GPI](
+                mav, ms, lat_e7, lon_e7, alt_amsl_mm, _i32(tr.altitude_m * 1000.0),
                 _cm(tr.v_north_mps), _cm(tr.v_east_mps), _cm(tr.v_down_mps), yaw_cdeg,
             )  # fmt: skip
-        if msgid == mavlink.MAVLINK_MSG_ID_ATTITUDE:
-            return fast.pack(
-                mav, msgid, ms, tr.roll_rad, tr.pitch_rad, _wrap(tr.yaw_rad), tr.roll_rate_rps,
+        if msgid == _ATT:
+            return _PACK[_ATT](
+                mav, ms, tr.roll_rad, tr.pitch_rad, _wrap(tr.yaw_rad), tr.roll_rate_rps,
                 tr.pitch_rate_rps, tr.yaw_rate_rps,
             )  # fmt: skip
-        if msgid == mavlink.MAVLINK_MSG_ID_VFR_HUD:
+        if msgid == _VFR:
             ground = math.hypot(tr.v_north_mps, tr.v_east_mps)
-            return fast.pack(
-                mav, msgid, tr.airspeed_mps, ground, int(math.degrees(tr.yaw_rad) % 360.0),
+            return _PACK[_VFR](
+                mav, tr.airspeed_mps, ground, int(math.degrees(tr.yaw_rad) % 360.0),
                 _clamp(round(100 * tr.throttle), 0, 100), tr.altitude_m + self.origin_alt_m,
                 -tr.v_down_mps,
             )  # fmt: skip
-        if msgid == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
+        if msgid == _SYS:
             # what the vehicle has, all enabled and healthy; no geofence, whose health bit is
             # set as ArduPilot sets it (a fence that is not there has not failed)
             sensors = SENSORS
             healthy = sensors | mavlink.MAV_SYS_STATUS_GEOFENCE
-            return fast.pack(
-                mav, msgid, sensors, sensors, healthy, 100, 12_600, -1,
+            return _PACK[_SYS](
+                mav, sensors, sensors, healthy, 100, 12_600, -1,
                 _clamp(round(100 * tr.fuel_fraction), 0, 100), 0, 0, 0, 0, 0, 0, 0, 0, 0,
             )  # fmt: skip
-        if msgid == mavlink.MAVLINK_MSG_ID_GPS_RAW_INT:
+        if msgid == _GPS:
             ground = math.hypot(tr.v_north_mps, tr.v_east_mps)
             cog = round(tr.course_deg % 360.0 * 100.0) % 36000
-            return fast.pack(
-                mav, msgid, round(tr.time_s * 1e6), mavlink.GPS_FIX_TYPE_3D_FIX, lat_e7, lon_e7,
+            return _PACK[_GPS](
+                mav, round(tr.time_s * 1e6), mavlink.GPS_FIX_TYPE_3D_FIX, lat_e7, lon_e7,
                 alt_amsl_mm, 80, 120, _clamp(round(ground * 100), 0, 65534), cog, 14, 0, 0, 0, 0,
                 0, 0,
             )  # fmt: skip
@@ -315,8 +333,8 @@ class VehicleSystem:
         st.denied += result == DENIED
         st.unsupported += result == UNSUPPORTED
         st.failed += result == FAILED
-        return fast.pack(
-            self.mav, mavlink.MAVLINK_MSG_ID_COMMAND_ACK, command, result, 0, 0,
+        return _PACK[mavlink.MAVLINK_MSG_ID_COMMAND_ACK](
+            self.mav, command, result, 0, 0,
             msg.get_srcSystem(), msg.get_srcComponent(),
         )  # fmt: skip
 
@@ -520,6 +538,7 @@ class VehicleSystem:
         else:
             return DENIED
         self.next_due.pop(msgid, None)
+        self._earliest = -math.inf  # due() looks again
         return ACCEPTED
 
     def _set_mode(self, custom_mode: float, tr: VehicleTruth) -> int:

@@ -166,12 +166,15 @@ class Endpoint:
         self.tx_bytes += len(data)
         self.tx_datagrams += 1
 
-    def receive(self) -> list[tuple[bytes, Address]]:
-        out = []
+    def receive(self, limit: int | None = None) -> list[tuple[bytes, Address]]:
+        """What has arrived (never blocks); at most ``limit`` datagrams (lockstep knows how
+        many it is owed, and reading no further saves the call that finds the socket empty)."""
+        out: list[tuple[bytes, Address]] = []
         rx = self.rx
-        while True:
+        recvfrom = self.sock.recvfrom
+        while limit is None or len(out) < limit:
             try:
-                data, addr = self.sock.recvfrom(MAX_DATAGRAM)
+                data, addr = recvfrom(MAX_DATAGRAM)
             except (BlockingIOError, InterruptedError):
                 return out
             except ConnectionRefusedError:  # ICMP port unreachable, reported on a later call
@@ -184,6 +187,7 @@ class Endpoint:
             self.rx_bytes += len(data)
             self.rx_datagrams += 1
             out.append((data, addr))
+        return out
 
     def add_peer(self, addr: Address, keep: bool = True) -> None:
         """``addr`` announced itself (a HEARTBEAT): it gets what this endpoint streams. The

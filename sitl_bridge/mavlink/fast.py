@@ -12,7 +12,9 @@ decoded with its signature left to :mod:`sitl_bridge.mavlink.signing` to check."
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass
+from operator import itemgetter
 from typing import Any
 
 from pymavlink.generator.mavcrc import x25crc
@@ -38,9 +40,13 @@ class _Def:
     body: struct.Struct
     orders: tuple[int, ...]  # fieldnames[i] is at ordered position orders[i]
     index: dict[str, int]  # field name -> position in the decoded (wire-ordered) tuple
+    wire: Callable[[tuple[Any, ...]], Any]  # encode arguments -> wire order (one call)
+    cls: type  # the decoded message's class (a tuple of the fields and the source)
 
 
 _DEFS: dict[int, _Def] = {}
+_HEAD = struct.Struct("<BBBBBBHB")  # a MAVLink 2 header after its 0xFD
+_CRC = struct.Struct("<H")
 
 
 def _definition(msgid: int) -> _Def | None:
@@ -49,9 +55,16 @@ def _definition(msgid: int) -> _Def | None:
         cls = mavlink.mavlink_map.get(msgid)
         if cls is None or any(cls.array_lengths):
             return None
+        orders = tuple(cls.orders)
+        inverse = [0] * len(orders)
+        for i, pos in enumerate(orders):
+            inverse[pos] = i
+        wire = itemgetter(*inverse) if len(inverse) > 1 else (lambda v: (v[0],))
+        body = struct.Struct(cls.unpacker.format)
+        index = {n: i for i, n in enumerate(cls.ordered_fieldnames)}
         d = _Def(
-            cls.msgname, msgid, bytes([cls.crc_extra]), struct.Struct(cls.unpacker.format),
-            tuple(cls.orders), {n: i for i, n in enumerate(cls.ordered_fieldnames)},
+            cls.msgname, msgid, bytes([cls.crc_extra]), body, orders, index, wire,
+            _message_class(cls.msgname, msgid, index, body),
         )  # fmt: skip
         _DEFS[msgid] = d
     return d
@@ -65,27 +78,53 @@ def field_index(msgid: int) -> dict[str, int]:
     return d.index
 
 
+def float_fields(msgid: int) -> tuple[int, ...]:
+    """Positions of the float fields in what :func:`decode` returns for ``msgid`` (the ones
+    that can hold NaN or infinity)."""
+    d = _definition(msgid)
+    if d is None:
+        raise ValueError(f"message {msgid} has array fields: not on the fast path")
+    return tuple(i for i, code in enumerate(_codes(d.body.format)) if code[-1] in "fd")
+
+
+def packer(msgid: int) -> Callable[..., bytes]:
+    """:func:`pack` for one message, with its definition bound (the hot paths' version)."""
+    d = _definition(msgid)
+    if d is None:
+        raise ValueError(f"message {msgid} has array fields: not on the fast path")
+    n, wire, body_pack, extra = len(d.orders), d.wire, d.body.pack, d.crc_extra
+    head_pack, crc_pack, lo, hi = _HEAD.pack, _CRC.pack, msgid & 0xFFFF, msgid >> 16
+
+    def pack_one(mav: Any, *values: float) -> bytes:
+        if len(values) != n:
+            raise ValueError(f"message {msgid} has {n} fields, got {len(values)}")
+        payload = body_pack(*wire(values)).rstrip(b"\x00") or b"\x00"
+        seq = mav.seq
+        mav.seq = (seq + 1) & 0xFF
+        body = head_pack(len(payload), 0, 0, seq, mav.srcSystem, mav.srcComponent, lo, hi)
+        body += payload
+        return b"\xfd" + body + crc_pack(mcrf4xx(body + extra))
+
+    return pack_one
+
+
 def pack(mav: Any, msgid: int, *values: float) -> bytes:
     """One MAVLink 2 frame of ``msgid`` from system ``mav`` (a pymavlink ``MAVLink``, whose
     sequence number it takes and advances). ``values`` in the order of pymavlink's
     ``<name>_encode`` arguments."""
-    d = _definition(msgid)
+    d = _DEFS.get(msgid) or _definition(msgid)
     if d is None:
         raise ValueError(f"message {msgid} has array fields: not on the fast path")
     if len(values) != len(d.orders):
         raise ValueError(f"message {msgid} has {len(d.orders)} fields, got {len(values)}")
-    ordered: list[Any] = [0] * len(values)
-    for i, pos in enumerate(d.orders):
-        ordered[pos] = values[i]
-    payload = d.body.pack(*ordered).rstrip(b"\x00") or b"\x00"
+    payload = d.body.pack(*d.wire(values)).rstrip(b"\x00") or b"\x00"
     seq = mav.seq
     mav.seq = (seq + 1) & 0xFF
-    head = struct.pack(
-        "<BBBBBBBHB", 0xFD, len(payload), 0, 0, seq, mav.srcSystem, mav.srcComponent,
-        msgid & 0xFFFF, msgid >> 16,
-    )  # fmt: skip
-    crc = mcrf4xx(head[1:] + payload + d.crc_extra)
-    return head + payload + struct.pack("<H", crc)
+    head = _HEAD.pack(
+        len(payload), 0, 0, seq, mav.srcSystem, mav.srcComponent, msgid & 0xFFFF, msgid >> 16
+    )
+    body = head + payload
+    return b"\xfd" + body + _CRC.pack(mcrf4xx(body + d.crc_extra))
 
 
 def decode(frame: bytes) -> tuple[int, int, int, tuple[Any, ...]] | None:
@@ -113,41 +152,52 @@ def decode(frame: bytes) -> tuple[int, int, int, tuple[Any, ...]] | None:
     return msgid, frame[5], frame[6], d.body.unpack(payload)
 
 
-class Message:
-    """A decoded fast-path message with pymavlink's accessors (``get_type``, ``get_srcSystem``,
-    ``get_srcComponent``, ``get_msgId`` and the fields as attributes; char arrays as str)."""
-
-    __slots__ = ("_d", "_f", "_src")
-
-    def __init__(self, d: _Def, src: tuple[int, int], fields: tuple[Any, ...]) -> None:
-        self._d, self._src, self._f = d, src, fields
-
-    def __getattr__(self, name: str) -> Any:
-        try:
-            v = self._f[self._d.index[name]]
-        except KeyError:
-            raise AttributeError(name) from None
-        if isinstance(v, bytes):
-            return v.split(b"\x00", 1)[0].decode("ascii", "replace")
-        return v
-
-    def get_type(self) -> str:
-        return self._d.name
-
-    def get_msgId(self) -> int:  # noqa: N802 (pymavlink's names)
-        return self._d.msgid
-
-    def get_srcSystem(self) -> int:  # noqa: N802
-        return self._src[0]
-
-    def get_srcComponent(self) -> int:  # noqa: N802
-        return self._src[1]
+def _message_class(name: str, msgid: int, index: dict[str, int], body: struct.Struct) -> type:
+    """A tuple of the fields (wire order) and the source (sysid, compid) with pymavlink's
+    accessors: ``get_type``, ``get_srcSystem``, ``get_srcComponent``, ``get_msgId`` and the
+    fields as attributes (char arrays as str), each read in C (no ``__getattr__``)."""
+    n = len(index)
+    chars = {i for i, code in enumerate(_codes(body.format)) if code[-1] in "sc"}
+    attrs: dict[str, Any] = {"__slots__": ()}
+    for field_name, i in index.items():
+        if i in chars:
+            attrs[field_name] = property(lambda self, i=i: _text(self[i]))
+        else:
+            attrs[field_name] = property(itemgetter(i))
+    attrs["get_type"] = lambda self: name
+    attrs["get_msgId"] = lambda self: msgid
+    attrs["get_srcSystem"] = lambda self: self[n]
+    attrs["get_srcComponent"] = lambda self: self[n + 1]
+    attrs["__repr__"] = lambda self: (
+        f"{name}({', '.join(f'{k}={getattr(self, k)!r}' for k in index)})"
+    )
+    return type(f"Fast_{name}", (tuple,), attrs)
 
 
-def message(frame: bytes) -> Message | None:
-    """:func:`decode` as a :class:`Message` (None: not on the fast path, or corrupt)."""
+def _codes(fmt: str) -> list[str]:
+    """The struct codes of ``fmt``, one per field (a count kept with its code: ``16s``)."""
+    out, num = [], ""
+    for c in fmt.lstrip("<>=!@"):
+        if c.isdigit():
+            num += c
+        else:
+            out.append(num + c)
+            num = ""
+    return out
+
+
+def _text(v: bytes) -> str:
+    return v.split(b"\x00", 1)[0].decode("ascii", "replace")
+
+
+Message = tuple  # a decoded fast-path message: an instance of a class of :func:`_message_class`
+
+
+def message(frame: bytes) -> Any | None:
+    """:func:`decode` as a message object with pymavlink's accessors (None: not on the fast
+    path, or corrupt)."""
     got = decode(frame)
     if got is None:
         return None
     msgid, sysid, compid, fields = got
-    return Message(_DEFS[msgid], (sysid, compid), fields)
+    return _DEFS[msgid].cls((*fields, sysid, compid))

@@ -21,8 +21,9 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from operator import itemgetter
 
 from planners.model import VehicleType
 from planners.records import Setpoint, Telemetry
@@ -58,6 +59,22 @@ _ATT = mavlink.MAVLINK_MSG_ID_ATTITUDE
 _ACK = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
 _WANTED = {_HEARTBEAT, _GPI, _VFR, _ATT, _ACK}
 _HB, _P, _V, _A, _K = (fast.field_index(m) for m in (_HEARTBEAT, _GPI, _VFR, _ATT, _ACK))
+
+
+def _floats(msgid: int) -> Callable[[tuple], float] | None:
+    """The sum of a message's float fields (finite only when every one is: float32 values
+    cannot overflow a double's sum), or None when it has none."""
+    at = fast.float_fields(msgid)
+    if not at:
+        return None
+    if len(at) == 1:
+        return itemgetter(at[0])
+    get = itemgetter(*at)
+    return lambda f: sum(get(f))
+
+
+_FLOATS = {m: _floats(m) for m in _WANTED}
+_PACK_COMMAND_INT = fast.packer(mavlink.MAVLINK_MSG_ID_COMMAND_INT)
 
 
 @dataclass
@@ -168,10 +185,16 @@ class GroundStation:
             self.notices.append(text)
 
     # ------------------------------------------------------------------ in
-    def poll(self, now_s: float, endpoints: Sequence[Endpoint] | None = None) -> None:
-        """Read everything that has arrived (on ``endpoints``, default all); never blocks."""
-        for ep in self.endpoints if endpoints is None else endpoints:
-            for data, addr in ep.receive():
+    def poll(
+        self,
+        now_s: float,
+        endpoints: Sequence[Endpoint] | None = None,
+        counts: Sequence[int] | None = None,
+    ) -> None:
+        """Read everything that has arrived (on ``endpoints``, default all); never blocks.
+        ``counts``: at most that many datagrams from each of ``endpoints`` (lockstep's)."""
+        for k, ep in enumerate(self.endpoints if endpoints is None else endpoints):
+            for data, addr in ep.receive(None if counts is None else counts[k]):
                 if ep is not self._shared:  # udpin: whoever sends here hears our heartbeat
                     ep.add_peer(addr, keep=ep.peers.get(addr, False))  # (vehicles' kept)
                 if self.impairment is None:
@@ -186,6 +209,9 @@ class GroundStation:
         self.frames_heard += 1
         frames = split_frames(data) if self.signing is None else self.signing.accepted_frames(data)
         for frame in frames:
+            if (len(frame) >= 10 and frame[0] == 0xFD  # what is not wanted is not decoded
+                    and frame[7] | (frame[8] << 8) | (frame[9] << 16) not in _WANTED):  # fmt: skip
+                continue
             got = fast.decode(frame)
             if got is None:
                 if frame[:1] == b"\xfd" and len(frame) >= 10:
@@ -211,7 +237,8 @@ class GroundStation:
                          f"{addr[0]}:{addr[1]} (first from {first}): two systems with one "
                          "sysid? the first is kept")  # fmt: skip
             return
-        if not all(isinstance(x, int) or math.isfinite(x) for x in f):
+        floats = _FLOATS[msgid]
+        if floats is not None and not math.isfinite(floats(f)):
             return  # nonsense (NaN, infinity) is not telemetry
         v.heard_s = now
         if msgid == _HEARTBEAT:  # where a vehicle is: where its heartbeat comes from
@@ -327,15 +354,17 @@ class GroundStation:
 
     def command(self, setpoints: Sequence[Setpoint], now_s: float) -> None:
         """Send what changed (or is due for a refresh or a retry) for each setpoint."""
+        views, isfinite, limit = self.views, math.isfinite, self.timeout_s + 1e-9
         for sp in setpoints:
-            v = self.views.get(sp.vehicle)
-            if v is None or not self.alive(sp.vehicle, now_s) or v.mode != MODE_GUIDED:
-                continue
+            v = views.get(sp.vehicle)
+            if v is None or now_s - v.heard_s > limit or v.mode != MODE_GUIDED:
+                continue  # (not alive, or not the planners')
             vt = self.types[sp.vehicle]
             heading = sp.heading_deg % 360.0
             if heading >= 359.995:
                 heading = 0.0
-            if not all(math.isfinite(x) for x in (sp.heading_deg, sp.speed_mps, sp.altitude_m)):
+            if not (isfinite(sp.heading_deg) and isfinite(sp.speed_mps)
+                    and isfinite(sp.altitude_m)):  # fmt: skip
                 continue  # never send nonsense
             speed = min(max(sp.speed_mps, vt.v_min_mps), vt.v_max_mps)
             msgs = []
@@ -382,8 +411,8 @@ class GroundStation:
             p1, p2 = 0.0, value
         else:
             z = value
-        return fast.pack(
-            self.mav, mavlink.MAVLINK_MSG_ID_COMMAND_INT, vid, 1, frame, cmd, 0, 0, p1, p2, p3,
+        return _PACK_COMMAND_INT(
+            self.mav, vid, 1, frame, cmd, 0, 0, p1, p2, p3,
             0.0, 0, 0, z,
         )  # fmt: skip
 

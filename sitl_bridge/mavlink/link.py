@@ -97,31 +97,38 @@ class MavlinkLink:
 
     # ------------------------------------------------------------------ lockstep sync
     def _sync(self, senders: list, receivers: list, poll) -> None:
-        """``poll(endpoints)`` reads those endpoints; in lockstep until every datagram the
-        senders sent them has been read (only the endpoints still owed one are read)."""
-
-        def owed() -> list:
-            out = []
-            for r in receivers:
-                got = r.rx
-                for s in senders:
-                    if s.tx.get(r.address, 0) > got.get(s.address, 0):
-                        out.append(r)
-                        break
-            return out
-
+        """``poll(endpoints, counts)`` reads those endpoints; in lockstep until every datagram
+        the senders sent them has been read (only the endpoints still owed one are read, and
+        on each only as many as it is owed)."""
         if not self.lockstep:
-            poll(receivers)
+            poll(receivers, None)
             return
-        poll(owed())
         deadline = None
-        while waiting := owed():
-            now = time.monotonic()
-            deadline = deadline or now + LOCKSTEP_TIMEOUT_S
-            if now > deadline:
-                raise LinkError(f"lockstep: datagrams did not arrive within {LOCKSTEP_TIMEOUT_S} s")
-            wait_readable(waiting, 0.05)
-            poll(waiting)
+        first = True
+        while True:
+            waiting, counts = [], []
+            for r in receivers:
+                got, at = r.rx, r.address
+                owed = 0
+                for s in senders:
+                    d = s.tx.get(at, 0) - got.get(s.address, 0)
+                    if d > 0:
+                        owed += d
+                if owed:
+                    waiting.append(r)
+                    counts.append(owed)
+            if not waiting:
+                return
+            if not first:
+                now = time.monotonic()
+                deadline = deadline or now + LOCKSTEP_TIMEOUT_S
+                if now > deadline:
+                    raise LinkError(
+                        f"lockstep: datagrams did not arrive within {LOCKSTEP_TIMEOUT_S} s"
+                    )
+                wait_readable(waiting, 0.05)
+            first = False
+            poll(waiting, counts)
 
     # ------------------------------------------------------------------ the Link interface
     def to_planner(self) -> None:
@@ -130,7 +137,7 @@ class MavlinkLink:
         self._sync(
             list(self.vehicles.endpoints.values()),
             self.ground.endpoints,
-            lambda eps: self.ground.poll(t, eps),
+            lambda eps, counts: self.ground.poll(t, eps, counts),
         )
         if self.impair is not None:
             self.ground.poll(t, [])  # what the impaired link hands on now

@@ -134,6 +134,8 @@ class VehicleServer:
         # vehicle -> the destinations it has greeted (only those it still streams to: bounded
         # by the peer tables)
         self._announced: dict[int, set[Address]] = {}
+        self._streamed: dict[int, tuple[Address, ...]] = {}  # the destinations last published to
+        self._vids = {id(ep): vid for vid, ep in self.endpoints.items()}
         self.bad_datagrams = 0
         self.tlog_skipped_datagrams = 0  # arrived with something not logged (junk, refused)
         self.tlog_skipped_bytes = 0
@@ -185,38 +187,55 @@ class VehicleServer:
 
     def publish(self) -> None:
         """Send every vehicle's telemetry that is due at the world's time."""
-        t = self.world.time_s
-        for tr in self.world.truth():
+        world = self.world
+        t = world.time_s
+        outages = self.outages
+        ground = [(g, a) for g in self.gcs for a in g.destinations()]  # shared by all vehicles
+        for tr in world.truth():
             vid = tr.vehicle
-            if self.world.lost(vid) or self._cut(vid, t):
+            if world.lost(vid) or (outages and self._cut(vid, t)):
                 continue
             sysm = self.systems[vid]
             ep = self.endpoints[vid]
             dests = [(ep, a) for a in ep.destinations()]
-            dests += [(g, a) for g in self.gcs for a in g.destinations()]
+            if ground:
+                dests += ground
             frames = sysm.due(t, tr)
-            beat = any(f[7] == mavlink.MAVLINK_MSG_ID_HEARTBEAT for f in frames)
-            greeted = self._announced.get(vid, set())
-            self._announced[vid] = {a for _, a in dests}  # forget those no longer streamed to
-            for e, a in dests:  # a new peer hears who is there and where home is at once
-                if a not in greeted:
-                    hello = [sysm.message(mavlink.MAVLINK_MSG_ID_HOME_POSITION, tr)]
-                    if not beat:
-                        hello.insert(0, sysm.message(mavlink.MAVLINK_MSG_ID_HEARTBEAT, tr))
-                    self._send(vid, hello, [(e, a)])
-            self._send(vid, frames, dests)
+            key = tuple(a for _, a in dests)
+            if key != self._streamed.get(vid):  # someone new may be among them
+                self._streamed[vid] = key
+                beat = any(f[7] == mavlink.MAVLINK_MSG_ID_HEARTBEAT for f in frames)
+                greeted = self._announced.get(vid, set())
+                self._announced[vid] = set(key)  # forget those no longer streamed to
+                for e, a in dests:  # a new peer hears who is there and where home is at once
+                    if a not in greeted:
+                        hello = [sysm.message(mavlink.MAVLINK_MSG_ID_HOME_POSITION, tr)]
+                        if not beat:
+                            hello.insert(0, sysm.message(mavlink.MAVLINK_MSG_ID_HEARTBEAT, tr))
+                        self._send(vid, hello, [(e, a)])
+            if frames:
+                self._send(vid, frames, dests)
 
     # ------------------------------------------------------------------ in
-    def poll(self, endpoints: Sequence[Endpoint] | None = None) -> None:
+    def poll(
+        self, endpoints: Sequence[Endpoint] | None = None, counts: Sequence[int] | None = None
+    ) -> None:
         """Read and act on everything that has arrived (never blocks): on every endpoint, or
-        on the vehicle endpoints given (and the ground-station endpoints)."""
+        on the vehicle endpoints given (and the ground-station endpoints); ``counts``: at most
+        that many datagrams from each of ``endpoints`` (what lockstep knows it is owed)."""
         truth = {tr.vehicle: tr for tr in self.world.truth()}
-        wanted = None if endpoints is None else {id(e) for e in endpoints}
-        for vid, ep in self.endpoints.items():
-            if wanted is not None and id(ep) not in wanted:
-                continue
-            for data, addr in ep.receive():
-                self._arrived(data, addr, ep, truth, vid)
+        if endpoints is None:
+            for vid, ep in self.endpoints.items():
+                for data, addr in ep.receive():
+                    self._arrived(data, addr, ep, truth, vid)
+        else:
+            vids = self._vids
+            for k, ep in enumerate(endpoints):
+                vid = vids.get(id(ep))
+                if vid is None:  # not a vehicle's (a ground station's is read below)
+                    continue
+                for data, addr in ep.receive(None if counts is None else counts[k]):
+                    self._arrived(data, addr, ep, truth, vid)
         for ep in self.gcs:
             for data, addr in ep.receive():
                 self._arrived(data, addr, ep, truth, None)
