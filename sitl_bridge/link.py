@@ -25,10 +25,13 @@ runs are deterministic. :func:`check_link` is the conformance check both pass.""
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections import deque
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from typing import Any, Protocol
 
 from planners.records import Setpoint, Telemetry
+from sitl_bridge.envelope import Envelope, clamp, planning_envelope
 from sitl_bridge.world.world import World
 
 LINKS = ("direct", "mavlink")
@@ -58,77 +61,172 @@ class Link(Protocol):
 
 
 class DirectLink:
-    """In-process: the planner reads ground truth; setpoints reach the backend as they are."""
+    """In-process: the planner reads ground truth; setpoints reach the backend clamped to the
+    planning envelope (:func:`sitl_bridge.envelope.clamp`, as the MAVLink ground station does).
+
+    ``latency_s`` each way (simulated time): the planner side sees the telemetry of
+    ``latency_s`` ago (nothing before the first has arrived), and its setpoints take effect
+    ``latency_s`` after they were sent. A vehicle whose link the world has cut
+    (:meth:`World.link_cut <sitl_bridge.world.world.World.link_cut>`) is reported with its last
+    telemetry before the cut and ``active=False``, and setpoints for it are dropped."""
 
     name = "direct"
 
-    def __init__(self, world: World) -> None:
+    def __init__(
+        self, world: World, latency_s: float = 0.0, envelope: Envelope | None = None
+    ) -> None:
         self._world = world
-        self._pending: Sequence[Setpoint] = ()
+        self.latency_s = float(latency_s)
+        if not (math.isfinite(self.latency_s) and self.latency_s >= 0.0):
+            raise ValueError(f"latency_s: seconds >= 0, got {latency_s!r}")
+        self._envelope = (
+            planning_envelope(world.scenario, world.name) if envelope is None else envelope
+        )
+        self._pending: deque[tuple[float, tuple[Setpoint, ...]]] = deque()
+        self._history: deque[tuple[float, list[Telemetry]]] = deque()
+        self._last: dict[int, Telemetry] = {}  # what crossed last, by vehicle (outages)
         self._sent = 0
+        self._dropped = 0
 
     def to_planner(self) -> None:
-        pass
+        if self.latency_s > 0.0:
+            w = self._world
+            self._history.append((w.time_s, [t.telemetry() for t in w.truth()]))
 
     def telemetry(self, time_s: float) -> list[Telemetry]:
-        return [t.telemetry() for t in self._world.truth()]
+        w = self._world
+        if self.latency_s <= 0.0:
+            now = [t.telemetry() for t in w.truth()]
+        else:  # the newest sample that is latency_s old
+            h = self._history
+            while len(h) > 1 and h[1][0] <= time_s - self.latency_s + 1e-9:
+                h.popleft()
+            if not h or h[0][0] > time_s - self.latency_s + 1e-9:
+                return []  # nothing has arrived yet
+            now = h[0][1]
+        if not w.outages:
+            return now
+        out = []
+        for tm in now:
+            if w.link_cut(tm.vehicle, time_s):
+                last = self._last.get(tm.vehicle)
+                if last is not None:
+                    out.append(replace(last, active=False))
+                continue
+            self._last[tm.vehicle] = tm
+            out.append(tm)
+        return out
 
     def send(self, setpoints: Sequence[Setpoint], time_s: float) -> None:
-        self._pending = tuple(setpoints)
-        self._sent += len(self._pending)
+        sps = tuple(clamp(setpoints, self._envelope))
+        self._sent += len(sps)
+        self._pending.append((time_s + self.latency_s, sps))
 
     def to_world(self) -> None:
-        self._world.apply(self._pending)
-        self._pending = ()
+        w = self._world
+        while self._pending and self._pending[0][0] <= w.time_s + 1e-9:
+            _, sps = self._pending.popleft()
+            if w.outages:
+                kept = tuple(sp for sp in sps if not w.link_cut(sp.vehicle))
+                self._dropped += len(sps) - len(kept)
+                sps = kept
+            w.apply(sps)
 
     def stats(self) -> dict[str, Any]:
-        return {"setpoints": self._sent}
+        out: dict[str, Any] = {"setpoints": self._sent}
+        if self.latency_s:
+            out["latency_s"] = self.latency_s
+        if self._world.outages:
+            out["setpoints_cut"] = self._dropped
+        return out
 
     def close(self, ok: bool = True) -> None:
         pass
 
 
-def make_link(name: str, world: World, **options: Any) -> Link:
+def make_link(
+    name: str,
+    world: World,
+    envelope: Envelope | None = None,
+    outages: Mapping[int, tuple[float, float]] | None = None,
+    **options: Any,
+) -> Link:
+    """The link ``name`` over ``world``; ``envelope``: the planning envelope its setpoints are
+    clamped to (default :func:`~sitl_bridge.envelope.planning_envelope`); ``outages``: link
+    outages, which become the world's faults (:meth:`World.cut_link`); ``options``: the
+    link's own (direct: ``latency_s``; mavlink: those of
+    :class:`~sitl_bridge.mavlink.link.MavlinkLink`)."""
+    for vid, (t0, t1) in (outages or {}).items():
+        world.cut_link(vid, t0, t1)
     if name == "direct":
-        if options:
-            raise ValueError(f"the direct link takes no options, got {sorted(options)}")
-        return DirectLink(world)
+        extra = set(options) - {"latency_s"}
+        if extra:
+            raise ValueError(f"the direct link takes only latency_s, got {sorted(extra)}")
+        return DirectLink(world, envelope=envelope, **options)
     if name == "mavlink":
         from sitl_bridge.mavlink.link import MavlinkLink
 
-        return MavlinkLink(world, **options)
+        return MavlinkLink(world, envelope=envelope, **options)
     raise ValueError(f"unknown link {name!r}; choose from {LINKS}")
 
 
-def check_link(link: Link, world: World, dt_s: float = 0.05, steps: int = 60) -> None:
-    """Conformance check (as Gymnasium's ``env_checker``): over ``steps`` lockstep steps every
-    vehicle of ``world`` appears in the link's telemetry, positions agree with ground truth
-    within what a step of staleness explains, and a heading setpoint sent over the link turns
-    the vehicle. Raises ``AssertionError`` naming the broken rule."""
+def check_link(
+    link: Link, world: World, dt_s: float = 0.05, steps: int = 60, latency_s: float = 0.0
+) -> None:
+    """Conformance check (as Gymnasium's ``env_checker``) of a link with ``latency_s`` each way,
+    over ``steps`` lockstep steps: once the link has had time to connect, every vehicle of
+    ``world`` appears in its telemetry, active, within what a step and the latency of staleness
+    explain of the truth; a setpoint for the first vehicle (a 90-degree turn, at a speed above
+    its planning envelope) reaches it ``latency_s`` after it was sent (within a step), with the
+    speed clamped to the envelope (:func:`~sitl_bridge.envelope.planning_envelope`, the same on
+    every link), and turns it. Raises ``AssertionError`` naming the broken rule."""
     first = world.starts[0]
-    turn = Setpoint(first.vehicle, (first.heading_deg + 90.0) % 360.0, first.speed_mps,
+    vt = planning_envelope(world.scenario, world.name)[first.vehicle]
+    turn = Setpoint(first.vehicle, (first.heading_deg + 90.0) % 360.0, vt.v_max_mps + 40.0,
                     first.altitude_m)  # fmt: skip
+    settle = 3.0 * latency_s + 2.0 * dt_s  # discovery and the first telemetry, both ways
     course0 = None
-    for k in range(steps):
+    sent_s = delivered_s = None
+    for _ in range(steps):
         t = world.time_s
         link.to_planner()
         view = {tm.vehicle: tm for tm in link.telemetry(t)}
         truth = {tr.vehicle: tr for tr in world.truth()}
-        if k > 0:
+        if t >= settle - 1e-9:
             if set(view) != set(truth):
                 raise AssertionError(f"telemetry has vehicles {sorted(view)}, not {sorted(truth)}")
             for vid, tm in view.items():
                 tr = truth[vid]
                 err = math.hypot(tm.x_m - tr.x_m, tm.y_m - tr.y_m)
-                if err > 2.0 * tr.airspeed_mps * dt_s + 1.0:
+                if err > 2.0 * tr.airspeed_mps * (dt_s + latency_s) + 1.0:
                     raise AssertionError(f"vehicle {vid}: telemetry {err:.1f} m from the truth")
                 if not tm.active:
                     raise AssertionError(f"vehicle {vid} is reported inactive")
-        if course0 is None:
-            course0 = truth[first.vehicle].course_deg
-        link.send([turn], t)
+            if sent_s is None:
+                sent_s = t
+                course0 = truth[first.vehicle].course_deg
+        if sent_s is not None:
+            link.send([turn], t)
         link.to_world()
+        got = world.commanded(first.vehicle)
+        if delivered_s is None and got is not None:
+            if abs((got.heading_deg - turn.heading_deg + 180.0) % 360.0 - 180.0) > 0.01:
+                raise AssertionError(f"the setpoint arrived with heading {got.heading_deg:.3f}, "
+                                     f"not {turn.heading_deg:.3f}")  # fmt: skip
+            delivered_s = world.time_s
         world.advance(dt_s)
+    if sent_s is None:
+        raise AssertionError(f"the link never showed every vehicle within {steps} steps")
+    if delivered_s is None:
+        raise AssertionError("the setpoint sent over the link never reached the vehicle")
+    if not sent_s + latency_s - 1e-6 <= delivered_s <= sent_s + latency_s + dt_s + 1e-6:
+        raise AssertionError(f"a setpoint sent at {sent_s:.3f} s arrived at {delivered_s:.3f} s, "
+                             f"not {latency_s:g} s later")  # fmt: skip
+    got = world.commanded(first.vehicle)
+    if got is None or abs(got.speed_mps - vt.v_max_mps) > 1e-3:
+        speed = None if got is None else round(got.speed_mps, 3)
+        raise AssertionError(f"a speed above the envelope arrived as {speed} m/s, not clamped to "
+                             f"{vt.v_max_mps:g}")  # fmt: skip
     turned = (world.truth()[0].course_deg - course0 + 180.0) % 360.0 - 180.0
     if not 2.0 < turned <= 90.0:
         raise AssertionError(f"a 90-degree heading setpoint over the link turned {turned:.1f} deg")

@@ -20,13 +20,14 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from planners.allocation import TargetNow
-from planners.strategy import AttemptRecord, Strategy, VehicleSetup
-from sitl_bridge.airframes import planning_types
+from planners.strategy import AttemptRecord
+from sitl_bridge.clock import Clock
+from sitl_bridge.envelope import planning_envelope
 from sitl_bridge.frames import FlatEarth
 from sitl_bridge.mavlink.codec import wait_readable
 from sitl_bridge.mavlink.ground import GroundStation
 from sitl_bridge.mavlink.signing import Signing, describe_refusals
+from sitl_bridge.ports import build_strategy
 from sitl_bridge.safety import sigints
 from sitl_bridge.scenario import AREA_MARGIN_M, Scenario, area_radius_m
 
@@ -105,7 +106,7 @@ def plan(
     discover_timeout_s = check_number("discover_timeout_s", discover_timeout_s)
     check_number("heartbeat_timeout_s", heartbeat_timeout_s)
     warm_up(scenario.planner)  # build the CasADi problems before the clock runs
-    types = planning_types(scenario, backend)
+    types = planning_envelope(scenario, backend)  # the one envelope (the ground clamps to it)
     ground = GroundStation(
         FlatEarth(scenario.origin.lat_deg, scenario.origin.lon_deg), scenario.origin.alt_m,
         types, list(connect), heartbeat_timeout_s=heartbeat_timeout_s,
@@ -119,14 +120,16 @@ def plan(
 
     cfg = scenario.planner
     try:
-        wall0 = time.monotonic()
+        sched = Clock(realtime)  # the one scheduler: here the wall clock at a factor
+        clock = sched.now_s
 
-        def clock() -> float:
-            return (time.monotonic() - wall0) * realtime
+        def hear(timeout_s: float) -> None:  # while waiting: what the vehicles send
+            wait_readable(ground.endpoints, timeout_s)
+            ground.poll(clock())
 
         want = set(types)
         while not want <= {tm.vehicle for tm in ground.telemetry(clock())}:
-            if time.monotonic() - wall0 > discover_timeout_s:
+            if time.monotonic() - sched.wall0 > discover_timeout_s:
                 raise DiscoveryError(
                     discovery_problem(ground, want, discover_timeout_s, connect, signing_key)
                 )
@@ -139,11 +142,7 @@ def plan(
         announce(f"planning for vehicles {sorted(want)} over {', '.join(connect)}")
         announce(f"clocks: the vehicles' time (time_boot_ms) is this side's + "
                  f"{clocks.offset_s or 0.0:.1f} s; times below are the vehicles'")  # fmt: skip
-        strategy = Strategy(
-            cfg,
-            [VehicleSetup(v.id, types[v.id], v.altitude_m) for v in scenario.vehicles],
-            [TargetNow(t.id, t.x_m, t.y_m, t.required) for t in scenario.targets],
-        )
+        strategy = build_strategy(scenario, types)  # the planner port, as run builds it
         t0 = t = clock()  # one clock for the planner and its ground station
         interrupted = False
         signals = sigints()
@@ -165,10 +164,7 @@ def plan(
                         f"as MAVProxy) cannot keep up at --realtime {realtime:g}; plans are made "
                         "from old positions (docs/mavlink.md, 'How fast a router keeps up')"
                     )  # fmt: skip
-                due = wall0 + (t + cfg.control_period_s) / realtime
-                while (left := due - time.monotonic()) > 0:
-                    wait_readable(ground.endpoints, min(left, 0.05))
-                    ground.poll(clock())
+                sched.wait_until(t + cfg.control_period_s, hear)
                 tell()
                 t = clock()
         except KeyboardInterrupt:  # Ctrl-C: the table of what was done so far

@@ -21,17 +21,13 @@ from typing import Any
 
 from planners import cptd
 from planners.allocation import MapFn, TargetNow
-from planners.strategy import (
-    AttemptRecord,
-    Decision,
-    Replan,
-    Strategy,
-    StrategyConfig,
-    VehicleSetup,
-)
+from planners.strategy import AttemptRecord, Decision, Replan, StrategyConfig
 from sitl_bridge import compiled
 from sitl_bridge.airframes import altitude_warnings, planning_types
+from sitl_bridge.clock import Clock
+from sitl_bridge.envelope import planning_envelope
 from sitl_bridge.link import Link, make_link
+from sitl_bridge.ports import build_strategy, targets_of
 from sitl_bridge.runspec import DEFAULT_LATENCY_S, DEFAULT_RECORD_EVERY_S, RunSpec, default_link
 from sitl_bridge.safety import ignore_sigint
 from sitl_bridge.scenario import Scenario
@@ -207,20 +203,15 @@ def _run(
     scenario = spec.scenario
     record_every_s, realtime = spec.record_every_s, spec.realtime
     wall0 = time.perf_counter()
+    clock = Clock(realtime)  # the one scheduler: lockstep, or the wall clock at a factor
     warm_up(scenario.planner)
     cfg = scenario.planner
-    world = World(scenario, backend)
+    world = World(scenario, backend)  # the vehicle port
     link_name = spec.link
-    types = planning_types(scenario, world.name)
-    targets = tuple(TargetNow(t.id, t.x_m, t.y_m, t.required) for t in scenario.targets)
-    strategy = Strategy(
-        replace(cfg, parallel_tasks=parallel_tasks),
-        [VehicleSetup(v.id, types[v.id], v.altitude_m) for v in scenario.vehicles],
-        targets,
-        map_fn,
-    )  # fmt: skip
-    opts = spec.link_options()
-    lk: Link = make_link(link_name, world, **opts)
+    envelope = planning_envelope(scenario, world.name)  # the one envelope of both ports
+    targets = targets_of(scenario)
+    strategy = build_strategy(scenario, envelope, map_fn, parallel_tasks)  # the planner port
+    lk: Link = make_link(link_name, world, envelope=envelope, **spec.link_options())
     rows: list[TrajectoryRow] = []
     replans = 0
     next_record = 0.0
@@ -280,10 +271,7 @@ def _run(
             if world.time_s < t_end - 1e-9:
                 world.advance(t_end - world.time_s)
             t = world.time_s
-            if realtime is not None:
-                lag = wall0 + t / realtime - time.perf_counter()
-                if lag > 0:
-                    time.sleep(lag)
+            clock.wait_until(t)
             if progress is not None:
                 progress(t)
     except BaseException:

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import os
 import threading
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+from sitl_bridge.clock import Clock
 from sitl_bridge.mavlink.codec import PLANNER_SYSID, EndpointURL, TlogWriter, wait_readable
 from sitl_bridge.mavlink.signing import Signing, describe_refusals
 from sitl_bridge.mavlink.vehicle import VehicleServer
@@ -96,8 +96,13 @@ def serve(
     announce(f"serving {len(server.endpoints)} vehicles ({world.name}, {realtime:g}x real time); "
              "Ctrl-C ends")  # fmt: skip
     dt = scenario.planner.control_period_s
-    wall0 = time.monotonic()
+    clock = Clock(realtime)  # the one scheduler: here the wall clock at a factor
     endpoints = server.all_endpoints()
+
+    def answer(timeout_s: float) -> None:  # while waiting: commands and requests, at once
+        wait_readable(endpoints, timeout_s)
+        server.poll()
+
     interrupted = False
     try:
         try:
@@ -106,10 +111,7 @@ def serve(
                     break
                 world.begin_step()
                 server.publish()
-                due = wall0 + (world.time_s + dt) / realtime
-                while (left := due - time.monotonic()) > 0:
-                    wait_readable(endpoints, min(left, 0.05))
-                    server.poll()
+                clock.wait_until(world.time_s + dt, answer)
                 server.poll()
                 world.advance(dt)
         except KeyboardInterrupt:

@@ -13,10 +13,9 @@ from mav_client import Client
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from scenario_texts import PAIR
 
-from sitl_bridge.link import DirectLink, check_link
+from sitl_bridge.link import DirectLink, check_link, make_link
 from sitl_bridge.mavlink import fast
 from sitl_bridge.mavlink.codec import TLOG_EPOCH_S, parse_datagram, split_frames
-from sitl_bridge.mavlink.link import MavlinkLink
 from sitl_bridge.mavlink.vehicle import VehicleServer
 from sitl_bridge.scenario import parse_scenario
 from sitl_bridge.world.base import VehicleInit, check_backend
@@ -229,15 +228,31 @@ def test_every_backend_passes_the_conformance_check():
         check_backend(backend, vehicles)
 
 
+@pytest.mark.parametrize("latency_s", [0.0, 0.1])
 @pytest.mark.parametrize("backend", ["kinematic", "jsbsim"])
-def test_every_link_passes_the_conformance_check(backend):
-    for make in (DirectLink, MavlinkLink):
+def test_every_link_passes_the_conformance_check(backend, latency_s):
+    # latency wraps either link: the direct link's own, the MAVLink link's impairment delay
+    delayed = {"impair": f"delay={latency_s}"} if latency_s else {}
+    for name, opts in (("direct", {"latency_s": latency_s}), ("mavlink", delayed)):
         world = World(parse_scenario(PAIR, "pair"), backend)
-        link = make(world)
+        link = make_link(name, world, **opts)
         try:
-            check_link(link, world)
+            check_link(link, world, latency_s=latency_s)
         finally:
             link.close()
+
+
+def test_the_conformance_check_catches_a_link_that_breaks_its_rules():
+    from dataclasses import replace
+
+    sc = parse_scenario(PAIR, "pair")
+    world = World(sc, "kinematic")
+    wide = {v.vehicle: replace(v.vtype, v_max_mps=1000.0) for v in world.starts}
+    with pytest.raises(AssertionError, match="not clamped"):  # setpoints beyond the envelope
+        check_link(DirectLink(world, envelope=wide), world)
+    world = World(sc, "kinematic")
+    with pytest.raises(AssertionError, match="arrived at"):  # later than it says
+        check_link(DirectLink(world, latency_s=0.2), world, latency_s=0.05)
 
 
 def test_only_allowed_systems_command_the_vehicles():

@@ -27,6 +27,7 @@ from operator import itemgetter
 
 from planners.model import VehicleType
 from planners.records import Setpoint, Telemetry
+from sitl_bridge.envelope import clamp_speed
 from sitl_bridge.frames import FlatEarth
 from sitl_bridge.mavlink import fast
 from sitl_bridge.mavlink.codec import (
@@ -366,7 +367,7 @@ class GroundStation:
             if not (isfinite(sp.heading_deg) and isfinite(sp.speed_mps)
                     and isfinite(sp.altitude_m)):  # fmt: skip
                 continue  # never send nonsense
-            speed = min(max(sp.speed_mps, vt.v_min_mps), vt.v_max_mps)
+            speed = clamp_speed(sp.speed_mps, vt)  # the one clamp of both links
             msgs = []
             for cmd, value, band in (
                 (CMD_HEADING, heading, HEADING_DEADBAND_DEG),

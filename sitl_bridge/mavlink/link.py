@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
+from planners.model import VehicleType
 from planners.records import Setpoint, Telemetry
-from sitl_bridge.airframes import planning_types
+from sitl_bridge.envelope import planning_envelope
 from sitl_bridge.frames import FlatEarth
 from sitl_bridge.mavlink.codec import PLANNER_SYSID, TlogWriter, wait_readable
 from sitl_bridge.mavlink.ground import GroundStation
@@ -45,13 +46,21 @@ class MavlinkLink:
         outages: dict[int, tuple[float, float]] | None = None,
         allow_sysids: Sequence[int] = (PLANNER_SYSID,),
         signing_key: bytes | None = None,
+        envelope: Mapping[int, VehicleType] | None = None,
     ) -> None:
         """``outages``: vehicle -> (from, until) simulated seconds during which its link is cut
-        both ways (fault injection; the aircraft flies on). ``signing_key``: both sides sign
+        both ways (fault injection, the world's: :meth:`World.cut_link`; the aircraft flies
+        on). ``envelope``: the planning envelope the ground station clamps setpoints to and
+        plans turn limits with (default :func:`sitl_bridge.envelope.planning_envelope`).
+        ``signing_key``: both sides sign
         what they send and act only on correctly signed, fresh frames (each side with its own
         signing state, as two machines would)."""
         self.world = world
         self.lockstep = lockstep
+        for vid, (t0, t1) in (outages or {}).items():
+            world.cut_link(vid, t0, t1)
+        if envelope is None:
+            envelope = planning_envelope(world.scenario, world.name)
         self._tlog = TlogWriter(tlog) if tlog is not None else None
         try:
             self.vehicles = VehicleServer(
@@ -62,12 +71,11 @@ class MavlinkLink:
                 allow_sysids=(PLANNER_SYSID, *allow_sysids),
                 signing=None if signing_key is None else Signing(signing_key),
             )
-            self.vehicles.outages = dict(outages or {})
             sc = world.scenario
             self.ground = GroundStation(
                 FlatEarth(sc.origin.lat_deg, sc.origin.lon_deg),
                 sc.origin.alt_m,
-                planning_types(sc, world.name),
+                envelope,
                 [self.vehicles.address(v) for v in self.vehicles.systems],
                 heartbeat_timeout_s=heartbeat_timeout_s,
                 shared_clock=True,

@@ -10,7 +10,7 @@ sysid."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from sitl_bridge.frames import FlatEarth
@@ -95,10 +95,14 @@ class VehicleServer:
         bind_host: str = "127.0.0.1",
         allow_sysids: Sequence[int] = (PLANNER_SYSID,),
         signing: Signing | None = None,
+        limits: Mapping[int, tuple[float, float, float]] | None = None,
     ) -> None:
         """``signing``: every frame sent is signed, and only correctly signed, fresh frames
         received are acted on (the key, not the sysid, says who may command); without it,
-        commands are taken only from ``allow_sysids``."""
+        commands are taken only from ``allow_sysids``. ``limits``: vehicle -> (v_min_mps,
+        v_max_mps, turn_rate_max_dps) each aircraft accepts (default
+        :func:`sitl_bridge.envelope.flight_limits`). A link outage (no datagram either way)
+        is the world's fault: :meth:`World.link_cut <sitl_bridge.world.world.World.link_cut>`."""
         self.world = world
         self.signing = signing
         sc = world.scenario
@@ -107,18 +111,14 @@ class VehicleServer:
         self.systems: dict[int, VehicleSystem] = {}
         self.endpoints: dict[int, Endpoint] = {}
         self.gcs: list[Endpoint] = []
-        configuration = getattr(world.backend, "configuration", None)
-        refs: dict[str, Any] = {}
+        if limits is None:
+            from sitl_bridge.envelope import flight_limits
+
+            limits = flight_limits(world)
         try:
             for k, start in enumerate(world.starts):
                 vid = start.vehicle
-                vt = start.vtype
-                lo, hi, turn = vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_dps
-                if configuration is not None:  # JSBSim: what its autopilot's reference flies
-                    if vt.airframe not in refs:
-                        refs[vt.airframe] = configuration(vt.airframe)[0]
-                    r = refs[vt.airframe]
-                    lo, hi, turn = r.v_min_mps, r.v_max_mps, r.turn_rate_max_dps
+                lo, hi, turn = limits[vid]
                 self.systems[vid] = VehicleSystem(
                     vid, world, self.frame, sc.origin.alt_m, lo, hi, turn,
                     sc.planner.loiter_radius_m, start.heading_deg % 360.0, start.speed_mps,
@@ -143,9 +143,6 @@ class VehicleServer:
         # who may command the vehicles (without signing): the planner side and ground stations
         self.allowed_sysids: set[int] = set(allow_sysids)
         self._warned: dict[tuple[int, int], None] = {}  # (vehicle, stranger), bounded
-        # vehicle -> (from, until) simulated times its link is cut (fault injection: the
-        # aircraft flies on, nothing crosses either way)
-        self.outages: dict[int, tuple[float, float]] = {}
 
     # ------------------------------------------------------------------ views
     def all_endpoints(self) -> list[Endpoint]:
@@ -189,7 +186,7 @@ class VehicleServer:
         """Send every vehicle's telemetry that is due at the world's time."""
         world = self.world
         t = world.time_s
-        outages = self.outages
+        outages = world.outages
         ground = [(g, a) for g in self.gcs for a in g.destinations()]  # shared by all vehicles
         for tr in world.truth():
             vid = tr.vehicle
@@ -340,8 +337,7 @@ class VehicleServer:
         self._send(vid, [frame], list(dict.fromkeys(dests)))
 
     def _cut(self, vehicle: int, t: float) -> bool:
-        window = self.outages.get(vehicle)
-        return window is not None and window[0] <= t < window[1]
+        return self.world.link_cut(vehicle, t)
 
     def close(self) -> None:
         for ep in self.all_endpoints():

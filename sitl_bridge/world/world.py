@@ -17,7 +17,7 @@ planners' next command takes the vehicle back, as on ArduPlane)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -84,7 +84,10 @@ class World:
         scenario: Scenario,
         backend: str | Backend = "kinematic",
         on_fault: Callable[[Fault], None] | None = None,
+        outages: Mapping[int, tuple[float, float]] | None = None,
     ) -> None:
+        """``outages``: vehicle -> (from, until) simulated seconds its link is cut (a fault:
+        the aircraft flies on, nothing crosses either way, on any link; :meth:`cut_link`)."""
         self.scenario = scenario
         self.backend = make_backend(backend, scenario) if isinstance(backend, str) else backend
         self.name = self.backend.name
@@ -109,6 +112,10 @@ class World:
         self.faults: list[Fault] = []
         self._lost: set[int] = set()
         self._on_fault = on_fault
+        self.outages: dict[int, tuple[float, float]] = {}
+        for vid, (t0, t1) in (outages or {}).items():
+            self.cut_link(vid, t0, t1)
+        self._commanded: dict[int, Setpoint] = {}
 
     # ------------------------------------------------------------------ state
     @property
@@ -143,6 +150,25 @@ class World:
         if self._on_fault is not None:
             self._on_fault(fault)
 
+    def cut_link(self, vehicle: int, from_s: float, until_s: float) -> None:
+        """Fault injection: ``vehicle``'s link is cut from ``from_s`` until ``until_s`` (it
+        flies on; its telemetry does not reach the planner side, nor the planner's commands
+        it). Either link asks :meth:`link_cut`."""
+        self.outages[vehicle] = (float(from_s), float(until_s))
+
+    def link_cut(self, vehicle: int, time_s: float | None = None) -> bool:
+        """Whether ``vehicle``'s link is cut at ``time_s`` (default now)."""
+        window = self.outages.get(vehicle)
+        if window is None:
+            return False
+        t = self.time_s if time_s is None else time_s
+        return window[0] <= t < window[1]
+
+    def commanded(self, vehicle: int) -> Setpoint | None:
+        """The last setpoint that reached ``vehicle`` from the planner side or a ground station
+        (what a link delivered: the conformance check compares links by it)."""
+        return self._commanded.get(vehicle)
+
     def begin_step(self) -> None:
         """Fire the scheduled faults that are due now."""
         t = self.time_s
@@ -154,13 +180,14 @@ class World:
     def apply(self, setpoints: Sequence[Setpoint]) -> None:
         """Setpoints from the planner side (ignored for lost vehicles and for vehicles the world
         flies itself)."""
-        self.backend.apply(
-            [
-                sp
-                for sp in setpoints
-                if sp.vehicle not in self._circles and sp.vehicle not in self._lost
-            ]
-        )
+        ok = [
+            sp
+            for sp in setpoints
+            if sp.vehicle not in self._circles and sp.vehicle not in self._lost
+        ]
+        for sp in ok:
+            self._commanded[sp.vehicle] = sp
+        self.backend.apply(ok)
 
     def fly_circle(self, vehicle: int, circle: guidance.Circle | None) -> None:
         """Fly ``vehicle`` round ``circle`` by feedback (None: hand it back to the planners,
