@@ -6,9 +6,13 @@
    example1).
 2. Command-to-ACK round trip in real-time mode: a ``sitl-bridge serve`` process at 1x and a UDP
    client sending COMMAND_INT 43002 to one vehicle, waiting for each COMMAND_ACK.
+3. ``--against DIR``: old code against new side by side instead: child processes alternate
+   between the tree at DIR (say a checkout of the previous commit) and this one; each warms up
+   and then times a direct run and a mavlink run without latency (in alternating order), and
+   the medians of both trees' ratios are printed, with each tree's own mavlink / direct.
 
 Run: ``python benchmarks/bench_link.py [--scenario scenarios/example1.yaml] [--backend jsbsim]
-[--repeats 3] [--commands 200]``."""
+[--repeats 3] [--commands 200] [--against DIR]``."""
 
 from __future__ import annotations
 
@@ -116,13 +120,68 @@ def round_trip(commands: int) -> None:
           f"{1e3 * rtts[-1]:.2f} ms")  # fmt: skip
 
 
+_CHILD = """
+import json, sys, time
+from sitl_bridge.runner import run
+from sitl_bridge.scenario import load_scenario
+sc = load_scenario(sys.argv[1])
+run(sc, "kinematic", link="direct")  # warm the solvers and imports
+out = {}
+order = ("direct", "mavlink") if sys.argv[3] == "0" else ("mavlink", "direct")
+for link in order:
+    t0, c0 = time.perf_counter(), time.process_time()
+    r = run(sc, sys.argv[2], link=link, latency_s=0.0 if link == "mavlink" else None)
+    out[link] = [time.perf_counter() - t0, time.process_time() - c0, r.end_time_s]
+print(json.dumps(out))
+"""
+
+
+def against(path: str, backend: str, other: str, repeats: int) -> None:
+    """Old (``other``) against new (this tree), alternated child processes."""
+    import json
+    import os
+
+    trees = {"old": str(Path(other).resolve()), "new": str(ROOT)}
+    got: dict[str, list[dict]] = {k: [] for k in trees}
+    for k in range(repeats):
+        for name, tree in trees.items():
+            env = dict(os.environ, PYTHONPATH=tree)
+            cmd = [sys.executable, "-c", _CHILD, path, backend, str(k % 2)]
+            done = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True,
+                                  cwd=tree)  # fmt: skip
+            got[name].append(json.loads(done.stdout.strip().splitlines()[-1]))
+    print(f"{Path(path).stem} on {backend}, lockstep, mavlink without latency; {repeats} child "
+          f"processes a tree, alternated (old: {trees['old']}, new: {trees['new']})")  # fmt: skip
+    for name, rows in got.items():
+        d = [r["direct"][0] for r in rows]
+        m = [r["mavlink"][0] for r in rows]
+        dc = [r["direct"][1] for r in rows]
+        mc = [r["mavlink"][1] for r in rows]
+        ratios = [b / a for a, b in zip(d, m, strict=True)]
+        cpu = [b / a for a, b in zip(dc, mc, strict=True)]
+        print(f"  {name}: direct median {statistics.median(d):6.2f} s, mavlink "
+              f"{statistics.median(m):6.2f} s; mavlink / direct median "
+              f"{statistics.median(ratios):.3f} (runs {', '.join(f'{r:.3f}' for r in ratios)}; "
+              f"CPU {statistics.median(cpu):.3f}); simulated "
+              f"{rows[-1]['mavlink'][2]:.1f} s")  # fmt: skip
+    old_m = statistics.median(r["mavlink"][1] - r["direct"][1] for r in got["old"])
+    new_m = statistics.median(r["mavlink"][1] - r["direct"][1] for r in got["new"])
+    print(f"  the link's own CPU (mavlink minus direct, medians): old {old_m:.2f} s, new "
+          f"{new_m:.2f} s, new / old {new_m / old_m:.3f}")  # fmt: skip
+    print("  goal: mavlink / direct <= 1.15")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "example1.yaml"))
     ap.add_argument("--backend", default="jsbsim", choices=("kinematic", "jsbsim"))
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--commands", type=int, default=200)
+    ap.add_argument("--against", metavar="DIR", help="old code against new, side by side")
     args = ap.parse_args()
+    if args.against:
+        against(args.scenario, args.backend, args.against, args.repeats)
+        return
     lockstep(args.scenario, args.backend, args.repeats)
     round_trip(args.commands)
 

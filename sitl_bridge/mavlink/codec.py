@@ -57,7 +57,11 @@ def parse_datagram(data: bytes) -> tuple[list[mavlink.MAVLink_message], int]:
 
 
 def finite(*values: float) -> bool:
-    return all(isinstance(v, (int, float)) and math.isfinite(v) for v in values)
+    isfinite = math.isfinite
+    for v in values:  # noqa: SIM110 (a loop: no generator on the hot path)
+        if not (isinstance(v, (int, float)) and isfinite(v)):
+            return False
+    return True
 
 
 # --------------------------------------------------------------------------- endpoints

@@ -75,6 +75,22 @@ def _floats(msgid: int) -> Callable[[tuple], float] | None:
 
 
 _FLOATS = {m: _floats(m) for m in _WANTED}
+# field positions, read once
+_A_PITCH = _A["pitch"]
+_A_PITCHSPEED = _A["pitchspeed"]
+_A_ROLL = _A["roll"]
+_A_YAWSPEED = _A["yawspeed"]
+_HB_CUSTOM_MODE = _HB["custom_mode"]
+_K_COMMAND = _K["command"]
+_K_RESULT = _K["result"]
+_K_TARGET_SYSTEM = _K["target_system"]
+_P_LAT = _P["lat"]
+_P_LON = _P["lon"]
+_P_RELATIVE_ALT = _P["relative_alt"]
+_P_TIME_BOOT_MS = _P["time_boot_ms"]
+_P_VX = _P["vx"]
+_P_VY = _P["vy"]
+_V_AIRSPEED = _V["airspeed"]
 _PACK_COMMAND_INT = fast.packer(mavlink.MAVLINK_MSG_ID_COMMAND_INT)
 
 
@@ -247,10 +263,10 @@ class GroundStation:
             if ep is not self._shared:
                 ep.add_peer(addr, keep=True)  # strangers cannot push a vehicle out
             self.stats.heartbeats += 1
-            v.mode = f[_HB["custom_mode"]]
+            v.mode = f[_HB_CUSTOM_MODE]
         elif msgid == _GPI:
-            lat, lon = f[_P["lat"]] * 1e-7, f[_P["lon"]] * 1e-7
-            vn, ve = f[_P["vx"]] * 0.01, f[_P["vy"]] * 0.01
+            lat, lon = f[_P_LAT] * 1e-7, f[_P_LON] * 1e-7
+            vn, ve = f[_P_VX] * 0.01, f[_P_VY] * 0.01
             x = y = 0.0
             why = None
             vt = self.types[vid]
@@ -268,11 +284,11 @@ class GroundStation:
                 self._implausible(vid, f"position ({why})")
                 return
             self.stats.positions += 1
-            v.boot_s, v.boot_heard_s = f[_P["time_boot_ms"]] * 1e-3, now
+            v.boot_s, v.boot_heard_s = f[_P_TIME_BOOT_MS] * 1e-3, now
             stamp = v.boot_s if self.shared_clock else now
-            v.gpi = (stamp, x, y, f[_P["relative_alt"]] * 1e-3, vn, ve)
+            v.gpi = (stamp, x, y, f[_P_RELATIVE_ALT] * 1e-3, vn, ve)
         elif msgid == _VFR:
-            airspeed = float(f[_V["airspeed"]])
+            airspeed = float(f[_V_AIRSPEED])
             vt = self.types[vid]
             if not 0.5 * vt.v_min_mps <= airspeed <= _fast_limit(vt):
                 self._implausible(vid, f"airspeed {airspeed:.1f} m/s, far outside its type's "
@@ -280,16 +296,16 @@ class GroundStation:
                 return
             v.airspeed_mps = airspeed
         elif msgid == _ATT:
-            roll, pitch = f[_A["roll"]], f[_A["pitch"]]
-            q, r = f[_A["pitchspeed"]], f[_A["yawspeed"]]
+            roll, pitch = f[_A_ROLL], f[_A_PITCH]
+            q, r = f[_A_PITCHSPEED], f[_A_YAWSPEED]
             rate = (q * math.sin(roll) + r * math.cos(roll)) / max(math.cos(pitch), 1e-3)
             v.heading_rate_dps = math.degrees(rate)
         elif msgid == _ACK:
-            if f[_K["target_system"]] not in (0, PLANNER_SYSID):
+            if f[_K_TARGET_SYSTEM] not in (0, PLANNER_SYSID):
                 return
             self.stats.acks += 1
-            cmd = v.commands.get(f[_K["command"]])
-            if f[_K["result"]] == mavlink.MAV_RESULT_ACCEPTED:
+            cmd = v.commands.get(f[_K_COMMAND])
+            if f[_K_RESULT] == mavlink.MAV_RESULT_ACCEPTED:
                 self.stats.acks_accepted += 1
             else:  # not retried; a new value is sent when it changes
                 self.stats.acks_rejected += 1

@@ -174,7 +174,10 @@ class VehicleServer:
         if not msgs or not endpoints:
             return
         mav = self.systems[vid].mav
-        data = b"".join(m if isinstance(m, bytes) else m.pack(mav) for m in msgs)
+        try:  # (packed frames, the usual case)
+            data = b"".join(msgs)
+        except TypeError:
+            data = b"".join(m if isinstance(m, bytes) else m.pack(mav) for m in msgs)
         if self.signing is not None:
             data = self.signing.sign(data)
         for ep, to in endpoints:
@@ -188,17 +191,19 @@ class VehicleServer:
         t = world.time_s
         outages = world.outages
         ground = [(g, a) for g in self.gcs for a in g.destinations()]  # shared by all vehicles
+        ground_key = tuple(a for _, a in ground)
         for tr in world.truth():
             vid = tr.vehicle
             if world.lost(vid) or (outages and self._cut(vid, t)):
                 continue
             sysm = self.systems[vid]
             ep = self.endpoints[vid]
-            dests = [(ep, a) for a in ep.destinations()]
+            addrs = ep.destinations()
+            dests = [(ep, a) for a in addrs]
             if ground:
                 dests += ground
             frames = sysm.due(t, tr)
-            key = tuple(a for _, a in dests)
+            key = (*addrs, *ground_key)
             if key != self._streamed.get(vid):  # someone new may be among them
                 self._streamed[vid] = key
                 beat = any(f[7] == mavlink.MAVLINK_MSG_ID_HEARTBEAT for f in frames)
