@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from mav_client import Client
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from scenario_texts import PAIR
 
+from planners.records import Setpoint
 from sitl_bridge.link import DirectLink, check_link, make_link
 from sitl_bridge.mavlink import fast
 from sitl_bridge.mavlink.codec import TLOG_EPOCH_S, parse_datagram, split_frames
@@ -327,3 +329,32 @@ def test_a_flood_of_commands_neither_stops_telemetry_nor_grows_memory(served):
     good = 2 * 20 * sum(1 for k in range(500) if k % len(frames) == 0)  # the valid 123.0s
     assert st.accepted == good and st.denied - denied0 == 20_000 - good  # every bad one
     assert server.systems[1].heading_deg == 123.0
+
+
+def test_a_link_outage_is_the_worlds_fault_on_the_direct_link_too():
+    world = World(parse_scenario(PAIR, "pair"), "kinematic", outages={1: (0.5, 1.0)})
+    link = make_link("direct", world)
+    dt = 0.05
+    seen = {}
+    cut_steps = 0
+    for _ in range(30):
+        t = world.time_s
+        link.to_planner()
+        seen[round(t, 2)] = {tm.vehicle: tm for tm in link.telemetry(t)}
+        if t < 0.5:
+            last_heard = seen[round(t, 2)][1]
+        before = world.commanded(1)
+        link.send([Setpoint(1, 10.0 * t % 360.0, 130.0, 1000.0)], t)
+        link.to_world()
+        if 0.5 <= t < 1.0:  # the cut vehicle hears nothing
+            assert world.commanded(1) == before
+            cut_steps += 1
+        else:
+            assert world.commanded(1).heading_deg == pytest.approx(10.0 * t % 360.0)
+        world.advance(dt)
+    cut = seen[0.75][1]
+    assert not cut.active and cut == replace(last_heard, active=False)  # its last, inactive
+    assert seen[0.75][2].active  # the other flies on, heard
+    assert seen[1.05][1].active and seen[1.05][1].x_m != cut.x_m  # back, where it really is
+    assert world.truth()[0].active and not world.faults  # the aircraft flew on
+    assert cut_steps >= 9 and link.stats()["setpoints_cut"] == cut_steps
