@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,10 +14,10 @@ from mav_client import Client
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from scenario_texts import PAIR
 
-from sitl_bridge.link import DirectLink, check_link
+from planners.records import Setpoint
+from sitl_bridge.link import DirectLink, check_link, make_link
 from sitl_bridge.mavlink import fast
 from sitl_bridge.mavlink.codec import TLOG_EPOCH_S, parse_datagram, split_frames
-from sitl_bridge.mavlink.link import MavlinkLink
 from sitl_bridge.mavlink.vehicle import VehicleServer
 from sitl_bridge.scenario import parse_scenario
 from sitl_bridge.world.base import VehicleInit, check_backend
@@ -229,15 +230,31 @@ def test_every_backend_passes_the_conformance_check():
         check_backend(backend, vehicles)
 
 
+@pytest.mark.parametrize("latency_s", [0.0, 0.1])
 @pytest.mark.parametrize("backend", ["kinematic", "jsbsim"])
-def test_every_link_passes_the_conformance_check(backend):
-    for make in (DirectLink, MavlinkLink):
+def test_every_link_passes_the_conformance_check(backend, latency_s):
+    # latency wraps either link: the direct link's own, the MAVLink link's impairment delay
+    delayed = {"impair": f"delay={latency_s}"} if latency_s else {}
+    for name, opts in (("direct", {"latency_s": latency_s}), ("mavlink", delayed)):
         world = World(parse_scenario(PAIR, "pair"), backend)
-        link = make(world)
+        link = make_link(name, world, **opts)
         try:
-            check_link(link, world)
+            check_link(link, world, latency_s=latency_s)
         finally:
             link.close()
+
+
+def test_the_conformance_check_catches_a_link_that_breaks_its_rules():
+    from dataclasses import replace
+
+    sc = parse_scenario(PAIR, "pair")
+    world = World(sc, "kinematic")
+    wide = {v.vehicle: replace(v.vtype, v_max_mps=1000.0) for v in world.starts}
+    with pytest.raises(AssertionError, match="not clamped"):  # setpoints beyond the envelope
+        check_link(DirectLink(world, envelope=wide), world)
+    world = World(sc, "kinematic")
+    with pytest.raises(AssertionError, match="arrived at"):  # later than it says
+        check_link(DirectLink(world, latency_s=0.2), world, latency_s=0.05)
 
 
 def test_only_allowed_systems_command_the_vehicles():
@@ -312,3 +329,32 @@ def test_a_flood_of_commands_neither_stops_telemetry_nor_grows_memory(served):
     good = 2 * 20 * sum(1 for k in range(500) if k % len(frames) == 0)  # the valid 123.0s
     assert st.accepted == good and st.denied - denied0 == 20_000 - good  # every bad one
     assert server.systems[1].heading_deg == 123.0
+
+
+def test_a_link_outage_is_the_worlds_fault_on_the_direct_link_too():
+    world = World(parse_scenario(PAIR, "pair"), "kinematic", outages={1: (0.5, 1.0)})
+    link = make_link("direct", world)
+    dt = 0.05
+    seen = {}
+    cut_steps = 0
+    for _ in range(30):
+        t = world.time_s
+        link.to_planner()
+        seen[round(t, 2)] = {tm.vehicle: tm for tm in link.telemetry(t)}
+        if t < 0.5:
+            last_heard = seen[round(t, 2)][1]
+        before = world.commanded(1)
+        link.send([Setpoint(1, 10.0 * t % 360.0, 130.0, 1000.0)], t)
+        link.to_world()
+        if 0.5 <= t < 1.0:  # the cut vehicle hears nothing
+            assert world.commanded(1) == before
+            cut_steps += 1
+        else:
+            assert world.commanded(1).heading_deg == pytest.approx(10.0 * t % 360.0)
+        world.advance(dt)
+    cut = seen[0.75][1]
+    assert not cut.active and cut == replace(last_heard, active=False)  # its last, inactive
+    assert seen[0.75][2].active  # the other flies on, heard
+    assert seen[1.05][1].active and seen[1.05][1].x_m != cut.x_m  # back, where it really is
+    assert world.truth()[0].active and not world.faults  # the aircraft flew on
+    assert cut_steps >= 9 and link.stats()["setpoints_cut"] == cut_steps

@@ -21,11 +21,13 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from operator import itemgetter
 
 from planners.model import VehicleType
 from planners.records import Setpoint, Telemetry
+from sitl_bridge.envelope import clamp_speed
 from sitl_bridge.frames import FlatEarth
 from sitl_bridge.mavlink import fast
 from sitl_bridge.mavlink.codec import (
@@ -58,6 +60,38 @@ _ATT = mavlink.MAVLINK_MSG_ID_ATTITUDE
 _ACK = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
 _WANTED = {_HEARTBEAT, _GPI, _VFR, _ATT, _ACK}
 _HB, _P, _V, _A, _K = (fast.field_index(m) for m in (_HEARTBEAT, _GPI, _VFR, _ATT, _ACK))
+
+
+def _floats(msgid: int) -> Callable[[tuple], float] | None:
+    """The sum of a message's float fields (finite only when every one is: float32 values
+    cannot overflow a double's sum), or None when it has none."""
+    at = fast.float_fields(msgid)
+    if not at:
+        return None
+    if len(at) == 1:
+        return itemgetter(at[0])
+    get = itemgetter(*at)
+    return lambda f: sum(get(f))
+
+
+_FLOATS = {m: _floats(m) for m in _WANTED}
+# field positions, read once
+_A_PITCH = _A["pitch"]
+_A_PITCHSPEED = _A["pitchspeed"]
+_A_ROLL = _A["roll"]
+_A_YAWSPEED = _A["yawspeed"]
+_HB_CUSTOM_MODE = _HB["custom_mode"]
+_K_COMMAND = _K["command"]
+_K_RESULT = _K["result"]
+_K_TARGET_SYSTEM = _K["target_system"]
+_P_LAT = _P["lat"]
+_P_LON = _P["lon"]
+_P_RELATIVE_ALT = _P["relative_alt"]
+_P_TIME_BOOT_MS = _P["time_boot_ms"]
+_P_VX = _P["vx"]
+_P_VY = _P["vy"]
+_V_AIRSPEED = _V["airspeed"]
+_PACK_COMMAND_INT = fast.packer(mavlink.MAVLINK_MSG_ID_COMMAND_INT)
 
 
 @dataclass
@@ -168,10 +202,16 @@ class GroundStation:
             self.notices.append(text)
 
     # ------------------------------------------------------------------ in
-    def poll(self, now_s: float, endpoints: Sequence[Endpoint] | None = None) -> None:
-        """Read everything that has arrived (on ``endpoints``, default all); never blocks."""
-        for ep in self.endpoints if endpoints is None else endpoints:
-            for data, addr in ep.receive():
+    def poll(
+        self,
+        now_s: float,
+        endpoints: Sequence[Endpoint] | None = None,
+        counts: Sequence[int] | None = None,
+    ) -> None:
+        """Read everything that has arrived (on ``endpoints``, default all); never blocks.
+        ``counts``: at most that many datagrams from each of ``endpoints`` (lockstep's)."""
+        for k, ep in enumerate(self.endpoints if endpoints is None else endpoints):
+            for data, addr in ep.receive(None if counts is None else counts[k]):
                 if ep is not self._shared:  # udpin: whoever sends here hears our heartbeat
                     ep.add_peer(addr, keep=ep.peers.get(addr, False))  # (vehicles' kept)
                 if self.impairment is None:
@@ -186,6 +226,9 @@ class GroundStation:
         self.frames_heard += 1
         frames = split_frames(data) if self.signing is None else self.signing.accepted_frames(data)
         for frame in frames:
+            if (len(frame) >= 10 and frame[0] == 0xFD  # what is not wanted is not decoded
+                    and frame[7] | (frame[8] << 8) | (frame[9] << 16) not in _WANTED):  # fmt: skip
+                continue
             got = fast.decode(frame)
             if got is None:
                 if frame[:1] == b"\xfd" and len(frame) >= 10:
@@ -211,7 +254,8 @@ class GroundStation:
                          f"{addr[0]}:{addr[1]} (first from {first}): two systems with one "
                          "sysid? the first is kept")  # fmt: skip
             return
-        if not all(isinstance(x, int) or math.isfinite(x) for x in f):
+        floats = _FLOATS[msgid]
+        if floats is not None and not math.isfinite(floats(f)):
             return  # nonsense (NaN, infinity) is not telemetry
         v.heard_s = now
         if msgid == _HEARTBEAT:  # where a vehicle is: where its heartbeat comes from
@@ -219,10 +263,10 @@ class GroundStation:
             if ep is not self._shared:
                 ep.add_peer(addr, keep=True)  # strangers cannot push a vehicle out
             self.stats.heartbeats += 1
-            v.mode = f[_HB["custom_mode"]]
+            v.mode = f[_HB_CUSTOM_MODE]
         elif msgid == _GPI:
-            lat, lon = f[_P["lat"]] * 1e-7, f[_P["lon"]] * 1e-7
-            vn, ve = f[_P["vx"]] * 0.01, f[_P["vy"]] * 0.01
+            lat, lon = f[_P_LAT] * 1e-7, f[_P_LON] * 1e-7
+            vn, ve = f[_P_VX] * 0.01, f[_P_VY] * 0.01
             x = y = 0.0
             why = None
             vt = self.types[vid]
@@ -240,11 +284,11 @@ class GroundStation:
                 self._implausible(vid, f"position ({why})")
                 return
             self.stats.positions += 1
-            v.boot_s, v.boot_heard_s = f[_P["time_boot_ms"]] * 1e-3, now
+            v.boot_s, v.boot_heard_s = f[_P_TIME_BOOT_MS] * 1e-3, now
             stamp = v.boot_s if self.shared_clock else now
-            v.gpi = (stamp, x, y, f[_P["relative_alt"]] * 1e-3, vn, ve)
+            v.gpi = (stamp, x, y, f[_P_RELATIVE_ALT] * 1e-3, vn, ve)
         elif msgid == _VFR:
-            airspeed = float(f[_V["airspeed"]])
+            airspeed = float(f[_V_AIRSPEED])
             vt = self.types[vid]
             if not 0.5 * vt.v_min_mps <= airspeed <= _fast_limit(vt):
                 self._implausible(vid, f"airspeed {airspeed:.1f} m/s, far outside its type's "
@@ -252,16 +296,16 @@ class GroundStation:
                 return
             v.airspeed_mps = airspeed
         elif msgid == _ATT:
-            roll, pitch = f[_A["roll"]], f[_A["pitch"]]
-            q, r = f[_A["pitchspeed"]], f[_A["yawspeed"]]
+            roll, pitch = f[_A_ROLL], f[_A_PITCH]
+            q, r = f[_A_PITCHSPEED], f[_A_YAWSPEED]
             rate = (q * math.sin(roll) + r * math.cos(roll)) / max(math.cos(pitch), 1e-3)
             v.heading_rate_dps = math.degrees(rate)
         elif msgid == _ACK:
-            if f[_K["target_system"]] not in (0, PLANNER_SYSID):
+            if f[_K_TARGET_SYSTEM] not in (0, PLANNER_SYSID):
                 return
             self.stats.acks += 1
-            cmd = v.commands.get(f[_K["command"]])
-            if f[_K["result"]] == mavlink.MAV_RESULT_ACCEPTED:
+            cmd = v.commands.get(f[_K_COMMAND])
+            if f[_K_RESULT] == mavlink.MAV_RESULT_ACCEPTED:
                 self.stats.acks_accepted += 1
             else:  # not retried; a new value is sent when it changes
                 self.stats.acks_rejected += 1
@@ -327,17 +371,19 @@ class GroundStation:
 
     def command(self, setpoints: Sequence[Setpoint], now_s: float) -> None:
         """Send what changed (or is due for a refresh or a retry) for each setpoint."""
+        views, isfinite, limit = self.views, math.isfinite, self.timeout_s + 1e-9
         for sp in setpoints:
-            v = self.views.get(sp.vehicle)
-            if v is None or not self.alive(sp.vehicle, now_s) or v.mode != MODE_GUIDED:
-                continue
+            v = views.get(sp.vehicle)
+            if v is None or now_s - v.heard_s > limit or v.mode != MODE_GUIDED:
+                continue  # (not alive, or not the planners')
             vt = self.types[sp.vehicle]
             heading = sp.heading_deg % 360.0
             if heading >= 359.995:
                 heading = 0.0
-            if not all(math.isfinite(x) for x in (sp.heading_deg, sp.speed_mps, sp.altitude_m)):
+            if not (isfinite(sp.heading_deg) and isfinite(sp.speed_mps)
+                    and isfinite(sp.altitude_m)):  # fmt: skip
                 continue  # never send nonsense
-            speed = min(max(sp.speed_mps, vt.v_min_mps), vt.v_max_mps)
+            speed = clamp_speed(sp.speed_mps, vt)  # the one clamp of both links
             msgs = []
             for cmd, value, band in (
                 (CMD_HEADING, heading, HEADING_DEADBAND_DEG),
@@ -382,8 +428,8 @@ class GroundStation:
             p1, p2 = 0.0, value
         else:
             z = value
-        return fast.pack(
-            self.mav, mavlink.MAVLINK_MSG_ID_COMMAND_INT, vid, 1, frame, cmd, 0, 0, p1, p2, p3,
+        return _PACK_COMMAND_INT(
+            self.mav, vid, 1, frame, cmd, 0, 0, p1, p2, p3,
             0.0, 0, 0, z,
         )  # fmt: skip
 

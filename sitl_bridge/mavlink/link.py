@@ -10,17 +10,18 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
+from planners.model import VehicleType
 from planners.records import Setpoint, Telemetry
+from sitl_bridge.envelope import planning_envelope
 from sitl_bridge.frames import FlatEarth
 from sitl_bridge.mavlink.codec import PLANNER_SYSID, TlogWriter, wait_readable
 from sitl_bridge.mavlink.ground import GroundStation
 from sitl_bridge.mavlink.impair import Impairment, ImpairSpec
 from sitl_bridge.mavlink.signing import Signing
 from sitl_bridge.mavlink.vehicle import VehicleServer
-from sitl_bridge.world.backends import planning_types
 from sitl_bridge.world.world import World
 
 LOCKSTEP_TIMEOUT_S = 5.0  # wall time to wait for a datagram in lockstep before giving up
@@ -45,13 +46,21 @@ class MavlinkLink:
         outages: dict[int, tuple[float, float]] | None = None,
         allow_sysids: Sequence[int] = (PLANNER_SYSID,),
         signing_key: bytes | None = None,
+        envelope: Mapping[int, VehicleType] | None = None,
     ) -> None:
         """``outages``: vehicle -> (from, until) simulated seconds during which its link is cut
-        both ways (fault injection; the aircraft flies on). ``signing_key``: both sides sign
+        both ways (fault injection, the world's: :meth:`World.cut_link`; the aircraft flies
+        on). ``envelope``: the planning envelope the ground station clamps setpoints to and
+        plans turn limits with (default :func:`sitl_bridge.envelope.planning_envelope`).
+        ``signing_key``: both sides sign
         what they send and act only on correctly signed, fresh frames (each side with its own
         signing state, as two machines would)."""
         self.world = world
         self.lockstep = lockstep
+        for vid, (t0, t1) in (outages or {}).items():
+            world.cut_link(vid, t0, t1)
+        if envelope is None:
+            envelope = planning_envelope(world.scenario, world.name)
         self._tlog = TlogWriter(tlog) if tlog is not None else None
         try:
             self.vehicles = VehicleServer(
@@ -62,12 +71,11 @@ class MavlinkLink:
                 allow_sysids=(PLANNER_SYSID, *allow_sysids),
                 signing=None if signing_key is None else Signing(signing_key),
             )
-            self.vehicles.outages = dict(outages or {})
             sc = world.scenario
             self.ground = GroundStation(
                 FlatEarth(sc.origin.lat_deg, sc.origin.lon_deg),
                 sc.origin.alt_m,
-                planning_types(sc, world.name),
+                envelope,
                 [self.vehicles.address(v) for v in self.vehicles.systems],
                 heartbeat_timeout_s=heartbeat_timeout_s,
                 shared_clock=True,
@@ -97,31 +105,38 @@ class MavlinkLink:
 
     # ------------------------------------------------------------------ lockstep sync
     def _sync(self, senders: list, receivers: list, poll) -> None:
-        """``poll(endpoints)`` reads those endpoints; in lockstep until every datagram the
-        senders sent them has been read (only the endpoints still owed one are read)."""
-
-        def owed() -> list:
-            out = []
-            for r in receivers:
-                got = r.rx
-                for s in senders:
-                    if s.tx.get(r.address, 0) > got.get(s.address, 0):
-                        out.append(r)
-                        break
-            return out
-
+        """``poll(endpoints, counts)`` reads those endpoints; in lockstep until every datagram
+        the senders sent them has been read (only the endpoints still owed one are read, and
+        on each only as many as it is owed)."""
         if not self.lockstep:
-            poll(receivers)
+            poll(receivers, None)
             return
-        poll(owed())
         deadline = None
-        while waiting := owed():
-            now = time.monotonic()
-            deadline = deadline or now + LOCKSTEP_TIMEOUT_S
-            if now > deadline:
-                raise LinkError(f"lockstep: datagrams did not arrive within {LOCKSTEP_TIMEOUT_S} s")
-            wait_readable(waiting, 0.05)
-            poll(waiting)
+        first = True
+        while True:
+            waiting, counts = [], []
+            for r in receivers:
+                got, at = r.rx, r.address
+                owed = 0
+                for s in senders:
+                    d = s.tx.get(at, 0) - got.get(s.address, 0)
+                    if d > 0:
+                        owed += d
+                if owed:
+                    waiting.append(r)
+                    counts.append(owed)
+            if not waiting:
+                return
+            if not first:
+                now = time.monotonic()
+                deadline = deadline or now + LOCKSTEP_TIMEOUT_S
+                if now > deadline:
+                    raise LinkError(
+                        f"lockstep: datagrams did not arrive within {LOCKSTEP_TIMEOUT_S} s"
+                    )
+                wait_readable(waiting, 0.05)
+            first = False
+            poll(waiting, counts)
 
     # ------------------------------------------------------------------ the Link interface
     def to_planner(self) -> None:
@@ -130,7 +145,7 @@ class MavlinkLink:
         self._sync(
             list(self.vehicles.endpoints.values()),
             self.ground.endpoints,
-            lambda eps: self.ground.poll(t, eps),
+            lambda eps, counts: self.ground.poll(t, eps, counts),
         )
         if self.impair is not None:
             self.ground.poll(t, [])  # what the impaired link hands on now
