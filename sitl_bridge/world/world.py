@@ -26,11 +26,10 @@ from planners import guidance
 from planners.model import State, compass_deg_to_theta, theta_to_compass_deg
 from planners.records import Setpoint
 from sitl_bridge.scenario import Scenario
-from sitl_bridge.world.backends import BACKENDS, make_backend
+from sitl_bridge.world.backends import BACKENDS as BACKENDS  # re-exported: runner, runspec
+from sitl_bridge.world.backends import make_backend
 from sitl_bridge.world.base import Backend, VehicleInit, VehicleTruth
 from sitl_bridge.world.referee import Pass, Referee, RefereeRules
-
-__all__ = ["BACKENDS", "Fault", "Takeover", "World", "make_backend", "starts"]
 
 
 @dataclass(frozen=True)
