@@ -162,3 +162,20 @@ def test_a_path_from_the_working_directory_says_where_relative_paths_start(tmp_p
     monkeypatch.chdir(tmp_path)
     with pytest.raises(FileNotFoundError, match="from the test file's folder"):
         fly("pair.yaml", base_dir=tmp_path / "tests")
+
+
+def test_the_wheel_lists_every_package_of_the_tree():
+    """setuptools takes the packages pyproject.toml names, no others: a subpackage missing
+    there (sitl_bridge.identify was, so a wheel's `sitl-bridge identify` failed to import) is
+    missing from every wheel. The wheel test above builds one; this checks the list quickly."""
+    import tomllib
+
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    listed = set(config["packages"])
+    here = {
+        ".".join(p.parent.relative_to(ROOT).parts)
+        for top in ("planners", "sitl_bridge")
+        for p in (ROOT / top).rglob("__init__.py")
+    }
+    assert here <= listed, sorted(here - listed)
+    assert "sitl_bridge.aircraft" in listed and config["package-dir"]["sitl_bridge.aircraft"]
