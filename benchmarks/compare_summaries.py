@@ -246,11 +246,18 @@ def main(argv: list[str] | None = None) -> int:
               f"  old {trees['old']}\n  new {trees['new']}", flush=True)  # fmt: skip
         t0 = time.perf_counter()
 
+        done = []
+
         def fly(task: tuple[str, Job]) -> Outcome:
             label, job = task
             name = f"{job.scenario.replace(' ', '-')}-{job.backend}-{job.link}"
             extra = tuple(shlex.split(a.new_run_args)) if label == "new" else ()
-            return run_one(trees[label], job, work / label / name, a.timeout_s, extra)
+            outcome = run_one(trees[label], job, work / label / name, a.timeout_s, extra)
+            done.append(task)
+            print(f"[{len(done)}/{len(tasks)}] {label} {name}: {outcome.wall_s:.1f} s"
+                  + (f" ({outcome.error})" if outcome.error else ""),
+                  file=sys.stderr, flush=True)  # fmt: skip
+            return outcome
 
         with ThreadPoolExecutor(max_workers=a.jobs) as pool:
             outcomes = dict(zip(tasks, pool.map(fly, tasks), strict=True))
