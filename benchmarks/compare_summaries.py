@@ -18,10 +18,15 @@ Prints one row a run (same / differs, with the first differing fields) and exits
 run differs or failed, 0 when all are the same, 2 for bad arguments.
 
 Run: ``python benchmarks/compare_summaries.py --old /work/main --new . [--backends
-kinematic,jsbsim] [--links direct,mavlink] [--random 10] [--jobs 2] [--quick]``. Measured on
-this 2-core machine: an example takes 10-20 s on kinematic, 15-40 s on jsbsim, a random
-scenario less; the full comparison (13 scenarios x 4 kinds x 2 trees = 104 runs) takes about
-half an hour with ``--jobs 2``; ``--quick`` (kinematic only, 3 random) a few minutes."""
+kinematic,jsbsim] [--links direct,mavlink] [--random 10] [--jobs 2] [--quick]``.
+
+Measured on the 2-core machine shared with other jobs (load 15-20), wall time a run: kinematic
+examples 39-51 s on direct and 51-127 s on mavlink, the random scenarios 33-70 s and 77-120 s;
+jsbsim example1 90 s on direct and 139 s on mavlink, a random one 142 s and 254 s. So
+``--quick`` (kinematic, the examples and 3 random scenarios: 24 runs) took 14 min with
+``--jobs 2``, and the whole comparison (13 scenarios x 4 kinds x 2 trees = 104 runs) takes
+one to two hours under that load (less on a quiet machine, where example1 on jsbsim takes
+20-30 s)."""
 
 from __future__ import annotations
 
@@ -66,6 +71,12 @@ class Outcome:
     trajectory: str | None
     error: str
     wall_s: float
+
+
+def fail(message: str) -> None:
+    """Bad arguments (or a tree that cannot write a scenario): one ``error:`` line, exit 2."""
+    print(f"error: {message}", file=sys.stderr)
+    raise SystemExit(2)
 
 
 def timing_key(key: str) -> bool:
@@ -156,8 +167,7 @@ def random_scenarios(trees: dict[str, Path], count: int, work: Path) -> tuple[li
                 cwd=tree, env=env_for(tree), capture_output=True, text=True, timeout=300,
             )  # fmt: skip
             if proc.returncode != 0:
-                raise SystemExit(f"error: {tree}: scenario random --seed {seed}: "
-                                 f"{proc.stderr.strip()}")  # fmt: skip
+                fail(f"{tree}: scenario random --seed {seed}: {proc.stderr.strip()}")
             texts[label] = proc.stdout
         if texts["old"] != texts["new"]:
             notes.append(f"scenario random --seed {seed}: the trees write different files")
@@ -184,8 +194,7 @@ def parse_list(text: str, allowed: tuple[str, ...], flag: str) -> tuple[str, ...
     items = tuple(x.strip() for x in text.split(",") if x.strip())
     bad = [x for x in items if x not in allowed]
     if bad or not items:
-        raise SystemExit(f"error: {flag}: {','.join(bad) or 'empty'}: choose from "
-                         f"{','.join(allowed)}")  # fmt: skip
+        fail(f"{flag}: {','.join(bad) or 'empty'}: choose from {','.join(allowed)}")
     return items
 
 
