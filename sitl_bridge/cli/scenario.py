@@ -9,7 +9,7 @@ from sitl_bridge.cli.common import Parser, UsageError
 
 
 def cmd_scenario(args: argparse.Namespace) -> int:
-    from sitl_bridge.scenario import MAX_SYSTEM_ID
+    from sitl_bridge.scenario import MAX_SEED, MAX_SYSTEM_ID
     from sitl_bridge.scenario_gen import random_scenario
 
     try:
@@ -24,8 +24,8 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     types = [t.strip() for t in args.types.split(",") if t.strip()]
     if not types:
         raise UsageError("--types: give at least one vehicle type, e.g. --types type1,type2")
-    if args.seed is not None and not 0 <= args.seed <= 2**32 - 1:
-        raise UsageError(f"--seed: must be 0..{2**32 - 1}")
+    if args.seed is not None and not 0 <= args.seed <= MAX_SEED:
+        raise UsageError(f"--seed: must be 0..{MAX_SEED}")
     try:
         text = random_scenario(args.vehicles, args.targets, required, types, args.seed or 0,
                                args.name)  # fmt: skip
