@@ -284,7 +284,7 @@ class RunSpec:
 
 def read_scenario(path: str | os.PathLike[str]) -> tuple[Scenario, str]:
     """The scenario at ``path`` and the SHA-256 of the file's bytes."""
-    from sitl_bridge.safety import read_text_bounded
+    from sitl_bridge.inputs import read_text_bounded
     from sitl_bridge.scenario import load_scenario
 
     scenario = load_scenario(path)

@@ -18,9 +18,8 @@ from scenario_texts import TINY
 
 import sitl_bridge.batch as batch_mod
 from sitl_bridge.cli import main
-from sitl_bridge.outputs import LOCK_NAME
+from sitl_bridge.outputs import LOCK_NAME, OutputError, check_output_dir, write_files_together
 from sitl_bridge.runspec import BatchJob, RunSpec
-from sitl_bridge.safety import OutputError, check_output_dir, write_files_together
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -334,7 +333,7 @@ def test_solve_prints_strict_json(capsys):
 def test_an_interrupt_a_solver_reports_as_its_error_still_ends_the_batch(tmp_path, tiny):
     """CasADi turns a Ctrl-C during a solve into a RuntimeError; the batch must not record it
     as a failing run and go on. (The fake run stands for a solve that swallows the signal.)"""
-    from sitl_bridge import safety
+    from sitl_bridge import signals
     from sitl_bridge.scenario import load_scenario
 
     def swallowing_run(spec, *args, **kw):
@@ -352,7 +351,7 @@ def test_an_interrupt_a_solver_reports_as_its_error_still_ends_the_batch(tmp_pat
         # conftest installs its own, which watch_signals would rightly leave in place)
         signal.signal(signal.SIGINT, signal.default_int_handler)
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
-        safety.watch_signals()
+        signals.watch_signals()
         with pytest.MonkeyPatch.context() as mp:
             mp.setattr(batch_mod, "run", swallowing_run)
             with pytest.raises(KeyboardInterrupt):
