@@ -11,7 +11,6 @@ import threading
 from pathlib import Path
 
 import pytest
-from scenario_texts import SMALL
 
 pytest_plugins = ("pytester",)
 
@@ -41,6 +40,8 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):
 @pytest.fixture(scope="session")
 def small_scenario():
     """:data:`scenario_texts.SMALL` parsed (a frozen record: one for the session)."""
+    from scenario_texts import SMALL  # here: this file is also copied alone (test_suite_signals)
+
     from sitl_bridge.scenario import parse_scenario
 
     return parse_scenario(SMALL, "small")
@@ -49,6 +50,8 @@ def small_scenario():
 @pytest.fixture
 def small_yaml(tmp_path: Path) -> Path:
     """:data:`scenario_texts.SMALL` written to ``tmp_path/small.yaml``."""
+    from scenario_texts import SMALL
+
     path = tmp_path / "small.yaml"
     path.write_text(SMALL)
     return path
