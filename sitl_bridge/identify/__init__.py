@@ -7,7 +7,8 @@ limit and the speed range, and write a vehicle-type file.
 - :mod:`~sitl_bridge.identify.live`: any fixed-wing in GUIDED over MAVLink
   (``sitl-bridge identify --connect URL --sysid N``).
 
-The flights' names (``identify``, ``build_parser``, ...) are reachable from here as before;
+The command's options and checks, both ways, are :mod:`sitl_bridge.cli.identify`'s. The
+flights' names (``identify``, ``best_level_turn``, ...) are reachable from here as before;
 they load JSBSim only when first used, so importing the fitting does not."""
 
 from __future__ import annotations
