@@ -8,8 +8,9 @@
    client sending COMMAND_INT 43002 to one vehicle, waiting for each COMMAND_ACK.
 3. ``--against DIR``: old code against new side by side instead: child processes alternate
    between the tree at DIR (say a checkout of the previous commit) and this one; each warms up
-   and then times a direct run and a mavlink run without latency (in alternating order), and
-   the medians of both trees' ratios are printed, with each tree's own mavlink / direct.
+   and then times a direct run and a mavlink run without latency (in alternating order): wall
+   and CPU ratios, and the CPU spent inside the links' methods (the link's own work, which the
+   load of a shared machine disturbs far less than the wall time of a whole run).
 
 Run: ``python benchmarks/bench_link.py [--scenario scenarios/example1.yaml] [--backend jsbsim]
 [--repeats 3] [--commands 200] [--against DIR]``."""
@@ -122,16 +123,32 @@ def round_trip(commands: int) -> None:
 
 _CHILD = """
 import json, sys, time
+from sitl_bridge.link import DirectLink
+from sitl_bridge.mavlink.link import MavlinkLink
 from sitl_bridge.runner import run
 from sitl_bridge.scenario import load_scenario
+spent = [0.0]
+def timed(cls, name):  # the CPU this thread spends inside the link's methods
+    f = getattr(cls, name)
+    def g(*a, **k):
+        c0 = time.thread_time()
+        try:
+            return f(*a, **k)
+        finally:
+            spent[0] += time.thread_time() - c0
+    setattr(cls, name, g)
+for cls in (DirectLink, MavlinkLink):
+    for name in ("to_planner", "telemetry", "send", "to_world"):
+        timed(cls, name)
 sc = load_scenario(sys.argv[1])
 run(sc, "kinematic", link="direct")  # warm the solvers and imports
 out = {}
 order = ("direct", "mavlink") if sys.argv[3] == "0" else ("mavlink", "direct")
 for link in order:
-    t0, c0 = time.perf_counter(), time.process_time()
+    spent[0] = 0.0
+    t0, c0 = time.perf_counter(), time.thread_time()
     r = run(sc, sys.argv[2], link=link, latency_s=0.0 if link == "mavlink" else None)
-    out[link] = [time.perf_counter() - t0, time.process_time() - c0, r.end_time_s]
+    out[link] = [time.perf_counter() - t0, time.thread_time() - c0, r.end_time_s, spent[0]]
 print(json.dumps(out))
 """
 
@@ -164,10 +181,16 @@ def against(path: str, backend: str, other: str, repeats: int) -> None:
               f"{statistics.median(ratios):.3f} (runs {', '.join(f'{r:.3f}' for r in ratios)}; "
               f"CPU {statistics.median(cpu):.3f}); simulated "
               f"{rows[-1]['mavlink'][2]:.1f} s")  # fmt: skip
-    old_m = statistics.median(r["mavlink"][1] - r["direct"][1] for r in got["old"])
-    new_m = statistics.median(r["mavlink"][1] - r["direct"][1] for r in got["new"])
-    print(f"  the link's own CPU (mavlink minus direct, medians): old {old_m:.2f} s, new "
-          f"{new_m:.2f} s, new / old {new_m / old_m:.3f}")  # fmt: skip
+        own = [r["mavlink"][3] for r in rows]
+        est = [(r["direct"][1] + r["mavlink"][3] - r["direct"][3]) / r["direct"][1] for r in rows]
+        print(f"    CPU inside the MAVLink link's methods: median {statistics.median(own):.2f} s "
+              f"(runs {', '.join(f'{x:.2f}' for x in own)}); the direct run's CPU plus that "
+              f"(less the direct link's own), over the direct run's: median "
+              f"{statistics.median(est):.3f}")  # fmt: skip
+    old_m = statistics.median(r["mavlink"][3] for r in got["old"])
+    new_m = statistics.median(r["mavlink"][3] for r in got["new"])
+    print(f"  the MAVLink link's own CPU, new / old: {new_m / old_m:.3f} ({old_m:.2f} s -> "
+          f"{new_m:.2f} s)")  # fmt: skip
     print("  goal: mavlink / direct <= 1.15")
 
 
