@@ -10,13 +10,13 @@ accepts, and the one clamp every link applies to the planners' setpoints before 
   same way on either link (before, only the ground station clamped).
 - :func:`flight_limits`: the speed range and turn limit each aircraft itself accepts (what its
   MAVLink vehicle answers and DENIES by): on JSBSim what its autopilot's reference flies, else
-  its type's. (This is where a backend's own ``envelope()`` plugs in.)"""
+  its type's (the backend's ``accepted_limits``)."""
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from dataclasses import replace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from planners.model import VehicleType
 from planners.records import Setpoint
@@ -54,17 +54,14 @@ def clamp(setpoints: Iterable[Setpoint], envelope: Envelope) -> list[Setpoint]:
 
 
 def flight_limits(world: World) -> dict[int, tuple[float, float, float]]:
-    """vehicle -> (v_min_mps, v_max_mps, turn_rate_max_dps) the aircraft itself accepts."""
-    configuration: Any = getattr(world.backend, "configuration", None)
-    refs: dict[str, Any] = {}
+    """vehicle -> (v_min_mps, v_max_mps, turn_rate_max_dps) the aircraft itself accepts (the
+    backend's :meth:`~sitl_bridge.world.base.Backend.accepted_limits`: on JSBSim what its
+    autopilot's reference flies, else its type's)."""
+    by_type: dict[VehicleType, tuple[float, float, float]] = {}
     out = {}
     for start in world.starts:
         vt = start.vtype
-        lo, hi, turn = vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_dps
-        if configuration is not None:  # JSBSim: what its autopilot's reference flies
-            if vt.airframe not in refs:
-                refs[vt.airframe] = configuration(vt.airframe)[0]
-            r = refs[vt.airframe]
-            lo, hi, turn = r.v_min_mps, r.v_max_mps, r.turn_rate_max_dps
-        out[start.vehicle] = (lo, hi, turn)
+        if vt not in by_type:
+            by_type[vt] = world.backend.accepted_limits(vt)
+        out[start.vehicle] = by_type[vt]
     return out

@@ -112,6 +112,10 @@ class Backend(Protocol):
     def planning_type(self, vehicle: int) -> VehicleType:
         """``envelope()[vehicle]``."""
 
+    def accepted_limits(self, vtype: VehicleType) -> tuple[float, float, float]:
+        """``(v_min_mps, v_max_mps, turn_rate_max_dps)`` an aircraft of ``vtype`` itself accepts
+        (what its MAVLink vehicle answers and DENIES by)."""
+
     # ---------------------------------------------------------------- simulation
 
     def reset(self, vehicles: Sequence[VehicleInit]) -> None:
@@ -173,6 +177,9 @@ class ScenarioBound:
         if self._envelope is None:
             self._envelope = type(self).planning_types(self.scenario)
         return dict(self._envelope)
+
+    def accepted_limits(self, vtype: VehicleType) -> tuple[float, float, float]:
+        return vtype.v_min_mps, vtype.v_max_mps, vtype.turn_rate_max_dps
 
     def planning_type(self, vehicle: int) -> VehicleType:
         env = self.envelope()

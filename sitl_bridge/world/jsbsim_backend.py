@@ -320,6 +320,11 @@ class JSBSimBackend(ScenarioBound):
         fuel = self.fuel_lbs if self.fuel_lbs is not None else load_fuel_lbs(airframe)
         return ref, fuel
 
+    def accepted_limits(self, vtype: VehicleType) -> tuple[float, float, float]:
+        """What the autopilot's reference model of ``vtype``'s airframe flies."""
+        ref = self.configuration(vtype.airframe)[0]
+        return ref.v_min_mps, ref.v_max_mps, ref.turn_rate_max_dps
+
     # ------------------------------------------------------------------ protocol
     def reset(self, vehicles: Sequence[VehicleInit]) -> None:
         self._vehicles = []
