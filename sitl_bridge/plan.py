@@ -28,8 +28,8 @@ from sitl_bridge.mavlink.codec import wait_readable
 from sitl_bridge.mavlink.ground import GroundStation
 from sitl_bridge.mavlink.signing import Signing, describe_refusals
 from sitl_bridge.ports import build_strategy
-from sitl_bridge.safety import sigints
 from sitl_bridge.scenario import AREA_MARGIN_M, Scenario, area_radius_m
+from sitl_bridge.signals import sigints
 
 
 class DiscoveryError(RuntimeError):

@@ -220,9 +220,9 @@ def summary_json(result: RunResult) -> str:
 
 def write_outputs(result: RunResult, out_dir: str | Path, plot: bool = True) -> Path:
     """Write the run's files into ``out_dir`` together (all or none, see
-    :func:`~sitl_bridge.safety.write_files_together`); without ``plot``, a ``trajectory.png``
+    :func:`~sitl_bridge.outputs.write_files_together`); without ``plot``, a ``trajectory.png``
     left there by another run is removed, so that the directory holds one run's files.
-    :class:`~sitl_bridge.safety.OutputError` when they cannot be written."""
+    :class:`~sitl_bridge.outputs.OutputError` when they cannot be written."""
     out = Path(out_dir)
     files = {
         "summary.json": summary_json(result).encode(),

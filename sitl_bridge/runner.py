@@ -26,9 +26,9 @@ from sitl_bridge import compiled
 from sitl_bridge.clock import Clock
 from sitl_bridge.envelope import planning_envelope
 from sitl_bridge.link import Link, make_link
+from sitl_bridge.parallel import ignore_sigint
 from sitl_bridge.ports import build_strategy, targets_of
 from sitl_bridge.runspec import DEFAULT_LATENCY_S, DEFAULT_RECORD_EVERY_S, RunSpec, default_link
-from sitl_bridge.safety import ignore_sigint
 from sitl_bridge.scenario import Scenario
 from sitl_bridge.world.backends import altitude_warnings, planning_types
 from sitl_bridge.world.base import Backend, VehicleInit

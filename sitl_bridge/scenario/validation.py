@@ -21,7 +21,7 @@ from sitl_bridge.airframes import (
     load_identified,
     load_identified_type,
 )
-from sitl_bridge.safety import MAX_SCENARIO_BYTES, read_text_bounded
+from sitl_bridge.inputs import MAX_SCENARIO_BYTES, read_text_bounded
 from sitl_bridge.scenario.errors import (
     ROOT,
     KeyPath,
