@@ -22,6 +22,18 @@ time, which a loaded machine inflates less), its first decision against the same
 again in that process once warm (a run cut at 0.1 s), the IPOPT solves inside decisions and
 replans (counted by wrapping the NLP solver in the measuring process), anything built during
 the run, its total time and worst spread.
+
+Replay mode (issue 16, tracing where a decision's time goes): each scenario is flown once in a
+fresh process per code (``--before DIR`` beside the code under test, alternated), every
+decision captured (a deep copy of the strategy and its telemetry just before it decides) and
+then made again ``--repeats`` times from that copy, timed by the thread's CPU time, with the
+stages inside it timed too: step (i) (the Problem 1 matrix; of it, the closed form and the
+pairs it does not settle), the allocation (steps 2-6), step (iii) (of it, Problem 2 for the
+members and Problem 3 for the loiterers) and the rest (Python around them). The same inputs
+for both codes, so the ratios are the code's, not the load's:
+
+    python benchmarks/bench_decisions.py --replay [example1,example2,example3] [--before DIR]
+    python benchmarks/bench_decisions.py --replay random --sizes 5x10,10x15 --per-size 10
 """
 
 from __future__ import annotations
@@ -246,6 +258,157 @@ def distribution(
                       f"before (median ratio): {ratio:.4f}", flush=True)  # fmt: skip
 
 
+STAGES = (("strategy", "min_time_matrix"), ("cptd", "closed_form_min_time"),
+          ("cptd", "solve_problem1"), ("strategy", "allocate"),
+          ("strategy", "run_control_batch"), ("cptd", "solve_problem2_batch"),
+          ("cptd", "solve_problem3_batch"))  # fmt: skip
+
+
+def one_replay(scenario: str, repeats: int) -> None:
+    """``--one-replay``: fly ``scenario`` in this process capturing every decision, make each
+    again ``repeats`` times from its copy (thread CPU time, per stage too), print one JSON
+    line. Works on the code before issue 16 too (it only wraps names both have)."""
+    import copy
+
+    from planners import cptd, strategy
+    from sitl_bridge import runner
+    from sitl_bridge.scenario import load_scenario
+
+    captured: list = []
+    decide = strategy.Strategy._allocate
+
+    def capture(self, states, t, events):
+        captured.append(copy.deepcopy((self, states, t)))
+        return decide(self, states, t, events)
+
+    spent: dict[str, float] = {}
+
+    def timed(name, fn):
+        def inner(*a, **k):
+            c0 = time.thread_time()
+            try:
+                return fn(*a, **k)
+            finally:
+                spent[name] = spent.get(name, 0.0) + time.thread_time() - c0
+
+        return inner
+
+    mods = {"strategy": strategy, "cptd": cptd}
+    for mod, name in STAGES:
+        setattr(mods[mod], name, timed(name, getattr(mods[mod], name)))
+    path = Path(scenario)
+    if not path.exists():
+        path = ROOT / "scenarios" / f"{scenario}.yaml"
+    sc = load_scenario(path)
+    warm = getattr(runner, "warm_up", None) or runner._warm_solvers
+    warm()
+    runner.run(sc)  # a run before, as a warm process has had
+    strategy.Strategy._allocate = capture
+    result = runner.run(sc)
+    strategy.Strategy._allocate = decide
+    rows = []
+    for strat, states, t in captured:
+        cpu, stages, shape = [], [], None
+        for _ in range(repeats):
+            s2, st2 = copy.deepcopy((strat, states))
+            spent.clear()
+            c0 = time.thread_time()
+            decide(s2, st2, t, [])
+            cpu.append(time.thread_time() - c0)
+            stages.append(dict(spent))
+            if not s2.decisions:
+                break  # nothing was decided: not a decision
+        if not s2.decisions:
+            continue
+        d = s2.decisions[-1]
+        shape = ([len(a[1]) for a in d.assignments], len(d.loiter))
+        rows.append({
+            "t": t, "cpu_s": statistics.median(cpu), "groups": shape[0], "loiter": shape[1],
+            "stages": {n: statistics.median(x.get(n, 0.0) for x in stages) for _, n in STAGES},
+        })  # fmt: skip
+    print(json.dumps({"decisions": rows, "all_engaged": result.all_engaged,
+                      "total_s": result.total_time_s}))  # fmt: skip
+
+
+def _replay_run(code: str, scenario: str, repeats: int) -> dict:
+    env = dict(os.environ, PYTHONPATH=code)
+    cmd = [sys.executable, __file__, "--one-replay", scenario, "--repeats", str(repeats)]
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+    lines = [ln for ln in res.stdout.splitlines() if ln.startswith("{")]
+    if res.returncode or not lines:
+        raise SystemExit(f"{scenario} with {code}: {res.stderr[-2000:]}")
+    return json.loads(lines[-1])
+
+
+def replay(names: list[str], before: str | None, repeats: int) -> None:
+    """The replay mode (see the module's docstring)."""
+    codes = {"after": str(ROOT)}
+    if before:
+        codes["before"] = before
+    short = {"min_time_matrix": "P1 matrix", "closed_form_min_time": "closed form",
+             "solve_problem1": "P1 pairs", "allocate": "allocation",
+             "run_control_batch": "step iii", "solve_problem2_batch": "P2",
+             "solve_problem3_batch": "P3"}  # fmt: skip
+    print(f"== replay: each decision made {repeats} times from its captured copy, thread CPU "
+          f"time (median of the repeats); codes {codes}")  # fmt: skip
+    largest: dict[str, list[float]] = {c: [] for c in codes}
+    sums: dict[str, list[float]] = {c: [] for c in codes}
+    for name in names:
+        got = {c: _replay_run(code, name, repeats) for c, code in codes.items()}
+        for c, r in got.items():
+            ds = r["decisions"]
+            if not ds:
+                continue
+            top = max(ds, key=lambda d: d["cpu_s"])
+            largest[c].append(top["cpu_s"])
+            sums[c].append(sum(d["cpu_s"] for d in ds))
+            st = top["stages"]
+            rest = top["cpu_s"] - st["min_time_matrix"] - st["allocate"] - st["run_control_batch"]
+            parts = ", ".join(f"{short[k]} {v:.4f}" for k, v in st.items() if v >= 5e-5)
+            print(f"{Path(name).stem:>16} {c:>6}: {len(ds):>2} decisions, largest "
+                  f"{top['cpu_s']:.4f} s at t={top['t']:.1f} (groups {top['groups']}, "
+                  f"{top['loiter']} loiter: "
+                  f"{parts}, rest {rest:.4f}); all {sum(d['cpu_s'] for d in ds):.4f} s; "
+                  f"engaged {r['all_engaged']}, total {r['total_s']}", flush=True)  # fmt: skip
+        if "before" in got and got["before"]["decisions"] and got["after"]["decisions"]:
+            a, b = got["after"]["decisions"], got["before"]["decisions"]
+            if len(a) == len(b):
+                ratios = [x["cpu_s"] / y["cpu_s"] for x, y in zip(a, b, strict=True)
+                          if y["cpu_s"] > 0]  # fmt: skip
+                print(f"{'':>16} after/before, decision by decision: median "
+                      f"{statistics.median(ratios):.3f}, min {min(ratios):.3f}, max "
+                      f"{max(ratios):.3f}", flush=True)  # fmt: skip
+    for c in codes:
+        if largest[c]:
+            mx = np.array(largest[c])
+            print(f"{c:>6}: largest decision over {len(mx)} scenarios: median "
+                  f"{np.median(mx):.4f}, p95 {np.percentile(mx, 95):.4f}, max {mx.max():.4f} s "
+                  f"(<= 0.019 s: {int((mx <= 0.019).sum())}/{len(mx)}); all decisions: median "
+                  f"{np.median(sums[c]):.4f} s a run")  # fmt: skip
+    if "before" in codes and largest["before"] and len(largest["before"]) == len(largest["after"]):
+        r = [a / b for a, b in zip(largest["after"], largest["before"], strict=True)]
+        print(f"largest after/before: median {statistics.median(r):.3f}")
+
+
+def _random_scenarios(sizes, per_size: int, seed0: int, tmp: str) -> list[str]:
+    """The distribution mode's scenarios, written to ``tmp``."""
+    out = []
+    for m, q in sizes:
+        n = per_size if m < 30 else max(2, per_size // 3)
+        for k in range(n):
+            seed = seed0 + 100 * m + k
+            text = subprocess.run(
+                [sys.executable, "-m", "sitl_bridge.cli", "scenario", "random", "--vehicles",
+                 str(m), "--targets", str(q), "--required", "1:4", "--seed", str(seed)],
+                env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True, text=True,
+                check=True,
+            ).stdout  # fmt: skip
+            path = Path(tmp) / f"s{m}x{q}-{k}.yaml"
+            path.write_text(place(text, PLACEMENTS[k % len(PLACEMENTS)]))
+            out.append(str(path))
+    return out
+
+
 def _ratio(rows: dict[str, list[dict]], key: str) -> float:
     r = [a[key] / b[key] for a, b in zip(rows["after"], rows["before"], strict=True)
          if a[key] and b[key]]  # fmt: skip
@@ -261,11 +424,28 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=16000, help="first seed of the scenarios")
     parser.add_argument("--sizes", help="e.g. 5x10,10x15 (default: all four)")
     parser.add_argument("--verbose", action="store_true", help="a line per run too")
+    parser.add_argument("--replay", metavar="NAMES", nargs="?", const="example1,example2,example3",
+                        help="the replay mode: scenario names or files, comma-separated, or "
+                        "'random' (the distribution's scenarios, --sizes and --per-size)")
     parser.add_argument("--one", metavar="SCENARIO", help=argparse.SUPPRESS)
+    parser.add_argument("--one-replay", metavar="SCENARIO", help=argparse.SUPPRESS)
     parser.add_argument("--out", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.one:
         one_run(args.one, args.out)
+        return
+    if args.one_replay:
+        one_replay(args.one_replay, args.repeats)
+        return
+    if args.replay:
+        sizes = SIZES[:2]
+        if args.sizes:
+            sizes = tuple(tuple(int(x) for x in sz.split("x")) for sz in args.sizes.split(","))
+        with tempfile.TemporaryDirectory() as tmp:
+            names = args.replay.split(",")
+            if args.replay == "random":
+                names = _random_scenarios(sizes, args.per_size, args.seed, tmp)
+            replay(names, args.before, args.repeats)
         return
     if args.distribution:
         t0 = time.perf_counter()
