@@ -424,9 +424,14 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=16000, help="first seed of the scenarios")
     parser.add_argument("--sizes", help="e.g. 5x10,10x15 (default: all four)")
     parser.add_argument("--verbose", action="store_true", help="a line per run too")
-    parser.add_argument("--replay", metavar="NAMES", nargs="?", const="example1,example2,example3",
-                        help="the replay mode: scenario names or files, comma-separated, or "
-                        "'random' (the distribution's scenarios, --sizes and --per-size)")
+    parser.add_argument(
+        "--replay",
+        metavar="NAMES",
+        nargs="?",
+        const="example1,example2,example3",
+        help="the replay mode: scenario names or files, comma-separated, or "
+        "'random' (the distribution's scenarios, --sizes and --per-size)",
+    )
     parser.add_argument("--one", metavar="SCENARIO", help=argparse.SUPPRESS)
     parser.add_argument("--one-replay", metavar="SCENARIO", help=argparse.SUPPRESS)
     parser.add_argument("--out", help=argparse.SUPPRESS)
