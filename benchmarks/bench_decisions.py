@@ -304,6 +304,17 @@ def one_replay(scenario: str, repeats: int) -> None:
     warm()
     runner.run(sc)  # a run before, as a warm process has had
     strategy.Strategy._allocate = capture
+    entries: list[float] = []  # loiter entries solved after their decision (issue 16, round 3)
+    enter = getattr(strategy.Strategy, "_enter_loiters", None)
+    if enter is not None:
+
+        def timed_enter(self, *a, **k):
+            n, c0 = len(a[2]), time.thread_time()
+            enter(self, *a, **k)
+            if len(a[2]) > n:
+                entries.append(time.thread_time() - c0)
+
+        strategy.Strategy._enter_loiters = timed_enter
     result = runner.run(sc)
     strategy.Strategy._allocate = decide
     rows = []
@@ -326,8 +337,10 @@ def one_replay(scenario: str, repeats: int) -> None:
             "t": t, "cpu_s": statistics.median(cpu), "groups": shape[0], "loiter": shape[1],
             "stages": {n: statistics.median(x.get(n, 0.0) for x in stages) for _, n in STAGES},
         })  # fmt: skip
+    spreads = [a.spread_s for a in result.attempts if a.engaged]
     print(json.dumps({"decisions": rows, "all_engaged": result.all_engaged,
-                      "total_s": result.total_time_s}))  # fmt: skip
+                      "total_s": result.total_time_s, "entries_s": entries,
+                      "spread_s": max(spreads, default=None)}))  # fmt: skip
 
 
 def _replay_run(code: str, scenario: str, repeats: int) -> dict:
@@ -369,7 +382,10 @@ def replay(names: list[str], before: str | None, repeats: int) -> None:
                   f"{top['cpu_s']:.4f} s at t={top['t']:.1f} (groups {top['groups']}, "
                   f"{top['loiter']} loiter: "
                   f"{parts}, rest {rest:.4f}); all {sum(d['cpu_s'] for d in ds):.4f} s; "
-                  f"engaged {r['all_engaged']}, total {r['total_s']}", flush=True)  # fmt: skip
+                  f"engaged {r['all_engaged']}, total {r['total_s']:.2f}, spread "
+                  f"{r['spread_s'] or 0:.4f}; loiter entries after their decision: "
+                  f"{len(r.get('entries_s', []))}, largest "
+                  f"{max(r.get('entries_s', []), default=0):.4f} s", flush=True)  # fmt: skip
         if "before" in got and got["before"]["decisions"] and got["after"]["decisions"]:
             a, b = got["after"]["decisions"], got["before"]["decisions"]
             if len(a) == len(b):

@@ -389,3 +389,50 @@ def test_terminal_homing_goes_on_for_a_vehicle_running_late():
     assert guidance.terminal_homing(st, TYPE1, (5000.0, 100.0), -0.3, cfg) is None
     assert guidance.terminal_homing(st, TYPE1, (-100.0, 0.0), -0.3, cfg) is None
     assert guidance.terminal_homing(st, TYPE1, ahead, cfg.terminal_s + 0.5, cfg) is None
+
+
+def test_a_loiter_entry_is_solved_at_the_step_after_its_decision():
+    """Issue 16: a decision's setpoints do not wait on the loiterers' Problem 3. The decision
+    sends the leftover vehicle round its circle by feedback (a setpoint at once, no plan), and
+    the next step solves its entry from the state then: a timed Replan, the plan and the
+    circulation Problem 3 gives from that state."""
+    from planners import cptd
+    from planners.model import TYPE2, compass_deg_to_theta
+    from planners.records import Replan, StrategyConfig, Telemetry, VehicleSetup
+    from planners.strategy import Strategy
+
+    cfg = StrategyConfig()
+    targets = [TargetNow(1, 20000.0, 1000.0, 2), TargetNow(2, 26000.0, 30000.0, 2)]
+    setups = [VehicleSetup(1, TYPE1, 1000.0), VehicleSetup(2, TYPE1, 1150.0),
+              VehicleSetup(3, TYPE2, 1300.0)]  # fmt: skip
+    start = {1: (0.0, 0.0, 90.0), 2: (0.0, 2000.0, 90.0), 3: (26000.0, 24000.0, 0.0)}
+    strat = Strategy(cfg, setups, targets)
+
+    def telemetry(t: float) -> list[Telemetry]:  # straight on at 135 m/s (close enough here)
+        out = []
+        for vid, (x, y, hdg) in start.items():
+            th = compass_deg_to_theta(hdg)
+            out.append(Telemetry(vid, t, x + 135.0 * t * math.cos(th),
+                                 y + 135.0 * t * math.sin(th), 1000.0, hdg, 135.0))  # fmt: skip
+        return out
+
+    out0 = strat.step(telemetry(0.0), 0.0)
+    assert strat.decisions[0].loiter == ((3, 2),)
+    assert strat.vehicle_mode(3) == ("loitering", 2)
+    assert not [e for e in out0.events if isinstance(e, Replan)]  # no Problem 3 in it
+    assert {sp.vehicle for sp in out0.setpoints} == {1, 2, 3}  # but a setpoint for it
+    v3 = strat._vehicles[3]
+    assert v3.plan is None and v3.circle is not None
+    t1 = cfg.control_period_s
+    out1 = strat.step(telemetry(t1), t1)
+    entries = [e for e in out1.events if isinstance(e, Replan) and e.vehicle == 3]
+    assert len(entries) == 1 and entries[0].status == "loiter:optimal"
+    assert 0.0 < entries[0].compute_s < 5.0  # hang guard
+    x3, y3, h3 = start[3]
+    st = State(x3, y3 + 135.0 * t1, compass_deg_to_theta(h3), 135.0)
+    ref = cptd.solve_problem3(st, (26000.0, 30000.0), 1500.0, TYPE2, 0, t0_s=t1, ipopt=False)
+    assert ref.ok and v3.plan is not None
+    assert v3.circle.circulation == ref.circulation
+    assert v3.plan.duration_s == pytest.approx(ref.plan.duration_s, abs=1e-6)
+    out2 = strat.step(telemetry(2 * t1), 2 * t1)  # solved once
+    assert not [e for e in out2.events if isinstance(e, Replan) and e.vehicle == 3]
