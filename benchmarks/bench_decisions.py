@@ -304,17 +304,6 @@ def one_replay(scenario: str, repeats: int) -> None:
     warm()
     runner.run(sc)  # a run before, as a warm process has had
     strategy.Strategy._allocate = capture
-    entries: list[float] = []  # loiter entries solved after their decision (issue 16, round 3)
-    enter = getattr(strategy.Strategy, "_enter_loiters", None)
-    if enter is not None:
-
-        def timed_enter(self, *a, **k):
-            n, c0 = len(a[2]), time.thread_time()
-            enter(self, *a, **k)
-            if len(a[2]) > n:
-                entries.append(time.thread_time() - c0)
-
-        strategy.Strategy._enter_loiters = timed_enter
     result = runner.run(sc)
     strategy.Strategy._allocate = decide
     rows = []
@@ -339,7 +328,7 @@ def one_replay(scenario: str, repeats: int) -> None:
         })  # fmt: skip
     spreads = [a.spread_s for a in result.attempts if a.engaged]
     print(json.dumps({"decisions": rows, "all_engaged": result.all_engaged,
-                      "total_s": result.total_time_s, "entries_s": entries,
+                      "total_s": result.total_time_s,
                       "spread_s": max(spreads, default=None)}))  # fmt: skip
 
 
@@ -383,9 +372,7 @@ def replay(names: list[str], before: str | None, repeats: int) -> None:
                   f"{top['loiter']} loiter: "
                   f"{parts}, rest {rest:.4f}); all {sum(d['cpu_s'] for d in ds):.4f} s; "
                   f"engaged {r['all_engaged']}, total {r['total_s']:.2f}, spread "
-                  f"{r['spread_s'] or 0:.4f}; loiter entries after their decision: "
-                  f"{len(r.get('entries_s', []))}, largest "
-                  f"{max(r.get('entries_s', []), default=0):.4f} s", flush=True)  # fmt: skip
+                  f"{r['spread_s'] or 0:.4f}", flush=True)  # fmt: skip
         if "before" in got and got["before"]["decisions"] and got["after"]["decisions"]:
             a, b = got["after"]["decisions"], got["before"]["decisions"]
             if len(a) == len(b):

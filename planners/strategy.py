@@ -147,12 +147,11 @@ class _Vehicle:
     prev: tuple[float, float, float] | None = None  # (t, x, y) of the previous step
     seen: bool = False  # telemetry has come from it
     refine: bool = False  # its plan is feasible, not shown optimal: re-solve at the next replan
-    entry_due_s: float | None = None  # loitering, its entry (Problem 3) not solved since then
 
     def release(self, mode: str = "straight") -> None:
         """Back to unallocated and non-cooperating (or inactive), with no plan."""
         self.mode, self.target, self.plan, self.circle = mode, None, None, None
-        self.refine, self.entry_due_s = False, None
+        self.refine = False
 
 
 @dataclass
@@ -226,7 +225,6 @@ class Strategy:
         if self._need_allocation and not self.done:
             self._allocate(states, time_s, events)
         self._replan(states, time_s, events)
-        self._enter_loiters(states, time_s, events)
         self._check_done()
         setpoints = tuple(
             self._setpoint(v, states[v.setup.vehicle], time_s)
@@ -406,10 +404,19 @@ class Strategy:
             v = self._vehicles[vid]
             if v.mode == "loitering" and v.target == j:
                 continue  # already loitering there: keep going round
+            tgt = self._targets[j]
+            vn = by_id[vid]
             loiter_new.append((vid, j))
+            tasks.append(
+                ControlTask(
+                    3, vid, vn.state, vn.vtype, (tgt.x_m, tgt.y_m), t,
+                    radius_m=cfg.loiter_radius_m, formulation=cfg.formulation,
+                    n_p=cfg.n_p, p=cfg.p, ipopt=cfg.ipopt,
+                )
+            )  # fmt: skip
         n_chunks = max(1, min(cfg.parallel_tasks, len(tasks)))
-        chunks = [tasks[k::n_chunks] for k in range(n_chunks)] if tasks else []
-        solved = list(self._map(run_control_batch, chunks)) if chunks else []
+        chunks = [tasks[k::n_chunks] for k in range(n_chunks)]
+        solved = list(self._map(run_control_batch, chunks))
         solutions = {
             (tk.vehicle, tk.problem): sol
             for chunk, sols in zip(chunks, solved, strict=True)
@@ -428,15 +435,13 @@ class Strategy:
                 v.last_replan_s = t if v.plan is not None else -math.inf
                 v.refine = sol is not None and sol.status == "feasible"
         for vid, j in loiter_new:
-            # A loiterer waits for a later decision: it goes round its circle by feedback from
-            # this step on, and its entry (Problem 3) is solved at the next step, off this
-            # decision's critical path (_enter_loiters)
-            v, st = self._vehicles[vid], by_id[vid].state
+            v = self._vehicles[vid]
+            sol = solutions[(vid, 3)]
             tgt = self._targets[j]
-            v.mode, v.target, v.plan, v.entry_due_s = "loitering", j, None, t
-            v.circle = guidance.Circle(
-                tgt.x_m, tgt.y_m, cfg.loiter_radius_m, _circulation_toward(st, tgt.x_m, tgt.y_m)
-            )
+            circ = sol.circulation if sol.ok else 1
+            v.mode, v.target = "loitering", j
+            v.circle = guidance.Circle(tgt.x_m, tgt.y_m, cfg.loiter_radius_m, circ)
+            v.plan = sol.plan if sol.ok else None
         for vid in alloc.unallocated:
             self._vehicles[vid].release()
         decision = Decision(
@@ -448,42 +453,6 @@ class Strategy:
         )
         self.decisions.append(decision)
         events.append(decision)
-
-    def _enter_loiters(self, states: dict[int, Telemetry], t: float, events: list) -> None:
-        """Problem 3 for the vehicles a decision before this step sent to loiter (one batch,
-        from their states now): the tangential entry onto the circle and its circulation.
-        Until then (one control period) they follow the circle by feedback. Each solve is
-        timed and reported as a :class:`Replan` (status ``loiter:<status>``)."""
-        cfg = self.config
-        due = [
-            v for v in self._vehicles.values()
-            if v.entry_due_s is not None and v.entry_due_s < t and v.mode == "loitering"
-            and v.active and v.setup.vehicle in states and v.target is not None
-        ]  # fmt: skip
-        if not due:
-            return
-        start = time.perf_counter()
-        tasks = []
-        for v in due:
-            tgt = self._targets[v.target]
-            tasks.append(
-                ControlTask(
-                    3, v.setup.vehicle, _state(states[v.setup.vehicle]), v.setup.vtype,
-                    (tgt.x_m, tgt.y_m), t, radius_m=cfg.loiter_radius_m,
-                    formulation=cfg.formulation, n_p=cfg.n_p, p=cfg.p, ipopt=cfg.ipopt,
-                )
-            )  # fmt: skip
-        sols = run_control_batch(tasks)
-        each_s = (time.perf_counter() - start) / len(due)
-        for v, sol in zip(due, sols, strict=True):
-            v.entry_due_s = None
-            tgt = self._targets[v.target]
-            if sol.ok:
-                v.circle = guidance.Circle(tgt.x_m, tgt.y_m, cfg.loiter_radius_m, sol.circulation)
-                v.plan = sol.plan
-            events.append(
-                Replan(t, v.setup.vehicle, each_s, f"loiter:{sol.status}", math.nan)
-            )  # fmt: skip
 
     def _busy(self, states: dict[int, Telemetry], t: float) -> list:
         """The cooperating vehicles as the schedule model sees them: free at their group's
@@ -594,13 +563,6 @@ class Strategy:
 
 def _state(tm: Telemetry) -> State:
     return State(tm.x_m, tm.y_m, compass_deg_to_theta(tm.heading_deg), tm.speed_mps)
-
-
-def _circulation_toward(st: State, x_m: float, y_m: float) -> int:
-    """+1 (counter-clockwise) when the point is to the vehicle's left, else -1: the direction
-    of going round that a vehicle heading past the point turns into first."""
-    cross = math.cos(st.theta_rad) * (y_m - st.y_m) - math.sin(st.theta_rad) * (x_m - st.x_m)
-    return 1 if cross >= 0.0 else -1
 
 
 def _follow(plan, st: State, vt: VehicleType, t: float, hold_s: float) -> tuple[float, float]:
