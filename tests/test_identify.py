@@ -64,15 +64,17 @@ def test_every_configuration_is_reproduced_and_holds_altitude_and_speed(identifi
     assert res["turn_rate_max_dps"] == min(res["sustained_turn_rate_dps"].values())
     for key, rate in res["sustained_turn_rate_dps"].items():
         assert rate < res["best_turn_rate_dps"][key]
+    # measured 20.75 / 24.86 / 27.49 m (f16 / agile / agile-light; 2026-12-16, the committed
+    # aircraft/*.yaml this test reproduces): the configurations' 30 m altitude band, not 2x
     assert res["max_altitude_error_m"] <= 30.0
-    assert res["fit_rms_speed_mps"] <= 1.0
+    assert res["fit_rms_speed_mps"] <= 0.15  # measured 0.056-0.07 (2026-12-16, same files)
 
 
 def test_default_configuration_is_the_close_fit(identified):
     """The default answers like model (1) with one turn rate: heading fit within 2 deg over the
     step set, and one turn-rate limit that the aircraft sustains at every speed and altitude."""
     res = identified["f16"]
-    assert res["fit_rms_heading_deg"] <= 2.0
+    assert res["fit_rms_heading_deg"] <= 2.0  # measured 1.877 (2026-12-16, aircraft/f16.yaml)
     assert not res["turn_limit_scheduled"]
     limit = res["reference_model"]["turn_rate_max_dps"]
     for key, rate in res["sustained_turn_rate_dps"].items():

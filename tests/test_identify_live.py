@@ -133,14 +133,16 @@ def test_fitting_recovers_model1_from_its_own_tracks():
     give back its parameters, with the in-process grid and with the live one."""
     tracks = [_model_track(0.8, 15.0, s) for s in (10.0, -90.0)]
     a, w, rms = fit_heading(tracks)
-    assert abs(a - 0.8) < 0.03 and abs(w - 15.0) < 0.3 and rms < 0.2  # grid of 3 rounds
+    # grid of 3 rounds; measured 0.0063, 0.031 and 0.052 (2026-12-16, this test with -s)
+    assert abs(a - 0.8) < 0.013 and abs(w - 15.0) < 0.07 and rms < 0.11
     a, w, rms = fit_heading(tracks, (0.05, 3.0), (7.5, 22.5), rounds=5)
-    assert abs(a - 0.8) < 0.008 and abs(w - 15.0) < 0.15 and rms < 0.05
+    # measured 0.00034, 0.0069 and 0.0118 (2026-12-16, this test with -s)
+    assert abs(a - 0.8) < 0.0007 and abs(w - 15.0) < 0.014 and rms < 0.025
     t = np.arange(401) / SAMPLE_HZ
     sp = 121.0 + (148.0 - 121.0) * (1 - np.exp(-0.21 * t))
     tr = Track("speed", 1000.0, 0.0, 148.0, t, np.zeros_like(t), sp, np.full_like(t, 1000.0))
     av, rms_v = fit_speed([tr])
-    assert abs(av - 0.21) < 1e-4 and rms_v < 1e-3
+    assert abs(av - 0.21) < 1e-10 and rms_v < 1e-10  # measured 2.8e-14, 6.1e-13 (2026-12-16)
 
 
 # ------------------------------------------------------------------ errors, quickly

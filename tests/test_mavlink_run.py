@@ -43,9 +43,9 @@ def test_example1_on_jsbsim_over_mavlink_in_lockstep():
     spread, miss = _engaged_all_engageable(first, scenario)
     print(f"jsbsim example1 over mavlink: worst spread {spread:.4f} s, worst miss {miss:.1f} m, "
           f"{first.link_stats}")  # fmt: skip
-    assert spread <= 0.05
-    assert miss <= 40.0
-    assert first.link_stats["ground_acks_accepted"] > 1000
+    assert spread <= 0.012  # measured 0.0059 s (2026-12-16, this test with -s; lockstep: repeats)
+    assert miss <= 2.0  # measured 0.89 m (2026-12-16, same run)
+    assert first.link_stats["ground_acks_accepted"] > 6000  # measured 12882 (2026-12-16)
     assert first.link_stats["vehicles_denied"] == 0
     second = run(scenario, "jsbsim")
     assert _timeless(summary(first)) == _timeless(summary(second))
@@ -69,7 +69,7 @@ def test_direct_and_mavlink_links_agree_on_a_fault_free_scenario():
             assert va == vb
             worst = max(worst, abs(ta - tb))
     print(f"direct vs mavlink: largest arrival-time difference {worst:.4f} s")
-    assert worst <= 0.05
+    assert worst <= 0.0007  # measured 0.00031 s (2026-12-16, this test with -s)
 
 
 @pytest.mark.slow
@@ -119,10 +119,11 @@ def test_the_tlog_of_a_run_reads_back(tmp_path):
             acks += 1
     assert beats == {1, 2, 3, 4}
     for times in gpi.values():
-        assert times[-1] == pytest.approx(result.end_time_s, abs=0.2)
+        # measured 0.05 s (the last frame's 10 Hz slot; 2026-12-16, this test, lockstep)
+        assert times[-1] == pytest.approx(result.end_time_s, abs=0.1)
         rate = (len(times) - 1) / (times[-1] - times[0])
-        assert rate == pytest.approx(10.0, rel=0.01)  # 10 Hz of simulated time
-    assert commands > 100 and acks == commands
+        assert rate == pytest.approx(10.0, rel=1e-6)  # 10 Hz of simulated time (measured 8e-10)
+    assert commands > 500 and acks == commands  # measured 1030 (2026-12-16)
 
 
 def test_every_decision_is_an_event_of_the_run():
