@@ -50,9 +50,9 @@ def test_a_go_to_flies_there_in_guided_and_circles_until_a_heading(served):
     _fly(world, 150.0)
     radius = world.scenario.planner.loiter_radius_m
     d = _distance_m(world, 1, 0.0, 8000.0)
-    assert abs(d - radius) < 50.0  # on its circle round the point (measured: 21 m out)
+    assert abs(d - radius) < 42.0  # on its circle round the point (measured 20.73 m, 2026-12-16)
     _fly(world, 20.0)
-    assert abs(_distance_m(world, 1, 0.0, 8000.0) - radius) < 50.0  # and it stays there
+    assert abs(_distance_m(world, 1, 0.0, 8000.0) - radius) < 42.0  # stays there (measured 20.73)
     # a guided heading takes it back from the ground station
     assert c.command(43002, 0, 90.0, 20.0)[0] == mavlink.MAV_RESULT_ACCEPTED
     assert world.taken(1) is None
@@ -95,7 +95,7 @@ def test_set_position_target_global_int_is_a_go_to(served):
     assert world.taken(1) == "GUIDED"
     _fly(world, 120.0)
     radius = world.scenario.planner.loiter_radius_m
-    assert abs(_distance_m(world, 1, 6000.0, -3000.0) - radius) < 50.0
+    assert abs(_distance_m(world, 1, 6000.0, -3000.0) - radius) < 42.0  # measured 20.72 m
 
 
 def test_sys_status_reports_only_the_sensors_the_vehicle_has(served):

@@ -62,8 +62,10 @@ def test_the_csv_and_the_summary_say_a_ground_station_took_it(taken_run):
     states = [r["state"] for r in rows if r["vehicle"] == "1"]
     assert "inactive" not in states  # never "lost"
     taken = [float(r["time_s"]) for r in rows if r["vehicle"] == "1" and r["state"] == "gcs:LOITER"]
+    # measured 0.5 s (the next 0.5 s row after the command: the rows' spacing, not 2x) and 0.05 s
+    # (2026-12-16, this test, lockstep)
     assert taken and min(taken) == pytest.approx(sent[12], abs=0.6)
-    assert max(taken) == pytest.approx(sent[15], abs=0.6)
+    assert max(taken) == pytest.approx(sent[15], abs=0.1)
     assert all(r["target"] == "" for r in rows if r["state"].startswith("gcs:"))
     assert any(s != "gcs:LOITER" for s, t in zip(states, [float(r["time_s"]) for r in rows
                if r["vehicle"] == "1"], strict=True) if t > sent[15] + 1)  # fmt: skip
@@ -71,8 +73,8 @@ def test_the_csv_and_the_summary_say_a_ground_station_took_it(taken_run):
     doc = json.loads(summary_json(result))
     (k,) = doc["gcs_takeovers"]
     assert k["vehicle"] == 1 and k["mode"] == "LOITER"
-    assert k["from_s"] == pytest.approx(sent[12], abs=0.6)
-    assert k["until_s"] == pytest.approx(sent[15], abs=0.6)
+    assert k["from_s"] == pytest.approx(sent[12], abs=0.1)  # measured 0.05 s (2026-12-16)
+    assert k["until_s"] == pytest.approx(sent[15], abs=0.1)  # measured 0.05 s
     reasons = [e["reason"] for e in doc["engagements"] if 1 in e["vehicles"] and not e["engaged"]]
     assert reasons and reasons[0] == "a ground station took vehicle 1 in LOITER"
     assert doc["all_engaged"]

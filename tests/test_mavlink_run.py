@@ -195,10 +195,11 @@ def test_loss_does_not_fake_faults_and_commands_get_through():
     result = run(parse_scenario(FOUR, "four"), "kinematic", link="mavlink",
                  link_options={"impair": "loss=0.2"})  # fmt: skip
     s = result.link_stats
-    assert s["to_vehicles_lost"] > 100 and s["to_ground_lost"] > 100
+    # measured 468 and 1035 lost, 425 retries (2026-12-16, this test; seeded: it repeats)
+    assert s["to_vehicles_lost"] > 230 and s["to_ground_lost"] > 500
     assert s["ground_declared_inactive"] == 0 and not result.faults
     assert result.all_engaged and not result.disagreements
-    assert s["ground_retries"] > 10
+    assert s["ground_retries"] > 200
     again = run(parse_scenario(FOUR, "four"), "kinematic", link="mavlink",
                 link_options={"impair": "loss=0.2"})  # fmt: skip
     assert _timeless(summary(again)) == _timeless(summary(result))  # seeded: it repeats
@@ -212,11 +213,12 @@ def test_reordered_duplicated_and_jittered_datagrams_never_let_an_old_command_wi
     result = run(parse_scenario(FOUR, "four"), "kinematic", link="mavlink",
                  link_options={"impair": "dup=0.3,reorder=0.3,jitter=0.05"})  # fmt: skip
     s = result.link_stats
-    assert s["to_vehicles_duplicated"] > 100 and s["to_vehicles_reordered"] > 100
+    # measured 783 and 715 (2026-12-16, this test; seeded)
+    assert s["to_vehicles_duplicated"] > 350 and s["to_vehicles_reordered"] > 350
     assert result.all_engaged and s["ground_declared_inactive"] == 0
     spreads = [a.spread_s for a in result.attempts if a.engaged]
     print(f"dup/reorder/jitter: worst spread {max(spreads):.4f} s")
-    assert max(spreads) <= 0.05
+    assert max(spreads) <= 0.0025  # measured 0.0012 s (2026-12-16, this test with -s)
 
 
 @pytest.mark.slow
@@ -231,7 +233,8 @@ def test_a_vehicle_whose_link_is_cut_for_ten_seconds_is_replanned_around_and_tak
     assert during and 3.0 <= during[0].time_s - 20.0 <= 3.0 + 0.05 + 0.11
     assert all(1 not in vs for d in during for _, vs, _ in d.assignments)
     after = [d for d in result.decisions if d.time_s >= 30.0]
-    assert after and after[0].time_s - 30.0 <= 0.2  # heard again: free for the next decision
+    # heard again: free for the next decision (measured 0.05 s, 2026-12-16)
+    assert after and after[0].time_s - 30.0 <= 0.1
     assert any(1 in vs for _, vs, _ in after[0].assignments) or 1 in dict(after[0].loiter)
     assert result.all_engaged
     assert result.link_stats["ground_declared_inactive"] == 1
