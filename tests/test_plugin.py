@@ -23,8 +23,9 @@ def test_sitl_run_flies_a_scenario_and_reports_its_engagements(sitl_run, tmp_pat
     assert result.all_engaged and result.summary["seed"] == 3
     assert result.summary["backend"] == "kinematic" and result.summary["link"] == "direct"
     (e,) = result.engagements
-    assert e["engaged"] and result.max_spread_s == e["spread_s"] <= 0.05
-    assert result.max_miss_m == max(e["miss_m"].values()) <= 10.0
+    # measured 0.0012 s and 0.0016 m (2026-12-16, this test, kinematic: it repeats)
+    assert e["engaged"] and result.max_spread_s == e["spread_s"] <= 0.0025
+    assert result.max_miss_m == max(e["miss_m"].values()) <= 0.004
     assert result.total_time_s == pytest.approx(max(e["arrivals_s"].values()))
     over = sitl_run(path, link="mavlink")
     assert over.summary["link"] == "mavlink" and over.all_engaged
