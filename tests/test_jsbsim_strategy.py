@@ -35,10 +35,11 @@ def test_example1_on_jsbsim_engages_every_engageable_target(airframe):
             assert t.id in engaged, (t, result.unengaged, result.attempts)
     spreads = [a.spread_s for a in result.attempts if a.engaged]
     misses = [d for a in result.attempts if a.engaged for _, d in a.miss_m]
-    # measured bounds, well inside the engagement definition (tolerance 1 s, capture 50 m):
-    # measured 0.032 s / 20.6 m (f16), 0.004 s / 3.0 m (agile), 0.005 s / 1.5 m (agile-light)
-    assert max(spreads) <= 0.05
-    assert max(misses) <= 40.0
+    # about twice the worst measured, well inside the engagement definition (tolerance 1 s,
+    # capture 50 m): measured 0.0081 s / 2.30 m (f16), 0.0104 s / 0.62 m (agile), 0.0045 s /
+    # 0.99 m (agile-light) (2026-12-16, this test with -s; in process: it repeats)
+    assert max(spreads) <= 0.021
+    assert max(misses) <= 4.6
     print(
         f"jsbsim example1 ({airframe}): total {result.total_time_s:.2f} s, worst spread "
         f"{max(spreads):.4f} s, worst miss {max(misses):.2f} m"
