@@ -154,12 +154,14 @@ def test_problem1_default_is_optimal_and_above_dubins_bound(index):
     assert sol.time_s >= bound
     ref = reference_min_time(state, target, vt, n=240)
     assert math.isfinite(ref)
-    assert abs(sol.time_s - ref) <= 0.005 * ref
-    # re-simulated with a fine fixed step, the controls reach the target
+    assert abs(sol.time_s - ref) <= 2e-5 * ref  # measured 8.7e-6 of ref at most (2026-12-16)
+    # re-simulated with a fine fixed step, the controls reach the target; measured over the 50
+    # pairs (2026-12-16, this test): miss 1.1e-8 m, |t_hit - T| 7e-15 s, so the bounds are a
+    # floating-point floor of 1e-6 rather than 2x
     ts, xs = resimulate(sol.plan, state, vt, dt_s=0.01)
     t_hit, miss = closest_approach(ts, xs, target)
-    assert miss <= 5.0
-    assert t_hit == pytest.approx(sol.time_s, abs=0.05)
+    assert miss <= 1e-6
+    assert t_hit == pytest.approx(sol.time_s, abs=1e-6)
 
 
 @pytest.mark.slow
@@ -170,9 +172,9 @@ def test_problem1_nlp_alone_matches_closed_form(index):
     closed = cptd.solve_problem1(state, target, vt)
     nlp = cptd.solve_problem1(state, target, vt, use_closed_form=False)
     assert nlp.status == "optimal" and nlp.method == "nlp"
-    assert nlp.time_s == pytest.approx(closed.time_s, rel=0.005)
+    assert nlp.time_s == pytest.approx(closed.time_s, rel=1e-8)  # measured 1.6e-9 (2026-12-16)
     ts, xs = resimulate(nlp.plan, state, vt, dt_s=0.01)
-    assert closest_approach(ts, xs, target)[1] <= 5.0
+    assert closest_approach(ts, xs, target)[1] <= 0.02  # measured 0.0095 m (2026-12-16)
 
 
 @pytest.mark.slow
@@ -189,7 +191,7 @@ def test_problem1_near_targets(target):
     ref = reference_min_time(state, target, TYPE1, n=240)
     assert sol.time_s <= ref * 1.005
     ts, xs = resimulate(sol.plan, state, TYPE1)
-    assert closest_approach(ts, xs, target)[1] <= 5.0
+    assert closest_approach(ts, xs, target)[1] <= 1e-6  # measured 1.0e-7 m (2026-12-16); a floor
 
 
 def near_pairs(n: int, seed: int):
