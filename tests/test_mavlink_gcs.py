@@ -174,7 +174,9 @@ def test_serve_and_plan_as_two_processes_engage_the_targets(tmp_path, signed):
     m = re.search(r"target 1: engaged by vehicles (?:1, 2|2, 1) at [\d.]+ s \(spread ([\d.]+) s, "
                   r"max miss ([\d.]+) m\)", out)  # fmt: skip
     assert m, out  # and the ground truth on the vehicles' side
-    assert float(m.group(1)) <= 0.5 and float(m.group(2)) <= 50.0
+    # wall clock at 5x, so it varies with the load: measured 0.001 s / 0.2 m (unsigned) and
+    # 0.074 s / 15.9 m (signed) under a load of 17 on 2 cores (2026-12-16, this test with -s)
+    assert float(m.group(1)) <= 0.15 and float(m.group(2)) <= 32.0
     assert code == 130
     handled = re.search(r"link: (\d+) commands handled", out)
     assert handled and int(handled.group(1)) > 50, out  # the planner's commands were obeyed
