@@ -30,10 +30,10 @@ def _check(result, scenario_path=None):
 def test_the_papers_examples_on_jsbsim_over_mavlink(name, sitl_run):
     spread, miss = _check(sitl_run(ROOT / "scenarios" / f"{name}.yaml", backend="jsbsim"))
     print(f"{name} on jsbsim over mavlink: worst spread {spread:.4f} s, worst miss {miss:.1f} m")
-    # measured 0.0085 s and 12.9 m (one arrival: the short hop from target 9 to target 1, a
-    # turn the F-16 rolls into late; earlier versions of the link measured up to 33.2 m there)
-    assert spread <= 0.1
-    assert miss <= 40.0
+    # measured 0.0059 s / 0.89 m (example2) and 0.0044 s / 0.60 m (example3) (2026-12-16, this
+    # test with -s; lockstep: it repeats; earlier versions measured up to 12.9 m and 33.2 m)
+    assert spread <= 0.012
+    assert miss <= 1.8
 
 
 @pytest.mark.parametrize("seed", range(1, 11))
@@ -42,6 +42,8 @@ def test_random_scenarios_on_jsbsim_over_mavlink(seed, sitl_run, tmp_path):
     path.write_text(random_scenario(6, 4, (1, 3), ("type1", "type2", "f16-agile"), seed))
     spread, miss = _check(sitl_run(path, backend="jsbsim"))
     print(f"random seed {seed}: worst spread {spread:.4f} s, worst miss {miss:.1f} m")
-    # measured over the ten: spread at most 0.0065 s, miss at most 3.7 m
-    assert spread <= 0.1
-    assert miss <= 30.0
+    # measured over the ten (2026-12-16, this test with -s): spread at most 0.0106 s (seed 7),
+    # miss at most 1.8 m (seed 10); seeds 1 and 3-10 re-measured, seed 2 from the round before
+    # (README: all ten within 0.011 s and 2.2 m)
+    assert spread <= 0.021
+    assert miss <= 3.6
