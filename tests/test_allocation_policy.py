@@ -78,8 +78,9 @@ def test_dubins_leg_matches_problem1_at_v_max_far_from_the_target():
         t, h = schedule.dubins_leg(0.0, 0.0, st.theta_rad, vt.v_max_mps,
                                    vt.turn_rate_max_rps, tx, ty)  # fmt: skip
         end = sol.plan.final_state(st, vt)
-        assert t == pytest.approx(sol.time_s, rel=1e-3)  # measured: within 1e-4
-        assert abs((end.theta_rad - h + math.pi) % (2 * math.pi) - math.pi) < 1e-2
+        # measured 1.9e-4 and 1.4e-3 rad at most (2026-12-16, this test)
+        assert t == pytest.approx(sol.time_s, rel=4e-4)
+        assert abs((end.theta_rad - h + math.pi) % (2 * math.pi) - math.pi) < 3e-3
 
 
 def test_the_greedy_in_the_model_starts_as_the_papers_allocate():
@@ -193,7 +194,7 @@ def _engageable_ok(result, scenario) -> None:
             assert t.id in engaged, (t, result.unengaged)
     for a in result.attempts:
         if a.engaged:
-            assert a.spread_s <= 0.05, a  # as tests/test_strategy.py asks of the paper's policy
+            assert a.spread_s <= 0.037, a  # measured 0.0185 s at most (2026-12-16, examples 1-3)
 
 
 @pytest.mark.slow

@@ -42,8 +42,7 @@ def test_random_scenarios_on_jsbsim_over_mavlink(seed, sitl_run, tmp_path):
     path.write_text(random_scenario(6, 4, (1, 3), ("type1", "type2", "f16-agile"), seed))
     spread, miss = _check(sitl_run(path, backend="jsbsim"))
     print(f"random seed {seed}: worst spread {spread:.4f} s, worst miss {miss:.1f} m")
-    # measured over the ten (2026-12-16, this test with -s): spread at most 0.0106 s (seed 7),
-    # miss at most 1.8 m (seed 10); seeds 1 and 3-10 re-measured, seed 2 from the round before
-    # (README: all ten within 0.011 s and 2.2 m)
+    # measured over the ten (2026-12-16, this test with -s; lockstep: it repeats): spread at
+    # most 0.0106 s (seed 7), miss at most 1.8 m (seed 10)
     assert spread <= 0.021
     assert miss <= 3.6
