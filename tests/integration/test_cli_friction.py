@@ -18,7 +18,7 @@ from scenario_texts import PAIR, TINY
 
 from sitl_bridge.cli import build_parser, main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_version_comes_from_the_package_metadata(capsys):

@@ -16,7 +16,7 @@ from sitl_bridge.report import summary, write_outputs
 from sitl_bridge.runner import run
 from sitl_bridge.scenario import load_scenario, parse_scenario
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 # measured over every engagement this file checks (2026-12-16, all its tests run, kinematic: they
 # repeat): spread at most 0.036 s (random scenario 1), so 0.05 stays (2x would widen it); miss
 # at most 0.043 m (random scenario 6)

@@ -14,7 +14,7 @@ import yaml
 from sitl_bridge.cli import _join_negative_coordinates, build_parser
 from sitl_bridge.scenario import load_scenario, parse_scenario
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 BLOCK = re.compile(r"^( *)```(\w*)\n(.*?)^\1```", re.S | re.M)
 

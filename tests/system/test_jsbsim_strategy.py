@@ -11,7 +11,7 @@ from sitl_bridge.scenario import load_scenario, parse_scenario
 
 pytestmark = [pytest.mark.slow, pytest.mark.jsbsim]
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _example1(airframe: str):

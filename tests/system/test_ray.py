@@ -29,7 +29,7 @@ from scenario_texts import TINY
 
 pytestmark = [pytest.mark.ray]
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 TIMING = ("wall_s", "max_decision_compute_s")  # wall-clock figures: the only columns that differ
 
 # three vehicles, two of them drawn lost at arrivals by the seed; one flies the f16-agile

@@ -34,7 +34,7 @@ from sitl_bridge.outputs import (
     write_files_together,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 MID = TINY.replace("x_m: 3000", "x_m: 40000")  # about 300 s simulated, a second or more
 
 

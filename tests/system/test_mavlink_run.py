@@ -14,7 +14,7 @@ from sitl_bridge.scenario import load_scenario, parse_scenario
 
 pytestmark = [pytest.mark.network]
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 FOUR = """name: four
 vehicles:

@@ -14,7 +14,7 @@ from scenario_texts import TINY
 
 from sitl_bridge.scenario import ScenarioError, load_scenario, parse_scenario
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _cli(*argv: str, timeout: float = 60, **kw) -> subprocess.CompletedProcess:

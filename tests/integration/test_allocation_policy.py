@@ -19,7 +19,7 @@ from planners.model import TYPE1, TYPE2, State
 from sitl_bridge.runner import run
 from sitl_bridge.scenario import ScenarioError, load_scenario, parse_scenario
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def small_instance(rng: np.random.Generator, n_v=(3, 7), n_t=(2, 6), m=(1, 3)):

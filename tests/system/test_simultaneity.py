@@ -12,7 +12,7 @@ from sitl_bridge.scenario_gen import random_scenario
 
 pytestmark = [pytest.mark.slow, pytest.mark.jsbsim, pytest.mark.network]
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _check(result, scenario_path=None):

@@ -12,7 +12,7 @@ import pytest
 
 from sitl_bridge.cli import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 SMALL = """name: small
 seed: 4

@@ -20,7 +20,7 @@ from sitl_bridge.runner import run
 from sitl_bridge.scenario import load_scenario, parse_scenario
 from sitl_bridge.scenario_gen import random_scenario
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DECISION = StrategyConfig()
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from scenario_texts import PAIR
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.slow

@@ -23,7 +23,7 @@ from sitl_bridge.cli import main
 from sitl_bridge.identify.fitting import SAMPLE_HZ, Track, fit_heading, fit_speed, model_heading
 from sitl_bridge.scenario import ScenarioError, load_scenario
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"}
 REALTIME = 40.0  # serve's speed-up: the client keeps to the vehicle's own clock
 

@@ -22,7 +22,7 @@ from sitl_bridge.outputs import LOCK_NAME
 from sitl_bridge.runspec import BatchJob, RunSpec
 from sitl_bridge.safety import OutputError, check_output_dir, write_files_together
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 FAR = TINY.replace("x_m: 3000", "x_m: 300000")  # about 2000 s simulated, several s of wall time
 

@@ -14,7 +14,7 @@ from sitl_bridge.cli import main
 
 pytestmark = [pytest.mark.slow, pytest.mark.jsbsim]
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CONFIGS = ("f16", "f16-agile", "f16-agile-light")
 
 

@@ -23,7 +23,7 @@ from sitl_bridge.scenario import (
 )
 
 SOURCE = "scenarios/test.yaml"
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 FULL = """\
 name: example1

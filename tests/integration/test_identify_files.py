@@ -14,7 +14,7 @@ from sitl_bridge.airframes import altitude_warnings, load_identified, user_aircr
 from sitl_bridge.scenario import parse_scenario
 from sitl_bridge.scenario_gen import altitudes_m, random_scenario
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture
