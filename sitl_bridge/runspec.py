@@ -63,7 +63,8 @@ class Bound:
 
 MAX_TIME_S = 86_400.0  # one day of simulated time
 # the scenario's own limits (sitl_bridge.scenario: MAX_RADIUS_M, MAX_N_P, MAX_P), for the
-# numbers that reach a problem from the command line (solve); tests/test_cli.py checks they agree
+# numbers that reach a problem from the command line (solve);
+# tests/integration/test_cli.py checks they agree
 MAX_RADIUS_M = 100_000.0
 MAX_N_P = 20
 MAX_P = 50

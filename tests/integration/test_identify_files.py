@@ -15,7 +15,7 @@ from sitl_bridge.scenario import parse_scenario
 from sitl_bridge.scenario_gen import altitudes_m, random_scenario
 from sitl_bridge.world.backends import altitude_warnings
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture

@@ -21,7 +21,7 @@ from sitl_bridge.cli import main
 from sitl_bridge.outputs import LOCK_NAME, OutputError, check_output_dir, write_files_together
 from sitl_bridge.runspec import BatchJob, RunSpec
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 FAR = TINY.replace("x_m: 3000", "x_m: 300000")  # about 2000 s simulated, several s of wall time
 

@@ -24,7 +24,7 @@ from sitl_bridge.world.backends import (
 from sitl_bridge.world.base import check_backend, check_capabilities, check_envelope
 from sitl_bridge.world.world import starts
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 # a type given by its airframe alone, one written out, and the built-in type1
 MIXED = """

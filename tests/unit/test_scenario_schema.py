@@ -25,7 +25,7 @@ from sitl_bridge.scenario import (
 )
 from sitl_bridge.scenario.schema import SECTIONS, allowed, documents, json_schema, required
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 GOOD = (ROOT / "scenarios" / "example1.yaml").read_text()
 
 

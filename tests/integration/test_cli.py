@@ -13,7 +13,7 @@ from scenario_texts import SMALL
 
 from sitl_bridge.cli import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_solve_prints_one_json_object(capsys):

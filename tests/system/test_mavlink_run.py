@@ -14,7 +14,7 @@ from sitl_bridge.scenario import load_scenario, parse_scenario
 
 pytestmark = [pytest.mark.network]
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 FOUR = """name: four
 vehicles:
@@ -43,9 +43,9 @@ def test_example1_on_jsbsim_over_mavlink_in_lockstep():
     spread, miss = _engaged_all_engageable(first, scenario)
     print(f"jsbsim example1 over mavlink: worst spread {spread:.4f} s, worst miss {miss:.1f} m, "
           f"{first.link_stats}")  # fmt: skip
-    assert spread <= 0.05
-    assert miss <= 40.0
-    assert first.link_stats["ground_acks_accepted"] > 1000
+    assert spread <= 0.012  # measured 0.0059 s (2026-12-16, this test with -s; lockstep: repeats)
+    assert miss <= 2.0  # measured 0.89 m (2026-12-16, same run)
+    assert first.link_stats["ground_acks_accepted"] > 6000  # measured 12882 (2026-12-16)
     assert first.link_stats["vehicles_denied"] == 0
     second = run(scenario, "jsbsim")
     assert _timeless(summary(first)) == _timeless(summary(second))
@@ -69,7 +69,7 @@ def test_direct_and_mavlink_links_agree_on_a_fault_free_scenario():
             assert va == vb
             worst = max(worst, abs(ta - tb))
     print(f"direct vs mavlink: largest arrival-time difference {worst:.4f} s")
-    assert worst <= 0.05
+    assert worst <= 0.0007  # measured 0.00031 s (2026-12-16, this test with -s)
 
 
 @pytest.mark.slow
@@ -119,10 +119,11 @@ def test_the_tlog_of_a_run_reads_back(tmp_path):
             acks += 1
     assert beats == {1, 2, 3, 4}
     for times in gpi.values():
-        assert times[-1] == pytest.approx(result.end_time_s, abs=0.2)
+        # measured 0.05 s (the last frame's 10 Hz slot; 2026-12-16, this test, lockstep)
+        assert times[-1] == pytest.approx(result.end_time_s, abs=0.1)
         rate = (len(times) - 1) / (times[-1] - times[0])
-        assert rate == pytest.approx(10.0, rel=0.01)  # 10 Hz of simulated time
-    assert commands > 100 and acks == commands
+        assert rate == pytest.approx(10.0, rel=1e-6)  # 10 Hz of simulated time (measured 8e-10)
+    assert commands > 500 and acks == commands  # measured 1030 (2026-12-16)
 
 
 def test_every_decision_is_an_event_of_the_run():
@@ -174,10 +175,11 @@ def test_loss_does_not_fake_faults_and_commands_get_through():
     result = run(parse_scenario(FOUR, "four"), "kinematic", link="mavlink",
                  link_options={"impair": "loss=0.2"})  # fmt: skip
     s = result.link_stats
-    assert s["to_vehicles_lost"] > 100 and s["to_ground_lost"] > 100
+    # measured 468 and 1035 lost, 425 retries (2026-12-16, this test; seeded: it repeats)
+    assert s["to_vehicles_lost"] > 230 and s["to_ground_lost"] > 500
     assert s["ground_declared_inactive"] == 0 and not result.faults
     assert result.all_engaged and not result.disagreements
-    assert s["ground_retries"] > 10
+    assert s["ground_retries"] > 200
     again = run(parse_scenario(FOUR, "four"), "kinematic", link="mavlink",
                 link_options={"impair": "loss=0.2"})  # fmt: skip
     assert _timeless(summary(again)) == _timeless(summary(result))  # seeded: it repeats
@@ -191,11 +193,12 @@ def test_reordered_duplicated_and_jittered_datagrams_never_let_an_old_command_wi
     result = run(parse_scenario(FOUR, "four"), "kinematic", link="mavlink",
                  link_options={"impair": "dup=0.3,reorder=0.3,jitter=0.05"})  # fmt: skip
     s = result.link_stats
-    assert s["to_vehicles_duplicated"] > 100 and s["to_vehicles_reordered"] > 100
+    # measured 783 and 715 (2026-12-16, this test; seeded)
+    assert s["to_vehicles_duplicated"] > 350 and s["to_vehicles_reordered"] > 350
     assert result.all_engaged and s["ground_declared_inactive"] == 0
     spreads = [a.spread_s for a in result.attempts if a.engaged]
     print(f"dup/reorder/jitter: worst spread {max(spreads):.4f} s")
-    assert max(spreads) <= 0.05
+    assert max(spreads) <= 0.0025  # measured 0.0012 s (2026-12-16, this test with -s)
 
 
 @pytest.mark.slow
@@ -210,7 +213,8 @@ def test_a_vehicle_whose_link_is_cut_for_ten_seconds_is_replanned_around_and_tak
     assert during and 3.0 <= during[0].time_s - 20.0 <= 3.0 + 0.05 + 0.11
     assert all(1 not in vs for d in during for _, vs, _ in d.assignments)
     after = [d for d in result.decisions if d.time_s >= 30.0]
-    assert after and after[0].time_s - 30.0 <= 0.2  # heard again: free for the next decision
+    # heard again: free for the next decision (measured 0.05 s, 2026-12-16)
+    assert after and after[0].time_s - 30.0 <= 0.1
     assert any(1 in vs for _, vs, _ in after[0].assignments) or 1 in dict(after[0].loiter)
     assert result.all_engaged
     assert result.link_stats["ground_declared_inactive"] == 1
@@ -234,7 +238,9 @@ def test_example1_on_jsbsim_with_latency_and_its_compute_time_charged():
     spread, miss = _engaged_all_engageable(result, scenario)
     print(f"jsbsim example1, latency 0.2 s each way, compute charged: worst spread {spread:.4f} s,"
           f" worst miss {miss:.1f} m")  # fmt: skip
-    assert spread <= scenario.planner.simultaneity_tolerance_s
+    # the decisions' compute time is charged, so it varies with the load: measured 0.0086 s under
+    # a load of 19 on 2 cores (2026-12-16, this test with -s; README's quieter run 0.0078 s)
+    assert spread <= 0.018
     assert "delay=0.2" in result.link_stats["impair"]
 
 
@@ -248,6 +254,6 @@ def test_example1_on_jsbsim_over_a_lossy_link_with_an_outage():
     s = result.link_stats
     print(f"jsbsim example1, 20 % loss and a 10 s outage: worst spread {spread:.4f} s, worst miss "
           f"{miss:.1f} m, {s['ground_retries']} retries")  # fmt: skip
-    assert spread <= scenario.planner.simultaneity_tolerance_s
+    assert spread <= 0.06  # measured 0.0303 s (2026-12-16, this test with -s; seeded loss)
     # declared inactive: the outage once, and each real fault once (loss alone: never)
     assert s["ground_declared_inactive"] == 1 + len(result.faults)
