@@ -1,14 +1,14 @@
 """No behaviour changes: the same runs on two source trees give the same summaries.
 
-Flies the paper's examples 1-3 and N seeded random scenarios (``sitl-bridge scenario
-random``, 6 vehicles, 4 targets, m_j 1-3, type1/type2/f16-agile, seeds 1..N, the scenarios of
+Flies the paper's examples 1-3 and N seeded random scenarios (``sitl-bridge scenario random``, 6
+vehicles, 4 targets, m_j 1-3, type1/type2/f16-agile, seeds 1..N, the scenarios of
 ``tests/system/test_simultaneity.py``) on every backend and link asked for, once with each
-source tree (``--old DIR``, ``--new DIR``; each run is a fresh ``python -m sitl_bridge.cli
-run`` process with ``PYTHONPATH=DIR``, writing into a temporary directory), then compares every ``summary.json``
-field by field and ``trajectory.csv`` byte for byte. Fields measured by a clock (``wall_s``,
-``max_decision_compute_s``, any key naming wall, compute or CPU time) are left out; everything
-else, simulated times included, must be equal. The runs are deterministic: lockstep (the
-default of ``run``, on both links) and decision time not charged to the simulation (no
+source tree (``--old DIR``, ``--new DIR``; each run is a fresh ``python -m sitl_bridge.cli run``
+process with ``PYTHONPATH=DIR``, writing into a temporary directory), then compares every
+``summary.json`` field by field and ``trajectory.csv`` byte for byte. Fields measured by a clock
+(``wall_s``, ``max_decision_compute_s``, any key naming wall, compute or CPU time) are left out;
+everything else, simulated times included, must be equal. The runs are deterministic: lockstep
+(the default of ``run``, on both links) and decision time not charged to the simulation (no
 ``--charge-compute``), so a difference is a change of behaviour, not noise.
 
 The random scenarios are written by each tree's own ``scenario random``; a difference between
