@@ -18,6 +18,15 @@
 3. Step (i) of a decision: all 150 Problem-1 pairs of 10 vehicles x 15 targets, on one core
    (plain map) and on both (a process pool), median of repeated runs (target: 0.19 s, the
    paper's whole-decision figure; goal 0.019 s).
+4. Problem 2 over the whole range (``--range-only``): at least 500 seeded cases, T / T_min
+   uniform in [1, 3], groups of 1-5, every geometry; settled without IPOPT, median and max
+   time, energy against the NLP's.
+
+    python benchmarks/bench_planners.py --baseline REV [--cases 500] [--problem3-cases 300]
+
+   Problems 2 and 3 over the whole range as decisions solve them (no IPOPT), this code and the
+   code of git revision REV side by side: two worker processes at once over the same cases,
+   each case's CPU time (the machine is shared), methods, energy against the NLP alone.
 """
 
 from __future__ import annotations
@@ -253,6 +262,132 @@ def bench_whole_range(n_cases: int, rng: np.random.Generator) -> None:
               f"{max(rr, default=0):.3f}")  # fmt: skip
 
 
+# --------------------------------------------------------------------------- old vs new
+
+VTYPES = {"type1": TYPE1, "type2": TYPE2}
+
+
+def problem3_cases(n_cases: int, rng: np.random.Generator):
+    """Problem 3 cases over the whole range: vehicles 0.3-40 km from the circle's centre
+    (log-uniform; inside the circle, near it, far from it) at every bearing and heading, circle
+    radii 800-3,000 m, both types, the faster circulation (as a decision asks)."""
+    cases = []
+    for _ in range(n_cases):
+        vt = (TYPE1, TYPE2)[int(rng.integers(0, 2))]
+        dist = float(np.exp(rng.uniform(math.log(300.0), math.log(40000.0))))
+        bearing = rng.uniform(-math.pi, math.pi)
+        state = State(dist * math.cos(bearing), dist * math.sin(bearing),
+                      rng.uniform(-math.pi, math.pi), rng.uniform(121.0, 148.0))  # fmt: skip
+        cases.append((state, (0.0, 0.0), float(rng.uniform(800.0, 3000.0)), vt))
+    return cases
+
+
+def _case_rows(problem: int, cases) -> list[list]:
+    """Cases as plain numbers (for a worker running other code)."""
+    name = {v: k for k, v in VTYPES.items()}
+    if problem == 2:
+        return [[s.x_m, s.y_m, s.theta_rad, s.speed_mps, t[0], t[1], name[vt], T]
+                for s, t, vt, T, _p1 in cases]  # fmt: skip
+    return [[s.x_m, s.y_m, s.theta_rad, s.speed_mps, c[0], c[1], name[vt], r]
+            for s, c, r, vt in cases]  # fmt: skip
+
+
+def run_worker(problem: int, rows: list[list]) -> list[dict]:
+    """Each case as a decision solves it (no IPOPT; Problem 2 with the decision's Newton
+    budget and its Problem 1 answer handed over), timed in this thread's CPU time (the
+    machine is shared: wall time drifts with the load)."""
+    cptd.warm_up(ipopt=False)
+    out = []
+    for x, y, th, v, tx, ty, vname, arg in rows:
+        state, vt = State(x, y, th, v), VTYPES[vname]
+        if problem == 2:
+            p1 = cptd.solve_problem1(state, (tx, ty), vt, ipopt=False)
+            t0 = time.thread_time()
+            sol = cptd.solve_problem2(state, (tx, ty), vt, arg, min_time=p1, ipopt=False,
+                                      max_starts=DECISION_STARTS)  # fmt: skip
+        else:
+            t0 = time.thread_time()
+            sol = cptd.solve_problem3(state, (tx, ty), arg, vt, 0, ipopt=False)
+        cpu = time.thread_time() - t0
+        out.append({"ok": sol.ok, "method": sol.method, "status": sol.status, "cpu_s": cpu,
+                    "energy": sol.energy, "time_s": sol.time_s})  # fmt: skip
+    return out
+
+
+def bench_old_vs_new(baseline: str, n2: int, n3: int, rng: np.random.Generator) -> None:
+    """Problems 2 and 3 over the whole range as decisions solve them, by this code and by the
+    code of git revision ``baseline``, in two worker processes running at the same time over
+    the same cases (so that the machine's load hits both alike); Problem 2's energy against
+    the NLP alone (IPOPT, this process, afterwards)."""
+    import json
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    cases2, cases3 = group_cases(n2, rng), problem3_cases(n3, rng)
+    with tempfile.TemporaryDirectory() as tmp:
+        old_tree = Path(tmp) / "old"
+        old_tree.mkdir()
+        archive = subprocess.run(["git", "-C", str(repo), "archive", baseline],
+                                 capture_output=True, check=True).stdout  # fmt: skip
+        subprocess.run(["tar", "-x", "-C", str(old_tree)], input=archive, check=True)
+        (Path(tmp) / "cases.json").write_text(
+            json.dumps({"2": _case_rows(2, cases2), "3": _case_rows(3, cases3)})
+        )
+        procs = {}
+        for label, tree in (("old", old_tree), ("new", repo)):
+            env = dict(os.environ, PYTHONPATH=str(tree))
+            procs[label] = subprocess.Popen(
+                [sys.executable, str(Path(__file__).resolve()), "--worker",
+                 str(Path(tmp) / "cases.json")],
+                env=env, stdout=subprocess.PIPE, cwd=str(tree),
+            )  # fmt: skip
+        results = {}
+        for label, proc in procs.items():
+            out, _ = proc.communicate()
+            if proc.returncode != 0:
+                raise SystemExit(f"the {label} worker failed")
+            results[label] = json.loads(out)
+    nlp = [cptd.solve_problem2(s, t, vt, T, min_time=p1, use_fast=False)
+           for s, t, vt, T, p1 in cases2]  # fmt: skip
+    ratios = np.array([T / p1.time_s for _, _, _, T, p1 in cases2])
+    print(f"\n== Old ({baseline}) vs new, as decisions solve them (no IPOPT), CPU time of each "
+          f"case, both at once on the same cases")  # fmt: skip
+    print(f"Problem 2: {len(cases2)} cases, groups of 1-5, T / T_min {ratios.min():.2f}-"
+          f"{ratios.max():.2f}; Problem 3: {len(cases3)} cases, 0.3-40 km, "
+          "R 800-3000 m")  # fmt: skip
+    print(f"{'':>4} {'code':>5} {'ok':>8} {'by Newton':>10} {'feasible':>9} {'median ms':>10} "
+          f"{'p99 ms':>8} {'max ms':>8} {'<= 1 ms':>8} {'<= 5 ms':>8} "
+          f"{'vs NLP alone: median, # > 1.01 (P2 energy)':>44}")  # fmt: skip
+    med = {}
+    for problem in ("2", "3"):
+        for label in ("old", "new"):
+            res = results[label][problem]
+            cpu = np.array([r["cpu_s"] for r in res]) * 1000
+            med[problem, label] = cpu
+            methods = [r["method"] for r in res]
+            settled = sum(methods.count(m) for m in ("newton", "min-time", "closed-form"))
+            extra = ""
+            if problem == "2":
+                e = np.array([r["energy"] / b.energy for r, b in zip(res, nlp, strict=True)
+                              if r["ok"] and b.ok and b.energy and r["energy"]])  # fmt: skip
+                extra = f"{np.median(e):.4f}, {int((e > 1.01).sum())}"
+            print(f"{'P' + problem:>4} {label:>5} {sum(r['ok'] for r in res):>4}/{len(res):<3} "
+                  f"{settled:>10} "
+                  f"{methods.count('feasible'):>9} {np.median(cpu):>10.2f} "
+                  f"{np.percentile(cpu, 99):>8.2f} {cpu.max():>8.2f} "
+                  f"{int((cpu <= 1.0).sum()):>8} {int((cpu <= 5.0).sum()):>8} "
+                  f"{extra:>44}")  # fmt: skip
+        r = med[problem, "old"] / np.maximum(med[problem, "new"], 1e-9)
+        same = sum(a["method"] == b["method"] for a, b in
+                   zip(results["old"][problem], results["new"][problem], strict=True))  # fmt: skip
+        print(f"{'':>4} old / new CPU time per case: median {np.median(r):.2f} (p10 "
+              f"{np.percentile(r, 10):.2f}, p90 {np.percentile(r, 90):.2f}); the same method in "
+              f"{same} of {len(r)}")  # fmt: skip
+
+
 def _solve(problem: int, form: str, s, t, vt, p1):
     """One timed solve of ``problem`` by ``form`` (a formulation or a variant of the default)."""
     fast = form != "nlp-only"
@@ -345,8 +480,26 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=2026)
     parser.add_argument("--cases", type=int, default=500, help="Problem 2 whole-range cases")
     parser.add_argument("--range-only", action="store_true", help="only the whole range")
+    parser.add_argument("--problem3-cases", type=int, default=300,
+                        help="Problem 3 whole-range cases (with --baseline)")  # fmt: skip
+    parser.add_argument(
+        "--baseline", metavar="REV",
+        help="only Problems 2 and 3 over the whole range, this code against git revision REV "
+        "(e.g. the commit before a change), both at once in two worker processes",
+    )  # fmt: skip
+    parser.add_argument("--worker", metavar="CASES_JSON", help=argparse.SUPPRESS)
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
+    if args.worker:
+        import json
+        from pathlib import Path
+
+        rows = json.loads(Path(args.worker).read_text())
+        print(json.dumps({k: run_worker(int(k), v) for k, v in rows.items()}))
+        return
+    if args.baseline:
+        bench_old_vs_new(args.baseline, args.cases, args.problem3_cases, rng)
+        return
     if args.range_only:
         cptd.warm_up()
         bench_whole_range(args.cases, rng)

@@ -18,8 +18,10 @@ serves both problems.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from planners.model import TWO_PI, RatePlan, VehicleType, lag_response, propagate_piece
@@ -223,9 +225,15 @@ def plain_extremal(x0, y0, th0, v0, tx, ty, vt: VehicleType, radius=0.0, circ=1.
     shape = x0.shape
     n = x0.size
     flat, turn = _both_sides([a.ravel() for a in (x0, y0, th0, v0, tx, ty, radius, circ)])
-    av, vmin, vmax, w = vt.alpha_v, vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps
+    av, vmax, w = vt.alpha_v, vt.v_max_mps, vt.turn_rate_max_rps
     zero = np.zeros(2 * n)
-    t_fin, tau1, tau2 = prefixed_time(*flat[:6], av, vmin, vmax, w, turn, zero, *flat[6:])
+    # prefixed_time without a prefix, compiled (Problem 3's calls are a handful of entries,
+    # where numpy's calls per iteration cost 10 times the arithmetic)
+    x0f, y0f, th0f, v0f, txf, tyf, rf, cf = flat
+    tau1, tau2, conv, inside = turn_then_straight_compiled(
+        x0f, y0f, th0f, v0f, txf, tyf, vmax, turn, rf, cf, av, w, 0.0
+    )
+    t_fin = np.where(conv & ~inside, tau1 + tau2, np.inf)
     ok = pontryagin_ok(zero, tau1, tau2, av, w, 0.0)
     t, valid, t1, t2, side = _pick_side(n, t_fin, ok, tau1, tau2, turn)
     z = np.zeros(shape)
@@ -299,3 +307,93 @@ def _refine_prefix(flat, vt: VehicleType, turn, radius, circ, t_slow, grid, tota
     tau2 = np.where(use, r2, at(g2, k))
     ok = np.isfinite(t_fin) & pontryagin_ok(tau0, tau1, tau2, av, w, h)
     return t_fin, tau0, tau1, tau2, ok
+
+
+SLOW_DOWN_SPEEDS = 28  # the speed grid of the slow-down family (Problem 2's start)
+_TTS_ITERS = (12, 8)  # turn_then_straight's iterations on the turn time and the straight time
+_TTS_SIZES = (4, 32)  # the compiled functions' entry counts (calls are padded to one of them)
+
+
+def slow_down_times(x0, y0, th0, v0, tx, ty, alpha_v, w, speeds, turn):
+    """:func:`turn_then_straight` to a point from the geometric CS guess
+    (:func:`cs_turn_time`, a quarter turn where there is none) at each of ``speeds``, in
+    compiled calls (:func:`turn_then_straight_compiled`): (total time, NaN where it does not
+    converge; turn time; straight time)."""
+    speeds = np.asarray(speeds, dtype=float)
+    t1, t2, conv, _inside = turn_then_straight_compiled(
+        x0, y0, th0, v0, tx, ty, speeds, turn, 0.0, 1.0, alpha_v, w, 0.5 * np.pi / w
+    )
+    return np.where(conv, t1 + t2, np.nan), t1, t2
+
+
+def turn_then_straight_compiled(x0, y0, th0, v0, tx, ty, v_bar, turn, radius, circ, alpha_v, w,
+                                guess_inside):  # fmt: skip
+    """:func:`turn_then_straight` from the guess of :func:`cs_turn_time` (``guess_inside``
+    where the goal is inside the turning circle and there is none), for arrays (broadcast
+    together), by compiled functions (a loop over the entries in C, not numpy's calls per
+    iteration): (tau1, tau2, converged, inside). The same iterations, run to their full count
+    (where numpy stops once every entry moves by less than 1e-12 s)."""
+    arrays = np.broadcast_arrays(
+        *(np.asarray(a, dtype=float) for a in (x0, y0, th0, v0, tx, ty, v_bar, turn, radius, circ))
+    )
+    shape = arrays[0].shape
+    rows = np.stack([a.ravel() for a in arrays], axis=1)  # one row per entry
+    n = rows.shape[0]
+    out = np.empty((4, n))
+    big = _TTS_SIZES[-1]
+    for lo in range(0, n, big):
+        chunk = rows[lo : lo + big]
+        k = next(size for size in _TTS_SIZES if size >= len(chunk))
+        padded = np.concatenate([chunk, np.repeat(chunk[-1:], k - len(chunk), axis=0)])
+        res = _tts_function(k)(np.concatenate([[alpha_v, w, guess_inside], padded.ravel()]))
+        out[:, lo : lo + len(chunk)] = res.reshape(4, k)[:, : len(chunk)]
+    t1, t2, conv, inside = (a.reshape(shape) for a in out)
+    return t1, t2, conv > 0.5, inside > 0.5
+
+
+@functools.cache
+def _tts_function(k: int):
+    from planners.newton import CompiledFunction  # the compiler is installed there
+    from planners.nlp import CASADI_OPS
+
+    a = ca.SX.sym("a", 13)  # one entry; mapped over k of them (a loop, not k copies)
+    av, w, guess_inside = a[0], a[1], a[2]
+    x0, y0, th0, v0, tx, ty, vb, turn, goal_r, circ = (a[3 + i] for i in range(10))
+    radius = vb / w
+    cx = x0 - turn * radius * ca.sin(th0)
+    cy = y0 + turn * radius * ca.cos(th0)
+    dx, dy = tx - cx, ty - cy
+    kk = circ * goal_r - turn * radius
+    d2 = dx * dx + dy * dy - kk * kk
+    phi = ca.atan2(dy, dx) - ca.atan2(kk, ca.sqrt(ca.fmax(d2, 1e-300)))
+    ang = turn * (phi - th0)
+    ang = ang - TWO_PI * ca.floor(ang / TWO_PI)
+    inside = d2 <= 0
+    tau1 = ca.if_else(inside, guess_inside, ang / w)
+    tmax = TWO_PI / w
+    for _ in range(_TTS_ITERS[0]):
+        x1, y1, th1, _v = propagate_piece(x0, y0, th0, v0, turn * w, vb, tau1, av, CASADI_OPS)
+        ddx, ddy = tx - x1, ty - y1
+        c, s = ca.cos(th1), ca.sin(th1)
+        f = circ * (c * ddy - s * ddx) - goal_r
+        along = c * ddx + s * ddy
+        fp = -circ * turn * w * ca.if_else(ca.fabs(along) > 1.0, along, 1.0)
+        step = ca.fmin(ca.fmax(-f / fp, -0.5 / w), 0.5 / w)
+        tau1 = ca.fmin(ca.fmax(tau1 + step, 0.0), tmax)
+    x1, y1, th1, v1 = propagate_piece(x0, y0, th0, v0, turn * w, vb, tau1, av, CASADI_OPS)
+    ddx, ddy = tx - x1, ty - y1
+    c, s = ca.cos(th1), ca.sin(th1)
+    lateral = circ * (c * ddy - s * ddx) - goal_r
+    along = c * ddx + s * ddy
+    dist = ca.fmax(along, 0.0)
+    tau2 = dist / vb
+    for _ in range(_TTS_ITERS[1]):
+        e = ca.exp(-av * tau2)
+        d = vb * tau2 + (v1 - vb) * (1.0 - e) / av - dist
+        tau2 = ca.fmax(tau2 - d / (vb + (v1 - vb) * e), 0.0)
+    conv = ca.logic_and(ca.fabs(lateral) < 1e-4, along > 0.0)
+    one_entry = ca.Function("tts_one", [a], [ca.vertcat(tau1, tau2, conv, inside)])
+    grid = ca.MX.sym("a", 3 + 10 * k)
+    entries = ca.reshape(grid[3:], 10, k)
+    res = one_entry.map(k)(ca.vertcat(ca.repmat(grid[:3], 1, k), entries))
+    return CompiledFunction(ca.Function(f"tts{k}", [grid], [ca.vec(res.T)]))

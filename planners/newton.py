@@ -21,6 +21,7 @@ fewer than ``N_PIECES``).
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable
 
 import casadi as ca
@@ -47,7 +48,7 @@ SADDLE_STEP = 1e-2  # the step off a saddle (z's units: durations in 100 s)
 
 Compiler = Callable[[ca.Function], "ca.Function | None"]
 _compiler: Compiler | None = None
-_built: list[_Evaluator] = []
+_built: list = []  # the evaluators and compiled functions, rebound by use_compiler
 
 
 def use_compiler(compiler: Compiler | None) -> None:
@@ -60,6 +61,33 @@ def use_compiler(compiler: Compiler | None) -> None:
     _compiler = compiler
     for ev in _built:
         ev.bind(compiler)
+
+
+class CompiledFunction:
+    """A CasADi Function evaluated into preallocated buffers (one input and one output vector,
+    floats), by what the installed compiler (:func:`use_compiler`) makes of it, else by
+    CasADi's virtual machine. Not thread-safe (one buffer per process)."""
+
+    def __init__(self, function: ca.Function) -> None:
+        self.sx_function = function
+        self._arg = np.zeros(function.nnz_in(0))
+        self._res = np.zeros(function.nnz_out(0))
+        self.bind(_compiler)
+        _built.append(self)
+
+    def bind(self, compiler: Compiler | None) -> None:
+        fn = compiler(self.sx_function) if compiler is not None else None
+        self.compiled = fn is not None
+        self.function = fn if fn is not None else self.sx_function
+        self._buf, self._trigger = self.function.buffer()
+        self._buf.set_arg(0, memoryview(self._arg))
+        self._buf.set_res(0, memoryview(self._res))
+
+    def __call__(self, arg) -> np.ndarray:
+        """The output for input ``arg`` (a fresh array)."""
+        self._arg[:] = arg
+        self._trigger()
+        return self._res.copy()
 
 
 def _kkt_function(problem: int = 2, n: int = N_PIECES) -> _Evaluator:
@@ -92,11 +120,14 @@ class _Evaluator:
         parts = [ca.gradient(f, z), c, ca.vec(ca.densify(ca.jacobian(c, z)))]
         out = ca.vertcat(*parts, ca.vec(ca.densify(hess)), f)
         self.sx_function = ca.Function(f"p{problem}_kkt{n}", [z, P, lam], [out])
+        self.step_sx_function = _step_function(problem, n, z, P, lam, f, c, hess, parts)
         self.compiled = False
         self._z = np.zeros(self.nz)
         self._p = np.zeros(N_PARAMS)
         self._lam = np.zeros(self.nc)
         self._res = np.zeros(out.shape[0])
+        self._act = np.zeros(3 * n + 2)
+        self._sres = np.zeros(self.step_sx_function.size1_out(0))
         self.bind(None)
 
     def bind(self, compiler: Compiler | None) -> None:
@@ -109,6 +140,13 @@ class _Evaluator:
         self._buf.set_arg(1, memoryview(self._p))
         self._buf.set_arg(2, memoryview(self._lam))
         self._buf.set_res(0, memoryview(self._res))
+        sfn = compiler(self.step_sx_function) if compiler is not None else None
+        self.step_compiled = sfn is not None
+        self.step_function = sfn if sfn is not None else self.step_sx_function
+        self._sbuf, self._strigger = self.step_function.buffer()
+        for k, arr in enumerate((self._z, self._p, self._lam, self._act)):
+            self._sbuf.set_arg(k, memoryview(arr))
+        self._sbuf.set_res(0, memoryview(self._sres))
 
     def __call__(self, z: np.ndarray, p: np.ndarray, lam: np.ndarray):
         """(gf, c, J (nc x nz), Hessian of the Lagrangian, f) at z for parameters p and
@@ -126,6 +164,80 @@ class _Evaluator:
         jac = r[k : k + nc * nz].reshape(nz, nc).T
         k += nc * nz
         return gf, c, jac, r[k : k + nz * nz].reshape(nz, nz), float(r[-1])
+
+    def step(self, z, p, lam, rate_act, q_act, s_act, rho: float, feasibility: bool = False):
+        """One Newton step of the reduced KKT system at (z, lam) with the active bounds
+        (``rate_act``, ``q_act``, ``s_act``, as :func:`_newton_one` keeps them) and proximal
+        term ``rho``, in one compiled call: (largest reduced stationarity, largest constraint
+        residual, objective, largest |lam|, the step dz, the new multipliers, the gradient of
+        the Lagrangian, the least-squares multipliers at z), or None where any is not finite
+        (a singular system: the caller takes the numpy path). With ``feasibility`` the step is
+        instead the least-norm move onto the constraints (:func:`restore_feasibility`)."""
+        n = self.n
+        self._z[:] = z
+        self._p[:] = p
+        self._lam[:] = lam
+        a = self._act
+        a[:n] = rate_act
+        a[n : 2 * n] = q_act
+        a[2 * n : 3 * n] = s_act
+        a[3 * n] = rho
+        a[3 * n + 1] = 1.0 if feasibility else 0.0
+        self._strigger()
+        r = self._sres
+        if not math.isfinite(r.sum()):
+            return None
+        nz, nc = self.nz, self.nc
+        k = 4 + nz
+        return (float(r[0]), float(r[1]), float(r[2]), float(r[3]), r[4:k].copy(),
+                r[k : k + nc].copy(), r[k + nc : k + nc + nz].copy(),
+                r[k + nc + nz :].copy())  # fmt: skip
+
+
+def _step_function(problem: int, n: int, z, P, lam, f, c, hess, parts) -> ca.Function:
+    """The compiled Newton step (:meth:`_Evaluator.step`). The active bounds come in as
+    numbers: per piece the heading change's bound (-1, 0, +1), the speed command's (-1 free,
+    0 or 1 at a bound) and the duration's (1 at MIN_S); the moves that keep them are z's
+    change dz = T y with y's fixed coordinates pinned (T maps a piece's duration to its heading
+    change where the rate is at its bound): the same reduced system as the numpy path's
+    basis, solved symbolically (about 15 unknowns)."""
+    nz = 3 * n
+    gf, cc, _jvec = parts
+    jac = ca.jacobian(c, z)
+    nc = c.shape[0]
+    act = ca.SX.sym("act", 3 * n + 2)
+    rate, qa, sa, rho, feas = act[:n], act[n : 2 * n], act[2 * n : 3 * n], act[3 * n], act[-1]
+    T = ca.SX.eye(nz)
+    free = []
+    for j in range(n):
+        T[j, j] = 1 - rate[j] * rate[j]
+        T[j, 2 * n + j] = rate[j]
+    for j in range(n):
+        free.append(1 - rate[j] * rate[j])
+    for j in range(n):
+        free.append(ca.if_else(qa[j] < 0, 1, 0))
+    for j in range(n):
+        free.append(1 - sa[j])
+    fm = ca.vertcat(*free)
+    tf = T @ ca.diag(fm)
+    # feas 1: the least-norm move (in y) onto the constraints, restore_feasibility's step
+    hr = (1 - feas) * (tf.T @ hess @ tf + rho * (tf.T @ tf)) + feas * ca.diag(fm)
+    hr += ca.diag(1 - fm)
+    jr = jac @ tf
+    kkt = ca.blockcat([[hr, jr.T], [jr, ca.SX.zeros(nc, nc)]])
+    rhs = ca.vertcat(-(1 - feas) * (tf.T @ gf), -cc)
+    sol = ca.solve(kkt, rhs)
+    dz = tf @ sol[:nz]
+    stat = gf + jac.T @ lam
+    red = tf.T @ stat
+    normal = jr @ jr.T
+    lam0 = ca.solve(normal + 1e-14 * ca.trace(normal) * ca.SX.eye(nc) + 1e-300 * ca.SX.eye(nc),
+                    -(jr @ (tf.T @ gf)))  # fmt: skip
+    out = ca.vertcat(
+        ca.mmax(ca.fabs(red)), ca.mmax(ca.fabs(cc)), f, ca.mmax(ca.fabs(lam)), dz, sol[nz:],
+        stat, lam0,
+    )  # fmt: skip
+    return ca.Function(f"p{problem}_step{n}", [z, P, lam, act], [out])
 
 
 def newton_kkt(
@@ -195,7 +307,10 @@ def _project(z: np.ndarray, n: int, rate_act, q_act, s_act) -> None:
 def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
     """One instance: Newton in the space of the moves that keep the active bounds (the
     reduced KKT system, at most 3n + 3 unknowns), the bounds' multipliers recovered from
-    stationarity. Returns (z, objective, ok)."""
+    stationarity. Returns (z, objective, ok). Each step is one compiled call
+    (:meth:`_Evaluator.step`); where a point is stationary (the second-order check), the step
+    is singular or Newton has left a saddle, the numpy path (:func:`_newton_py`) goes on from
+    the same iterate."""
     n, nc = ev.n, ev.nc
     z = np.array(z0, dtype=float)
     rate_act = [float(r) for r in rate0]
@@ -203,21 +318,82 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
     s_act = [False] * n
     _project(z, n, rate_act, q_act, s_act)
     lam = np.zeros(nc)
+    if not FAST_STEPS:
+        return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, 0, 0, NEWTON_ITERS, True)
+    out = ev.step(z, p, lam, rate_act, q_act, s_act, 1.0)
+    if out is None:
+        return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, 0, 0, NEWTON_ITERS, True)
+    lam = out[7]  # least-squares multipliers, so the first Hessian is sensible
+    fval = out[2]
+    releases, since = 0, 0  # iterations since the start or the last release
+    for it in range(NEWTON_ITERS):
+        since += 1
+        out = ev.step(z, p, lam, rate_act, q_act, s_act, max(rho0 * RHO_DECAY ** (since - 1), 1e-9))
+        if out is None:
+            return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, releases, since - 1,
+                              NEWTON_ITERS - it)  # fmt: skip
+        red, cmax, fval, lam_max, dz, lam_sol, stat, _ = out
+        if not lam_max < 1e12:  # diverging multipliers
+            return z, fval, False
+        if red < STAT_TOL and cmax < FEAS_TOL:
+            wrong = _wrong_sign(stat, n, rate_act, q_act, s_act)
+            if wrong is None:  # the second-order check (and a saddle's way out) by numpy
+                return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, releases,
+                                  since - 1, NEWTON_ITERS - it)  # fmt: skip
+            if releases >= MAX_RELEASES:
+                return z, fval, False
+            releases += 1
+            kind, j = wrong
+            if kind == 0:
+                rate_act[j] = 0.0
+            elif kind == 1:
+                q_act[j] = -1.0
+            else:
+                s_act[j] = False
+            since = RELEASE_SINCE  # a release: shorter steps again
+            continue
+        alpha, block = _step_length(z, dz, n, rate_act, q_act, s_act)
+        alpha = min(alpha, 0.5 / max(np.abs(dz).max(initial=0.0), 1e-300))  # damp long steps
+        if alpha < 1e-12 and block is None:
+            return z, fval, False
+        lam = lam + alpha * (lam_sol - lam)
+        if block is not None:  # the bound that stopped the step becomes active
+            kind, j, val = block
+            if kind == "q":
+                q_act[j] = val
+            elif kind == "rate":
+                rate_act[j] = val
+            else:  # a piece shrinks to MIN_S: its duration's lower bound is active
+                s_act[j] = True
+        if alpha > 0.0 or block is not None:
+            z = z + alpha * dz
+            _project(z, n, rate_act, q_act, s_act)
+    return z, fval, False
+
+
+FAST_STEPS = True  # Newton's steps by the compiled step function (False: numpy throughout)
+FAST_FEASIBILITY = True  # restore_feasibility's steps by it too
+
+
+def _newton_py(ev: _Evaluator, z, p, lam, rate_act, q_act, s_act, rho0: float, releases: int,
+               since: int, iters: int, lsq_start: bool = False):  # fmt: skip
+    """Newton by numpy from an iterate (z, lam, the active bounds, the counts so far), at
+    most ``iters`` iterations; with ``lsq_start``, first the least-squares multipliers."""
+    n, nc = ev.n, ev.nc
     parts = ev(z, p, lam)
     if parts is None:
         return z, np.inf, False
     gf, c, jac, hess, fval = parts
     basis = _free_basis(n, rate_act, q_act, s_act)
-    if basis.shape[1]:  # least-squares multipliers at the start, so the first Hessian is sensible
+    if lsq_start and basis.shape[1]:  # least-squares multipliers, so the first Hessian is sensible
         lam = np.linalg.lstsq((jac @ basis).T, -(basis.T @ gf), rcond=None)[0]
         parts = ev(z, p, lam)
         if parts is None:
             return z, np.inf, False
         gf, c, jac, hess, fval = parts
-    releases, since = 0, 0  # iterations since the start or the last release
     convexify = False  # set once Newton leaves a saddle
     bt, btb = basis.T, basis.T @ basis
-    for _it in range(NEWTON_ITERS):
+    for _it in range(iters):
         since += 1
         if basis is None:
             basis = _free_basis(n, rate_act, q_act, s_act)
@@ -439,25 +615,39 @@ def restore_feasibility(z0: np.ndarray, p: np.ndarray, problem: int = 2) -> np.n
     lam = np.zeros(ev.nc)
     history: list[float] = []
     for _ in range(FEASIBLE_ITERS):
-        parts = ev(z, p, lam)
-        if parts is None:
-            return None
-        c, jac = parts[1], parts[2]
-        err = float(np.abs(c).max())
+        rate_act, q_act, s_act = [0.0] * n, [-1.0] * n, [False] * n
+        out = ev.step(z, p, lam, rate_act, q_act, s_act, 0.0, True) if FAST_FEASIBILITY else None
+        if out is None:
+            parts = ev(z, p, lam)
+            if parts is None:
+                return None
+            c, jac = parts[1], parts[2]
+            err = float(np.abs(c).max())
+        else:
+            err, c, jac = out[1], None, None
         if err < FEAS_TOL:
             return z
         history.append(err)
         if len(history) > FEASIBLE_STALL and err > 0.5 * history[-1 - FEASIBLE_STALL]:
             return None  # not converging: give up early (a failure costs the most)
-        rate_act, q_act, s_act = [0.0] * n, [-1.0] * n, [False] * n
         for _pass in range(4):  # hold the bounds the least-norm step would cross
-            basis = _free_basis(n, rate_act, q_act, s_act)
-            if basis.shape[1] == 0:
-                return None
-            y = np.linalg.lstsq(jac @ basis, -c, rcond=None)[0]
-            dz = basis @ y
+            if out is not None:  # the compiled least-norm step
+                dz = out[4]
+            else:
+                basis = _free_basis(n, rate_act, q_act, s_act)
+                if basis.shape[1] == 0:
+                    return None
+                y = np.linalg.lstsq(jac @ basis, -c, rcond=None)[0]
+                dz = basis @ y
             if not _hold_crossed(z, dz, n, rate_act, q_act, s_act):
                 break
+            if out is not None:
+                out = ev.step(z, p, lam, rate_act, q_act, s_act, 0.0, True)
+                if out is None:  # singular with these bounds held: numpy's least squares
+                    parts = ev(z, p, lam)
+                    if parts is None:
+                        return None
+                    c, jac = parts[1], parts[2]
         alpha, block = _step_length(z, dz, n, rate_act, q_act, s_act)
         alpha = min(alpha, 0.5 / max(np.abs(dz).max(initial=0.0), 1e-300))
         if alpha < 1e-12 and block is None:

@@ -34,8 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planners.extremal import cs_turn_time, turn_then_straight
-from planners.model import TWO_PI, RatePlan, State, VehicleType, propagate_piece
+from planners.extremal import SLOW_DOWN_SPEEDS, slow_down_times
+from planners.model import MATH_OPS, TWO_PI, RatePlan, State, VehicleType, propagate_piece
 from planners.newton import (
     _active_from,
     _kkt_function,
@@ -157,8 +157,31 @@ def _problem2_starts(
     1.1, 1.3 and 1.6 times the minimum time: the first solved 70-97 %, all four together every
     case): the constant-speed path that takes T, the minimum-time plan stretched to T, the
     same at v_min, and an S-turn detour. ``slow``: the first, if already known."""
+    return [_problem2_start(k, state, target, vt, T, p1, slow) for k in range(N_OTHER_STARTS)]
+
+
+N_OTHER_STARTS = 4
+
+
+def _problem2_start(
+    k: int,
+    state: State,
+    target: tuple[float, float],
+    vt: VehicleType,
+    T: float,
+    p1: RatePlan,
+    slow: list[tuple[float, float, float]] | None = None,
+) -> np.ndarray:
+    """The k-th of :func:`_problem2_starts` alone (each made only when it is reached: the
+    first, with an orbit, costs a fixed-point iteration)."""
     w, vmin = vt.turn_rate_max_rps, vt.v_min_mps
+    if k == 0:
+        return _pieces_to_z(slow or _slow_pieces(state, target, vt, T, p1), vt)
     stretched = _shift_plan(p1, p1.t0_s, T)
+    if k == 1:
+        return _pieces_to_z(stretched, vt)
+    if k == 2:
+        return _pieces_to_z([(om, vmin, tau) for om, _, tau in stretched], vt)
     first_turn = next((om for om in p1.omega_rps if abs(om) > 1e-9), w)
     turn = 1.0 if first_turn > 0 else -1.0
     extra = max(T - p1.duration_s, 1.0)
@@ -168,19 +191,14 @@ def _problem2_starts(
         if abs(om) > 1e-9
     )
     straight = max(p1.duration_s - turning, 0.0)
-    return [
-        _pieces_to_z(slow or _slow_pieces(state, target, vt, T, p1), vt),
-        _pieces_to_z(stretched, vt),
-        _pieces_to_z([(om, vmin, tau) for om, _, tau in stretched], vt),
-        _pieces_to_z(
-            [
-                (-0.5 * turn * w, vmin, 0.5 * extra),
-                (turn * w, vmin, 0.5 * extra + turning),
-                (0.0, vmin, straight),
-            ],
-            vt,
-        ),
-    ]
+    return _pieces_to_z(
+        [
+            (-0.5 * turn * w, vmin, 0.5 * extra),
+            (turn * w, vmin, 0.5 * extra + turning),
+            (0.0, vmin, straight),
+        ],
+        vt,
+    )
 
 
 def _slow_pieces(
@@ -197,27 +215,14 @@ def _slow_pieces(
     w, vmin, vmax = vt.turn_rate_max_rps, vt.v_min_mps, vt.v_max_mps
     first_turn = next((om for om in p1.omega_rps if abs(om) > 1e-9), 1.0)
     turn = 1.0 if first_turn > 0 else -1.0
-    speeds = np.linspace(vmin, vmax, 28)
+    speeds = np.linspace(vmin, vmax, SLOW_DOWN_SPEEDS)
 
     def ts_times(st: State, speeds=speeds) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        guess = cs_turn_time(
-            st.x_m, st.y_m, st.theta_rad, target[0], target[1], speeds / w, w, turn
-        )
-        guess = np.where(np.isnan(guess), 0.5 * np.pi / w, guess)
-        t1, t2, conv, _ = turn_then_straight(
-            st.x_m,
-            st.y_m,
-            st.theta_rad,
-            st.speed_mps,
-            target[0],
-            target[1],
-            vt.alpha_v,
-            w,
-            speeds,
-            turn,
-            guess,
-        )
-        return np.where(conv, t1 + t2, np.nan), t1, t2
+        # turn_then_straight from the CS guess at each speed, in one compiled call
+        return slow_down_times(
+            st.x_m, st.y_m, st.theta_rad, st.speed_mps, target[0], target[1], vt.alpha_v, w,
+            speeds, turn,
+        )  # fmt: skip
 
     total, t1, _ = ts_times(state)
     if np.all(np.isnan(total)):
@@ -243,6 +248,7 @@ def _slow_pieces(
             vmin,
             loop,
             vt.alpha_v,
+            MATH_OPS,
         )
         tot, a1, a2 = ts_times(State(float(x), float(y), float(th), float(v)), speeds[:1])
         if np.isnan(tot[0]):
@@ -285,7 +291,7 @@ def _arc_starts(task: Problem2Task, p1: RatePlan, loops: int = 0) -> list[tuple[
             for _ in range(2):
                 x, y, _, _ = propagate_piece(
                     st.x_m, st.y_m, st.theta_rad, st.speed_mps, turn * w, vmin, t_turn,
-                    vt.alpha_v,
+                    vt.alpha_v, MATH_OPS,
                 )  # fmt: skip
                 chord = math.hypot(task.target[0] - x, task.target[1] - y)
                 ratio = vmin * (T - t_turn) / max(chord, 1.0)
@@ -353,12 +359,16 @@ def _solve_arc(
         c, jac = parts[1][:2], parts[2][:2, k0:N_PIECES]
         if np.abs(c).max() < ARC_TOL_KM:
             return float(parts[4]), z.copy()
-        ju = np.stack([jac.sum(axis=1) * s_arc, (jac @ m) * s_arc], axis=1)
-        try:
-            du = np.linalg.solve(ju, -c)
-        except np.linalg.LinAlgError:
+        # the 2 x 2 Newton system on (a, b), by Cramer's rule (numpy's solve costs 10x more)
+        a11, a21 = float(jac[0].sum()) * s_arc, float(jac[1].sum()) * s_arc
+        a12, a22 = float(jac[0] @ m) * s_arc, float(jac[1] @ m) * s_arc
+        det = a11 * a22 - a12 * a21
+        if det == 0.0 or not math.isfinite(det):
             return None
-        u += du * min(1.0, 0.2 / max(np.abs(du).max(), 1e-300))
+        du0 = (-float(c[0]) * a22 + float(c[1]) * a12) / det
+        du1 = (-float(c[1]) * a11 + float(c[0]) * a21) / det
+        du = np.array([du0, du1])
+        u += du * min(1.0, 0.2 / max(abs(du0), abs(du1), 1e-300))
     return None
 
 
@@ -462,13 +472,13 @@ def _cold_starts(
     mt: Solution,
     slow: list | None,
     arcs: list[tuple[float, np.ndarray]],
-    other_starts: Callable[[], list[np.ndarray]],
+    other_start: Callable[[int], np.ndarray],
 ):
     """The cold starts of one task, most promising first (measured on the Problem 2 tasks of
     examples 1-3 and a 30 x 40 scenario): within 0.05 s of the minimum time a short taper at
     v_max, within 1 % the minimum-time plan stretched to T, within 5 % the bang-to-cruise
     taper; where slowing down is enough the taper; where the path must be lengthened the
-    feasible arcs (lowest first); then the other families (``other_starts``: those of
+    feasible arcs (lowest first); then the other families (``other_start(k)``: those of
     :func:`_problem2_starts`), made only when they are reached."""
     if t.time_s - mt.time_s < NEAR_MIN_SLACK_S:
         turn = [(om, tau) for om, tau in zip(mt.plan.omega_rps, mt.plan.tau_s, strict=True)
@@ -483,7 +493,7 @@ def _cold_starts(
     # T is that close to the minimum time (slowing down is then enough: no orbit to make)
     first = None
     if t.time_s < STRETCH_FIRST_FACTOR * mt.time_s:
-        first = _split_start(other_starts()[1], t)
+        first = _split_start(other_start(1), t)
         if first is not None:
             yield first
     bangs = (True, False) if t.time_s < NEAR_MIN_FACTOR * mt.time_s else (False, True)
@@ -493,10 +503,10 @@ def _cold_starts(
             yield _pieces_to_z(pieces, t.vtype)
     for _, z in arcs:
         yield z
-    for k, z in enumerate(other_starts()):
+    for k in range(N_OTHER_STARTS):
         if k == 1 and first is not None:
             continue
-        if (zk := _split_start(z, t)) is not None:
+        if (zk := _split_start(other_start(k), t)) is not None:
             yield zk
 
 
@@ -549,18 +559,21 @@ def _solve_one(
     slow = _slow_pieces(t.state, t.target, t.vtype, t.time_s, mt.plan, orbit=False)
     # where even v_min is too fast (no slow-down start), the path must be lengthened: arcs
     arcs = _arc_starts(t, mt.plan) if use_fast and slow is None else []
-    others: list[np.ndarray] = []
+    others: dict[int, np.ndarray] = {}
 
-    def other_starts() -> list[np.ndarray]:  # made once (the orbit start costs), when needed
-        if not others:
-            others.extend(_problem2_starts(t.state, t.target, t.vtype, t.time_s, mt.plan, slow))
-        return others
+    def other_start(k: int) -> np.ndarray:  # each made once (the orbit start costs), if needed
+        if k not in others:
+            others[k] = _problem2_start(k, t.state, t.target, t.vtype, t.time_s, mt.plan, slow)
+        return others[k]
+
+    def other_starts() -> list[np.ndarray]:
+        return [other_start(k) for k in range(N_OTHER_STARTS)]
 
     held: tuple[float, RatePlan] | None = None
     if use_fast:
         bound = arcs[0][0] if arcs else math.inf
         starts = []
-        for z in _cold_starts(t, mt, slow, arcs, other_starts):
+        for z in _cold_starts(t, mt, slow, arcs, other_start):
             if max_starts is not None and len(starts) >= max_starts:
                 break
             starts.append(z)

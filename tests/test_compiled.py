@@ -45,7 +45,7 @@ def test_compiled_kkt_functions_give_the_virtual_machines_numbers(tmp_path):
             lam = rng.normal(size=ev.nc)
             ev.bind(None)
             vm = ev(z, p, lam)
-            ev.bind(lambda _f, fn=fn: fn)
+            ev.bind(lambda f, fn=fn: fn if f.name() == fn.name() else None)
             assert ev.compiled
             c = ev(z, p, lam)
             for a, b in zip(vm[:4], c[:4], strict=True):
@@ -191,3 +191,44 @@ def test_a_truncated_library_is_rebuilt_with_one_warning(tmp_path):
     (again,) = tmp_path.glob("*.so")
     assert compiled._sha256(again) == again.name[:-3].rpartition(".")[2]
     assert again.stat().st_size == len(data)
+
+
+@pytest.mark.slow
+def test_compiled_step_and_slow_down_functions_give_the_virtual_machines_numbers(tmp_path):
+    """Issue 16: the compiled Newton step (the reduced KKT system solved in C) and the compiled
+    slow-down extremal give CasADi's virtual machine's numbers."""
+    from planners import extremal
+
+    rng = np.random.default_rng(8)
+    build = compiled.compiler(tmp_path)
+    ev = newton._Evaluator(2, 4)
+    step = build(ev.step_sx_function)
+    assert step is not None
+    for _ in range(20):
+        z = rng.uniform(-0.02, 0.02, ev.nz)
+        z[8:] = rng.uniform(0.01, 1.0, 4)
+        z[4:8] = rng.uniform(0.0, 1.0, 4)
+        p = np.array([rng.uniform(-9e3, 9e3), rng.uniform(-9e3, 9e3), rng.uniform(-3, 3),
+                      rng.uniform(121, 148), 1.0, 0.21, 121.0, 148.0, 0.349, 150.0,
+                      1.0])  # fmt: skip
+        act = np.concatenate([rng.integers(-1, 2, 4), rng.integers(-1, 2, 4),
+                              rng.integers(0, 2, 4), [1e-3, rng.integers(0, 2)]])  # fmt: skip
+        act = act.astype(float)  # bounds per piece, the proximal term, the feasibility step
+        lam = rng.normal(size=ev.nc)
+        vm = np.array(ev.step_sx_function(z, p, lam, act)).ravel()
+        c = np.array(step(z, p, lam, act)).ravel()
+        good = np.isfinite(vm)
+        assert good[:4].all()
+        np.testing.assert_array_equal(good, np.isfinite(c))
+        np.testing.assert_allclose(c[good], vm[good], rtol=1e-9, atol=1e-12)
+    fn = extremal._slow_down_function(extremal.SLOW_DOWN_SPEEDS).sx_function
+    slow = build(fn)
+    assert slow is not None
+    for _ in range(20):
+        arg = np.concatenate([rng.uniform(-9e3, 9e3, 2), [rng.uniform(-3, 3), 130.0], [0.0, 0.0],
+                              [0.21, 0.349, rng.choice([-1.0, 1.0])],
+                              np.linspace(121.0, 148.0, extremal.SLOW_DOWN_SPEEDS)])  # fmt: skip
+        vm = np.array(fn(arg)).ravel()
+        c = np.array(slow(arg)).ravel()
+        np.testing.assert_array_equal(np.isnan(vm), np.isnan(c))
+        np.testing.assert_allclose(c[~np.isnan(c)], vm[~np.isnan(vm)], rtol=1e-10, atol=1e-9)
