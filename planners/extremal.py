@@ -19,6 +19,7 @@ serves both problems.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -333,20 +334,25 @@ def turn_then_straight_compiled(x0, y0, th0, v0, tx, ty, v_bar, turn, radius, ci
     together), by compiled functions (a loop over the entries in C, not numpy's calls per
     iteration): (tau1, tau2, converged, inside). The same iterations, run to their full count
     (where numpy stops once every entry moves by less than 1e-12 s)."""
-    arrays = np.broadcast_arrays(
-        *(np.asarray(a, dtype=float) for a in (x0, y0, th0, v0, tx, ty, v_bar, turn, radius, circ))
-    )
-    shape = arrays[0].shape
-    rows = np.stack([a.ravel() for a in arrays], axis=1)  # one row per entry
-    n = rows.shape[0]
+    inputs = [a if isinstance(a, np.ndarray) else float(a)
+              for a in (x0, y0, th0, v0, tx, ty, v_bar, turn, radius, circ)]  # fmt: skip
+    shape = np.broadcast_shapes(*(a.shape for a in inputs if isinstance(a, np.ndarray)))
+    n = math.prod(shape)
     out = np.empty((4, n))
     big = _TTS_SIZES[-1]
     for lo in range(0, n, big):
-        chunk = rows[lo : lo + big]
-        k = next(size for size in _TTS_SIZES if size >= len(chunk))
-        padded = np.concatenate([chunk, np.repeat(chunk[-1:], k - len(chunk), axis=0)])
-        res = _tts_function(k)(np.concatenate([[alpha_v, w, guess_inside], padded.ravel()]))
-        out[:, lo : lo + len(chunk)] = res.reshape(4, k)[:, : len(chunk)]
+        m = min(big, n - lo)
+        k = next(size for size in _TTS_SIZES if size >= m)
+        fn = _tts_function(k)
+        fn.arg[:3] = (alpha_v, w, guess_inside)
+        rows = fn.arg[3:].reshape(k, 10)  # one row per entry, written in place
+        for col, a in enumerate(inputs):
+            if not isinstance(a, np.ndarray):
+                rows[:, col] = a
+            else:
+                rows[:m, col] = np.broadcast_to(a, shape).ravel()[lo : lo + m]
+        rows[m:] = rows[m - 1]  # padding: copies of the last entry
+        out[:, lo : lo + m] = fn.call().reshape(4, k)[:, :m]
     t1, t2, conv, inside = (a.reshape(shape) for a in out)
     return t1, t2, conv > 0.5, inside > 0.5
 

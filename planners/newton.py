@@ -83,6 +83,17 @@ class CompiledFunction:
         self._buf.set_arg(0, memoryview(self._arg))
         self._buf.set_res(0, memoryview(self._res))
 
+    @property
+    def arg(self) -> np.ndarray:
+        """The input buffer (write the input in place, then :meth:`call`)."""
+        return self._arg
+
+    def call(self) -> np.ndarray:
+        """The output for what is in :attr:`arg` (the output buffer: read it before the next
+        call)."""
+        self._trigger()
+        return self._res
+
     def __call__(self, arg) -> np.ndarray:
         """The output for input ``arg`` (a fresh array)."""
         self._arg[:] = arg

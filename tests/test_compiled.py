@@ -196,7 +196,7 @@ def test_a_truncated_library_is_rebuilt_with_one_warning(tmp_path):
 @pytest.mark.slow
 def test_compiled_step_and_slow_down_functions_give_the_virtual_machines_numbers(tmp_path):
     """Issue 16: the compiled Newton step (the reduced KKT system solved in C) and the compiled
-    slow-down extremal give CasADi's virtual machine's numbers."""
+    turn-then-straight extremal give CasADi's virtual machine's numbers."""
     from planners import extremal
 
     rng = np.random.default_rng(8)
@@ -221,14 +221,16 @@ def test_compiled_step_and_slow_down_functions_give_the_virtual_machines_numbers
         assert good[:4].all()
         np.testing.assert_array_equal(good, np.isfinite(c))
         np.testing.assert_allclose(c[good], vm[good], rtol=1e-9, atol=1e-12)
-    fn = extremal._slow_down_function(extremal.SLOW_DOWN_SPEEDS).sx_function
+    fn = extremal._tts_function(32).sx_function
     slow = build(fn)
     assert slow is not None
-    for _ in range(20):
-        arg = np.concatenate([rng.uniform(-9e3, 9e3, 2), [rng.uniform(-3, 3), 130.0], [0.0, 0.0],
-                              [0.21, 0.349, rng.choice([-1.0, 1.0])],
-                              np.linspace(121.0, 148.0, extremal.SLOW_DOWN_SPEEDS)])  # fmt: skip
+    for _ in range(10):
+        rows = [[rng.uniform(-9e3, 9e3), rng.uniform(-9e3, 9e3), rng.uniform(-3, 3), 130.0, 0.0,
+                 0.0, rng.uniform(121.0, 148.0), rng.choice([-1.0, 1.0]),
+                 rng.choice([0.0, 1500.0]), rng.choice([-1.0, 1.0])]
+                for _ in range(32)]  # fmt: skip
+        arg = np.concatenate([[0.21, 0.349, 0.0], np.ravel(rows)])
         vm = np.array(fn(arg)).ravel()
         c = np.array(slow(arg)).ravel()
-        np.testing.assert_array_equal(np.isnan(vm), np.isnan(c))
-        np.testing.assert_allclose(c[~np.isnan(c)], vm[~np.isnan(vm)], rtol=1e-10, atol=1e-9)
+        assert np.isfinite(vm).all()
+        np.testing.assert_allclose(c, vm, rtol=1e-10, atol=1e-9)

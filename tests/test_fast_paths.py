@@ -264,3 +264,71 @@ def test_problem3_batch_equals_single_calls():
     for s, c, vt, b in zip(states, centers, vts, batch, strict=True):
         single = cptd.solve_problem3(s, c, 1500.0, vt, 0)
         assert b.time_s == pytest.approx(single.time_s, rel=1e-9)
+
+
+# --------------------------------------------------------------------------- the whole range
+
+
+def whole_range_cases(n_cases: int, seed: int):
+    """Problem 2 cases as group members have them (issue 16): groups of 1-5 vehicles (both
+    types) 0.3-40 km from their target (log-uniform) at every bearing and heading (targets
+    behind, beside, close to the vehicles), each member's time r x its own minimum time with r
+    uniform in [1, 3]. (state, target, vtype, T, Problem 1 answer) tuples."""
+    from planners.model import TYPE2
+
+    rng = np.random.default_rng(seed)
+    cases = []
+    while len(cases) < n_cases:
+        for _ in range(int(rng.integers(1, 6))):
+            vt = (TYPE1, TYPE2)[int(rng.integers(0, 2))]
+            dist = float(np.exp(rng.uniform(math.log(300.0), math.log(40000.0))))
+            bearing = rng.uniform(-math.pi, math.pi)
+            state = State(dist * math.cos(bearing), dist * math.sin(bearing),
+                          rng.uniform(-math.pi, math.pi), rng.uniform(121.0, 148.0))  # fmt: skip
+            p1 = cptd.solve_problem1(state, (0.0, 0.0), vt, ipopt=False)
+            if p1.ok:
+                cases.append((state, (0.0, 0.0), vt, float(rng.uniform(1.0, 3.0)) * p1.time_s, p1))
+    return cases[:n_cases]
+
+
+def end_by_fine_integration(plan: RatePlan, state: State, vt) -> np.ndarray:
+    """The plan's end state by an adaptive Runge-Kutta integration of model (1) (tolerances
+    1e-10), piece by piece: an integrator independent of the planners' exact pieces."""
+    from scipy.integrate import solve_ivp
+
+    x = np.array(state.as_array(), dtype=float)
+    for omega, vb, tau in zip(plan.omega_rps, plan.v_bar_mps, plan.tau_s, strict=True):
+        if tau <= 0.0:
+            continue
+
+        def rhs(_t, s, omega=omega, vb=vb):
+            return [s[3] * math.cos(s[2]), s[3] * math.sin(s[2]), omega, vt.alpha_v * (vb - s[3])]
+
+        x = solve_ivp(rhs, (0.0, tau), x, rtol=1e-10, atol=1e-8).y[:, -1]
+    return x
+
+
+@pytest.mark.slow
+def test_problem2_decision_fast_path_over_the_whole_range_lands_on_the_target_at_t():
+    """Issue 16: 240 seeded cases over T / T_min 1-3, groups of 1-5, every geometry, solved as a
+    decision solves them (no IPOPT, two Newton starts, then a verified feasible plan): no IPOPT
+    solve, nearly all settled, and each answer, integrated finely, is on the target at T."""
+    from planners import nlp as nlp_module
+
+    cases = whole_range_cases(240, 1616)
+    before = nlp_module.ipopt_solves
+    settled, worst = 0, 0.0
+    for state, target, vt, T, p1 in cases:
+        sol = cptd.solve_problem2(state, target, vt, T, min_time=p1, ipopt=False, max_starts=2)
+        if not sol.ok:
+            continue
+        settled += 1
+        assert sol.method in ("newton", "min-time", "feasible")
+        assert sol.plan.duration_s == pytest.approx(T, abs=1e-6)
+        end = end_by_fine_integration(sol.plan, state, vt)
+        worst = max(worst, math.hypot(end[0] - target[0], end[1] - target[1]))
+    assert nlp_module.ipopt_solves == before
+    # measured: 232 of 240 settled (the NLP alone, with IPOPT, fails on 6 of the other 8), the
+    # largest distance of a finely integrated end from the target 0.00095 m
+    assert settled >= 240 - 2 * 8
+    assert worst <= 0.002
