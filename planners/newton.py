@@ -16,6 +16,12 @@ positive semi-definite Hessian of the Lagrangian on the null space of the active
 A proximal (Levenberg) term, shrinking at every step, keeps the first steps from a rough start
 short. Any number of pieces n works (a warm replan of a plan with pieces already flown has
 fewer than ``N_PIECES``).
+
+Each step is one call of a second compiled function (issue 16: :meth:`_Evaluator.step`, the
+reduced KKT system solved in C, with the quantities the iteration tests), so that an iteration
+is about 30 us of Python around 5 us of C rather than numpy's small-matrix calls; the checks at
+a stationary point stay in numpy (``FAST_STEPS`` and ``FAST_FEASIBILITY`` False: numpy
+throughout, the reference the compiled steps are measured against).
 """
 
 from __future__ import annotations
