@@ -264,7 +264,6 @@ def newton_kkt(
     q_act: np.ndarray,
     problem: int = 2,
     rho0: float | None = None,
-    rho_decay: float = RHO_DECAY,
 ):
     """Newton iteration on the KKT system of the default NLP of ``problem`` (2 or 3) for K
     instances (rows of ``Z0``, each with ``n`` pieces: 3n columns), with an active set of
@@ -272,8 +271,7 @@ def newton_kkt(
     free, 0 or 1 the speed command at v_min or v_max), updated as bounds are hit or their
     multipliers come out with the wrong sign. Returns (z, objective, ok) with ok where every
     first- and second-order condition holds. ``rho0`` is the first step's proximal term
-    (default ``RHO0``; a warm start near the answer needs less), shrinking by ``rho_decay``
-    each step."""
+    (default ``RHO0``; a warm start near the answer needs less)."""
     k, nz = Z0.shape
     rho0 = RHO0 if rho0 is None else rho0
     ev = _kkt_function(problem, nz // 3)
@@ -281,7 +279,7 @@ def newton_kkt(
     f = np.full(k, np.inf)
     ok = np.zeros(k, dtype=bool)
     for i in range(k):
-        Z[i], f[i], ok[i] = _newton_one(ev, Z[i], Pm[i], rate_act[i], q_act[i], rho0, rho_decay)
+        Z[i], f[i], ok[i] = _newton_one(ev, Z[i], Pm[i], rate_act[i], q_act[i], rho0)
     return Z, f, ok
 
 
@@ -323,7 +321,7 @@ def _project(z: np.ndarray, n: int, rate_act, q_act, s_act) -> None:
             z[n + j] = q_act[j]
 
 
-def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0, decay: float = RHO_DECAY):
+def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
     """One instance: Newton in the space of the moves that keep the active bounds (the
     reduced KKT system, at most 3n + 3 unknowns), the bounds' multipliers recovered from
     stationarity. Returns (z, objective, ok). Each step is one compiled call
@@ -338,21 +336,19 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0, decay: flo
     _project(z, n, rate_act, q_act, s_act)
     lam = np.zeros(nc)
     if not FAST_STEPS:
-        return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, 0, 0, NEWTON_ITERS, True,
-                          decay)  # fmt: skip
+        return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, 0, 0, NEWTON_ITERS, True)
     out = ev.step(z, p, lam, rate_act, q_act, s_act, 1.0)
     if out is None:
-        return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, 0, 0, NEWTON_ITERS, True,
-                          decay)  # fmt: skip
+        return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, 0, 0, NEWTON_ITERS, True)
     lam = out[7]  # least-squares multipliers, so the first Hessian is sensible
     fval = out[2]
     releases, since = 0, 0  # iterations since the start or the last release
     for it in range(NEWTON_ITERS):
         since += 1
-        out = ev.step(z, p, lam, rate_act, q_act, s_act, max(rho0 * decay ** (since - 1), 1e-9))
+        out = ev.step(z, p, lam, rate_act, q_act, s_act, max(rho0 * RHO_DECAY ** (since - 1), 1e-9))
         if out is None:
             return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, releases, since - 1,
-                              NEWTON_ITERS - it, decay=decay)  # fmt: skip
+                              NEWTON_ITERS - it)  # fmt: skip
         red, cmax, fval, lam_max, dz, lam_sol, stat, _ = out
         if not lam_max < 1e12:  # diverging multipliers
             return z, fval, False
@@ -360,7 +356,7 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0, decay: flo
             wrong = _wrong_sign(stat, n, rate_act, q_act, s_act)
             if wrong is None:  # the second-order check (and a saddle's way out) by numpy
                 return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, releases,
-                                  since - 1, NEWTON_ITERS - it, decay=decay)  # fmt: skip
+                                  since - 1, NEWTON_ITERS - it)  # fmt: skip
             if releases >= MAX_RELEASES:
                 return z, fval, False
             releases += 1
@@ -397,8 +393,7 @@ FAST_FEASIBILITY = True  # restore_feasibility's steps by it too
 
 
 def _newton_py(ev: _Evaluator, z, p, lam, rate_act, q_act, s_act, rho0: float, releases: int,
-               since: int, iters: int, lsq_start: bool = False,
-               decay: float = RHO_DECAY):  # fmt: skip
+               since: int, iters: int, lsq_start: bool = False):  # fmt: skip
     """Newton by numpy from an iterate (z, lam, the active bounds, the counts so far), at
     most ``iters`` iterations; with ``lsq_start``, first the least-squares multipliers."""
     n, nc = ev.n, ev.nc
@@ -463,7 +458,7 @@ def _newton_py(ev: _Evaluator, z, p, lam, rate_act, q_act, s_act, rho0: float, r
             continue
         m = basis.shape[1]
         kkt = np.zeros((m + nc, m + nc))
-        hr = bt @ hess @ basis + max(rho0 * decay ** (since - 1), 1e-9) * btb
+        hr = bt @ hess @ basis + max(rho0 * RHO_DECAY ** (since - 1), 1e-9) * btb
         if convexify:  # off a saddle: descend, do not fall back into it
             hr += _inertia_shift(hr, jr) * np.eye(m)
         kkt[:m, :m] = hr

@@ -386,22 +386,13 @@ NEAR_MIN_FACTOR = 1.05  # below this times the minimum time, the bang start goes
 STRETCH_FIRST_FACTOR = 1.01  # below this, the stretched minimum-time plan goes first
 
 
-COLD_RHO0 = 1.0  # Newton's first proximal term from a cold start, shrinking by COLD_RHO_DECAY
-COLD_RHO_DECAY = 0.5  # (measured on 300 seeded cases of the whole range, T / T_min 1-3, groups
-# of 1-5, as a decision solves them, against 0.3 and 0.3: 161 settled by Newton instead of 154,
-# 89 above 1.01 x the NLP's energy instead of 109; on the 300 they were chosen on, 190 / 52
-# against 170 / 75)
-
-
 def _newton(
     z0: np.ndarray, params: np.ndarray, rho0: float | None = None, failed: list | None = None
 ):
     """Newton from one start: (objective, z) if the answer verifies, else None (and Newton's
-    last iterate appended to ``failed``, a candidate for :func:`_feasible_fallback`). A cold
-    start (``rho0`` None) takes longer first steps' damping (``COLD_RHO0``)."""
+    last iterate appended to ``failed``, a candidate for :func:`_feasible_fallback`)."""
     rate, q = _active_from(z0)
-    kw = {"rho0": COLD_RHO0, "rho_decay": COLD_RHO_DECAY} if rho0 is None else {"rho0": rho0}
-    Z, f, ok = newton_kkt(z0[None], params[None], rate[None], q[None], **kw)
+    Z, f, ok = newton_kkt(z0[None], params[None], rate[None], q[None], rho0=rho0)
     if ok[0]:
         return float(f[0]), Z[0]
     if failed is not None and np.isfinite(Z[0]).all():

@@ -329,6 +329,6 @@ def test_problem2_decision_fast_path_over_the_whole_range_lands_on_the_target_at
         worst = max(worst, math.hypot(end[0] - target[0], end[1] - target[1]))
     assert nlp_module.ipopt_solves == before
     # measured: 232 of 240 settled (the NLP alone, with IPOPT, fails on 6 of the other 8), the
-    # largest distance of a finely integrated end from the target 0.0014 m
+    # largest distance of a finely integrated end from the target 0.00095 m
     assert settled >= 240 - 2 * 8
-    assert worst <= 0.003
+    assert worst <= 0.002
