@@ -111,7 +111,9 @@ def one_run(scenario: str, out: str) -> None:
 
     state = {"in": "", "ipopt": {"decision": 0, "replan": 0}, "builds": 0, "decisions": [],
              "cpu": []}  # fmt: skip
-    real_solver = nlp._default_nlp
+    # (named _default_nlp before issue 18 made the planners' shared names public)
+    solver_name = "default_nlp" if hasattr(nlp, "default_nlp") else "_default_nlp"
+    real_solver = getattr(nlp, solver_name)
 
     class Counted:
         def __init__(self, solver):
@@ -125,7 +127,7 @@ def one_run(scenario: str, out: str) -> None:
         def stats(self):
             return self.solver.stats()
 
-    nlp._default_nlp = lambda *a, **k: Counted(real_solver(*a, **k))
+    setattr(nlp, solver_name, lambda *a, **k: Counted(real_solver(*a, **k)))
     real_nlpsol, real_ev = ca.nlpsol, newton._Evaluator.__init__
 
     def nlpsol(*a, **k):

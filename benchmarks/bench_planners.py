@@ -73,7 +73,7 @@ def bench_problems(pairs, compiler: newton.Compiler) -> None:
     # warm the cached solvers so that build time is not counted
     s0, t0, v0 = pairs[0]
     for problem in (1, 2, 3):
-        cptd._default_nlp(problem)  # and the Newton functions
+        cptd.default_nlp(problem)  # and the Newton functions
     for f in cptd.FORMULATIONS:
         cptd.solve_problem1(s0, t0, v0, f)
         cptd.solve_problem2(s0, t0, v0, 500.0, f)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from planners.extremal import ClosedForm
 from planners.model import TYPE1, State
-from planners.newton import _kkt_function, restore_feasibility
+from planners.newton import kkt_function, restore_feasibility
 from planners.nlp import (
     CASADI_OPS,
     FORMULATIONS,
@@ -31,39 +31,39 @@ from planners.nlp import (
     N_PIECES,
     T_SCALE_S,
     Solution,
-    _params,
-    _pieces_to_z,
+    nlp_params,
+    pieces_to_z,
     plan_energy,
 )
-from planners.nlp import _default_nlp as _nlp_solver
-from planners.paper import _paper_nlp
+from planners.nlp import default_nlp as _nlp_solver
+from planners.paper import paper_nlp
 from planners.problem1 import closed_form_min_time, solve_problem1
 from planners.problem2 import Problem2Task, solve_problem2, solve_problem2_batch
 from planners.problem3 import closed_form_to_circle, solve_problem3, solve_problem3_batch
 
 
-def _default_nlp(problem: int, n: int = N_PIECES):
+def default_nlp(problem: int, n: int = N_PIECES):
     """The default formulation's IPOPT solver for ``problem`` (built once); building it also
     builds the CasADi functions of the Newton paths (Problem 2's for every number of pieces a
     warm replan may have left), so that warming the solvers before a run warms both."""
     if n == N_PIECES:
         for pieces in range(1, N_PIECES + 1) if problem == 2 else (N_PIECES,):
-            _kkt_function(problem, pieces)
+            kkt_function(problem, pieces)
     return _nlp_solver(problem, n)
 
 
 def warm_up(formulation: str = "default", n_p: int = 5, p: int = 10, ipopt: bool = True) -> None:
     """Everything a run can need, built and run once before its clock starts: the default
     NLP's IPOPT solvers and Newton functions of Problems 1-3 for every number of pieces a
-    decision or replan can have (:func:`_default_nlp`), the paper's NLPs for ``n_p`` and
+    decision or replan can have (:func:`default_nlp`), the paper's NLPs for ``n_p`` and
     ``p`` with that formulation, and one solve along each path a decision takes (the closed
     forms, Newton, the feasible fallbacks, and IPOPT's only with ``ipopt``), so that the
     first decision of a fresh process pays for nothing the later ones do not."""
     for problem in (1, 2, 3):
-        _default_nlp(problem)
+        default_nlp(problem)
     if formulation == "paper":
         for problem in (1, 2, 3):
-            _paper_nlp(problem, n_p, p)
+            paper_nlp(problem, n_p, p)
     st, vt = State(0.0, 0.0, 0.0, 135.0), TYPE1
     far, near = (9000.0, 4000.0), (300.0, 500.0)  # a closed-form pair, and one for the NLP
     for with_ipopt in (False, True) if ipopt else (False,):
@@ -73,8 +73,8 @@ def warm_up(formulation: str = "default", n_p: int = 5, p: int = 10, ipopt: bool
                 for ratio in (1.1, 1.6):
                     solve_problem2(st, target, vt, ratio * p1.time_s, min_time=p1, ipopt=with_ipopt)
             solve_problem3(st, target, 1500.0, vt, 0, ipopt=with_ipopt)
-    z = _pieces_to_z([(0.0, vt.v_max_mps, 60.0), (0.0, vt.v_min_mps, 60.0)], vt)
-    restore_feasibility(z, _params(st, far, vt, 120.0), 2)  # the fallback's own path
+    z = pieces_to_z([(0.0, vt.v_max_mps, 60.0), (0.0, vt.v_min_mps, 60.0)], vt)
+    restore_feasibility(z, nlp_params(st, far, vt, 120.0), 2)  # the fallback's own path
 
 
 __all__ = [
@@ -87,10 +87,10 @@ __all__ = [
     "ClosedForm",
     "Problem2Task",
     "Solution",
-    "_default_nlp",
-    "_paper_nlp",
     "closed_form_min_time",
     "closed_form_to_circle",
+    "default_nlp",
+    "paper_nlp",
     "plan_energy",
     "solve_problem1",
     "solve_problem2",

@@ -33,7 +33,7 @@ from collections.abc import Callable
 import casadi as ca
 import numpy as np
 
-from planners.nlp import N_PARAMS, N_PIECES, _default_expressions
+from planners.nlp import N_PARAMS, N_PIECES, default_expressions
 
 N_Z = 3 * N_PIECES
 NEWTON_ITERS = 40
@@ -107,7 +107,7 @@ class CompiledFunction:
         return self._res.copy()
 
 
-def _kkt_function(problem: int = 2, n: int = N_PIECES) -> _Evaluator:
+def kkt_function(problem: int = 2, n: int = N_PIECES) -> _Evaluator:
     """The KKT parts of the default NLP of ``problem`` with ``n`` pieces (built once; one
     cache key however the arguments are spelled)."""
     return _build_kkt(int(problem), int(n))
@@ -129,7 +129,7 @@ class _Evaluator:
     150 us). Not thread-safe (one buffer per process)."""
 
     def __init__(self, problem: int, n: int) -> None:
-        z, P, f, g, _ = _default_expressions(problem, n)
+        z, P, f, g, _ = default_expressions(problem, n)
         c = ca.vertcat(*g)
         self.n, self.nz, self.nc = n, 3 * n, c.shape[0]
         lam = ca.SX.sym("lam", self.nc)
@@ -274,7 +274,7 @@ def newton_kkt(
     (default ``RHO0``; a warm start near the answer needs less)."""
     k, nz = Z0.shape
     rho0 = RHO0 if rho0 is None else rho0
-    ev = _kkt_function(problem, nz // 3)
+    ev = kkt_function(problem, nz // 3)
     Z = np.array(Z0, dtype=float)
     f = np.full(k, np.inf)
     ok = np.zeros(k, dtype=bool)
@@ -423,7 +423,7 @@ def _newton_py(ev: _Evaluator, z, p, lam, rate_act, q_act, s_act, rho0: float, r
         if np.abs(bt @ stat).max(initial=0.0) < STAT_TOL and np.abs(c).max() < FEAS_TOL:
             wrong = _wrong_sign(stat, n, rate_act, q_act, s_act)
             if wrong is None:
-                down = _descent_direction(hess, jr, basis)
+                down = descent_direction(hess, jr, basis)
                 if down is None:
                     return z, fval, True
                 if releases >= MAX_RELEASES:
@@ -568,7 +568,7 @@ def _inertia_shift(hr: np.ndarray, jr: np.ndarray) -> float:
     return 0.0 if low >= INERTIA_TOL * scale else INERTIA_TOL * scale - low + 1e-3 * abs(low)
 
 
-def _descent_direction(hess, jr, basis) -> np.ndarray | None:
+def descent_direction(hess, jr, basis) -> np.ndarray | None:
     """None if the Hessian of the Lagrangian is positive semi-definite on the moves that keep
     the constraints and the active bounds (the second-order necessary condition; flat
     directions are pieces that can trade time with identical controls); otherwise the move
@@ -589,7 +589,7 @@ def _descent_direction(hess, jr, basis) -> np.ndarray | None:
     return move / np.abs(move).max()
 
 
-def _split_to_n(pieces: list[tuple[float, float, float]]) -> list[tuple[float, float, float]]:
+def split_to_n(pieces: list[tuple[float, float, float]]) -> list[tuple[float, float, float]]:
     """Exactly N_PIECES pieces of positive duration: drop empty ones, split the longest."""
     pieces = [p for p in pieces if p[2] > 1e-6]
     while len(pieces) > N_PIECES:  # merge the two shortest neighbours' time into one
@@ -604,7 +604,7 @@ def _split_to_n(pieces: list[tuple[float, float, float]]) -> list[tuple[float, f
     return pieces
 
 
-def _active_from(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def active_from(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     n = len(z) // 3
     d, q, s = z[:n], z[n : 2 * n], z[2 * n :]
     rate = np.where(np.abs(d) >= s * (1 - 1e-9), np.sign(d), 0.0)
@@ -624,7 +624,7 @@ def restore_feasibility(z0: np.ndarray, p: np.ndarray, problem: int = 2) -> np.n
     most ``FEASIBLE_ITERS`` steps. No optimality: the fast paths' last resort, a verified
     feasible plan where Newton has not verified an optimum."""
     n = len(z0) // 3
-    ev = _kkt_function(problem, n)
+    ev = kkt_function(problem, n)
     z = np.array(z0, dtype=float)
     z[n : 2 * n] = np.clip(z[n : 2 * n], 0.0, 1.0)
     z[2 * n :] = np.maximum(z[2 * n :], MIN_S)

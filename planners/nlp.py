@@ -41,7 +41,7 @@ POS_SCALE_M = 1000.0  # terminal residuals in km
 MISS_TOL_M = 1.0  # a solution whose exact end state misses by more than this has failed
 TANGENT_TOL_RAD = math.radians(0.1)
 
-_IPOPT_OPTS = {
+IPOPT_OPTS = {
     "ipopt.print_level": 0,
     "ipopt.sb": "yes",
     "print_time": 0,
@@ -86,7 +86,7 @@ class Solution:
         return self.status in ("optimal", "feasible")
 
 
-def _params(
+def nlp_params(
     state: State, center: tuple[float, float], vt: VehicleType, extra=0.0, circ=0.0
 ) -> np.ndarray:
     return np.array(
@@ -106,7 +106,7 @@ def _params(
     )
 
 
-def _terminal_residuals(problem: int, x, y, th, P):
+def terminal_residuals(problem: int, x, y, th, P):
     """Terminal constraints in km: the point (Problems 1, 2) or tangency to the circle (3)."""
     if problem == 3:
         radius, circ = P[9], P[10]
@@ -119,7 +119,7 @@ def _terminal_residuals(problem: int, x, y, th, P):
 # --------------------------------------------------------------------------- default NLP
 
 
-def _default_expressions(problem: int, n: int = N_PIECES):
+def default_expressions(problem: int, n: int = N_PIECES):
     """The default formulation's decision vector, parameters, objective and constraints (CasADi
     SX), shared by the IPOPT solver and the Newton-KKT functions of the fast paths."""
     # Each piece is parametrised by its heading change rather than its rate: a long straight's
@@ -138,7 +138,7 @@ def _default_expressions(problem: int, n: int = N_PIECES):
         vb = vmin + q[k] * (vmax - vmin)
         energy += piece_energy(v, omega, vb, tau, av, vmin, vmax, w, CASADI_OPS)
         x, y, th, v = propagate_piece(x, y, th, v, omega, vb, tau, av, CASADI_OPS)
-    g = _terminal_residuals(problem, x, y, th, P)
+    g = terminal_residuals(problem, x, y, th, P)
     if problem == 2:
         # A tiny quadratic term keeps the Hessian regular in the directions of pieces that
         # collapse to zero duration (measured: fewer failed starts, faster solves).
@@ -149,7 +149,7 @@ def _default_expressions(problem: int, n: int = N_PIECES):
     return ca.vertcat(d, q, s), P, f, g, (d, q, s)
 
 
-def _default_nlp(problem: int, n: int = N_PIECES) -> ca.Function:
+def default_nlp(problem: int, n: int = N_PIECES) -> ca.Function:
     """The default formulation's IPOPT solver for one problem (built once: ``(2)`` and
     ``(2, 4)`` are the same solver, one cache key)."""
     return _build_nlp(int(problem), int(n))
@@ -157,10 +157,10 @@ def _default_nlp(problem: int, n: int = N_PIECES) -> ca.Function:
 
 @functools.cache
 def _build_nlp(problem: int, n: int) -> ca.Function:
-    z, P, f, g, (d, _q, s) = _default_expressions(problem, n)
+    z, P, f, g, (d, _q, s) = default_expressions(problem, n)
     g = [*g, s - d, s + d]  # constraint (3): |heading change| <= w_max * duration
     nlp = {"x": z, "p": P, "f": f, "g": ca.vertcat(*g)}
-    return ca.nlpsol(f"default_p{problem}", "ipopt", nlp, _IPOPT_OPTS)
+    return ca.nlpsol(f"default_p{problem}", "ipopt", nlp, IPOPT_OPTS)
 
 
 ipopt_solves = 0  # IPOPT solves of the default NLP in this process, a count to read (tests)
@@ -180,7 +180,7 @@ def _constraint_bounds(problem: int, n: int = N_PIECES) -> tuple[np.ndarray, np.
     return lbg, ubg
 
 
-def _pieces_to_z(
+def pieces_to_z(
     pieces: list[tuple[float, float, float]], vt: VehicleType, n: int = N_PIECES
 ) -> np.ndarray:
     """(omega, v_bar, tau) pieces to the scaled decision vector, padded to ``n`` pieces."""
@@ -197,7 +197,7 @@ def _pieces_to_z(
     return np.array(d + q + s)
 
 
-def _z_to_plan(z: np.ndarray, vt: VehicleType, t0_s: float) -> RatePlan:
+def z_to_plan(z: np.ndarray, vt: VehicleType, t0_s: float) -> RatePlan:
     """Decision vector to a plan, with exactly the rates the NLP's model used."""
     n = len(z) // 3
     w, dv = vt.turn_rate_max_rps, vt.v_max_mps - vt.v_min_mps
@@ -212,7 +212,7 @@ def _z_to_plan(z: np.ndarray, vt: VehicleType, t0_s: float) -> RatePlan:
     )
 
 
-def _check_end(
+def check_end(
     problem: int, end: State, center: tuple[float, float], radius: float, circ: int
 ) -> tuple[bool, str]:
     dx, dy = end.x_m - center[0], end.y_m - center[1]
@@ -229,7 +229,7 @@ def _check_end(
     return miss <= MISS_TOL_M, f"miss {miss:.3g} m"
 
 
-def _solve_default_nlp(
+def solve_default_nlp(
     problem: int,
     state: State,
     center: tuple[float, float],
@@ -246,23 +246,23 @@ def _solve_default_nlp(
     extremals are) stays a candidate, so polishing never returns a slower plan than it began
     from."""
     global ipopt_solves
-    solver = _default_nlp(problem)
+    solver = default_nlp(problem)
     lbx, ubx = _default_bounds()
     lbg, ubg = _constraint_bounds(problem)
-    P = _params(state, center, vt, extra, circ)
+    P = nlp_params(state, center, vt, extra, circ)
     best: tuple[RatePlan | None, float, str] = (None, math.inf, "no start converged")
     for z0 in starts:
         if problem != 2:
-            plan0 = _z_to_plan(z0, vt, t0_s)
-            good0, _ = _check_end(problem, plan0.final_state(state, vt), center, extra, circ)
+            plan0 = z_to_plan(z0, vt, t0_s)
+            good0, _ = check_end(problem, plan0.final_state(state, vt), center, extra, circ)
             f0 = plan0.duration_s / T_SCALE_S
             if good0 and f0 < best[1]:
                 best = (plan0, f0, "start kept: the NLP found nothing faster")
         ipopt_solves += 1
         res = solver(x0=np.clip(z0, lbx, ubx), p=P, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         stats = solver.stats()
-        plan = _z_to_plan(np.asarray(res["x"]).ravel(), vt, t0_s)
-        good, msg = _check_end(problem, plan.final_state(state, vt), center, extra, circ)
+        plan = z_to_plan(np.asarray(res["x"]).ravel(), vt, t0_s)
+        good, msg = check_end(problem, plan.final_state(state, vt), center, extra, circ)
         if problem == 2 and abs(plan.duration_s - extra) > 1e-6:
             good = False
         if not good:
@@ -277,7 +277,7 @@ def _solve_default_nlp(
     return best
 
 
-def _check_formulation(formulation: str) -> None:
+def check_formulation(formulation: str) -> None:
     if formulation not in FORMULATIONS:
         raise ValueError(f"unknown formulation {formulation!r}; choose from {FORMULATIONS}")
 
@@ -297,7 +297,7 @@ def plan_energy(plan: RatePlan | CommandPlan, state: State, vt: VehicleType) -> 
     return total
 
 
-def _shift_plan(plan: RatePlan, t_s: float, remaining_s: float) -> list[tuple[float, float, float]]:
+def shift_plan(plan: RatePlan, t_s: float, remaining_s: float) -> list[tuple[float, float, float]]:
     """The part of ``plan`` still to fly at ``t_s``, stretched to ``remaining_s``."""
     rest = plan.after(t_s)
     pieces = list(zip(rest.omega_rps, rest.v_bar_mps, rest.tau_s, strict=True))

@@ -22,17 +22,17 @@ import numpy as np
 
 from planners.model import CommandPlan, State, VehicleType, lag_response
 from planners.nlp import (
-    _IPOPT_OPTS,
     CASADI_OPS,
+    IPOPT_OPTS,
     N_PARAMS,
     T_SCALE_S,
-    _params,
-    _terminal_residuals,
+    nlp_params,
+    terminal_residuals,
 )
 
 
 @functools.cache
-def _paper_nlp(problem: int, n_p: int, p: int) -> ca.Function:
+def paper_nlp(problem: int, n_p: int, p: int) -> ca.Function:
     tb = ca.SX.sym("tb", n_p)  # heading command relative to theta0 (rad)
     q = ca.SX.sym("q", n_p)  # scaled speed command
     P = ca.SX.sym("P", N_PARAMS)
@@ -72,13 +72,13 @@ def _paper_nlp(problem: int, n_p: int, p: int) -> ca.Function:
                 )
             )
             th, v = samples[2][0], samples[2][1]
-    g = _terminal_residuals(problem, x, y, th, P) + g_rate
+    g = terminal_residuals(problem, x, y, th, P) + g_rate
     f = energy / T_SCALE_S if problem == 2 else Ts
     nlp = {"x": decision, "p": P, "f": f, "g": ca.vertcat(*g)}
-    return ca.nlpsol(f"paper_p{problem}_{n_p}_{p}", "ipopt", nlp, _IPOPT_OPTS)
+    return ca.nlpsol(f"paper_p{problem}_{n_p}_{p}", "ipopt", nlp, IPOPT_OPTS)
 
 
-def _solve_paper(
+def solve_paper(
     problem: int,
     state: State,
     center: tuple[float, float],
@@ -90,8 +90,8 @@ def _solve_paper(
     t0_s: float,
     initial_dt_s: float,
 ) -> tuple[CommandPlan | None, str]:
-    solver = _paper_nlp(problem, n_p, p)
-    P = _params(state, center, vt, extra, circ)
+    solver = paper_nlp(problem, n_p, p)
+    P = nlp_params(state, center, vt, extra, circ)
     lbx = [-math.pi] * n_p + [0.0] * n_p
     ubx = [math.pi] * n_p + [1.0] * n_p
     x0 = [0.0] * n_p + [1.0] * n_p  # Table IV: sigma = [0.148 km/s, 0 deg]

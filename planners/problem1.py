@@ -18,17 +18,17 @@ import numpy as np
 
 from planners.extremal import ClosedForm, extremal_min_time, prefixed_time, turning_centres_clear
 from planners.model import TWO_PI, State, VehicleType
-from planners.newton import _active_from, newton_kkt, restore_feasibility
+from planners.newton import active_from, newton_kkt, restore_feasibility
 from planners.nlp import (
     Solution,
-    _check_end,
-    _check_formulation,
-    _params,
-    _pieces_to_z,
-    _solve_default_nlp,
-    _z_to_plan,
+    check_end,
+    check_formulation,
+    nlp_params,
+    pieces_to_z,
+    solve_default_nlp,
+    z_to_plan,
 )
-from planners.paper import _solve_paper
+from planners.paper import solve_paper
 
 
 def closed_form_min_time(x0, y0, th0, v0, tx, ty, vt: VehicleType, n_grid: int = 16) -> ClosedForm:
@@ -56,11 +56,11 @@ def _problem1_starts(state: State, target: tuple[float, float], vt: VehicleType)
     for turn in (1.0, -1.0):
         cf = _one_side(state, target, vt, turn)
         if cf is not None:
-            starts.append(_pieces_to_z(cf, vt))
+            starts.append(pieces_to_z(cf, vt))
         if cf is None or dist < 4.0 * vmax / w:
             t_arc = math.pi / w
             starts.append(
-                _pieces_to_z(
+                pieces_to_z(
                     [
                         (-turn * w, vmin, 0.3 * t_arc),
                         (turn * w, vmin, t_arc),
@@ -87,7 +87,7 @@ def _turn_back_starts(state: State, target: tuple[float, float], vt: VehicleType
             straight = max(dist / vmax - 1.0, 0.5)
             pieces = [(-turn * w, vmin, away * t_arc), (turn * w, vmin, back * t_arc),
                       (turn * w, vmax, 0.3 * t_arc), (0.0, vmax, straight)]  # fmt: skip
-            out.append(_pieces_to_z(pieces, vt))
+            out.append(pieces_to_z(pieces, vt))
     return out
 
 
@@ -131,10 +131,10 @@ def solve_problem1(
     formulation) never calls IPOPT: where the closed form does not settle the pair, Newton on
     the NLP's KKT system from the same starts, or failing that the fastest verified feasible
     plan (status 'feasible')."""
-    _check_formulation(formulation)
+    check_formulation(formulation)
     start = time.perf_counter()
     if formulation == "paper":
-        plan, msg = _solve_paper(1, state, target, vt, n_p, p, 0.0, 0, t0_s, initial_dt_s)
+        plan, msg = solve_paper(1, state, target, vt, n_p, p, 0.0, 0, t0_s, initial_dt_s)
         wall = time.perf_counter() - start
         if plan is None:
             return Solution(1, "failed", formulation, None, None, wall_s=wall, message=msg)
@@ -160,7 +160,7 @@ def solve_problem1(
         starts = _problem1_starts(state, target, vt) + _turn_back_starts(state, target, vt)
         sol = _without_ipopt(state, target, vt, starts, t0_s)
         return _with_wall(sol, time.perf_counter() - start)
-    plan, _f, msg = _solve_default_nlp(
+    plan, _f, msg = solve_default_nlp(
         1, state, target, vt, _problem1_starts(state, target, vt), t0_s=t0_s
     )
     wall = time.perf_counter() - start
@@ -193,17 +193,17 @@ def min_time_without_ipopt(
     verifies (or a start feasible as it is and faster still); if none verifies, the fastest
     start that is feasible as it is or once restored to the terminal conditions (Gauss-Newton:
     :func:`planners.newton.restore_feasibility`), status 'feasible'."""
-    P = _params(state, center, vt, radius_m, circ)
+    P = nlp_params(state, center, vt, radius_m, circ)
     Z0 = np.stack(starts)
-    acts = [_active_from(z) for z in Z0]
+    acts = [active_from(z) for z in Z0]
     Z, _f, ok = newton_kkt(
         Z0, np.repeat(P[None], len(Z0), 0), np.stack([a[0] for a in acts]),
         np.stack([a[1] for a in acts]), problem,
     )  # fmt: skip
 
     def verified(z: np.ndarray):
-        plan = _z_to_plan(z, vt, t0_s)
-        good, _ = _check_end(problem, plan.final_state(state, vt), center, radius_m, circ)
+        plan = z_to_plan(z, vt, t0_s)
+        good, _ = check_end(problem, plan.final_state(state, vt), center, radius_m, circ)
         return plan if good else None
 
     optimal = [pl for z, good in zip(Z, ok, strict=True) if good and (pl := verified(z))]

@@ -37,26 +37,26 @@ import numpy as np
 from planners.extremal import SLOW_DOWN_SPEEDS, slow_down_times
 from planners.model import MATH_OPS, TWO_PI, RatePlan, State, VehicleType, propagate_piece
 from planners.newton import (
-    _active_from,
-    _kkt_function,
-    _split_to_n,
+    active_from,
+    kkt_function,
     newton_kkt,
     restore_feasibility,
+    split_to_n,
 )
 from planners.nlp import (
     N_PIECES,
     T_SCALE_S,
     Solution,
-    _check_end,
-    _check_formulation,
-    _params,
-    _pieces_to_z,
-    _shift_plan,
-    _solve_default_nlp,
-    _z_to_plan,
+    check_end,
+    check_formulation,
+    nlp_params,
+    pieces_to_z,
     plan_energy,
+    shift_plan,
+    solve_default_nlp,
+    z_to_plan,
 )
-from planners.paper import _solve_paper
+from planners.paper import solve_paper
 from planners.problem1 import solve_problem1
 
 WARM_RHO0 = 0.3  # Newton's first proximal term from a warm start
@@ -176,12 +176,12 @@ def _problem2_start(
     first, with an orbit, costs a fixed-point iteration)."""
     w, vmin = vt.turn_rate_max_rps, vt.v_min_mps
     if k == 0:
-        return _pieces_to_z(slow or _slow_pieces(state, target, vt, T, p1), vt)
-    stretched = _shift_plan(p1, p1.t0_s, T)
+        return pieces_to_z(slow or _slow_pieces(state, target, vt, T, p1), vt)
+    stretched = shift_plan(p1, p1.t0_s, T)
     if k == 1:
-        return _pieces_to_z(stretched, vt)
+        return pieces_to_z(stretched, vt)
     if k == 2:
-        return _pieces_to_z([(om, vmin, tau) for om, _, tau in stretched], vt)
+        return pieces_to_z([(om, vmin, tau) for om, _, tau in stretched], vt)
     first_turn = next((om for om in p1.omega_rps if abs(om) > 1e-9), w)
     turn = 1.0 if first_turn > 0 else -1.0
     extra = max(T - p1.duration_s, 1.0)
@@ -191,7 +191,7 @@ def _problem2_start(
         if abs(om) > 1e-9
     )
     straight = max(p1.duration_s - turning, 0.0)
-    return _pieces_to_z(
+    return pieces_to_z(
         [
             (-0.5 * turn * w, vmin, 0.5 * extra),
             (turn * w, vmin, 0.5 * extra + turning),
@@ -279,7 +279,7 @@ def _arc_starts(task: Problem2Task, p1: RatePlan, loops: int = 0) -> list[tuple[
         if abs(om) < 1e-9 or (t_align > 0.0 and math.copysign(1.0, om) != sign):
             break
         sign, t_align = math.copysign(1.0, om), t_align + tau
-    params = _params(st, task.target, vt, T)
+    params = nlp_params(st, task.target, vt, T)
     out = []
     # turning toward the target's side, or the long way round (a wide arc can beat the loop)
     for turn, t_al, sides in ((sign, t_align, (-1.0, 1.0)), (-sign, TWO_PI / w - t_align, (-1.0,))):
@@ -337,7 +337,7 @@ def _solve_arc(
     v_min) whose end point is the target, by Newton on the arc's rates a + b m (m evenly spaced
     in [-1, 1]); None if it does not converge or needs a rate beyond the limit. ``with_turn``
     False: all four pieces are the arc (t_turn is then taken as 0)."""
-    ev = _kkt_function(2, N_PIECES)
+    ev = kkt_function(2, N_PIECES)
     k0 = 1 if with_turn else 0
     n_arc = N_PIECES - k0
     m = np.linspace(-1.0, 1.0, n_arc)
@@ -391,7 +391,7 @@ def _newton(
 ):
     """Newton from one start: (objective, z) if the answer verifies, else None (and Newton's
     last iterate appended to ``failed``, a candidate for :func:`_feasible_fallback`)."""
-    rate, q = _active_from(z0)
+    rate, q = active_from(z0)
     Z, f, ok = newton_kkt(z0[None], params[None], rate[None], q[None], rho0=rho0)
     if ok[0]:
         return float(f[0]), Z[0]
@@ -443,8 +443,8 @@ def _feasible_fallback(
 
 def _accept(task: Problem2Task, z: np.ndarray) -> RatePlan | None:
     """The plan of a Newton answer if its exact end state is at the target at T."""
-    plan = _z_to_plan(z, task.vtype, task.t0_s)
-    good, _ = _check_end(2, plan.final_state(task.state, task.vtype), task.target, 0.0, 0)
+    plan = z_to_plan(z, task.vtype, task.t0_s)
+    good, _ = check_end(2, plan.final_state(task.state, task.vtype), task.target, 0.0, 0)
     if good and abs(plan.duration_s - task.time_s) <= 1e-6:
         return plan
     return None
@@ -454,16 +454,16 @@ def _warm_z(t: Problem2Task) -> np.ndarray | None:
     """The rest of the previous plan as a start (fewer pieces once some are flown)."""
     if t.warm is None:
         return None
-    rest = _shift_plan(t.warm, t.t0_s, t.time_s)
+    rest = shift_plan(t.warm, t.t0_s, t.time_s)
     if len(rest) == N_PIECES and min(p[2] for p in rest) > 1e-3:
-        return _pieces_to_z(rest, t.vtype)
+        return pieces_to_z(rest, t.vtype)
     # once pieces are flown, the NLP of the pieces left (splitting one would give Newton
     # identical pieces to wander along); a piece nearly flown goes with it
     rest = [p for p in rest if p[2] > WARM_MIN_PIECE_S]
     if rest and sum(p[2] for p in rest) > 0.5 * t.time_s:
         scale = t.time_s / sum(p[2] for p in rest)
         rest = [(om, vb, tau * scale) for om, vb, tau in rest]
-        return _pieces_to_z(rest, t.vtype, len(rest))
+        return pieces_to_z(rest, t.vtype, len(rest))
     return None
 
 
@@ -488,7 +488,7 @@ def _cold_starts(
         fast = [(turn[0][0] if turn else 0.0, vmax, t_turn), (0.0, vmax, t.time_s - t_turn)]
         pieces = _taper_pieces(fast, t.state, t.vtype, t.time_s, taper=NEAR_MIN_TAPER)
         if pieces is not None:
-            yield _pieces_to_z(pieces, t.vtype)
+            yield pieces_to_z(pieces, t.vtype)
     # the others, split to N_PIECES; the stretched minimum-time plan (the second) first when
     # T is that close to the minimum time (slowing down is then enough: no orbit to make)
     first = None
@@ -500,7 +500,7 @@ def _cold_starts(
     for bang in bangs:
         pieces = _taper_pieces(slow, t.state, t.vtype, t.time_s, bang)
         if pieces is not None:
-            yield _pieces_to_z(pieces, t.vtype)
+            yield pieces_to_z(pieces, t.vtype)
     for _, z in arcs:
         yield z
     for k in range(N_OTHER_STARTS):
@@ -512,8 +512,8 @@ def _cold_starts(
 
 def _split_start(z: np.ndarray, t: Problem2Task) -> np.ndarray | None:
     """A start with exactly N_PIECES pieces of positive duration, or None."""
-    pieces = _split_to_n(list(_pieces_of(z, t)))
-    return _pieces_to_z(pieces, t.vtype) if len(pieces) == N_PIECES else None
+    pieces = split_to_n(list(_pieces_of(z, t)))
+    return pieces_to_z(pieces, t.vtype) if len(pieces) == N_PIECES else None
 
 
 def _solve_one(
@@ -596,19 +596,19 @@ def _solve_one(
             return _solution(t, plan, "feasible", msg, status="feasible")
     plan, msg = None, ""
     if t.warm is not None:
-        start_z = [_pieces_to_z(_shift_plan(t.warm, t.t0_s, t.time_s), t.vtype)]
-        plan, _, msg = _solve_default_nlp(
+        start_z = [pieces_to_z(shift_plan(t.warm, t.t0_s, t.time_s), t.vtype)]
+        plan, _, msg = solve_default_nlp(
             2, t.state, t.target, t.vtype, start_z, t.time_s, t0_s=t.t0_s
         )
     if plan is None:
-        plan, _, msg = _solve_default_nlp(
+        plan, _, msg = solve_default_nlp(
             2, t.state, t.target, t.vtype, other_starts(), t.time_s, t0_s=t.t0_s,
             first_success=True,
         )  # fmt: skip
         # and from the feasible arcs when its answer is above the lowest (IPOPT from the other
         # starts often strays into loops)
         if arcs and (plan is None or _objective(plan, t) > arcs[0][0]):
-            arc_plan, _, arc_msg = _solve_default_nlp(
+            arc_plan, _, arc_msg = solve_default_nlp(
                 2, t.state, t.target, t.vtype, [z for _, z in arcs], t.time_s, t0_s=t.t0_s
             )
             if arc_plan is not None and (plan is None or _lower(arc_plan, plan, t)):
@@ -634,14 +634,14 @@ def solve_problem2_batch(
     out = []
     for t in tasks:
         start = time.perf_counter()
-        P = _params(t.state, t.target, t.vtype, t.time_s)
+        P = nlp_params(t.state, t.target, t.vtype, t.time_s)
         sol = _solve_one(t, P, use_fast, ipopt, max_starts)
         out.append(_rewall(sol, time.perf_counter() - start))
     return out
 
 
 def _pieces_of(z: np.ndarray, t: Problem2Task):
-    plan = _z_to_plan(z, t.vtype, 0.0)
+    plan = z_to_plan(z, t.vtype, 0.0)
     return zip(plan.omega_rps, plan.v_bar_mps, plan.tau_s, strict=True)
 
 
@@ -697,7 +697,7 @@ def solve_problem2(
     never calls IPOPT: where Newton verifies no optimum, the best verified feasible plan
     (status 'feasible'); ``max_starts``: Newton from at most that many cold starts first. The
     paper's formulation is IPOPT itself and ignores both."""
-    _check_formulation(formulation)
+    check_formulation(formulation)
     start = time.perf_counter()
     if formulation == "default":
         task = Problem2Task(state, target, vt, time_s, t0_s, warm, min_time)
@@ -705,7 +705,7 @@ def solve_problem2(
         return _rewall(sol, time.perf_counter() - start)
     if not (math.isfinite(time_s) and time_s > 0.0):
         return Solution(2, "infeasible", formulation, None, None, message="time_s must be > 0")
-    plan, msg = _solve_paper(2, state, target, vt, n_p, p, time_s, 0, t0_s, 0.3)
+    plan, msg = solve_paper(2, state, target, vt, n_p, p, time_s, 0, t0_s, 0.3)
     if plan is None:
         if min_time is None:
             min_time = solve_problem1(state, target, vt, t0_s=t0_s)

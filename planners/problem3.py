@@ -30,17 +30,17 @@ import numpy as np
 from planners.dubins import cs_to_circle
 from planners.extremal import extremal_min_time, plain_extremal, turning_centres_clear
 from planners.model import State, VehicleType
-from planners.newton import _active_from, newton_kkt
+from planners.newton import active_from, newton_kkt
 from planners.nlp import (
     Solution,
-    _check_end,
-    _check_formulation,
-    _params,
-    _pieces_to_z,
-    _solve_default_nlp,
-    _z_to_plan,
+    check_end,
+    check_formulation,
+    nlp_params,
+    pieces_to_z,
+    solve_default_nlp,
+    z_to_plan,
 )
-from planners.paper import _solve_paper
+from planners.paper import solve_paper
 from planners.problem1 import min_time_without_ipopt
 
 CLEARANCE_FACTOR = 1.05  # the circle must clear both turning circles (radius at v_max) by 5 %
@@ -128,12 +128,12 @@ def _onto_circle_batch(
         if pieces is None or min(p[2] for p in pieces) <= 1e-3:
             continue
         rows.append((i, c))
-        Z0.append(_pieces_to_z(pieces, vtypes[i]))
-        Pm.append(_params(states[i], centers[i], vtypes[i], radii_m[i], c))
+        Z0.append(pieces_to_z(pieces, vtypes[i]))
+        Pm.append(nlp_params(states[i], centers[i], vtypes[i], radii_m[i], c))
     if not rows:
         return {}
     Z0 = np.stack(Z0)
-    acts = [_active_from(z) for z in Z0]
+    acts = [active_from(z) for z in Z0]
     Z, _f, ok = newton_kkt(
         Z0, np.stack(Pm), np.stack([a[0] for a in acts]), np.stack([a[1] for a in acts]), 3
     )
@@ -141,9 +141,9 @@ def _onto_circle_batch(
     for (i, c), z, good in zip(rows, Z, ok, strict=True):
         if not good:
             continue
-        plan = _z_to_plan(z, vtypes[i], t0_s)
+        plan = z_to_plan(z, vtypes[i], t0_s)
         end = plan.final_state(states[i], vtypes[i])
-        if _check_end(3, end, centers[i], radii_m[i], c)[0]:
+        if check_end(3, end, centers[i], radii_m[i], c)[0]:
             out[(i, c)] = plan
     return out
 
@@ -162,15 +162,15 @@ def _problem3_start(
             continue
         t_arc = path.segments[0][2] / r / w
         starts.append(
-            _pieces_to_z([(turn * w, vmax, t_arc), (0.0, vmax, path.segments[1][2] / vmax)], vt)
+            pieces_to_z([(turn * w, vmax, t_arc), (0.0, vmax, path.segments[1][2] / vmax)], vt)
         )
     if not starts:  # inside the circle: head out radially first
-        starts.append(_pieces_to_z([(w, vmax, math.pi / w), (0.0, vmax, radius / vmax)], vt))
+        starts.append(pieces_to_z([(w, vmax, math.pi / w), (0.0, vmax, radius / vmax)], vt))
     return starts
 
 
 def _check_args(formulation: str, circulation: int, radius_m: float) -> None:
-    _check_formulation(formulation)
+    check_formulation(formulation)
     if circulation not in (-1, 0, 1):
         raise ValueError("circulation must be -1, 0 or +1")
     if not radius_m > 0.0:
@@ -312,10 +312,10 @@ def _solve_nlp(
     msg = ""
     for circ in (1, -1) if circulation == 0 else (circulation,):
         if formulation == "paper":
-            plan, msg = _solve_paper(3, state, center, vt, n_p, p, radius_m, circ, t0_s, 0.3)
+            plan, msg = solve_paper(3, state, center, vt, n_p, p, radius_m, circ, t0_s, 0.3)
         else:
             starts = _problem3_start(state, center, radius_m, circ, vt)
-            plan, _, msg = _solve_default_nlp(3, state, center, vt, starts, radius_m, circ, t0_s)
+            plan, _, msg = solve_default_nlp(3, state, center, vt, starts, radius_m, circ, t0_s)
         if plan is not None and (best is None or plan.duration_s < best.time_s):
             best = Solution(
                 3, "optimal", formulation, plan.duration_s, plan, method="nlp", message=msg,

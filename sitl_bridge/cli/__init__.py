@@ -13,6 +13,6 @@ is the same command as the ``sitl-bridge`` entry point."""
 from __future__ import annotations
 
 from sitl_bridge.cli.common import UsageError
-from sitl_bridge.cli.main import _join_negative_coordinates, build_parser, main
+from sitl_bridge.cli.main import build_parser, join_negative_coordinates, main
 
-__all__ = ["UsageError", "_join_negative_coordinates", "build_parser", "main"]
+__all__ = ["UsageError", "build_parser", "join_negative_coordinates", "main"]

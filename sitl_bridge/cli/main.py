@@ -30,7 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
 _COORD_OPTIONS = ("--pose", "--target", "--seeds")
 
 
-def _join_negative_coordinates(argv: Sequence[str]) -> list[str]:
+def join_negative_coordinates(argv: Sequence[str]) -> list[str]:
     """Let ``--target -12000,4000`` work: argparse would take the value for an option."""
     out: list[str] = []
     it = iter(argv)
@@ -46,7 +46,7 @@ def _join_negative_coordinates(argv: Sequence[str]) -> list[str]:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
-        args = parser.parse_args(_join_negative_coordinates(sys.argv[1:] if argv is None else argv))
+        args = parser.parse_args(join_negative_coordinates(sys.argv[1:] if argv is None else argv))
     except SystemExit as exc:  # --help (0) or a usage error (2), already printed
         return int(exc.code or 0)
     try:

@@ -41,7 +41,7 @@ NEW_STREAM_WINDOW = 6_000_000  # one minute, in 10 microsecond units
 MAX_AHEAD = 8_640_000_000  # a day: no timestamp further ahead of the wall clock is accepted
 KEY_FILE_MAX_BYTES = 4096
 SIGNED = 0x01  # incompat_flags bit
-_MAX_STREAMS = 4096  # accepted (correctly signed) streams remembered
+MAX_STREAMS = 4096  # accepted (correctly signed) streams remembered
 
 
 class SigningKeyError(ValueError):
@@ -204,7 +204,7 @@ class Signing:
         ):
             self.stats.replayed += 1
             return False
-        if last is None and len(self.streams) >= _MAX_STREAMS:
+        if last is None and len(self.streams) >= MAX_STREAMS:
             self.streams.pop(next(iter(self.streams)))  # the least recently heard
             self.stats.streams_dropped += 1
         self.streams.pop(stream, None)

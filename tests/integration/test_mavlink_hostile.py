@@ -157,15 +157,15 @@ def test_with_signing_the_tlog_records_only_verified_fresh_frames(tmp_path):
 
 
 def test_signing_streams_stay_bounded_and_drops_are_counted():
-    from sitl_bridge.mavlink.signing import _MAX_STREAMS
+    from sitl_bridge.mavlink.signing import MAX_STREAMS
 
     rx, tx = Signing(KEY), Signing(KEY)
-    n = _MAX_STREAMS + 1000
+    n = MAX_STREAMS + 1000
     for k in range(n):  # key holders on many links and sysids: each its own stream
         signed = (k // 250, 1 + k % 250, 190, tx._next_timestamp())  # as verify reads a frame
         assert rx.fresh(signed)
-    assert len(rx.streams) == _MAX_STREAMS
-    assert rx.stats.streams_dropped == n - _MAX_STREAMS
+    assert len(rx.streams) == MAX_STREAMS
+    assert rx.stats.streams_dropped == n - MAX_STREAMS
 
 
 @pytest.mark.slow

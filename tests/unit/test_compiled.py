@@ -82,7 +82,7 @@ def test_a_failing_compiler_warns_once_and_the_answers_stay(tmp_path):
 def test_install_can_be_turned_off():
     code = (
         "from sitl_bridge import compiled; from planners import newton; "
-        "print(compiled.install(), newton._kkt_function(2, 4).compiled)"
+        "print(compiled.install(), newton.kkt_function(2, 4).compiled)"
     )
     env = dict(os.environ, SITL_BRIDGE_COMPILE="0")
     off = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)

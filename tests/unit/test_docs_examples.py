@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from sitl_bridge.cli import _join_negative_coordinates, build_parser
+from sitl_bridge.cli import build_parser, join_negative_coordinates
 from sitl_bridge.scenario import load_scenario, parse_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -77,7 +77,7 @@ def test_every_python_example_compiles(where, text):
 def test_every_command_parses(where, command):
     argv = shlex.split(command)[1:]
     try:
-        args = build_parser().parse_args(_join_negative_coordinates(argv))
+        args = build_parser().parse_args(join_negative_coordinates(argv))
     except SystemExit as exc:
         if exc.code == 0:  # --version, --help
             return

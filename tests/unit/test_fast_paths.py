@@ -13,8 +13,8 @@ from reference import pose_target_pairs
 
 from planners import cptd
 from planners.model import TYPE1, RatePlan, State, resimulate, wrap_pi
-from planners.newton import _active_from, _split_to_n, newton_kkt
-from planners.nlp import _params, _pieces_to_z
+from planners.newton import active_from, newton_kkt, split_to_n
+from planners.nlp import nlp_params, pieces_to_z
 
 
 def far_pairs(n: int, seed: int):
@@ -139,10 +139,10 @@ def test_newton_rejects_a_point_that_is_not_optimal():
     state, target, vt = FAR[0]
     p1 = cptd.solve_problem1(state, target, vt)
     T = 1.1 * p1.time_s
-    pieces = _split_to_n([(vt.turn_rate_max_rps, 135.0, 8.0), (0.0, 135.0, T - 8.0)])
-    z0 = _pieces_to_z(pieces, vt)
-    rate, q = _active_from(z0)
-    P = _params(state, target, vt, T)[None]
+    pieces = split_to_n([(vt.turn_rate_max_rps, 135.0, 8.0), (0.0, 135.0, T - 8.0)])
+    z0 = pieces_to_z(pieces, vt)
+    rate, q = active_from(z0)
+    P = nlp_params(state, target, vt, T)[None]
     import planners.newton as newton
 
     saved = newton.NEWTON_ITERS
@@ -192,14 +192,14 @@ def test_problem2_at_the_minimum_time_is_the_minimum_time_plan():
 def test_newton_sees_a_saddle_and_where_it_descends():
     """The second-order check: no direction on a positive-definite reduced Hessian, the
     negative-curvature move (max-norm 1) on an indefinite one."""
-    from planners.newton import _descent_direction
+    from planners.newton import descent_direction
 
     basis = np.eye(3)
     jr = np.array([[1.0, 0.0, 0.0]])  # one constraint on the first coordinate
-    assert _descent_direction(np.diag([1.0, 2.0, 3.0]), jr, basis) is None
+    assert descent_direction(np.diag([1.0, 2.0, 3.0]), jr, basis) is None
     # negative curvature on the constrained coordinate does not count
-    assert _descent_direction(np.diag([-5.0, 2.0, 3.0]), jr, basis) is None
-    down = _descent_direction(np.diag([1.0, 2.0, -3.0]), jr, basis)
+    assert descent_direction(np.diag([-5.0, 2.0, 3.0]), jr, basis) is None
+    down = descent_direction(np.diag([1.0, 2.0, -3.0]), jr, basis)
     assert down is not None
     assert np.allclose(np.abs(down), [0.0, 0.0, 1.0])
 

@@ -112,3 +112,21 @@ print("served", result.end_time_s)
     )
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("served"), proc.stdout
+
+
+def test_no_private_name_is_imported_across_modules():
+    """Issue 18: a name another module of the package needs is public (no ``from m import _x``
+    in planners/ or sitl_bridge/)."""
+    found = []
+    for path in sorted([*(ROOT / "planners").rglob("*.py"), *(ROOT / "sitl_bridge").rglob("*.py")]):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] in (
+                "planners",
+                "sitl_bridge",
+            ):
+                found += [
+                    f"{path.relative_to(ROOT)}: {node.module}.{a.name}"
+                    for a in node.names
+                    if a.name.startswith("_") and a.name != "__version__"
+                ]
+    assert not found, found
