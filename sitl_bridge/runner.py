@@ -120,7 +120,6 @@ def warm_up(config: StrategyConfig | None = None) -> None:
 
 
 _warmed: set[tuple[str, int, int, bool]] = set()
-_warm_solvers = warm_up  # the old name
 
 
 @contextmanager
