@@ -360,13 +360,7 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
             if releases >= MAX_RELEASES:
                 return z, fval, False
             releases += 1
-            kind, j = wrong
-            if kind == 0:
-                rate_act[j] = 0.0
-            elif kind == 1:
-                q_act[j] = -1.0
-            else:
-                s_act[j] = False
+            _release(wrong, rate_act, q_act, s_act)
             since = RELEASE_SINCE  # a release: shorter steps again
             continue
         alpha, block = _step_length(z, dz, n, rate_act, q_act, s_act)
@@ -447,13 +441,7 @@ def _newton_py(ev: _Evaluator, z, p, lam, rate_act, q_act, s_act, rho0: float, r
             if releases >= MAX_RELEASES:
                 return z, fval, False
             releases += 1
-            kind, j = wrong
-            if kind == 0:
-                rate_act[j] = 0.0
-            elif kind == 1:
-                q_act[j] = -1.0
-            else:
-                s_act[j] = False
+            _release(wrong, rate_act, q_act, s_act)
             basis, since = None, RELEASE_SINCE  # a release: shorter steps again
             continue
         m = basis.shape[1]
@@ -522,6 +510,18 @@ def _step_length(z, dz, n, rate_act, q_act, s_act):
             if a < alpha:
                 alpha, block = max(a, 0.0), ("s", j, 0.0)
     return alpha, block
+
+
+def _release(wrong: tuple[int, int], rate_act, q_act, s_act) -> None:
+    """Release the active bound ``wrong`` (kind 0: a full-rate heading change, 1: a speed
+    bound, 2: a duration's lower bound) whose multiplier has the wrong sign."""
+    kind, j = wrong
+    if kind == 0:
+        rate_act[j] = 0.0
+    elif kind == 1:
+        q_act[j] = -1.0
+    else:
+        s_act[j] = False
 
 
 def _wrong_sign(stat: np.ndarray, n: int, rate_act, q_act, s_act) -> tuple[int, int] | None:
