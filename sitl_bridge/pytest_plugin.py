@@ -55,10 +55,12 @@ class SitlResult:
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
+    from sitl_bridge.world.backends import BACKENDS
+
     group = parser.getgroup("sitl-bridge")
     group.addoption(
         "--sitl-backend",
-        choices=("kinematic", "jsbsim"),
+        choices=BACKENDS,
         default=None,
         help="fly every sitl_run of the suite on this backend",
     )

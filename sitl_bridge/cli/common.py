@@ -11,6 +11,8 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
+from sitl_bridge.world.backends import BACKENDS  # the one registry of backends
+
 if TYPE_CHECKING:
     from sitl_bridge.scenario import Scenario
 
@@ -215,7 +217,6 @@ def add_link_options(p: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
-BACKENDS = ("kinematic", "jsbsim")
 BACKEND_HELP = "kinematic: model (1) itself; jsbsim: JSBSim F-16s with our autopilot"
 
 
