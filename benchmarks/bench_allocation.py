@@ -21,6 +21,7 @@ Three parts, each printing a table and a summary:
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import statistics
 import time
@@ -210,28 +211,53 @@ def _with_policy(text: str, policy: str) -> str:
     return yaml.safe_dump(doc, sort_keys=False)
 
 
-def flown(n: int, sizes: list[tuple[int, int]]) -> None:
+def _row_json(r, policy: str, seed: int, size: str) -> dict:
+    """One flown run as a JSON line: totals, spreads, misses and every attempt."""
+    return {
+        "size": size, "seed": seed, "policy": policy, "backend": r.backend, "link": r.link,
+        "total_s": r.total_time_s, "all_engaged": r.all_engaged,
+        "max_decision_s": r.max_decision_compute_s, "wall_s": r.wall_s,
+        "attempts": [
+            {"target": a.target, "vehicles": list(a.vehicles), "assigned_at_s": a.assigned_at_s,
+             "planned_arrival_s": a.planned_arrival_s, "spread_s": a.spread_s,
+             "engaged": a.engaged, "arrivals_s": dict(a.arrivals_s), "miss_m": dict(a.miss_m)}
+            for a in r.attempts
+        ],
+    }  # fmt: skip
+
+
+def flown(
+    n: int,
+    sizes: list[tuple[int, int]],
+    backend: str = "kinematic",
+    first_seed: int = 0,
+    jsonl: str | None = None,
+) -> None:
     from sitl_bridge.runner import run
     from sitl_bridge.scenario import parse_scenario
     from sitl_bridge.scenario_gen import random_scenario
 
     for nv, nt in sizes:
-        print(f"--- {nv} x {nt}, kinematic: paper | schedule-search")
+        print(f"--- {nv} x {nt}, {backend}: paper | schedule-search")
         print(
             f"{'seed':>4} {'paper s':>8} {'search s':>8} {'ratio':>6} {'spread p':>8} "
             f"{'spread s':>8} {'engaged':>7} {'maxdec p':>8} {'maxdec s':>8} {'failed att':>10}"
         )
         rows = []
-        for seed in range(n):
+        for seed in range(first_seed, first_seed + n):
             text = random_scenario(nv, nt, seed=seed)
             out = []
             for policy in ("paper", "schedule-search"):
-                r = run(parse_scenario(_with_policy(text, policy), f"random-{nv}x{nt}-{seed}"))
+                sc = parse_scenario(_with_policy(text, policy), f"random-{nv}x{nt}-{seed}")
+                r = run(sc, backend)
                 spreads = [a.spread_s for a in r.attempts if a.engaged and a.spread_s is not None]
                 out.append(
                     (r.total_time_s, max(spreads, default=0.0), r.all_engaged,
                      r.max_decision_compute_s, sum(not a.engaged for a in r.attempts))
                 )  # fmt: skip
+                if jsonl:
+                    with open(jsonl, "a") as f:
+                        f.write(json.dumps(_row_json(r, policy, seed, f"{nv}x{nt}")) + "\n")
             (tp, sp, ep, dp, fp), (ts, ss, es, ds, fs) = out
             ratio = ts / tp if tp and ts else math.nan
             rows.append((tp, ts, ratio, sp, ss, ep, es, dp, ds))
@@ -302,13 +328,16 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--flown", type=int, default=0, help="random scenarios per size")
     parser.add_argument("--sizes", default="5x10,10x15")
+    parser.add_argument("--backend", default="kinematic", help="for --flown: kinematic, jsbsim")
+    parser.add_argument("--first-seed", type=int, default=0, help="for --flown")
+    parser.add_argument("--jsonl", help="for --flown: append every run (attempts too) here")
     parser.add_argument("--decisions", type=int, default=0, help="scenarios per size")
     args = parser.parse_args()
     if args.instances:
         small(args.instances, args.seed)
     if args.flown:
         sizes = [tuple(int(a) for a in s.split("x")) for s in args.sizes.split(",")]
-        flown(args.flown, sizes)
+        flown(args.flown, sizes, args.backend, args.first_seed, args.jsonl)
     if args.decisions:
         decisions(args.decisions)
 

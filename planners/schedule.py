@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -188,6 +189,25 @@ def arrival_headings(
             else:
                 out[i, j] = math.atan2(tgt.y_m - st.y_m, tgt.x_m - st.x_m)
     return out
+
+
+class Deadline:
+    """A point in this process's CPU time (``time.process_time``) after which a search stops
+    and keeps its best so far; calling it says whether that point has passed (and remembers
+    it: ``hit``)."""
+
+    def __init__(self, at_s: float) -> None:
+        self.at_s = at_s
+        self.hit = False
+
+    def __call__(self) -> bool:
+        if not self.hit and time.process_time() >= self.at_s:
+            self.hit = True
+        return self.hit
+
+
+def _never() -> bool:
+    return False
 
 
 # --------------------------------------------------------------------------- the greedy
@@ -363,10 +383,13 @@ def _neighbours(model: Model, plan: Plan, ts: list[float]):
                     yield tuple(new)
 
 
-def improve(model: Model, plan: Plan, max_evaluations: int) -> Plan:
+def improve(
+    model: Model, plan: Plan, max_evaluations: int, deadline: Deadline | None = None
+) -> Plan:
     """Local search from ``plan``: the first neighbour that lowers (total time, sum of times)
-    is taken, until none does or ``max_evaluations`` schedules were scored. Never worse than
-    ``plan`` in the model, deterministic."""
+    is taken, until none does, ``max_evaluations`` schedules were scored or the ``deadline``
+    passed. Never worse than ``plan`` in the model, deterministic without a deadline."""
+    late = deadline if deadline is not None else _never
     if not plan:
         return plan
     best = plan
@@ -383,7 +406,7 @@ def improve(model: Model, plan: Plan, max_evaluations: int) -> Plan:
             ):
                 best, best_ts, best_score = cand, ts, score
                 break
-            if evals >= max_evaluations:
+            if evals >= max_evaluations or late():
                 return best
         else:
             return best
@@ -435,13 +458,16 @@ class _Serial:
         return plan, list(self._times)
 
 
-def branch_orders(model: Model, bound_s: float, max_steps: int) -> tuple[Plan | None, bool]:
+def branch_orders(
+    model: Model, bound_s: float, max_steps: int, deadline: Deadline | None = None
+) -> tuple[Plan | None, bool]:
     """Depth-first branch and bound over target orders decoded by the serial scheme (children
     tried earliest engagement first; a branch is cut as soon as an engagement is as late as the
     best total so far). Returns the best schedule under ``bound_s`` (None if none was found)
     and whether the search finished within ``max_steps`` placements (then no order does
-    better)."""
+    better; ``deadline``: stop when it has passed, too)."""
     n, req, leg = model.n, model.required, model.leg
+    late = deadline if deadline is not None else _never
     best: list = [bound_s, math.inf, None]
     steps = [0]
 
@@ -469,7 +495,7 @@ def branch_orders(model: Model, bound_s: float, max_steps: int) -> tuple[Plan | 
             t, group, legs = place(state, j)
             if max(makespan, t) < best[0] - 1e-9:
                 children.append((t, j, group, legs))
-        if steps[0] > max_steps:
+        if steps[0] > max_steps or late():
             return False
         children.sort(key=lambda c: (c[0], c[1]))
         for t, j, group, _ in children:
@@ -490,10 +516,14 @@ def branch_orders(model: Model, bound_s: float, max_steps: int) -> tuple[Plan | 
     return best[2], done
 
 
-def search_orders(model: Model, start: Sequence[int], max_steps: int) -> Plan:
+def search_orders(
+    model: Model, start: Sequence[int], max_steps: int, deadline: Deadline | None = None
+) -> Plan:
     """Local search over target orders, decoded by the serial scheme: move one target to
     another place in the order, the first move that lowers (total time, sum of times) is taken,
-    until none does or ``max_steps`` target placements were made. Deterministic."""
+    until none does, ``max_steps`` target placements were made or the ``deadline`` passed.
+    Deterministic without a deadline."""
+    late = deadline if deadline is not None else _never
     serial = _Serial(model)
     order = list(start)
     plan, ts = serial.decode(order)
@@ -516,9 +546,9 @@ def search_orders(model: Model, start: Sequence[int], max_steps: int) -> Plan:
                 ):
                     order, plan, best, improved = cand, p, score, True
                     break
-                if serial.steps >= max_steps:
+                if serial.steps >= max_steps or late():
                     break
-            if improved or serial.steps >= max_steps:
+            if improved or serial.steps >= max_steps or late():
                 break
     serial.decode(order)
     return plan
@@ -579,6 +609,20 @@ POLICIES = ALLOCATION_POLICIES
 # Measured times: docs/planners.md (benchmarks/bench_allocation.py --decisions).
 LEGS_PER_PAIR = 20
 MIN_LEGS = 3000
+# The policy's time budget (issue 19: 10 ms at 10 x 15, 100 ms at 30 x 40, one core), CPU time
+# of the whole decision of the policy from step (i)'s matrix on (the model, the greedy, the
+# search, the first wave): this much per vehicle-target pair (10 ms at 10 x 15, 80 ms at
+# 30 x 40), never less than MIN_BUDGET_S. The legs budget above ends the search first on an
+# unloaded core (measured: docs/planners.md); the deadline is the guard that makes the bound
+# hold by construction: past it the search stops and keeps its best so far, which is never
+# worse than the greedy in the model (the greedy is made first).
+BUDGET_S_PER_PAIR = 0.010 / 150
+MIN_BUDGET_S = 0.010
+
+
+def budget_s(n_vehicles: int, n_targets: int) -> float:
+    """The policy's CPU-time budget for a decision over this many vehicles and open targets."""
+    return max(MIN_BUDGET_S, BUDGET_S_PER_PAIR * n_vehicles * n_targets)
 
 
 def _key(model: Model, plan: Plan) -> tuple[float, float, float]:
@@ -590,13 +634,20 @@ def _key(model: Model, plan: Plan) -> tuple[float, float, float]:
     return (-float(len(plan)), max(ts), sum(ts))
 
 
-def search_plan(model: Model, legs_budget: int | None = None, seeds: Sequence[Plan] = ()) -> Plan:
+def search_plan(
+    model: Model,
+    legs_budget: int | None = None,
+    seeds: Sequence[Plan] = (),
+    deadline: Deadline | None = None,
+) -> Plan:
     """The schedule-search policy's schedule: the paper's greedy in the model, then branch and
     bound over target orders (pruned by the best total so far), then local search over orders
     and over groups (swap and move members) while the budget lasts; the best of them in the
     model, so never worse than the greedy there (nor than any of the ``seeds``, schedules of
-    this model, such as the rest of the last decision's). Deterministic (the budget counts
-    legs, not seconds)."""
+    this model, such as the rest of the last decision's). Deterministic: the budget counts
+    legs, not seconds, unless the ``deadline`` (CPU time) passes first; then each stage stops
+    and the best so far is kept (the greedy's at worst)."""
+    late = deadline if deadline is not None else _never
     greedy = greedy_plan(model)
     n, n_t = model.n, len(model.targets)
     if n == 0 or n_t == 0:
@@ -610,16 +661,23 @@ def search_plan(model: Model, legs_budget: int | None = None, seeds: Sequence[Pl
     for seed in seeds:
         if _key(model, seed) < best_key:
             best, best_key = seed, _key(model, seed)
+    if late():
+        return best
     steps = max(legs_budget // n, 2 * n_t)
     bound = best_key[1] + 1e-6 if -best_key[0] == n_t else math.inf
-    found, _done = branch_orders(model, bound, int(0.6 * steps))
-    order = [j for j, _ in (found or greedy)]
-    for cand in (found, search_orders(model, order + [j for j in cols if j not in order],
-                                      int(0.25 * steps))):  # fmt: skip
-        if cand is not None and _key(model, cand) < best_key:
+    found, _done = branch_orders(model, bound, int(0.6 * steps), deadline)
+    if found is not None and _key(model, found) < best_key:
+        best, best_key = found, _key(model, found)
+    if not late():
+        order = [j for j, _ in (found or greedy)]
+        cand = search_orders(model, order + [j for j in cols if j not in order],
+                             int(0.25 * steps), deadline)  # fmt: skip
+        if _key(model, cand) < best_key:
             best, best_key = cand, _key(model, cand)
+    if late():
+        return best if not math.isinf(best_key[1]) else greedy
     members = sum(model.required)
-    polished = improve(model, best, max(1, int(0.15 * legs_budget) // max(1, members)))
+    polished = improve(model, best, max(1, int(0.15 * legs_budget) // max(1, members)), deadline)
     if _key(model, polished) < best_key:
         best = polished
     if math.isinf(_key(model, best)[1]):
@@ -630,11 +688,17 @@ def search_plan(model: Model, legs_budget: int | None = None, seeds: Sequence[Pl
 class ScheduleSearch:
     """The schedule-search policy with its memory: the rest of the last decision's schedule
     (by vehicle and target ids) is a candidate at the next decision, so that re-deciding never
-    loses a schedule already found (in the model, the rest scores no worse than it did)."""
+    loses a schedule already found (in the model, the rest scores no worse than it did).
+    ``budget_s``: the CPU-time budget of a decision (None: :func:`budget_s` of its size;
+    ``math.inf``: none, the legs budget alone, bit-for-bit repeatable whatever the load);
+    ``decisions`` and ``deadline_hits`` count the decisions and those the deadline cut."""
 
-    def __init__(self, legs_budget: int | None = None) -> None:
+    def __init__(self, legs_budget: int | None = None, budget_s: float | None = None) -> None:
         self.legs_budget = legs_budget
+        self.budget_s = budget_s
         self.last: tuple[tuple[int, tuple[int, ...]], ...] = ()
+        self.decisions = 0
+        self.deadline_hits = 0
 
     def _seed(self, model: Model) -> Plan | None:
         col = {t.target: j for j, t in enumerate(model.targets)}
@@ -650,9 +714,20 @@ class ScheduleSearch:
             return None  # a target re-opened or a vehicle lost: the old schedule does not fit
         return tuple(plan)
 
-    def plan(self, model: Model) -> Plan:
+    def deadline(self, n_vehicles: int, n_targets: int, start_s: float | None = None) -> Deadline:
+        """The deadline of a decision that started at ``start_s`` (CPU time; None: now)."""
+        start = time.process_time() if start_s is None else start_s
+        budget = budget_s(n_vehicles, n_targets) if self.budget_s is None else self.budget_s
+        return Deadline(start + budget)
+
+    def plan(self, model: Model, deadline: Deadline | None = None) -> Plan:
+        """The schedule of this decision (``deadline``: None, the budget's from now)."""
+        if deadline is None:
+            deadline = self.deadline(model.n, len(model.targets))
         seed = self._seed(model)
-        plan = search_plan(model, self.legs_budget, () if seed is None else (seed,))
+        plan = search_plan(model, self.legs_budget, () if seed is None else (seed,), deadline)
+        self.decisions += 1
+        self.deadline_hits += deadline.hit
         self.last = tuple(
             (model.targets[j].target, tuple(model.vehicles[i].vehicle for i in members))
             for j, members in plan
@@ -673,9 +748,12 @@ def allocate_by_search(
     ``times`` and arrival headings) and the ``busy`` ones (see :func:`model_from_matrix`):
     the first wave of :func:`search_plan`'s schedule. The same record as
     :func:`planners.allocation.allocate` returns. With ``memory``, the rest of its last
-    schedule is a candidate too (and this one is remembered)."""
-    model = model_from_matrix(times, headings_rad, vehicles, targets, busy)
+    schedule is a candidate too (and this one is remembered). The CPU-time budget
+    (:func:`budget_s`, or the memory's) counts from this call."""
+    start = time.process_time()
     if memory is None:
         memory = ScheduleSearch(legs_budget)
-    plan = memory.plan(model)
+    deadline = memory.deadline(len(vehicles) + len(busy), len(targets), start)
+    model = model_from_matrix(times, headings_rad, vehicles, targets, busy)
+    plan = memory.plan(model, deadline)
     return first_wave(model, plan, range(len(vehicles)))

@@ -7,6 +7,7 @@ import itertools
 import math
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -129,6 +130,61 @@ def test_schedule_search_is_never_worse_than_the_greedy_on_100_instances():
             assert len(set(members)) == model.required[j]
         better += s < g - 1e-6
     assert better >= 50  # measured: 79 of 100 strictly better
+
+
+class _CutAfter(schedule.Deadline):
+    """A deadline that passes after ``k`` checks, to cut the search at every stage in turn
+    (the real clock cannot be made to pass at a chosen point)."""
+
+    def __init__(self, k: int) -> None:
+        super().__init__(math.inf)
+        self.k = k
+        self.checks = 0
+
+    def __call__(self) -> bool:
+        self.checks += 1
+        self.hit = self.hit or self.checks > self.k
+        return self.hit
+
+
+def test_a_passed_deadline_gives_the_greedys_schedule():
+    rng = np.random.default_rng(13)
+    for _ in range(5):
+        model, *_ = small_instance(rng)
+        passed = schedule.Deadline(0.0)  # CPU time 0 is long past
+        plan = schedule.search_plan(model, deadline=passed)
+        assert passed.hit
+        assert plan == schedule.greedy_plan(model)
+    memory = schedule.ScheduleSearch(budget_s=0.0)
+    model, *_ = small_instance(rng)
+    assert memory.plan(model) == schedule.greedy_plan(model)
+    assert (memory.decisions, memory.deadline_hits) == (1, 1)
+
+
+def test_a_deadline_at_any_point_of_the_search_is_never_worse_than_the_greedy():
+    rng = np.random.default_rng(17)
+    for _ in range(6):
+        model, *_ = small_instance(rng, (5, 7), (4, 6))
+        g = model.total_s(schedule.greedy_plan(model))
+        full = model.total_s(schedule.search_plan(model))
+        totals = []
+        for k in (0, 1, 2, 5, 20, 100, 1000):
+            cut = _CutAfter(k)
+            plan = schedule.search_plan(model, deadline=cut)
+            assert sorted(j for j, _ in plan) == list(range(len(model.targets)))
+            totals.append(model.total_s(plan))
+            assert totals[-1] <= g + 1e-9
+        assert totals[0] == pytest.approx(g)  # cut at once: the greedy's
+        # a generous deadline (an hour of CPU) cuts nothing: the legs budget ends the search
+        assert model.total_s(
+            schedule.search_plan(model, deadline=schedule.Deadline(time.process_time() + 3600))
+        ) == pytest.approx(full)
+
+
+def test_the_budget_is_the_issues_at_10x15_and_within_it_at_30x40():
+    assert schedule.budget_s(10, 15) == pytest.approx(0.010)
+    assert schedule.budget_s(30, 40) <= 0.100
+    assert schedule.budget_s(3, 2) == pytest.approx(schedule.MIN_BUDGET_S)
 
 
 def test_first_wave_commits_only_free_vehicles_and_loiters_the_waiting():
