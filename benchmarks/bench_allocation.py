@@ -211,12 +211,53 @@ def _with_policy(text: str, policy: str) -> str:
     return yaml.safe_dump(doc, sort_keys=False)
 
 
-def _row_json(r, policy: str, seed: int, size: str) -> dict:
-    """One flown run as a JSON line: totals, spreads, misses and every attempt."""
+class _Meter:
+    """Wraps the strategy's decision and its allocation call to measure, per run, the CPU time
+    (this thread's) of the largest decision and of the largest allocation alone, and how many
+    schedule-search decisions the CPU-time deadline cut."""
+
+    def __init__(self) -> None:
+        from planners import strategy
+
+        self.reset()
+        real_decide, real_paper = strategy.Strategy._allocate, strategy.allocate
+        real_search, real_plan = schedule.allocate_by_search, schedule.ScheduleSearch.plan
+        meter = self
+
+        def timed(fn, field):
+            def inner(*a, **k):
+                t0 = time.thread_time()
+                try:
+                    return fn(*a, **k)
+                finally:
+                    setattr(meter, field, max(getattr(meter, field), time.thread_time() - t0))
+
+            return inner
+
+        def plan(self_, model, deadline=None):
+            out = real_plan(self_, model, deadline)
+            meter.searches += 1
+            meter.cut = self_.deadline_hits
+            return out
+
+        strategy.Strategy._allocate = timed(real_decide, "decision_cpu_s")
+        strategy.allocate = timed(real_paper, "policy_cpu_s")
+        schedule.allocate_by_search = timed(real_search, "policy_cpu_s")
+        schedule.ScheduleSearch.plan = plan
+
+    def reset(self) -> None:
+        self.decision_cpu_s = self.policy_cpu_s = 0.0
+        self.searches = self.cut = 0
+
+
+def _row_json(r, policy: str, seed: int, size: str, meter: _Meter) -> dict:
+    """One flown run as a JSON line: totals, spreads, misses, decision times, every attempt."""
     return {
         "size": size, "seed": seed, "policy": policy, "backend": r.backend, "link": r.link,
         "total_s": r.total_time_s, "all_engaged": r.all_engaged,
-        "max_decision_s": r.max_decision_compute_s, "wall_s": r.wall_s,
+        "max_decision_s": r.max_decision_compute_s, "max_decision_cpu_s": meter.decision_cpu_s,
+        "max_policy_cpu_s": meter.policy_cpu_s, "searches": meter.searches,
+        "deadline_cut": meter.cut, "wall_s": r.wall_s,
         "attempts": [
             {"target": a.target, "vehicles": list(a.vehicles), "assigned_at_s": a.assigned_at_s,
              "planned_arrival_s": a.planned_arrival_s, "spread_s": a.spread_s,
@@ -237,11 +278,13 @@ def flown(
     from sitl_bridge.scenario import parse_scenario
     from sitl_bridge.scenario_gen import random_scenario
 
+    meter = _Meter()
     for nv, nt in sizes:
-        print(f"--- {nv} x {nt}, {backend}: paper | schedule-search")
+        print(f"--- {nv} x {nt}, {backend}: paper | schedule-search (decision: largest, CPU s)")
         print(
             f"{'seed':>4} {'paper s':>8} {'search s':>8} {'ratio':>6} {'spread p':>8} "
-            f"{'spread s':>8} {'engaged':>7} {'maxdec p':>8} {'maxdec s':>8} {'failed att':>10}"
+            f"{'spread s':>8} {'miss p':>7} {'miss s':>7} {'engaged':>7} {'maxdec p':>8} "
+            f"{'maxdec s':>8} {'policy p':>8} {'policy s':>8} {'failed':>6} {'cut':>5}"
         )
         rows = []
         for seed in range(first_seed, first_seed + n):
@@ -249,38 +292,56 @@ def flown(
             out = []
             for policy in ("paper", "schedule-search"):
                 sc = parse_scenario(_with_policy(text, policy), f"random-{nv}x{nt}-{seed}")
+                meter.reset()
                 r = run(sc, backend)
-                spreads = [a.spread_s for a in r.attempts if a.engaged and a.spread_s is not None]
+                eng = [a for a in r.attempts if a.engaged and a.spread_s is not None]
                 out.append(
-                    (r.total_time_s, max(spreads, default=0.0), r.all_engaged,
-                     r.max_decision_compute_s, sum(not a.engaged for a in r.attempts))
+                    (r.total_time_s, max((a.spread_s for a in eng), default=0.0),
+                     max((m for a in eng for _, m in a.miss_m), default=0.0), r.all_engaged,
+                     meter.decision_cpu_s, meter.policy_cpu_s,
+                     sum(not a.engaged for a in r.attempts), meter.cut, meter.searches)
                 )  # fmt: skip
                 if jsonl:
                     with open(jsonl, "a") as f:
-                        f.write(json.dumps(_row_json(r, policy, seed, f"{nv}x{nt}")) + "\n")
-            (tp, sp, ep, dp, fp), (ts, ss, es, ds, fs) = out
+                        row = _row_json(r, policy, seed, f"{nv}x{nt}", meter)
+                        f.write(json.dumps(row) + "\n")
+            (tp, sp, mp, ep, dp, pp, fp, _, _), (ts, ss, ms, es, ds, ps, fs, cut, ns) = out
             ratio = ts / tp if tp and ts else math.nan
-            rows.append((tp, ts, ratio, sp, ss, ep, es, dp, ds))
+            rows.append((tp, ts, ratio, sp, ss, ep, es, dp, ds, mp, ms, pp, ps, fp, fs, cut, ns))
             print(
                 f"{seed:>4} {tp or math.nan:>8.1f} {ts or math.nan:>8.1f} {ratio:>6.3f} "
-                f"{sp:>8.4f} {ss:>8.4f} {str(ep)[0]}/{str(es)[0]:>5} {dp:>8.4f} {ds:>8.4f} "
-                f"{fp:>4}/{fs:<4}",
+                f"{sp:>8.4f} {ss:>8.4f} {mp:>7.2f} {ms:>7.2f} {str(ep)[0]}/{str(es)[0]:>5} "
+                f"{dp:>8.4f} {ds:>8.4f} {pp:>8.4f} {ps:>8.4f} {fp:>2}/{fs:<3} {cut:>2}/{ns:<2}",
                 flush=True,
             )
-        ratios = [r[2] for r in rows if not math.isnan(r[2])]
-        print(
-            f"{nv} x {nt}: {len(rows)} scenarios; all engaged: paper {sum(r[5] for r in rows)}, "
-            f"schedule-search {sum(r[6] for r in rows)}; total time ratio (search / paper) "
-            f"median {statistics.median(ratios):.4f}, best {min(ratios):.4f}, worst "
-            f"{max(ratios):.4f}, longer in {sum(x > 1 for x in ratios)}; worst spread paper "
-            f"{max(r[3] for r in rows):.4f} s, search {max(r[4] for r in rows):.4f} s; median "
-            f"worst spread paper {statistics.median(r[3] for r in rows):.4f} s, search "
-            f"{statistics.median(r[4] for r in rows):.4f} s; largest decision <= 0.019 s: paper "
-            f"{sum(r[7] <= 0.019 for r in rows)}, search {sum(r[8] <= 0.019 for r in rows)} of "
-            f"{len(rows)} (median largest: {statistics.median(r[7] for r in rows):.4f} s, "
-            f"{statistics.median(r[8] for r in rows):.4f} s)",
-            flush=True,
-        )
+        _summary(nv, nt, rows)
+
+
+def _summary(nv: int, nt: int, rows: list) -> None:
+    med = statistics.median
+    ratios = [r[2] for r in rows if not math.isnan(r[2])]
+    print(
+        f"{nv} x {nt}: {len(rows)} scenarios; all engaged: paper {sum(r[5] for r in rows)}, "
+        f"schedule-search {sum(r[6] for r in rows)}; failed attempts paper "
+        f"{sum(r[13] for r in rows)}, search {sum(r[14] for r in rows)}; total time median "
+        f"paper {med(r[0] for r in rows if r[0]):.1f} s, search "
+        f"{med(r[1] for r in rows if r[1]):.1f} s; ratio (search / paper) median "
+        f"{med(ratios):.4f}, best {min(ratios):.4f}, worst {max(ratios):.4f}, longer in "
+        f"{sum(x > 1 for x in ratios)}; worst spread paper {max(r[3] for r in rows):.4f} s, "
+        f"search {max(r[4] for r in rows):.4f} s; median worst spread paper "
+        f"{med(r[3] for r in rows):.4f} s, search {med(r[4] for r in rows):.4f} s; larger with "
+        f"search in {sum(r[4] > r[3] for r in rows)}; worst miss paper "
+        f"{max(r[9] for r in rows):.2f} m, search {max(r[10] for r in rows):.2f} m; largest "
+        f"decision (CPU) <= 0.019 s: paper {sum(r[7] <= 0.019 for r in rows)}, search "
+        f"{sum(r[8] <= 0.019 for r in rows)} of {len(rows)} (median {med(r[7] for r in rows):.4f}"
+        f" / {med(r[8] for r in rows):.4f} s, max {max(r[7] for r in rows):.4f} / "
+        f"{max(r[8] for r in rows):.4f} s); the allocation alone, largest: median "
+        f"{1e3 * med(r[11] for r in rows):.2f} / {1e3 * med(r[12] for r in rows):.2f} ms, max "
+        f"{1e3 * max(r[11] for r in rows):.2f} / {1e3 * max(r[12] for r in rows):.2f} ms; "
+        f"search decisions cut by the deadline {sum(r[15] for r in rows)} of "
+        f"{sum(r[16] for r in rows)}",
+        flush=True,
+    )
 
 
 def decisions(n: int) -> None:
@@ -288,7 +349,7 @@ def decisions(n: int) -> None:
     from sitl_bridge.scenario_gen import random_scenario
 
     for nv, nt in ((5, 10), (10, 15), (30, 40)):
-        alloc_s, search_s = [], []
+        alloc_s, search_s, cut, loss = [], [], 0, []
         for seed in range(n):
             sc = parse_scenario(random_scenario(nv, nt, seed=seed), "r")
             vehicles = [
@@ -306,18 +367,30 @@ def decisions(n: int) -> None:
                 allocate(times, [v.vehicle for v in vehicles], targets)
                 t1 = time.process_time()
                 heads = schedule.arrival_headings(vehicles, pieces, times, targets)
+                memory = schedule.ScheduleSearch()
                 schedule.allocate_by_search(
+                    times, heads, [(v.vehicle, v.vtype) for v in vehicles], targets,
+                    memory=memory,
+                )  # fmt: skip
+                t2 = time.process_time()
+                cut += memory.deadline_hits
+                best_a, best_s = min(best_a, t1 - t0), min(best_s, t2 - t1)
+                # what a cut cost: the model's total of this schedule against the uncut one's
+                model = schedule.model_from_matrix(
                     times, heads, [(v.vehicle, v.vtype) for v in vehicles], targets
                 )
-                t2 = time.process_time()
-                best_a, best_s = min(best_a, t1 - t0), min(best_s, t2 - t1)
+                got = model.total_s(memory._seed(model))  # the schedule it chose
+                free = model.total_s(schedule.ScheduleSearch(budget_s=math.inf).plan(model))
+                loss.append(got / free)
             alloc_s.append(best_a)
             search_s.append(best_s)
         print(
             f"{nv} x {nt}, first decision, {n} scenarios: paper's allocate median "
             f"{1e3 * statistics.median(alloc_s):.2f} ms, max {1e3 * max(alloc_s):.2f} ms; "
             f"schedule-search median {1e3 * statistics.median(search_s):.2f} ms, max "
-            f"{1e3 * max(search_s):.2f} ms",
+            f"{1e3 * max(search_s):.2f} ms (with the arrival headings; budget "
+            f"{1e3 * schedule.budget_s(nv, nt):.0f} ms, cut by it in {cut} of {3 * n}; model "
+            f"total / uncut's: median {statistics.median(loss):.4f}, worst {max(loss):.4f})",
             flush=True,
         )
 

@@ -618,6 +618,10 @@ MIN_LEGS = 3000
 # worse than the greedy in the model (the greedy is made first).
 BUDGET_S_PER_PAIR = 0.010 / 150
 MIN_BUDGET_S = 0.010
+# The search stops at this share of the budget: the rest is kept for what follows the last
+# check (one placement or one schedule scored, the first wave) and for step (i)'s arrival
+# headings, made before the policy is called.
+DEADLINE_SHARE = 0.85
 
 
 def budget_s(n_vehicles: int, n_targets: int) -> float:
@@ -718,7 +722,7 @@ class ScheduleSearch:
         """The deadline of a decision that started at ``start_s`` (CPU time; None: now)."""
         start = time.process_time() if start_s is None else start_s
         budget = budget_s(n_vehicles, n_targets) if self.budget_s is None else self.budget_s
-        return Deadline(start + budget)
+        return Deadline(start + DEADLINE_SHARE * budget)
 
     def plan(self, model: Model, deadline: Deadline | None = None) -> Plan:
         """The schedule of this decision (``deadline``: None, the budget's from now)."""
