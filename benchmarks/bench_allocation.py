@@ -222,7 +222,21 @@ class _Meter:
         self.reset()
         real_decide, real_paper = strategy.Strategy._allocate, strategy.allocate
         real_search, real_plan = schedule.allocate_by_search, schedule.ScheduleSearch.plan
+        real_batch = strategy.run_control_batch
         meter = self
+
+        def batch(tasks):
+            sols = real_batch(tasks)
+            for tk, sol in zip(tasks, sols, strict=True):
+                if tk.problem in (1, 2):  # a decision's group members (replans go elsewhere)
+                    t_min = tk.min_time.time_s if tk.min_time is not None else None
+                    meter.solves[(tk.vehicle, round(tk.t0_s, 6))] = (
+                        tk.problem,
+                        sol.status,
+                        tk.time_s,
+                        t_min,
+                    )
+            return sols
 
         def timed(fn, field):
             def inner(*a, **k):
@@ -244,10 +258,27 @@ class _Meter:
         strategy.allocate = timed(real_paper, "policy_cpu_s")
         schedule.allocate_by_search = timed(real_search, "policy_cpu_s")
         schedule.ScheduleSearch.plan = plan
+        strategy.run_control_batch = batch
 
     def reset(self) -> None:
         self.decision_cpu_s = self.policy_cpu_s = 0.0
         self.searches = self.cut = 0
+        self.solves: dict[tuple[int, float], tuple] = {}  # (vehicle, t0) -> problem, status..
+
+
+def _members(r, a, meter: _Meter) -> list[dict]:
+    """Each member of an attempt at its decision: the problem it solved (1: the slowest, 2:
+    the others), how (Problem 2 'optimal' or the verified 'feasible' plan), its slack (the
+    group's time over its own minimum time) and whether it came from a loiter circle."""
+    loitered = {v for d in r.decisions if d.time_s < a.assigned_at_s + 1e-6 for v, _ in d.loiter}
+    out = []
+    for v in a.vehicles:
+        problem, status, time_s, t_min = meter.solves.get((v, round(a.assigned_at_s, 6)),
+                                                          (None, None, None, None))  # fmt: skip
+        slack = time_s / t_min if problem == 2 and t_min else 1.0
+        out.append({"vehicle": v, "problem": problem, "status": status, "slack": slack,
+                    "from_loiter": v in loitered})  # fmt: skip
+    return out
 
 
 def _row_json(r, policy: str, seed: int, size: str, meter: _Meter) -> dict:
@@ -261,7 +292,8 @@ def _row_json(r, policy: str, seed: int, size: str, meter: _Meter) -> dict:
         "attempts": [
             {"target": a.target, "vehicles": list(a.vehicles), "assigned_at_s": a.assigned_at_s,
              "planned_arrival_s": a.planned_arrival_s, "spread_s": a.spread_s,
-             "engaged": a.engaged, "arrivals_s": dict(a.arrivals_s), "miss_m": dict(a.miss_m)}
+             "engaged": a.engaged, "arrivals_s": dict(a.arrivals_s), "miss_m": dict(a.miss_m),
+             "members": _members(r, a, meter)}
             for a in r.attempts
         ],
     }  # fmt: skip
@@ -344,6 +376,39 @@ def _summary(nv: int, nt: int, rows: list) -> None:
     )
 
 
+def spreads(files: list[str]) -> None:
+    """``--spreads FILE...``: where the spreads of flown runs (``--jsonl``) come from, by
+    policy: the attempts of groups (two or more members) by how their members started
+    (a Problem 2 that ended as the verified feasible plan, a member from a loiter circle, the
+    largest slack), with the spreads of each kind."""
+    rows = []
+    for name in files:
+        with open(name) as f:
+            rows += [json.loads(line) for line in f]
+    for policy in ("paper", "schedule-search"):
+        atts = [a for r in rows if r["policy"] == policy for a in r["attempts"]
+                if a["engaged"] and len(a["vehicles"]) > 1 and "members" in a]  # fmt: skip
+        if not atts:
+            continue
+        kinds = {
+            "all groups": lambda a: True,
+            "a feasible Problem 2": lambda a: any(m["status"] == "feasible" for m in a["members"]),
+            "Problem 2 all optimal": lambda a: all(m["status"] != "feasible" for m in a["members"]),
+            "a member from a loiter circle": lambda a: any(m["from_loiter"] for m in a["members"]),
+            "none from a loiter circle": lambda a: not any(m["from_loiter"] for m in a["members"]),
+            "slack >= 1.3": lambda a: max(m["slack"] for m in a["members"]) >= 1.3,
+            "slack >= 2": lambda a: max(m["slack"] for m in a["members"]) >= 2.0,
+        }
+        print(f"{policy}: {len(atts)} group attempts in {sum(r['policy'] == policy for r in rows)}"
+              " runs")  # fmt: skip
+        for name, test in kinds.items():
+            sp = sorted(a["spread_s"] for a in atts if test(a))
+            if sp:
+                print(f"  {name:<30} {len(sp):>4} ({100 * len(sp) / len(atts):3.0f} %): spread "
+                      f"median {statistics.median(sp):.4f} s, p90 "
+                      f"{sp[int(0.9 * (len(sp) - 1))]:.4f} s, max {sp[-1]:.4f} s")  # fmt: skip
+
+
 def decisions(n: int) -> None:
     from sitl_bridge.scenario import parse_scenario
     from sitl_bridge.scenario_gen import random_scenario
@@ -404,6 +469,7 @@ def main() -> None:
     parser.add_argument("--backend", default="kinematic", help="for --flown: kinematic, jsbsim")
     parser.add_argument("--first-seed", type=int, default=0, help="for --flown")
     parser.add_argument("--jsonl", help="for --flown: append every run (attempts too) here")
+    parser.add_argument("--spreads", nargs="+", metavar="FILE", help="analyse --jsonl files")
     parser.add_argument("--decisions", type=int, default=0, help="scenarios per size")
     args = parser.parse_args()
     if args.instances:
@@ -413,6 +479,8 @@ def main() -> None:
         flown(args.flown, sizes, args.backend, args.first_seed, args.jsonl)
     if args.decisions:
         decisions(args.decisions)
+    if args.spreads:
+        spreads(args.spreads)
 
 
 if __name__ == "__main__":
