@@ -181,6 +181,22 @@ def test_a_deadline_at_any_point_of_the_search_is_never_worse_than_the_greedy():
         ) == pytest.approx(full)
 
 
+def test_a_decision_out_of_budget_commits_what_the_papers_allocate_does():
+    rng = np.random.default_rng(19)
+    for _ in range(5):
+        model, times, vehicles, targets = small_instance(rng)
+        memory = schedule.ScheduleSearch(budget_s=0.0)  # past its deadline at once
+        got = schedule.allocate_by_search(
+            times, np.array(model.first_h), [(v.vehicle, v.vtype) for v in vehicles], targets,
+            memory=memory,
+        )  # fmt: skip
+        paper = allocate(times, [v.vehicle for v in vehicles], targets)
+        assert {(a.target, a.vehicles) for a in got.assignments} == {
+            (a.target, a.vehicles) for a in paper.assignments
+        }
+        assert memory.deadline_hits == memory.decisions == 1
+
+
 def test_the_budget_is_the_issues_at_10x15_and_within_it_at_30x40():
     assert schedule.budget_s(10, 15) == pytest.approx(0.010)
     assert schedule.budget_s(30, 40) <= 0.100
