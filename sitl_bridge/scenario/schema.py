@@ -305,8 +305,10 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
             "III-C steps 1-6, the greedy, as the paper's examples were made) or "
             "`schedule-search` (plans the whole remaining schedule in the engagement model of "
             "[planners](planners.md#allocation-beyond-the-paper) by branch and bound over "
-            "target orders and local search, never worse than the greedy there; flies the same "
-            "Problems 1-3, groups still arrive together)",
+            "target orders and local search, within a CPU-time budget per decision of 10 ms at "
+            "10 x 15 and 80 ms at 30 x 40, never worse than the greedy there; flies the same "
+            "Problems 1-3, groups still arrive together; not the default yet: "
+            "[why](planners.md#allocation-beyond-the-paper))",
             default=_P.allocation,
             choices=ALLOCATION_POLICIES,
         ),
