@@ -12,7 +12,7 @@ import pytest
 from reference import pose_target_pairs
 
 from planners import cptd
-from planners.model import TYPE1, RatePlan, State, resimulate, wrap_pi
+from planners.model import TYPE1, RatePlan, State, propagate_piece, resimulate, wrap_pi
 from planners.newton import active_from, newton_kkt, split_to_n
 from planners.nlp import nlp_params, pieces_to_z
 
@@ -291,21 +291,49 @@ def whole_range_cases(n_cases: int, seed: int):
     return cases[:n_cases]
 
 
-def end_by_fine_integration(plan: RatePlan, state: State, vt) -> np.ndarray:
-    """The plan's end state by an adaptive Runge-Kutta integration of model (1) (tolerances
-    1e-10), piece by piece: an integrator independent of the planners' exact pieces."""
-    from scipy.integrate import solve_ivp
-
-    x = np.array(state.as_array(), dtype=float)
+def end_by_fine_integration(plan: RatePlan, state: State, vt, step_s: float = 0.1) -> np.ndarray:
+    """The plan's end state by a classical Runge-Kutta (RK4) integration of model (1) in steps of
+    at most ``step_s``, piece by piece: an integrator independent of the planners' exact pieces.
+    (Its error on these smooth pieces is of order step^4: about 1e-5 m over a 300 s plan at 0.1 s,
+    far below the bound it is used against.)"""
+    x, y, th, v = (float(c) for c in state.as_array())
+    a_v = vt.alpha_v
     for omega, vb, tau in zip(plan.omega_rps, plan.v_bar_mps, plan.tau_s, strict=True):
         if tau <= 0.0:
             continue
+        n = max(1, math.ceil(tau / step_s))
+        h = tau / n
+        for _ in range(n):
+            # heading is linear in time within a piece; the speed and position are integrated
+            k1x, k1y, k1v = v * math.cos(th), v * math.sin(th), a_v * (vb - v)
+            th2, v2 = th + 0.5 * h * omega, v + 0.5 * h * k1v
+            k2x, k2y, k2v = v2 * math.cos(th2), v2 * math.sin(th2), a_v * (vb - v2)
+            v3 = v + 0.5 * h * k2v
+            k3x, k3y, k3v = v3 * math.cos(th2), v3 * math.sin(th2), a_v * (vb - v3)
+            th4, v4 = th + h * omega, v + h * k3v
+            k4x, k4y, k4v = v4 * math.cos(th4), v4 * math.sin(th4), a_v * (vb - v4)
+            x += h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
+            y += h / 6.0 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
+            v += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+            th = th4
+    return np.array([x, y, th, v])
 
-        def rhs(_t, s, omega=omega, vb=vb):
-            return [s[3] * math.cos(s[2]), s[3] * math.sin(s[2]), omega, vt.alpha_v * (vb - s[3])]
 
-        x = solve_ivp(rhs, (0.0, tau), x, rtol=1e-10, atol=1e-8).y[:, -1]
-    return x
+def test_the_fine_integrator_agrees_with_the_exact_pieces():
+    """The test's RK4 against model (1)'s exact piece propagation (and against itself at half
+    the step): both within 1e-4 m on a turning, slowing plan."""
+    plan = RatePlan(0.0, (0.04, -0.03, 0.0), (125.0, 140.0, 130.0), (40.0, 60.0, 80.0))
+    start = State(0.0, 0.0, 0.3, 135.0)
+    end = end_by_fine_integration(plan, start, TYPE1)
+    half = end_by_fine_integration(plan, start, TYPE1, step_s=0.05)
+    x, y, th, v = (float(c) for c in start.as_array())
+    for omega, vb, tau in zip(plan.omega_rps, plan.v_bar_mps, plan.tau_s, strict=True):
+        x, y, th, v = (
+            float(c) for c in propagate_piece(x, y, th, v, omega, vb, tau, TYPE1.alpha_v)
+        )
+    assert math.hypot(end[0] - x, end[1] - y) < 1e-4
+    assert math.hypot(end[0] - half[0], end[1] - half[1]) < 1e-4
+    assert abs(end[3] - v) < 1e-6
 
 
 @pytest.mark.slow
