@@ -117,6 +117,7 @@ def test_the_tlog_of_a_run_reads_back(tmp_path):
             commands += 1
         elif kind == "COMMAND_ACK":
             acks += 1
+    log.close()
     assert beats == {1, 2, 3, 4}
     for times in gpi.values():
         # measured 0.05 s (the last frame's 10 Hz slot; 2026-12-16, this test, lockstep)
