@@ -252,7 +252,7 @@ def _within(got: float, want: float, frac: float) -> bool:
 @pytest.mark.slow
 def test_identify_recovers_the_kinematic_model_and_plans_example1(tmp_path, served):
     """The kinematic backend flies model (1) itself: identification over MAVLink gets its
-    parameters back within 2 % (measured: alpha_theta 0.991, the others exact), and a planner
+    parameters back (measured: alpha_theta 0.991, the others exact), and a planner
     using the identified type engages every target of example1 over MAVLink."""
     proc = identify_cli(tmp_path, served)
     rc, out, err = proc.finish(300)
@@ -265,11 +265,14 @@ def test_identify_recovers_the_kinematic_model_and_plans_example1(tmp_path, serv
         .read_text()
         .startswith("# Model (1) identified over MAVLink: sitl-bridge identify --connect")
     )
-    for key in ("alpha_theta", "alpha_v", "v_min_mps", "v_max_mps", "turn_rate_max_dps"):
-        assert _within(res[key], getattr(TYPE1, key), 0.02), (key, res[key])
-    assert _within(res["fit_turn_rate_dps"], TYPE1.turn_rate_max_dps, 0.02)
-    assert res["fit_rms_heading_deg"] < 0.05  # measured 0.012
-    assert res["fit_rms_speed_mps"] < 0.01  # measured 0.0
+    # measured 2026-12-17 (this test with -s): alpha_theta 0.991 (0.9 % off), the others exact
+    # as the file rounds them, the fitted turn rate 20.01, RMS 0.012 deg and 0.0 m/s
+    assert _within(res["alpha_theta"], TYPE1.alpha_theta, 0.02), res["alpha_theta"]
+    for key in ("alpha_v", "v_min_mps", "v_max_mps", "turn_rate_max_dps"):
+        assert _within(res[key], getattr(TYPE1, key), 0.002), (key, res[key])
+    assert _within(res["fit_turn_rate_dps"], TYPE1.turn_rate_max_dps, 0.002)
+    assert res["fit_rms_heading_deg"] < 0.025
+    assert res["fit_rms_speed_mps"] < 0.01
     assert res["speed_range_from"] == "parameters AIRSPEED_MIN, AIRSPEED_MAX"
     # the data it came from: 8 heading steps and 5 speed steps, every sample
     kinds = [t["kind"] for t in res["tracks"]]
@@ -277,9 +280,9 @@ def test_identify_recovers_the_kinematic_model_and_plans_example1(tmp_path, serv
     assert all(len(t["t_s"]) == len(t["heading_deg"]) > 200 for t in res["tracks"])
     # our vehicles turn at their limit whatever p3 asks; the sweep says so
     assert [r["p3_mps2"] for r in res["turn_rate_vs_p3"]] == [5.0, 10.0, 20.0, 40.0]
-    assert all(_within(r["rate_dps"], 20.0, 0.01) for r in res["turn_rate_vs_p3"])
+    assert all(_within(r["rate_dps"], 20.0, 0.002) for r in res["turn_rate_vs_p3"])  # 20.0
     assert res["max_distance_from_start_m"] <= res["radius_m"]
-    # it turned back: flown straight, 925 s (measured) at 121 m/s or more is 9x the radius
+    # it turned back: flown straight, 939 s (measured) at 121 m/s or more is 9x the radius
     assert res["flight_time_s"] * TYPE1.v_min_mps > 3.0 * res["radius_m"]
     assert res["steps_cut_short"] == 0
     # example1 with every vehicle of the identified type, planned over MAVLink

@@ -98,6 +98,8 @@ def test_heading_step_matches_model(vtype: VehicleType, heading_deg: float) -> N
     )
     model = xs[20::20, :2]  # once a second
     dist = np.hypot(*(np.array(track) - model).T)
+    # measured 37.4 m right, 69.5 m left (2026-12-17, JSBSim is deterministic); the bound is
+    # under twice the worse
     assert float(dist.max()) < 100.0, f"max distance {dist.max():.1f} m"
 
 
@@ -122,10 +124,14 @@ def test_random_setpoints_stay_in_envelope(vtype: VehicleType) -> None:
         fdm = b.fdm(1)
         vals = [t.x_m, t.y_m, t.altitude_m, t.heading_deg, t.speed_mps]
         assert all(math.isfinite(v) for v in vals)
-        assert abs(t.altitude_m - alt) < 100.0
-        assert vtype.v_min_mps - 8.0 < t.speed_mps < vtype.v_max_mps + 8.0
+        # measured over the 300 s (2026-12-17, deterministic): altitude within 18.3 m, speed
+        # at least 5.8 m/s inside the envelope at both ends, |phi| 82.2 deg, |theta| 13.5 deg,
+        # alpha 19.4 deg; the bank and alpha bounds are the airframe's (a knife edge, the
+        # stall), the others about twice the measured
+        assert abs(t.altitude_m - alt) < 40.0
+        assert vtype.v_min_mps <= t.speed_mps <= vtype.v_max_mps
         assert abs(fdm["attitude/phi-deg"]) < 88.0
-        assert abs(fdm["attitude/theta-deg"]) < 30.0
+        assert abs(fdm["attitude/theta-deg"]) < 27.0
         assert fdm["aero/alpha-deg"] < 26.0
     assert theta_to_compass_deg(0.0) == 90.0
 
