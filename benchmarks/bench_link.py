@@ -67,7 +67,7 @@ def lockstep(path: str, backend: str, repeats: int) -> None:
             f"  ratio {m / d:.3f} (pairs {', '.join(f'{r:.3f}' for r in ratios)}; CPU {cpu:.3f})"
         )
     print("  goal: mavlink / direct <= 1.15")
-    s = last["mavlink+0.05s"].link_stats
+    s = last["mavlink+0.05s"].link_stats["own"]  # the MAVLink link's own counters
     print(f"  mavlink traffic: {s['vehicles_datagrams_sent']} datagrams from the vehicles, "
           f"{s['vehicles_datagrams_received']} to them, {s['ground_commands_sent']} commands, "
           f"{s['ground_acks_accepted']} accepted")  # fmt: skip

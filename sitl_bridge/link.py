@@ -3,8 +3,10 @@
 One small interface, two implementations:
 
 - ``direct``: in-process calls. The planner side reads the world's ground truth as telemetry
-  (exact, no delay; a lost vehicle says ``active=False`` at once) and its setpoints reach the
-  backend unchanged.
+  (exact, no delay by default; a lost vehicle says ``active=False`` at once) and its setpoints
+  reach the backend clamped to the planning envelope; with ``latency_s`` or an impairment
+  (:mod:`sitl_bridge.impair`, the same as the MAVLink link's) both directions are queued in
+  simulated time.
 - ``mavlink`` (:mod:`sitl_bridge.mavlink.link`): real MAVLink 2 over loopback UDP. Each aircraft
   is its own MAVLink system on its own socket (:mod:`sitl_bridge.mavlink.vehicle`); the planner
   side (:mod:`sitl_bridge.mavlink.ground`) discovers vehicles by heartbeat, builds its view from
@@ -32,6 +34,7 @@ from typing import Any, Protocol
 
 from planners.records import Setpoint, Telemetry
 from sitl_bridge.envelope import Envelope, clamp, planning_envelope
+from sitl_bridge.impair import Impairment, ImpairSpec, impairment_counts
 from sitl_bridge.world.world import World
 
 LINKS = ("direct", "mavlink")
@@ -54,26 +57,48 @@ class Link(Protocol):
         """Carry the planner side's commands to the vehicles."""
 
     def stats(self) -> dict[str, Any]:
-        """Counters of the link (messages, commands, acknowledgements, retries, ...)."""
+        """Counters of the link: the keys of :data:`STATS_KEYS`, the same on every link (the
+        link's own counters under ``own``)."""
 
     def close(self, ok: bool = True) -> None:
         """End the link (``ok`` False: the run failed; nothing half-written is left)."""
+
+
+STATS_KEYS = (
+    "link", "latency_s", "impair", "telemetry_samples", "telemetry_cut", "setpoints_sent",
+    "setpoints_delivered", "setpoints_cut", "setpoints_lost", "to_vehicles_lost",
+    "to_vehicles_duplicated", "to_vehicles_reordered", "to_planner_lost",
+    "to_planner_duplicated", "to_planner_reordered", "own",
+)  # fmt: skip
+"""The keys of :meth:`Link.stats` on every link, in this order (``summary.json``'s
+``link_stats``; docs/cli.md, "Output files", says what each counts on each link)."""
 
 
 class DirectLink:
     """In-process: the planner reads ground truth; setpoints reach the backend clamped to the
     planning envelope (:func:`sitl_bridge.envelope.clamp`, as the MAVLink ground station does).
 
-    ``latency_s`` each way (simulated time): the planner side sees the telemetry of
-    ``latency_s`` ago (nothing before the first has arrived), and its setpoints take effect
-    ``latency_s`` after they were sent. A vehicle whose link the world has cut
+    ``latency_s`` each way and ``impair`` (an :class:`~sitl_bridge.impair.ImpairSpec` or its
+    text), in simulated time: each vehicle's telemetry sample and each batch of setpoints goes
+    through an :class:`~sitl_bridge.impair.Impairment` (one a direction, seeded by the scenario
+    seed, as on the MAVLink link), delayed by ``latency_s`` plus the impairment's delay and
+    jitter, lost, duplicated or reordered. The planner side then sees each vehicle's newest
+    sample that has arrived (nothing before the first), inactive once nothing has arrived from
+    it for ``heartbeat_timeout_s`` (as the ground station judges liveness), and setpoints take
+    effect when they arrive. A vehicle whose link the world has cut
     (:meth:`World.link_cut <sitl_bridge.world.world.World.link_cut>`) is reported with its last
-    telemetry before the cut and ``active=False``, and setpoints for it are dropped."""
+    telemetry before the cut and ``active=False``, and setpoints for it are dropped. Without
+    latency and impairment (the default) nothing is queued: the planner reads the truth."""
 
     name = "direct"
 
     def __init__(
-        self, world: World, latency_s: float = 0.0, envelope: Envelope | None = None
+        self,
+        world: World,
+        latency_s: float = 0.0,
+        envelope: Envelope | None = None,
+        impair: ImpairSpec | str | None = None,
+        heartbeat_timeout_s: float = 3.0,
     ) -> None:
         self._world = world
         self.latency_s = float(latency_s)
@@ -82,63 +107,123 @@ class DirectLink:
         self._envelope = (
             planning_envelope(world.scenario, world.name) if envelope is None else envelope
         )
+        spec = ImpairSpec.parse(impair) if isinstance(impair, str) else impair
+        self.impair = spec if spec is not None and spec.active else None
+        self.timeout_s = float(heartbeat_timeout_s)
+        base = self.impair or ImpairSpec()
+        carried = replace(base, delay=base.delay + self.latency_s)  # as on the mavlink link
+        self.carried = carried if carried.active else None  # what the link does, latency too
+        # latency or impairment: both directions queued (one generator a direction)
+        self._to_vehicles = self._to_planner = None
+        if self.carried is not None:
+            seed = world.scenario.seed
+            self._to_vehicles = Impairment(carried, seed, 0)
+            self._to_planner = Impairment(carried, seed, 1)
+        self._order = [v.vehicle for v in world.starts]
+        self._view: dict[int, Telemetry] = {}  # the newest sample arrived, by vehicle
+        self._heard: dict[int, float] = {}  # when something last arrived from it
         self._pending: deque[tuple[float, tuple[Setpoint, ...]]] = deque()
-        self._history: deque[tuple[float, list[Telemetry]]] = deque()
         self._last: dict[int, Telemetry] = {}  # what crossed last, by vehicle (outages)
-        self._sent = 0
-        self._dropped = 0
+        self._samples = self._telemetry_cut = 0
+        self._sent = self._delivered = self._dropped = self._lost = 0
 
     def to_planner(self) -> None:
-        if self.latency_s > 0.0:
-            w = self._world
-            self._history.append((w.time_s, [t.telemetry() for t in w.truth()]))
+        imp = self._to_planner
+        if imp is None:
+            return
+        w = self._world
+        t = w.time_s
+        for tr in w.truth():
+            if w.outages and w.link_cut(tr.vehicle, t):
+                self._telemetry_cut += 1
+                continue
+            imp.push(tr.telemetry(), t)
 
     def telemetry(self, time_s: float) -> list[Telemetry]:
         w = self._world
-        if self.latency_s <= 0.0:
-            now = [t.telemetry() for t in w.truth()]
-        else:  # the newest sample that is latency_s old
-            h = self._history
-            while len(h) > 1 and h[1][0] <= time_s - self.latency_s + 1e-9:
-                h.popleft()
-            if not h or h[0][0] > time_s - self.latency_s + 1e-9:
-                return []  # nothing has arrived yet
-            now = h[0][1]
+        if self._to_planner is not None:
+            return self._carried_telemetry(time_s)
+        now = [t.telemetry() for t in w.truth()]
         if not w.outages:
+            self._samples += len(now)
             return now
         out = []
         for tm in now:
             if w.link_cut(tm.vehicle, time_s):
+                self._telemetry_cut += 1
                 last = self._last.get(tm.vehicle)
                 if last is not None:
                     out.append(replace(last, active=False))
                 continue
+            self._samples += 1
             self._last[tm.vehicle] = tm
+            out.append(tm)
+        return out
+
+    def _carried_telemetry(self, time_s: float) -> list[Telemetry]:
+        view, heard = self._view, self._heard
+        for tm in self._to_planner.due(time_s):
+            self._samples += 1
+            heard[tm.vehicle] = time_s  # anything that arrives counts for liveness
+            old = view.get(tm.vehicle)
+            if old is None or tm.time_s >= old.time_s:  # a late, older sample does not
+                view[tm.vehicle] = tm
+        w = self._world
+        out = []
+        for vid in self._order:
+            tm = view.get(vid)
+            if tm is None:
+                continue
+            alive = time_s - heard[vid] <= self.timeout_s + 1e-9
+            if tm.active and (not alive or (w.outages and w.link_cut(vid, time_s))):
+                tm = replace(tm, active=False)
             out.append(tm)
         return out
 
     def send(self, setpoints: Sequence[Setpoint], time_s: float) -> None:
         sps = tuple(clamp(setpoints, self._envelope))
         self._sent += len(sps)
-        self._pending.append((time_s + self.latency_s, sps))
+        imp = self._to_vehicles
+        if imp is None:
+            self._pending.append((time_s, sps))
+            return
+        lost = imp.lost
+        imp.push(sps, time_s)
+        if imp.lost > lost:
+            self._lost += len(sps)
 
     def to_world(self) -> None:
         w = self._world
+        if self._to_vehicles is not None:
+            for sps in self._to_vehicles.due(w.time_s):
+                self._deliver(sps)
+            return
         while self._pending and self._pending[0][0] <= w.time_s + 1e-9:
-            _, sps = self._pending.popleft()
-            if w.outages:
-                kept = tuple(sp for sp in sps if not w.link_cut(sp.vehicle))
-                self._dropped += len(sps) - len(kept)
-                sps = kept
-            w.apply(sps)
+            self._deliver(self._pending.popleft()[1])
+
+    def _deliver(self, sps: tuple[Setpoint, ...]) -> None:
+        w = self._world
+        if w.outages:
+            kept = tuple(sp for sp in sps if not w.link_cut(sp.vehicle))
+            self._dropped += len(sps) - len(kept)
+            sps = kept
+        self._delivered += len(sps)
+        w.apply(sps)
 
     def stats(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"setpoints": self._sent}
-        if self.latency_s:
-            out["latency_s"] = self.latency_s
-        if self._world.outages:
-            out["setpoints_cut"] = self._dropped
-        return out
+        """:data:`STATS_KEYS`: here samples and setpoints are the records themselves; the
+        impairment counts are of samples (toward the planner) and setpoint batches (toward the
+        vehicles); ``impair`` the spec applied (its delay includes ``latency_s``), as on the
+        mavlink link; ``own`` is empty."""
+        return {
+            "link": self.name, "latency_s": 0.0 if self.carried is None else self.carried.delay,
+            "impair": None if self.carried is None else str(self.carried),
+            "telemetry_samples": self._samples, "telemetry_cut": self._telemetry_cut,
+            "setpoints_sent": self._sent, "setpoints_delivered": self._delivered,
+            "setpoints_cut": self._dropped, "setpoints_lost": self._lost,
+            **impairment_counts(self._to_vehicles, self._to_planner),
+            "own": {},
+        }  # fmt: skip
 
     def close(self, ok: bool = True) -> None:
         pass
@@ -154,14 +239,17 @@ def make_link(
     """The link ``name`` over ``world``; ``envelope``: the planning envelope its setpoints are
     clamped to (default :func:`~sitl_bridge.envelope.planning_envelope`); ``outages``: link
     outages, which become the world's faults (:meth:`World.cut_link`); ``options``: the
-    link's own (direct: ``latency_s``; mavlink: those of
+    link's own (direct: ``latency_s``, ``impair``, ``heartbeat_timeout_s``; mavlink: those of
     :class:`~sitl_bridge.mavlink.link.MavlinkLink`)."""
     for vid, (t0, t1) in (outages or {}).items():
         world.cut_link(vid, t0, t1)
     if name == "direct":
-        extra = set(options) - {"latency_s"}
+        extra = set(options) - {"latency_s", "impair", "heartbeat_timeout_s"}
         if extra:
-            raise ValueError(f"the direct link takes only latency_s, got {sorted(extra)}")
+            raise ValueError(
+                f"the direct link takes only latency_s, impair and heartbeat_timeout_s, got "
+                f"{sorted(extra)}"
+            )
         return DirectLink(world, envelope=envelope, **options)
     if name == "mavlink":
         from sitl_bridge.mavlink.link import MavlinkLink

@@ -27,7 +27,7 @@ from sitl_bridge.frames import FlatEarth
 from sitl_bridge.mavlink.codec import wait_readable
 from sitl_bridge.mavlink.ground import GroundStation
 from sitl_bridge.mavlink.signing import Signing, describe_refusals
-from sitl_bridge.ports import build_strategy
+from sitl_bridge.ports import GroundEnd, PlannerPort, build_strategy
 from sitl_bridge.scenario import AREA_MARGIN_M, Scenario, area_radius_m
 from sitl_bridge.signals import sigints
 
@@ -142,7 +142,8 @@ def plan(
         announce(f"planning for vehicles {sorted(want)} over {', '.join(connect)}")
         announce(f"clocks: the vehicles' time (time_boot_ms) is this side's + "
                  f"{clocks.offset_s or 0.0:.1f} s; times below are the vehicles'")  # fmt: skip
-        strategy = build_strategy(scenario, types)  # the planner port, as run builds it
+        strategy = build_strategy(scenario, types)  # as run builds it
+        planner = PlannerPort(strategy, GroundEnd(ground))  # the planner port alone
         t0 = t = clock()  # one clock for the planner and its ground station
         interrupted = False
         signals = sigints()
@@ -150,12 +151,10 @@ def plan(
             while True:
                 if sigints() > signals:  # an interrupt a solver call swallowed
                     raise KeyboardInterrupt
-                ground.poll(t)
-                out = strategy.step(ground.telemetry(t), t)
-                if out.done or t - t0 >= cfg.max_time_s:
+                step = planner.decide(t)
+                if step.done or t - t0 >= cfg.max_time_s:
                     break
-                ground.heartbeat(t)
-                ground.command(out.setpoints, t)
+                planner.send(step.setpoints, t)
                 lagging = clocks.update(ground.views, t)
                 if lagging is not None:
                     announce(
@@ -173,7 +172,7 @@ def plan(
             if sigints() == signals:
                 raise
             interrupted = True
-        strategy.finish(t)
+        planner.finish(t)
     finally:
         ground.close()
     return PlanResult(

@@ -14,9 +14,10 @@ the scenario to its end and returns a :class:`SitlResult`:
   the fixture (as ``request.path.parent``), wherever pytest runs from; an absolute one as it is;
 - ``backend``: ``kinematic`` or ``jsbsim``; ``link``: ``direct`` or ``mavlink`` (None: the
   backend's default, mavlink on jsbsim); ``seed``: replaces the file's;
-- ``latency_s``: seconds each way on the mavlink link (None: 0.05 on mavlink, 0 on direct);
-  ``impair``: what the mavlink link does to datagrams, ``"loss=0.1,dup=0.05,reorder=0.05,
-  delay=0.02,jitter=0.01"`` (any subset) or an ``ImpairSpec``; ``jitter``: move every start
+- ``latency_s``: seconds each way on either link (None: 0.05 on mavlink, 0 on direct);
+  ``impair``: what the link does to what it carries (mavlink: datagrams; direct: telemetry
+  samples and setpoint batches), ``"loss=0.1,dup=0.05,reorder=0.05,delay=0.02,jitter=0.01"``
+  (any subset) or an ``ImpairSpec``; ``jitter``: move every start
   by the seed as ``batch --jitter`` does; ``realtime``: follow the wall clock at this factor
   (0.01..1000; None: lockstep); ``record_every_s``: trajectory rows; ``charge_compute``:
   setpoints take effect after the decision's wall time.

@@ -16,18 +16,24 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 from planners import cptd
 from planners.allocation import MapFn, TargetNow
-from planners.strategy import AttemptRecord, Decision, Replan, StrategyConfig
+from planners.strategy import AttemptRecord, Decision, StrategyConfig
 from sitl_bridge import compiled
 from sitl_bridge.clock import Clock
 from sitl_bridge.envelope import planning_envelope
 from sitl_bridge.link import Link, make_link
 from sitl_bridge.parallel import ignore_sigint
-from sitl_bridge.ports import build_strategy, targets_of
+from sitl_bridge.ports import (
+    LinkVehicleEnd,
+    PlannerPort,
+    VehiclePort,
+    build_strategy,
+    targets_of,
+)
 from sitl_bridge.runspec import DEFAULT_LATENCY_S, DEFAULT_RECORD_EVERY_S, RunSpec, default_link
 from sitl_bridge.scenario import Scenario
 from sitl_bridge.world.backends import altitude_warnings, planning_types
@@ -143,14 +149,6 @@ def _noop(x: int) -> int:
     return x
 
 
-def with_latency(impair: Any, latency_s: float) -> Any:
-    """An impairment spec (or its text) with ``latency_s`` more delay."""
-    from sitl_bridge.mavlink.impair import ImpairSpec
-
-    spec = ImpairSpec.parse(impair) if isinstance(impair, str) else impair or ImpairSpec()
-    return replace(spec, delay=spec.delay + latency_s)
-
-
 def run(
     scenario: Scenario | RunSpec,
     backend: str | Backend = "kinematic",
@@ -199,76 +197,41 @@ def _run(
     parallel_tasks: int,
     progress: Callable[[float], None] | None,
 ) -> RunResult:
+    """Both ports in one process, joined by the spec's link, under one clock."""
     scenario = spec.scenario
-    record_every_s, realtime = spec.record_every_s, spec.realtime
     wall0 = time.perf_counter()
-    clock = Clock(realtime)  # the one scheduler: lockstep, or the wall clock at a factor
+    clock = Clock(spec.realtime)  # the one scheduler: lockstep, or the wall clock at a factor
     warm_up(scenario.planner)
     cfg = scenario.planner
-    world = World(scenario, backend)  # the vehicle port
-    link_name = spec.link
+    world = World(scenario, backend)
     envelope = planning_envelope(scenario, world.name)  # the one envelope of both ports
-    targets = targets_of(scenario)
-    strategy = build_strategy(scenario, envelope, map_fn, parallel_tasks)  # the planner port
-    lk: Link = make_link(link_name, world, envelope=envelope, **spec.link_options())
-    rows: list[TrajectoryRow] = []
-    replans = 0
-    next_record = 0.0
+    strategy = build_strategy(scenario, envelope, map_fn, parallel_tasks)
+    lk: Link = make_link(spec.link, world, envelope=envelope, **spec.link_options())
+    vehicles = VehiclePort(world, LinkVehicleEnd(lk))
+    planner = PlannerPort(strategy, lk, tasking=world.referee)
+    recorder = Recorder(world, strategy, spec.record_every_s)
     dt = cfg.control_period_s
-    referee = world.referee
-    closed = 0
     frame_s = world.backend.frame_s
     pending: list[tuple[float, Any]] = []  # (when, setpoints) not yet in effect
     t = 0.0
     try:
         while True:
-            world.begin_step()
-            lk.to_planner()
-            telemetry = lk.telemetry(t)
-            c0 = time.perf_counter()
-            out = strategy.step(telemetry, t)
-            compute_s = time.perf_counter() - c0
-            for rec in strategy.records[closed:]:  # the planner's tasking, for the referee
-                referee.given_up(rec.target, t, rec.reason or "engaged in its view")
-            closed = len(strategy.records)
-            for ev in out.events:
-                if isinstance(ev, Decision):
-                    for target, vehicles, arrival_s in ev.assignments:
-                        referee.assign(target, vehicles, ev.time_s, arrival_s)
-                elif isinstance(ev, Replan):
-                    replans += 1
-            if t >= next_record - 1e-9 or out.done:
-                for tr in world.truth():
-                    mode, target = strategy.vehicle_mode(tr.vehicle)
-                    taken = world.taken(tr.vehicle)
-                    if not tr.active:  # the world lost it
-                        mode = "inactive"
-                    elif taken is not None:  # a ground station flies it: not lost, not ours
-                        mode, target = f"gcs:{taken}", None
-                    elif mode == "inactive":  # the planner has not heard it yet: it flies on
-                        mode = "straight"
-                    rows.append(
-                        TrajectoryRow(
-                            t, tr.vehicle, tr.x_m, tr.y_m, tr.altitude_m, tr.course_deg,
-                            tr.airspeed_mps, mode, target,
-                        )
-                    )  # fmt: skip
-                next_record += record_every_s
-            if out.done or t >= cfg.max_time_s:
+            vehicles.begin_step()
+            step = planner.decide(t)
+            recorder.record(t, step.done)
+            if step.done or t >= cfg.max_time_s:
                 break
             hold = 0.0
             if spec.charge_compute:  # the decision's own time, in whole frames
-                hold = math.ceil(compute_s / frame_s - 1e-9) * frame_s
-            pending.append((t + hold, out.setpoints))
+                hold = math.ceil(step.compute_s / frame_s - 1e-9) * frame_s
+            pending.append((t + hold, step.setpoints))
             t_end = t + dt
             while pending and pending[0][0] <= t_end + 1e-9:
                 due, setpoints = pending.pop(0)
-                if due > world.time_s + 1e-9:
-                    world.advance(due - world.time_s)
-                lk.send(setpoints, world.time_s)
-                lk.to_world()
-            if world.time_s < t_end - 1e-9:
-                world.advance(t_end - world.time_s)
+                vehicles.advance_to(due)
+                planner.send(setpoints, world.time_s)
+                vehicles.take_in()
+            vehicles.advance_to(t_end)
             t = world.time_s
             clock.wait_until(t)
             if progress is not None:
@@ -277,10 +240,48 @@ def _run(
         lk.close(ok=False)  # nothing half-written (a .tlog is removed)
         raise
     lk.close()
-    strategy.finish(t)
-    for rec in strategy.records[closed:]:
-        referee.given_up(rec.target, t, rec.reason)
+    planner.finish(t)
+    return _result(spec, world, strategy, planner.replans, t, time.perf_counter() - wall0,
+                   recorder.rows, lk.stats())  # fmt: skip
+
+
+class Recorder:
+    """The trajectory's rows, every ``every_s`` of simulated time (and at the end): ground
+    truth, with the planner's mode and target of each vehicle beside it."""
+
+    def __init__(self, world: World, strategy: Any, every_s: float) -> None:
+        self.world, self.strategy, self.every_s = world, strategy, every_s
+        self.rows: list[TrajectoryRow] = []
+        self._next = 0.0
+
+    def record(self, t: float, last: bool) -> None:
+        if not (t >= self._next - 1e-9 or last):
+            return
+        world, rows = self.world, self.rows
+        for tr in world.truth():
+            mode, target = self.strategy.vehicle_mode(tr.vehicle)
+            taken = world.taken(tr.vehicle)
+            if not tr.active:  # the world lost it
+                mode = "inactive"
+            elif taken is not None:  # a ground station flies it: not lost, not ours
+                mode, target = f"gcs:{taken}", None
+            elif mode == "inactive":  # the planner has not heard it yet: it flies on
+                mode = "straight"
+            rows.append(
+                TrajectoryRow(
+                    t, tr.vehicle, tr.x_m, tr.y_m, tr.altitude_m, tr.course_deg,
+                    tr.airspeed_mps, mode, target,
+                )
+            )  # fmt: skip
+        self._next += self.every_s
+
+
+def _result(spec: RunSpec, world: World, strategy: Any, replans: int, t: float, wall_s: float,
+            rows: list[TrajectoryRow], link_stats: dict[str, Any]) -> RunResult:  # fmt: skip
+    """The run as the referee judged it, with the planner's view beside it."""
+    scenario, cfg, referee = spec.scenario, spec.scenario.planner, world.referee
     referee.finish(t)
+    targets = targets_of(scenario)
     unengaged = dict(strategy.unengageable)
     for tgt in targets:
         if tgt.target not in referee.engaged and tgt.target not in unengaged:
@@ -291,11 +292,10 @@ def _run(
     judged = tuple(sorted(referee.judgements, key=lambda a: (a.assigned_at_s, a.target)))
     planned = tuple(sorted(strategy.records, key=lambda a: (a.assigned_at_s, a.target)))
     return RunResult(
-        scenario.name, world.name, scenario.seed, link_name, judged, planned,
+        scenario.name, world.name, scenario.seed, spec.link, judged, planned,
         disagreements(judged, planned), tuple((f.vehicle, f.time_s) for f in world.faults),
-        tuple(strategy.decisions), replans, tuple(sorted(unengaged.items())), t,
-        time.perf_counter() - wall0, tuple(rows), targets, world.starts, lk.stats(),
-        tuple(world.takeovers),
+        tuple(strategy.decisions), replans, tuple(sorted(unengaged.items())), t, wall_s,
+        tuple(rows), targets, world.starts, link_stats, tuple(world.takeovers),
     )  # fmt: skip
 
 

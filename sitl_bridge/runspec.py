@@ -21,7 +21,7 @@ from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from sitl_bridge.mavlink.impair import ImpairSpec
+    from sitl_bridge.impair import ImpairSpec
     from sitl_bridge.scenario import Scenario
 
 LINKS = ("direct", "mavlink")
@@ -131,12 +131,12 @@ class RunSpec:
 
     ``link`` and ``latency_s`` None are resolved to the backend's default link and its
     default latency (:data:`DEFAULT_LATENCY_S` on ``mavlink``, 0 on ``direct``). ``impair``:
-    an :class:`~sitl_bridge.mavlink.impair.ImpairSpec` or its text. ``jitter``: the scenario's
-    starts were moved by the seed (recorded, it is part of the key). ``realtime``: follow the
-    wall clock at this factor (None: lockstep). ``gcs``, ``tlog``, ``allow_sysids``,
-    ``signing_key`` and ``link_extra`` (``lockstep``, ``heartbeat_timeout_s``, ``base_port``,
-    ``outages``) go to the MAVLink link. ``scenario_sha256``: of the file's bytes (empty when the
-    scenario was not read from a file)."""
+    an :class:`~sitl_bridge.impair.ImpairSpec` or its text (either link; none by default).
+    ``jitter``: the scenario's starts were moved by the seed (recorded, it is part of the
+    key). ``realtime``: follow the wall clock at this factor (None: lockstep). ``gcs``,
+    ``tlog``, ``allow_sysids``, ``signing_key`` and ``link_extra`` (``lockstep``,
+    ``heartbeat_timeout_s``, ``base_port``, ``outages``) go to the MAVLink link only.
+    ``scenario_sha256``: of the file's bytes (empty when the scenario was not read from a file)."""
 
     scenario: Scenario
     backend: str = "kinematic"
@@ -155,7 +155,7 @@ class RunSpec:
     scenario_sha256: str = ""
 
     def __post_init__(self) -> None:
-        from sitl_bridge.mavlink.impair import ImpairSpec
+        from sitl_bridge.impair import ImpairSpec
         from sitl_bridge.world.world import BACKENDS  # here: this module stays light to import
 
         set_ = object.__setattr__
@@ -202,13 +202,12 @@ class RunSpec:
             check_number("heartbeat_timeout_s", extra["heartbeat_timeout_s"])
         set_(self, "link_extra", extra)
         if link == "direct":
-            used = [n for n, v in (("latency_s", self.latency_s), ("impair", imp),
-                                   ("gcs", self.gcs), ("tlog", self.tlog),
+            used = [n for n, v in (("gcs", self.gcs), ("tlog", self.tlog),
                                    ("allow_sysid", self.allow_sysids),
                                    ("signing_key", self.signing_key),
                                    ("link_options", extra)) if v]  # fmt: skip
             if used:
-                why = "in-process: no latency, impairment or ground stations"
+                why = "in-process: no ground stations, no MAVLink"
                 raise RunSpecError(used[0], f"needs the mavlink link (the direct link is {why})")
 
     # ------------------------------------------------------------------ derived
@@ -217,11 +216,18 @@ class RunSpec:
         return self.scenario.seed
 
     def link_options(self) -> dict[str, Any]:
-        """The keyword arguments of the MAVLink link (empty for ``direct``): the latency is
-        folded into the impairment's delay."""
+        """The keyword arguments of the link: on ``direct`` ``latency_s`` and ``impair`` when
+        set (empty by default); on ``mavlink`` the latency folded into the impairment's delay,
+        and the MAVLink settings."""
+        from sitl_bridge.impair import ImpairSpec
+
         if self.link != "mavlink":
-            return {}
-        from sitl_bridge.mavlink.impair import ImpairSpec
+            direct: dict[str, Any] = {}
+            if self.latency_s:
+                direct["latency_s"] = self.latency_s
+            if self.impair is not None:
+                direct["impair"] = self.impair
+            return direct
 
         imp = self.impair or ImpairSpec()
         opts: dict[str, Any] = {

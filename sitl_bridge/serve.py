@@ -18,6 +18,7 @@ from sitl_bridge.clock import Clock
 from sitl_bridge.mavlink.codec import PLANNER_SYSID, EndpointURL, TlogWriter, wait_readable
 from sitl_bridge.mavlink.signing import Signing, describe_refusals
 from sitl_bridge.mavlink.vehicle import VehicleServer
+from sitl_bridge.ports import VehiclePort
 from sitl_bridge.scenario import Scenario
 from sitl_bridge.world.referee import Pass
 from sitl_bridge.world.world import World
@@ -103,17 +104,17 @@ def serve(
         wait_readable(endpoints, timeout_s)
         server.poll()
 
+    vehicles = VehiclePort(world, server)  # the vehicle port alone
     interrupted = False
     try:
         try:
             while not (stop is not None and stop.is_set()):
-                if max_time_s is not None and world.time_s >= max_time_s - 1e-9:
+                if max_time_s is not None and vehicles.time_s >= max_time_s - 1e-9:
                     break
-                world.begin_step()
-                server.publish()
-                clock.wait_until(world.time_s + dt, answer)
-                server.poll()
-                world.advance(dt)
+                vehicles.begin_step()
+                clock.wait_until(vehicles.time_s + dt, answer)
+                vehicles.take_in()
+                vehicles.advance(dt)
         except KeyboardInterrupt:
             interrupted = True
         server.close()

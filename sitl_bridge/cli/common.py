@@ -203,12 +203,15 @@ def add_link_options(p: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     p.add_argument(
         "--latency-s", type=float, metavar="S",
-        help="delay of the MAVLink link each way, simulated seconds (default 0.05 on mavlink)",
+        help="delay of the link each way, simulated seconds (default 0.05 on mavlink, 0 on "
+        "direct)",
     )  # fmt: skip
     p.add_argument(
         "--impair", metavar="SPEC",
-        help="what the MAVLink link does to datagrams, both ways, seeded by the scenario seed: "
-        "loss=P,dup=P,reorder=P,delay=S,jitter=S (any subset; delay adds to --latency-s)",
+        help="what the link does to what it carries, both ways, seeded by the scenario seed "
+        "(mavlink: datagrams; direct: telemetry samples and setpoint batches): "
+        "loss=P,dup=P,reorder=P,delay=S,jitter=S (any subset; delay adds to --latency-s; "
+        "default none)",
     )  # fmt: skip
     p.add_argument(
         "--charge-compute", action="store_true",

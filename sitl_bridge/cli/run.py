@@ -112,7 +112,6 @@ def _run_spec(args: argparse.Namespace) -> RunSpec:
     mavlink_only = [
         name for name, given in (
             ("--realtime", args.realtime is not None), ("--gcs", args.gcs), ("--tlog", args.tlog),
-            ("--impair", args.impair), ("--latency-s", args.latency_s),
             ("--allow-sysid", args.allow_sysid), ("--signing-key", args.signing_key),
         ) if given
     ]  # fmt: skip

@@ -29,6 +29,7 @@ from planners.model import VehicleType
 from planners.records import Setpoint, Telemetry
 from sitl_bridge.envelope import clamp_speed
 from sitl_bridge.frames import FlatEarth
+from sitl_bridge.impair import Impairment
 from sitl_bridge.mavlink import fast
 from sitl_bridge.mavlink.codec import (
     MODE_GUIDED,
@@ -42,7 +43,6 @@ from sitl_bridge.mavlink.codec import (
     open_endpoint,
     split_frames,
 )
-from sitl_bridge.mavlink.impair import Impairment
 from sitl_bridge.mavlink.signing import Signing
 
 CMD_HEADING = 43002

@@ -17,9 +17,9 @@ from planners.model import VehicleType
 from planners.records import Setpoint, Telemetry
 from sitl_bridge.envelope import planning_envelope
 from sitl_bridge.frames import FlatEarth
+from sitl_bridge.impair import Impairment, ImpairSpec, impairment_counts
 from sitl_bridge.mavlink.codec import PLANNER_SYSID, TlogWriter, wait_readable
 from sitl_bridge.mavlink.ground import GroundStation
-from sitl_bridge.mavlink.impair import Impairment, ImpairSpec
 from sitl_bridge.mavlink.signing import Signing
 from sitl_bridge.mavlink.vehicle import VehicleServer
 from sitl_bridge.world.world import World
@@ -165,18 +165,31 @@ class MavlinkLink:
             self.vehicles.poll([])  # what the impaired link hands on now
 
     def stats(self) -> dict[str, Any]:
-        out = {f"ground_{k}": v for k, v in self.ground.counts().items()}
-        out.update({f"vehicles_{k}": v for k, v in self.vehicles.stats().items()})
+        """:data:`sitl_bridge.link.STATS_KEYS`, the keys of every link. Here telemetry samples
+        are the GLOBAL_POSITION_INT the ground station took in, setpoints are guided commands
+        (COMMAND_INT, sent on a change, a refresh or a retry; delivered: those the vehicles
+        handled), the impairment counts are of datagrams; the vehicle side does not count
+        what a link outage or the impairment dropped of the commands (``setpoints_cut``,
+        ``setpoints_lost`` and ``telemetry_cut`` None: see ``to_vehicles_lost``). ``own``: the
+        ground station's counters (``ground_*``), the vehicles' (``vehicles_*``) and
+        ``tlog_frames``."""
+        ground, vehicles = self.ground.counts(), self.vehicles.stats()
+        own = {f"ground_{k}": v for k, v in ground.items()}
+        own.update({f"vehicles_{k}": v for k, v in vehicles.items()})
         if self._tlog is not None:
-            out["tlog_frames"] = self._tlog.frames
-        if self.impair is not None:
-            out["impair"] = str(self.impair)
-            for side, imp in (("to_vehicles", self.vehicles.impairment),
-                              ("to_ground", self.ground.impairment)):  # fmt: skip
-                out[f"{side}_lost"] = imp.lost
-                out[f"{side}_duplicated"] = imp.duplicated
-                out[f"{side}_reordered"] = imp.reordered
-        return out
+            own["tlog_frames"] = self._tlog.frames
+        imp = self.impair  # its delay is the latency (and any delay= of --impair)
+        return {
+            "link": self.name, "latency_s": 0.0 if imp is None else imp.delay,
+            "impair": None if imp is None else str(imp),
+            "telemetry_samples": ground["positions"], "telemetry_cut": None,
+            "setpoints_sent": ground["commands_sent"],
+            "setpoints_delivered": vehicles["commands"],
+            "setpoints_cut": None, "setpoints_lost": None,
+            **impairment_counts(self.vehicles.impairment if imp else None,
+                                self.ground.impairment if imp else None),
+            "own": own,
+        }  # fmt: skip
 
     def close(self, ok: bool = True) -> None:
         if self._closed:

@@ -14,6 +14,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from sitl_bridge.frames import FlatEarth
+from sitl_bridge.impair import Impairment
 from sitl_bridge.mavlink import fast
 from sitl_bridge.mavlink.aircraft import (  # noqa: F401 (the aircraft's names, as before the split)
     ACCEPTED,
@@ -36,7 +37,6 @@ from sitl_bridge.mavlink.codec import (
     open_endpoint,
     parse_datagram,
 )
-from sitl_bridge.mavlink.impair import Impairment
 from sitl_bridge.mavlink.signing import Signing
 from sitl_bridge.world.world import World
 

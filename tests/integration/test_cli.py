@@ -182,8 +182,8 @@ def test_run_out_must_be_a_directory(small_yaml, tmp_path, capsys):
         (["run", "{s}", "--realtime", "nan"], "error: --realtime: "),
         (["run", "{s}", "--link", "mavlink", "--latency-s", "nan"], "error: --latency-s: "),
         (["run", "{s}", "--link", "mavlink", "--latency-s", "-3"], "error: --latency-s: "),
-        # (run takes --latency-s on kinematic as asking for the mavlink link: issue 21 item 4)
-        (["batch", "{s}", "--latency-s", "0.2"], "error: --latency-s: needs the mavlink link"),
+        (["batch", "{s}", "--latency-s", "11"], "error: --latency-s: "),  # on direct too
+        (["run", "{s}", "--link", "direct", "--impair", "loss=2"], "error: --impair: "),
         (["run", "{s}", "--link", "mavlink", "--impair", "jitter=inf"], "error: --impair: "),
         (["batch", "{s}", "--link", "mavlink", "--latency-s", "inf"], "error: --latency-s: "),
         (["serve", "{s}", "--realtime", "5e-324"], "error: --realtime: "),

@@ -205,12 +205,12 @@ def test_a_run_signed_on_both_sides_flies_as_an_unsigned_one():
     assert [(a.target, a.vehicles, a.arrivals_s) for a in signed.attempts] == [
         (a.target, a.vehicles, a.arrivals_s) for a in plain.attempts
     ]
-    st = signed.link_stats
+    st = signed.link_stats["own"]  # the MAVLink link's own counters
     assert st["vehicles_signing_accepted"] > 100 and st["ground_signing_accepted"] > 1000
     for side in ("vehicles", "ground"):
         for refused in ("unsigned", "bad_signature", "replayed"):
             assert st[f"{side}_signing_{refused}"] == 0, (side, refused)
-    assert st["ground_acks_accepted"] == plain.link_stats["ground_acks_accepted"]
+    assert st["ground_acks_accepted"] == plain.link_stats["own"]["ground_acks_accepted"]
 
 
 @pytest.mark.slow

@@ -45,8 +45,8 @@ def test_example1_on_jsbsim_over_mavlink_in_lockstep():
           f"{first.link_stats}")  # fmt: skip
     assert spread <= 0.012  # measured 0.0059 s (2026-12-16, this test with -s; lockstep: repeats)
     assert miss <= 2.0  # measured 0.89 m (2026-12-16, same run)
-    assert first.link_stats["ground_acks_accepted"] > 6000  # measured 12882 (2026-12-16)
-    assert first.link_stats["vehicles_denied"] == 0
+    assert first.link_stats["own"]["ground_acks_accepted"] > 6000  # measured 12882 (2026-12-16)
+    assert first.link_stats["own"]["vehicles_denied"] == 0
     second = run(scenario, "jsbsim")
     assert _timeless(summary(first)) == _timeless(summary(second))
 
@@ -92,7 +92,7 @@ def test_a_fault_reaches_the_planner_only_as_silence():
     assert failed and f"vehicle {victim} lost" in failed[0].reason
     again = [a for a in result.attempts if a.target == lost_target and a.engaged]
     assert again and victim not in again[0].vehicles and again[0].assigned_at_s > 20.0
-    assert result.link_stats["ground_declared_inactive"] == 1
+    assert result.link_stats["own"]["ground_declared_inactive"] == 1
 
 
 def test_the_tlog_of_a_run_reads_back(tmp_path):
@@ -175,9 +175,9 @@ def test_loss_does_not_fake_faults_and_commands_get_through():
     engaged, and the commands got through by acknowledgement and retry."""
     result = run(parse_scenario(FOUR, "four"), "kinematic", link="mavlink",
                  link_options={"impair": "loss=0.2"})  # fmt: skip
-    s = result.link_stats
+    s = {**result.link_stats, **result.link_stats["own"]}
     # measured 468 and 1035 lost, 425 retries (2026-12-16, this test; seeded: it repeats)
-    assert s["to_vehicles_lost"] > 230 and s["to_ground_lost"] > 500
+    assert s["to_vehicles_lost"] > 230 and s["to_planner_lost"] > 500
     assert s["ground_declared_inactive"] == 0 and not result.faults
     assert result.all_engaged and not result.disagreements
     assert s["ground_retries"] > 200
@@ -193,7 +193,7 @@ def test_reordered_duplicated_and_jittered_datagrams_never_let_an_old_command_wi
     and the run still engages every target."""
     result = run(parse_scenario(FOUR, "four"), "kinematic", link="mavlink",
                  link_options={"impair": "dup=0.3,reorder=0.3,jitter=0.05"})  # fmt: skip
-    s = result.link_stats
+    s = {**result.link_stats, **result.link_stats["own"]}
     # measured 783 and 715 (2026-12-16, this test; seeded)
     assert s["to_vehicles_duplicated"] > 350 and s["to_vehicles_reordered"] > 350
     assert result.all_engaged and s["ground_declared_inactive"] == 0
@@ -218,7 +218,7 @@ def test_a_vehicle_whose_link_is_cut_for_ten_seconds_is_replanned_around_and_tak
     assert after and after[0].time_s - 30.0 <= 0.1
     assert any(1 in vs for _, vs, _ in after[0].assignments) or 1 in dict(after[0].loiter)
     assert result.all_engaged
-    assert result.link_stats["ground_declared_inactive"] == 1
+    assert result.link_stats["own"]["ground_declared_inactive"] == 1
 
 
 def _engaged_all_engageable(result, scenario) -> tuple[float, float]:
@@ -252,7 +252,7 @@ def test_example1_on_jsbsim_over_a_lossy_link_with_an_outage():
     result = run(scenario, "jsbsim",
                  link_options={"impair": "loss=0.2", "outages": {1: (60.0, 70.0)}})  # fmt: skip
     spread, miss = _engaged_all_engageable(result, scenario)
-    s = result.link_stats
+    s = result.link_stats["own"]
     print(f"jsbsim example1, 20 % loss and a 10 s outage: worst spread {spread:.4f} s, worst miss "
           f"{miss:.1f} m, {s['ground_retries']} retries")  # fmt: skip
     assert spread <= 0.06  # measured 0.0303 s (2026-12-16, this test with -s; seeded loss)

@@ -130,7 +130,7 @@ def test_sitl_run_has_documented_link_settings_and_no_link_options(sitl_run, tmp
     path.write_text(PAIR)
     r = sitl_run(path, link="mavlink", latency_s=0.1, impair="dup=0.2", jitter=True, seed=4)
     assert r.all_engaged and r.summary["link"] == "mavlink"
-    assert r.summary["link_stats"]["to_ground_duplicated"] > 0  # the impairment took effect
+    assert r.summary["link_stats"]["to_planner_duplicated"] > 0  # the impairment took effect
     assert "delay=0.1" in r.summary["link_stats"]["impair"]  # the latency with it
     moved = r.run.starts[0]
     assert (moved.x_m, moved.y_m) != (0.0, 0.0)  # jittered by the seed

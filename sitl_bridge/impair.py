@@ -1,14 +1,20 @@
-"""What a real link does to datagrams: delay (latency), jitter, loss, duplication, reordering.
+"""What a real link does to what it carries: delay (latency), jitter, loss, duplication,
+reordering. One :class:`Impairment` for both links (it imports nothing of pymavlink):
 
-Applied on the receiving side of each direction of the ``mavlink`` link: every datagram still
-crosses the real socket (so lockstep knows it arrived), then :class:`Impairment` decides when,
-how often, and whether it is handed on. Seeded from the scenario seed (one generator a
-direction), so an impaired run repeats exactly.
+- ``mavlink``: applied on the receiving side of each direction to every datagram, which still
+  crosses the real socket (so lockstep knows it arrived);
+- ``direct``: applied to each vehicle's telemetry sample on its way to the planner side and to
+  each batch of setpoints on its way to the vehicles
+  (:class:`sitl_bridge.link.DirectLink`).
 
-``--impair loss=P,dup=P,reorder=P,delay=S,jitter=S``: each datagram is lost with probability
+Then :class:`Impairment` decides when, how often, and whether an item is handed on, in simulated
+time. Seeded from the scenario seed (one generator a direction: 0 toward the vehicles, 1 toward
+the planner side), so an impaired run repeats exactly.
+
+``--impair loss=P,dup=P,reorder=P,delay=S,jitter=S``: each item is lost with probability
 ``loss``; otherwise handed on after ``delay`` plus a uniform ``0..jitter`` seconds of simulated
 time, a second time (after another ``0..jitter + 0.01`` s) with probability ``dup``, and with
-probability ``reorder`` held back a further 0.02-0.1 s so that later datagrams overtake it.
+probability ``reorder`` held back a further 0.02-0.1 s so that later items overtake it.
 ``--latency-s S`` is ``delay=S``."""
 
 from __future__ import annotations
@@ -60,7 +66,8 @@ class ImpairSpec:
 
 
 class Impairment:
-    """A queue of datagrams due at simulated times."""
+    """A queue of items (datagrams, telemetry samples, setpoint batches) due at simulated
+    times; ``direction``: 0 toward the vehicles, 1 toward the planner side."""
 
     def __init__(self, spec: ImpairSpec, seed: int, direction: int) -> None:
         self.spec = spec
@@ -105,3 +112,15 @@ class Impairment:
 
     def __len__(self) -> int:
         return len(self._queue) + (len(self._fifo) if self._fifo is not None else 0)
+
+
+def impairment_counts(
+    to_vehicles: Impairment | None, to_planner: Impairment | None
+) -> dict[str, int]:
+    """The impairment's counts, each direction (0 without one)."""
+    out = {}
+    for side, imp in (("to_vehicles", to_vehicles), ("to_planner", to_planner)):
+        out[f"{side}_lost"] = 0 if imp is None else imp.lost
+        out[f"{side}_duplicated"] = 0 if imp is None else imp.duplicated
+        out[f"{side}_reordered"] = 0 if imp is None else imp.reordered
+    return out
