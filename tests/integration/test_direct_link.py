@@ -142,6 +142,7 @@ def test_both_links_report_stats_of_one_shape():
     assert st["latency_s"] == 0.05 and st["own"]["ground_acks_accepted"] > 0  # mavlink's
 
 
+@pytest.mark.slow  # 5 s measured (three runs through the CLI)
 def test_run_and_batch_take_latency_and_impairment_on_the_direct_link(tmp_path, capsys):
     path = tmp_path / "pair.yaml"
     path.write_text(PAIR)
@@ -158,6 +159,13 @@ def test_run_and_batch_take_latency_and_impairment_on_the_direct_link(tmp_path, 
     assert main(["run", str(path), "--latency-s", "0.1", "--out", str(out2), "--no-plot"]) == 0
     assert json.loads((out2 / "summary.json").read_text())["link"] == "direct"
     assert "note:" not in capsys.readouterr().err
+    b = tmp_path / "batch"
+    argv = ["batch", str(path), "--link", "direct", "--impair", "dup=0.1", "--workers", "1",
+            "--out", str(b), "--no-plot"]  # fmt: skip
+    assert main(argv) == 0
+    (run_file,) = (b / "runs").glob("pair_seed*_kinematic.json")
+    row = json.loads(run_file.read_text())
+    assert row["link"] == "direct" and row["link_stats"]["to_planner_duplicated"] > 0
     plain = RunSpec(parse_scenario(PAIR, "pair"), "kinematic", "direct")
     delayed = RunSpec(parse_scenario(PAIR, "pair"), "kinematic", "direct", latency_s=0.1)
     lossy = RunSpec(parse_scenario(PAIR, "pair"), "kinematic", "direct", impair="loss=0.05")
