@@ -168,9 +168,10 @@ def run(
     the spec's backend, for tests), or a scenario with the settings, from which a spec is made
     (and validated: :class:`~sitl_bridge.runspec.RunSpecError`). ``backend``: a name, or a
     backend object (tests); ``link``: None for the backend's default (:func:`default_link`);
-    ``link_options`` go to the MAVLink link (``gcs``, ``tlog``, ``impair``, ...); ``realtime``:
-    follow the wall clock at this factor instead of lockstep; ``latency_s``: each way on the
-    MAVLink link (None: :data:`DEFAULT_LATENCY_S` on ``mavlink``, 0 on ``direct``);
+    ``link_options``: ``impair`` (either link) and the MAVLink link's (``gcs``, ``tlog``,
+    ...); ``realtime``: follow the wall clock at this factor instead of lockstep;
+    ``latency_s``: each way, on either link (None: :data:`DEFAULT_LATENCY_S` on ``mavlink``,
+    0 on ``direct``);
     ``charge_compute``: setpoints computed from the telemetry at t take effect at t plus the
     decision's measured wall time, rounded up to whole frames (realistic, not bit-for-bit
     repeatable)."""
