@@ -110,6 +110,7 @@ class PlannerPort:
         self.tasking = tasking
         self.replans = 0
         self._closed = 0  # the strategy's records already handed to the tasking
+        self._view: tuple[Telemetry, ...] = ()  # the telemetry of the last decision
 
     def decide(self, time_s: float) -> PlannerStep:
         """The telemetry at ``time_s`` in, the strategy's step (timed), the hand-off."""
@@ -125,14 +126,16 @@ class PlannerPort:
                         self.tasking.assign(target, vehicles, ev.time_s, arrival_s)
             elif isinstance(ev, Replan):
                 self.replans += 1
-        return PlannerStep(time_s, out.setpoints, compute_s, out.done, tuple(telemetry))
+        self._view = tuple(telemetry)
+        return PlannerStep(time_s, out.setpoints, compute_s, out.done, self._view)
 
     def send(self, setpoints: Sequence[Setpoint], time_s: float) -> None:
         self.end.send(setpoints, time_s)
 
-    def heard(self, time_s: float) -> set[int]:
-        """Liveness: the vehicles the planner side hears now (active in its telemetry)."""
-        return {tm.vehicle for tm in self.end.telemetry(time_s) if tm.active}
+    def heard(self) -> set[int]:
+        """Liveness: the vehicles the planner side heard at its last :meth:`decide` (active in
+        its telemetry: the end judges, by silence or at once)."""
+        return {tm.vehicle for tm in self._view if tm.active}
 
     def finish(self, time_s: float) -> None:
         """The run is over: open attempts close as failed, and are handed off."""

@@ -196,6 +196,6 @@ def test_the_planner_port_hands_the_tasking_to_the_referee_and_times_decisions()
     assert step.time_s == 0.0 and step.compute_s > 0.0 and not step.done
     assert {sp.vehicle for sp in step.setpoints} == {1, 2}
     assert [c[:3] for c in referee.calls] == [("assign", 1, (1, 2))]
-    assert port.heard(0.0) == {1, 2}  # liveness: both heard, active
+    assert port.heard() == {1, 2}  # liveness: both heard, active
     port.finish(0.0)
     assert referee.calls[-1] == ("given_up", 1, 0.0, "the run ended before every member arrived")
