@@ -14,6 +14,7 @@ from sitl_bridge.cli import main
 from sitl_bridge.envelope import planning_envelope
 from sitl_bridge.link import STATS_KEYS, DirectLink, make_link
 from sitl_bridge.ports import PlannerPort, build_strategy
+from sitl_bridge.pytest_plugin import fly
 from sitl_bridge.runner import run
 from sitl_bridge.runspec import RunSpec, RunSpecError
 from sitl_bridge.scenario import parse_scenario
@@ -166,6 +167,11 @@ def test_run_and_batch_take_latency_and_impairment_on_the_direct_link(tmp_path, 
     (run_file,) = (b / "runs").glob("pair_seed*_kinematic.json")
     row = json.loads(run_file.read_text())
     assert row["link"] == "direct" and row["link_stats"]["to_planner_duplicated"] > 0
+    # the pytest plugin's runs (sitl_run, or fly without pytest) take them too
+    flown = fly(path, link="direct", latency_s=0.1, impair="reorder=0.2")
+    assert flown.all_engaged and flown.summary["link"] == "direct"
+    assert flown.summary["link_stats"]["latency_s"] == 0.1
+    assert flown.summary["link_stats"]["to_vehicles_reordered"] > 0
     plain = RunSpec(parse_scenario(PAIR, "pair"), "kinematic", "direct")
     delayed = RunSpec(parse_scenario(PAIR, "pair"), "kinematic", "direct", latency_s=0.1)
     lossy = RunSpec(parse_scenario(PAIR, "pair"), "kinematic", "direct", impair="loss=0.05")
