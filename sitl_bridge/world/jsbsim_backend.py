@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -229,6 +229,8 @@ class JSBSimBackend(ScenarioBound):
         self._vehicles: list[_Vehicle] = []
         self._by_id: dict[int, _Vehicle] = {}
         self._frames = 0
+        # airframe -> what its identification file gave (read once: parsing it takes ~40 ms)
+        self._identified: dict[str, dict[str, Any]] = {}
 
     # ------------------------------------------------------------------ capabilities
     @classmethod
@@ -315,9 +317,22 @@ class JSBSimBackend(ScenarioBound):
     def configuration(self, airframe: str) -> tuple[ReferenceModel, float | None]:
         """The reference model and fuel load (per internal tank) a vehicle of ``airframe``
         flies with."""
-        load_identified(airframe)  # checked: AirframeError when it is not usable
-        ref = self.reference if self.reference is not None else load_reference(airframe)
-        fuel = self.fuel_lbs if self.fuel_lbs is not None else load_fuel_lbs(airframe)
+        got = self._identified.get(airframe)
+        if got is None:  # (each file read once a backend: reset and the link both ask)
+            load_identified(airframe)  # checked: AirframeError when it is not usable
+            got = self._identified[airframe] = {}
+        if self.reference is not None:
+            ref = self.reference
+        else:
+            if "reference" not in got:
+                got["reference"] = load_reference(airframe)
+            ref = got["reference"]
+        if self.fuel_lbs is not None:
+            fuel = self.fuel_lbs
+        else:
+            if "fuel_lbs" not in got:
+                got["fuel_lbs"] = load_fuel_lbs(airframe)
+            fuel = got["fuel_lbs"]
         return ref, fuel
 
     def accepted_limits(self, vtype: VehicleType) -> tuple[float, float, float]:
