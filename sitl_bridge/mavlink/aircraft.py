@@ -117,6 +117,8 @@ _PACK = {
     m: fast.packer(m)
     for m in (_HB, _GPI, _ATT, _VFR, _SYS, _GPS, mavlink.MAVLINK_MSG_ID_COMMAND_ACK)
 }
+_PACK_GPI = _PACK[_GPI]
+_I32_MIN, _I32_MAX = -(2**31), 2**31 - 1
 ON_REQUEST = {mavlink.MAVLINK_MSG_ID_HOME_POSITION, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION}
 # what changes a vehicle: only allowed systems may send it (requests to read are anyone's)
 
@@ -181,15 +183,19 @@ class VehicleSystem:
         common = None
         earliest = math.inf
         next_due = self.next_due
+        now = t + 1e-9
         for msgid, interval in self.intervals.items():
             if interval <= 0:
                 continue
             nxt = next_due.get(msgid, 0.0)
-            if t + 1e-9 >= nxt:
-                nxt = next_due[msgid] = max(nxt + interval, t + 0.5 * interval)
-                common = common or self._common(truth)
+            if now >= nxt:
+                later, half = nxt + interval, t + 0.5 * interval
+                nxt = next_due[msgid] = half if half > later else later  # (max: the first)
+                if common is None:
+                    common = self._common(truth)
                 out.append(self.message(msgid, truth, common))
-            earliest = min(earliest, nxt)
+            if nxt < earliest:
+                earliest = nxt
         self._earliest = earliest
         return out
 
@@ -197,11 +203,14 @@ class VehicleSystem:
         # MAVLink's conventions beyond the scenario's area: latitude saturates at +-90,
         # longitude wraps into [-180, 180) (FlatEarth's), every integer field saturates
         lat, lon = self.frame.to_latlon(tr.x_m, tr.y_m)
+        lat_e7, lon_e7 = round(lat * 1e7), round(lon * 1e7)
+        alt_mm = round((self.origin_alt_m + tr.altitude_m) * 1000.0)
         return (
-            round(tr.time_s * 1000.0) & 0xFFFFFFFF, _clamp(round(lat * 1e7), -900_000_000,
-            900_000_000), _clamp(round(lon * 1e7), -1_800_000_000, 1_799_999_999),
-            _i32((self.origin_alt_m + tr.altitude_m) * 1000.0),
-        )  # fmt: skip
+            round(tr.time_s * 1000.0) & 0xFFFFFFFF,
+            -900_000_000 if lat_e7 < -900_000_000 else min(lat_e7, 900_000_000),
+            -1_800_000_000 if lon_e7 < -1_800_000_000 else min(lon_e7, 1_799_999_999),
+            _I32_MIN if alt_mm < _I32_MIN else min(alt_mm, _I32_MAX),
+        )
 
     def message(self, msgid: int, tr: VehicleTruth, common: tuple | None = None) -> bytes:
         """One packed frame of ``msgid`` from this vehicle's state."""
@@ -214,9 +223,15 @@ class VehicleSystem:
             )  # fmt: skip
         if msgid == _GPI:
             yaw_cdeg = round(math.degrees(tr.yaw_rad) % 360.0 * 100.0) % 36000
-            return _PACK[_GPI](
-                mav, ms, lat_e7, lon_e7, alt_amsl_mm, _i32(tr.altitude_m * 1000.0),
-                _cm(tr.v_north_mps), _cm(tr.v_east_mps), _cm(tr.v_down_mps), yaw_cdeg,
+            rel_mm = round(tr.altitude_m * 1000.0)
+            vn, ve, vd = (round(tr.v_north_mps * 100.0), round(tr.v_east_mps * 100.0),
+                          round(tr.v_down_mps * 100.0))  # fmt: skip
+            return _PACK_GPI(
+                mav, ms, lat_e7, lon_e7, alt_amsl_mm,
+                _I32_MIN if rel_mm < _I32_MIN else min(rel_mm, _I32_MAX),
+                -32768 if vn < -32768 else min(vn, 32767),
+                -32768 if ve < -32768 else min(ve, 32767),
+                -32768 if vd < -32768 else min(vd, 32767), yaw_cdeg,
             )  # fmt: skip
         if msgid == _ATT:
             return _PACK[_ATT](
@@ -289,14 +304,14 @@ class VehicleSystem:
     def handle(self, msg: Any, truth: VehicleTruth) -> list[Any]:
         """One message addressed to this vehicle (or broadcast); returns the replies."""
         kind = msg.get_type()
+        if kind == "COMMAND_INT":  # (the planners' guided commands: the usual case)
+            p = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y),
+                 msg.z)  # fmt: skip
+            return self._command(msg.command, p, msg.frame, msg, truth)
         if kind == "COMMAND_LONG":
             p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
                  msg.param7)  # fmt: skip
             return self._command(msg.command, p, None, msg, truth)
-        if kind == "COMMAND_INT":
-            p = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y),
-                 msg.z)  # fmt: skip
-            return self._command(msg.command, p, msg.frame, msg, truth)
         if kind == "SET_MODE":
             result = self._set_mode(msg.custom_mode, truth)
             return [self._ack(mavlink.MAV_CMD_DO_SET_MODE, result, msg)]
@@ -329,10 +344,14 @@ class VehicleSystem:
 
     def _ack(self, command: int, result: int, msg: Any) -> Any:
         st = self.stats
-        st.accepted += result == ACCEPTED
-        st.denied += result == DENIED
-        st.unsupported += result == UNSUPPORTED
-        st.failed += result == FAILED
+        if result == ACCEPTED:
+            st.accepted += 1
+        elif result == DENIED:
+            st.denied += 1
+        elif result == UNSUPPORTED:
+            st.unsupported += 1
+        elif result == FAILED:
+            st.failed += 1
         return _PACK[mavlink.MAVLINK_MSG_ID_COMMAND_ACK](
             self.mav, command, result, 0, 0,
             msg.get_srcSystem(), msg.get_srcComponent(),

@@ -45,6 +45,7 @@ class _Def:
 
 
 _DEFS: dict[int, _Def] = {}
+DEFS = _DEFS  # msgid -> definition, of the messages looked up so far (hot paths read it)
 _HEAD = struct.Struct("<BBBBBBHB")  # a MAVLink 2 header after its 0xFD
 _CRC = struct.Struct("<H")
 
@@ -88,24 +89,33 @@ def float_fields(msgid: int) -> tuple[int, ...]:
 
 
 def packer(msgid: int) -> Callable[..., bytes]:
-    """:func:`pack` for one message, with its definition bound (the hot paths' version)."""
+    """:func:`pack` for one message, with its definition bound (the hot paths' version): a
+    function of ``mav`` and the message's fields (a wrong number of them is a TypeError),
+    written for the message so that its fields go to ``struct`` in wire order without a
+    tuple in between."""
     d = _definition(msgid)
     if d is None:
         raise ValueError(f"message {msgid} has array fields: not on the fast path")
-    n, wire, body_pack, extra = len(d.orders), d.wire, d.body.pack, d.crc_extra
-    head_pack, crc_pack, lo, hi = _HEAD.pack, _CRC.pack, msgid & 0xFFFF, msgid >> 16
-
-    def pack_one(mav: Any, *values: float) -> bytes:
-        if len(values) != n:
-            raise ValueError(f"message {msgid} has {n} fields, got {len(values)}")
-        payload = body_pack(*wire(values)).rstrip(b"\x00") or b"\x00"
-        seq = mav.seq
-        mav.seq = (seq + 1) & 0xFF
-        body = head_pack(len(payload), 0, 0, seq, mav.srcSystem, mav.srcComponent, lo, hi)
-        body += payload
-        return b"\xfd" + body + crc_pack(mcrf4xx(body + extra))
-
-    return pack_one
+    n = len(d.orders)
+    inverse = [0] * n
+    for i, pos in enumerate(d.orders):
+        inverse[pos] = i
+    args = ", ".join(f"a{i}" for i in range(n))
+    wire = ", ".join(f"a{inverse[k]}" for k in range(n))
+    src = (
+        f"def pack_{d.name.lower()}(mav, {args}):\n"
+        f"    payload = body_pack({wire}).rstrip(ZERO) or ZERO\n"
+        "    seq = mav.seq\n"
+        "    mav.seq = (seq + 1) & 0xFF\n"
+        "    body = head_pack(len(payload), 0, 0, seq, mav.srcSystem, mav.srcComponent,"
+        f" {msgid & 0xFFFF}, {msgid >> 16}) + payload\n"
+        "    return MAGIC + body + crc_pack(mcrf4xx(body + extra))\n"
+    )
+    scope = {"body_pack": d.body.pack, "head_pack": _HEAD.pack, "crc_pack": _CRC.pack,
+             "mcrf4xx": mcrf4xx, "extra": d.crc_extra, "ZERO": b"\x00",
+             "MAGIC": b"\xfd"}  # fmt: skip
+    exec(src, scope)  # (only names and numbers of pymavlink's own dialect go into it)
+    return scope[f"pack_{d.name.lower()}"]
 
 
 def pack(mav: Any, msgid: int, *values: float) -> bytes:

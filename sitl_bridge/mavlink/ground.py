@@ -21,6 +21,7 @@
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from operator import itemgetter
@@ -40,7 +41,6 @@ from sitl_bridge.mavlink.codec import (
     mavlink,
     new_mav,
     open_endpoint,
-    split_frames,
 )
 from sitl_bridge.mavlink.impair import Impairment
 from sitl_bridge.mavlink.signing import Signing
@@ -92,6 +92,7 @@ _P_VX = _P["vx"]
 _P_VY = _P["vy"]
 _V_AIRSPEED = _V["airspeed"]
 _PACK_COMMAND_INT = fast.packer(mavlink.MAVLINK_MSG_ID_COMMAND_INT)
+_HEAD = struct.Struct("<BBBBBBHB").unpack_from  # a MAVLink 2 header after its 0xFD
 
 
 @dataclass
@@ -224,20 +225,54 @@ class GroundStation:
 
     def _datagram(self, data: bytes, ep: Endpoint, addr: Address, now_s: float) -> None:
         self.frames_heard += 1
-        frames = split_frames(data) if self.signing is None else self.signing.accepted_frames(data)
-        for frame in frames:
-            if (len(frame) >= 10 and frame[0] == 0xFD  # what is not wanted is not decoded
-                    and frame[7] | (frame[8] << 8) | (frame[9] << 16) not in _WANTED):  # fmt: skip
+        if self.signing is not None:
+            frames = self.signing.accepted_frames(data)
+            data = b"".join(frames)
+            if not frames:
+                return
+        # the frames read in place (split_frames' framing, fast.decode's checks): what is not
+        # wanted is not decoded; a corrupt wanted frame is counted
+        types, message, defs, crc16, head = (
+            self.types,
+            self._message,
+            fast.DEFS,
+            fast.mcrf4xx,
+            _HEAD,
+        )
+        i, n = 0, len(data)
+        while i + 2 <= n:
+            magic = data[i]
+            if magic == 0xFE:  # MAVLink 1: nothing the planner side reads
+                i += 8 + data[i + 1]
+                if i > n:
+                    break
                 continue
-            got = fast.decode(frame)
-            if got is None:
-                if frame[:1] == b"\xfd" and len(frame) >= 10:
-                    msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16)
-                    self.stats.bad_datagrams += msgid in _WANTED
+            if magic != 0xFD or i + 10 > n:  # (a frame is at least 12 bytes)
+                break
+            plen, incompat, _, _, sysid, compid, lo, hi = head(data, i + 1)
+            at, i = i, i + 12 + plen + (13 if incompat & 0x01 else 0)
+            if i > n:
+                break
+            msgid = lo | (hi << 16)
+            if msgid not in _WANTED:
                 continue
-            msgid, sysid, compid, f = got
-            if msgid in _WANTED and sysid in self.types and compid == 1:
-                self._message(msgid, sysid, f, ep, addr, now_s)
+            d = defs[msgid]
+            end = at + 10 + plen
+            body = d.body
+            crc = data[end] | (data[end + 1] << 8)
+            if (
+                incompat & ~0x01
+                or plen > body.size
+                or crc16(data[at + 1 : end] + d.crc_extra) != crc
+            ):
+                self.stats.bad_datagrams += 1
+                continue
+            if plen < body.size:
+                f = body.unpack(data[at + 10 : end] + bytes(body.size - plen))
+            else:
+                f = body.unpack_from(data, at + 10)
+            if sysid in types and compid == 1:
+                message(msgid, sysid, f, ep, addr, now_s)
 
     def _message(self, msgid: int, vid: int, f: tuple, ep: Endpoint, addr: Address, now: float):
         v = self.views.get(vid)
@@ -372,28 +407,29 @@ class GroundStation:
     def command(self, setpoints: Sequence[Setpoint], now_s: float) -> None:
         """Send what changed (or is due for a refresh or a retry) for each setpoint."""
         views, isfinite, limit = self.views, math.isfinite, self.timeout_s + 1e-9
+        due, encode = self._due, self._encode
         for sp in setpoints:
-            v = views.get(sp.vehicle)
+            vid = sp.vehicle
+            v = views.get(vid)
             if v is None or now_s - v.heard_s > limit or v.mode != MODE_GUIDED:
                 continue  # (not alive, or not the planners')
-            vt = self.types[sp.vehicle]
-            heading = sp.heading_deg % 360.0
+            vt = self.types[vid]
+            heading_deg, speed_mps, altitude_m = sp.heading_deg, sp.speed_mps, sp.altitude_m
+            heading = heading_deg % 360.0
             if heading >= 359.995:
                 heading = 0.0
-            if not (isfinite(sp.heading_deg) and isfinite(sp.speed_mps)
-                    and isfinite(sp.altitude_m)):  # fmt: skip
+            if not (isfinite(heading_deg) and isfinite(speed_mps) and isfinite(altitude_m)):
                 continue  # never send nonsense
-            speed = clamp_speed(sp.speed_mps, vt)  # the one clamp of both links
+            speed = clamp_speed(speed_mps, vt)  # the one clamp of both links
             msgs = []
-            for cmd, value, band in (
-                (CMD_HEADING, heading, HEADING_DEADBAND_DEG),
-                (CMD_SPEED, speed, SPEED_DEADBAND_MPS),
-                (CMD_ALTITUDE, sp.altitude_m, ALTITUDE_DEADBAND_M),
-            ):
-                if self._due(v, cmd, value, band, now_s):
-                    msgs.append(self._encode(sp.vehicle, cmd, value, speed, vt))
+            if due(v, CMD_HEADING, heading, HEADING_DEADBAND_DEG, now_s):
+                msgs.append(encode(vid, CMD_HEADING, heading, speed, vt))
+            if due(v, CMD_SPEED, speed, SPEED_DEADBAND_MPS, now_s):
+                msgs.append(encode(vid, CMD_SPEED, speed, speed, vt))
+            if due(v, CMD_ALTITUDE, altitude_m, ALTITUDE_DEADBAND_M, now_s):
+                msgs.append(encode(vid, CMD_ALTITUDE, altitude_m, speed, vt))
             if msgs:
-                data = b"".join(msgs)
+                data = msgs[0] if len(msgs) == 1 else b"".join(msgs)
                 if self.signing is not None:
                     data = self.signing.sign(data)
                 v.endpoint.send(data, v.address)
@@ -404,11 +440,12 @@ class GroundStation:
         if last is None:
             v.commands[cmd] = _Command(value, now)
             return True
-        delta = abs(value - last.value)
         if cmd == CMD_HEADING:
             delta = abs((value - last.value + 180.0) % 360.0 - 180.0)
-        if delta > band:
-            v.commands[cmd] = _Command(value, now)
+        else:
+            delta = abs(value - last.value)
+        if delta > band:  # a new value (the record is this command's, kept in place)
+            last.value, last.sent_s, last.acked = value, now, False
             return True
         if not last.acked and now - last.sent_s >= self.retry_s - 1e-9:
             self.stats.retries += 1

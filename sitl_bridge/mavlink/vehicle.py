@@ -173,10 +173,10 @@ class VehicleServer:
         """``msgs``: packed frames or pymavlink messages, sent as one datagram."""
         if not msgs or not endpoints:
             return
-        mav = self.systems[vid].mav
         try:  # (packed frames, the usual case)
-            data = b"".join(msgs)
+            data = msgs[0] if len(msgs) == 1 and type(msgs[0]) is bytes else b"".join(msgs)
         except TypeError:
+            mav = self.systems[vid].mav
             data = b"".join(m if isinstance(m, bytes) else m.pack(mav) for m in msgs)
         if self.signing is not None:
             data = self.signing.sign(data)
