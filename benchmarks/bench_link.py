@@ -140,6 +140,15 @@ def timed(cls, name):  # the CPU this thread spends inside the link's methods
 for cls in (DirectLink, MavlinkLink):
     for name in ("to_planner", "telemetry", "send", "to_world"):
         timed(cls, name)
+traffic = {}
+close = MavlinkLink.close
+def close_counted(self, ok=True):  # the run's datagrams and bytes, each way
+    v = list(self.vehicles.endpoints.values())
+    traffic.update(up=[sum(e.tx_datagrams for e in v), sum(e.tx_bytes for e in v)],
+                   down=[sum(e.tx_datagrams for e in self.ground.endpoints),
+                         sum(e.tx_bytes for e in self.ground.endpoints)])
+    return close(self, ok)
+MavlinkLink.close = close_counted
 sc = load_scenario(sys.argv[1])
 run(sc, "kinematic", link="direct")  # warm the solvers and imports
 out = {}
@@ -149,6 +158,7 @@ for link in order:
     t0, c0 = time.perf_counter(), time.thread_time()
     r = run(sc, sys.argv[2], link=link, latency_s=0.0 if link == "mavlink" else None)
     out[link] = [time.perf_counter() - t0, time.thread_time() - c0, r.end_time_s, spent[0]]
+out["traffic"] = traffic
 print(json.dumps(out))
 """
 
@@ -191,7 +201,52 @@ def against(path: str, backend: str, other: str, repeats: int) -> None:
     new_m = statistics.median(r["mavlink"][3] for r in got["new"])
     print(f"  the MAVLink link's own CPU, new / old: {new_m / old_m:.3f} ({old_m:.2f} s -> "
           f"{new_m:.2f} s)")  # fmt: skip
+    traffic = got["new"][-1].get("traffic")
+    if traffic:
+        t = floor(traffic, repeats)
+        print(f"    the kernel's floor for it: {t:.2f} s of thread CPU for the same datagrams, "
+              f"each sendto then recvfrom on loopback ({floor_text(traffic)}) = "
+              f"{100 * t / new_m:.0f} % of the new link's own CPU")  # fmt: skip
     print("  goal: mavlink / direct <= 1.15")
+
+
+def floor_text(traffic: dict) -> str:
+    (nu, bu), (nd, bd) = traffic["up"], traffic["down"]
+    return (f"{nu} vehicle datagrams of {bu / max(nu, 1):.0f} bytes on average, "
+            f"{nd} planner-side ones of {bd / max(nd, 1):.0f}")  # fmt: skip
+
+
+def floor(traffic: dict, repeats: int) -> float:
+    """Thread CPU of the bare socket work of a run's traffic: as many datagrams of the same mean
+    sizes, each way, from 5 vehicle sockets to one planner-side socket and back, each
+    ``sendto`` followed by the ``recvfrom`` that reads it (what lockstep does); median of
+    ``repeats``."""
+    socks = []
+    for _ in range(6):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+        s.bind(("127.0.0.1", 0))
+        s.setblocking(False)
+        socks.append(s)
+    ground, vehicles = socks[0], socks[1:]
+    g_at, v_at = ground.getsockname(), [v.getsockname() for v in vehicles]
+    (nu, bu), (nd, bd) = traffic["up"], traffic["down"]
+    up, down = bytes(round(bu / max(nu, 1))), bytes(round(bd / max(nd, 1)))
+    times = []
+    try:
+        for _ in range(max(repeats, 1)):
+            c0 = time.thread_time()
+            for k in range(nu):
+                vehicles[k % 5].sendto(up, g_at)
+                ground.recvfrom(65535)
+            for k in range(nd):
+                ground.sendto(down, v_at[k % 5])
+                vehicles[k % 5].recvfrom(65535)
+            times.append(time.thread_time() - c0)
+    finally:
+        for s in socks:
+            s.close()
+    return statistics.median(times)
 
 
 def main() -> None:

@@ -92,6 +92,7 @@ class MavlinkLink:
                 self.vehicles.impairment = Impairment(self.impair, world.scenario.seed, 0)
                 self.ground.impairment = Impairment(self.impair, world.scenario.seed, 1)
             self._closed = False
+            self._vehicle_endpoints = list(self.vehicles.endpoints.values())
             # connect: the ground's heartbeat makes it a peer of every vehicle
             self.ground.heartbeat(world.time_s)
             self.to_world()
@@ -143,7 +144,7 @@ class MavlinkLink:
         self.vehicles.publish()
         t = self.world.time_s
         self._sync(
-            list(self.vehicles.endpoints.values()),
+            self._vehicle_endpoints,
             self.ground.endpoints,
             lambda eps, counts: self.ground.poll(t, eps, counts),
         )
@@ -158,9 +159,7 @@ class MavlinkLink:
         self.ground.command(setpoints, time_s)
 
     def to_world(self) -> None:
-        self._sync(
-            self.ground.endpoints, list(self.vehicles.endpoints.values()), self.vehicles.poll
-        )
+        self._sync(self.ground.endpoints, self._vehicle_endpoints, self.vehicles.poll)
         if self.vehicles.gcs or self.impair is not None:  # ground stations' commands, and
             self.vehicles.poll([])  # what the impaired link hands on now
 

@@ -226,10 +226,11 @@ class VehicleServer:
         on the vehicle endpoints given (and the ground-station endpoints); ``counts``: at most
         that many datagrams from each of ``endpoints`` (what lockstep knows it is owed)."""
         truth = {tr.vehicle: tr for tr in self.world.truth()}
+        arrived = self._arrived if self.impairment is not None else self._datagram
         if endpoints is None:
             for vid, ep in self.endpoints.items():
                 for data, addr in ep.receive():
-                    self._arrived(data, addr, ep, truth, vid)
+                    arrived(data, addr, ep, truth, vid)
         else:
             vids = self._vids
             for k, ep in enumerate(endpoints):
@@ -237,7 +238,7 @@ class VehicleServer:
                 if vid is None:  # not a vehicle's (a ground station's is read below)
                     continue
                 for data, addr in ep.receive(None if counts is None else counts[k]):
-                    self._arrived(data, addr, ep, truth, vid)
+                    arrived(data, addr, ep, truth, vid)
         for ep in self.gcs:
             for data, addr in ep.receive():
                 self._arrived(data, addr, ep, truth, None)
