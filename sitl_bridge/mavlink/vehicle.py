@@ -60,6 +60,11 @@ def _messages(data: bytes) -> tuple[list[tuple[Any, bytes]], int]:
     """The messages of a datagram, each with its frame's bytes: the fast path for whole,
     unsigned frames of scalar messages, pymavlink for the rest (and for anything that is not
     cleanly framed)."""
+    n = len(data)
+    if n >= 12 and data[0] == 0xFD and n == 12 + data[1] + (13 if data[2] & 0x01 else 0):
+        m = fast.message(data)  # one whole frame: the usual datagram
+        if m is not None:
+            return [(m, data)], 0
     frames, whole = frames_of(data)
     if not whole:
         msgs, bad = parse_datagram(data)
@@ -199,12 +204,15 @@ class VehicleServer:
             sysm = self.systems[vid]
             ep = self.endpoints[vid]
             addrs = ep.destinations()
+            frames = sysm.due(t, tr)
+            key = (*addrs, *ground_key)
+            streamed = key == self._streamed.get(vid)
+            if streamed and not frames:  # (most steps of a fast lockstep run)
+                continue
             dests = [(ep, a) for a in addrs]
             if ground:
                 dests += ground
-            frames = sysm.due(t, tr)
-            key = (*addrs, *ground_key)
-            if key != self._streamed.get(vid):  # someone new may be among them
+            if not streamed:  # someone new may be among them
                 self._streamed[vid] = key
                 beat = any(f[7] == mavlink.MAVLINK_MSG_ID_HEARTBEAT for f in frames)
                 greeted = self._announced.get(vid, set())
