@@ -10,7 +10,9 @@
    between the tree at DIR (say a checkout of the previous commit) and this one; each warms up
    and then times a direct run and a mavlink run without latency (in alternating order): wall
    and CPU ratios, and the CPU spent inside the links' methods (the link's own work, which the
-   load of a shared machine disturbs far less than the wall time of a whole run).
+   load of a shared machine disturbs far less than the wall time of a whole run), and the
+   kernel's floor for it: the run's datagrams (same count and mean sizes each way) through bare
+   ``sendto``/``recvfrom`` pairs on loopback, in thread CPU.
 
 Run: ``python benchmarks/bench_link.py [--scenario scenarios/example1.yaml] [--backend jsbsim]
 [--repeats 3] [--commands 200] [--against DIR]``."""
