@@ -358,3 +358,22 @@ def test_a_link_outage_is_the_worlds_fault_on_the_direct_link_too():
     assert seen[1.05][1].active and seen[1.05][1].x_m != cut.x_m  # back, where it really is
     assert world.truth()[0].active and not world.faults  # the aircraft flew on
     assert cut_steps >= 9 and link.stats()["setpoints_cut"] == cut_steps
+
+
+@pytest.mark.jsbsim
+def test_the_link_reads_no_airframe_file_the_backend_has_read(monkeypatch):
+    # the link's construction asks the backend what each aircraft accepts; JSBSim's answer
+    # comes from the identification file it read at reset (parsing it again cost ~0.11 s of
+    # every mavlink run, three times the YAML)
+    import sitl_bridge.world.jsbsim_backend as jb
+    from sitl_bridge.mavlink.link import MavlinkLink
+
+    reads: list[str] = []
+    real = jb.load_identified
+    monkeypatch.setattr(jb, "load_identified", lambda config: reads.append(config) or real(config))
+    world = World(parse_scenario(PAIR, "pair"), "jsbsim")
+    at_reset = len(reads)
+    link = MavlinkLink(world)
+    link.close()
+    assert at_reset >= 1
+    assert len(reads) == at_reset
