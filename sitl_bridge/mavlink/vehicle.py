@@ -60,6 +60,11 @@ def _messages(data: bytes) -> tuple[list[tuple[Any, bytes]], int]:
     """The messages of a datagram, each with its frame's bytes: the fast path for whole,
     unsigned frames of scalar messages, pymavlink for the rest (and for anything that is not
     cleanly framed)."""
+    n = len(data)
+    if n >= 12 and data[0] == 0xFD and n == 12 + data[1] + (13 if data[2] & 0x01 else 0):
+        m = fast.message(data)  # one whole frame: the usual datagram
+        if m is not None:
+            return [(m, data)], 0
     frames, whole = frames_of(data)
     if not whole:
         msgs, bad = parse_datagram(data)
@@ -173,10 +178,10 @@ class VehicleServer:
         """``msgs``: packed frames or pymavlink messages, sent as one datagram."""
         if not msgs or not endpoints:
             return
-        mav = self.systems[vid].mav
         try:  # (packed frames, the usual case)
-            data = b"".join(msgs)
+            data = msgs[0] if len(msgs) == 1 and type(msgs[0]) is bytes else b"".join(msgs)
         except TypeError:
+            mav = self.systems[vid].mav
             data = b"".join(m if isinstance(m, bytes) else m.pack(mav) for m in msgs)
         if self.signing is not None:
             data = self.signing.sign(data)
@@ -199,12 +204,15 @@ class VehicleServer:
             sysm = self.systems[vid]
             ep = self.endpoints[vid]
             addrs = ep.destinations()
+            frames = sysm.due(t, tr)
+            key = (*addrs, *ground_key)
+            streamed = key == self._streamed.get(vid)
+            if streamed and not frames:  # (most steps of a fast lockstep run)
+                continue
             dests = [(ep, a) for a in addrs]
             if ground:
                 dests += ground
-            frames = sysm.due(t, tr)
-            key = (*addrs, *ground_key)
-            if key != self._streamed.get(vid):  # someone new may be among them
+            if not streamed:  # someone new may be among them
                 self._streamed[vid] = key
                 beat = any(f[7] == mavlink.MAVLINK_MSG_ID_HEARTBEAT for f in frames)
                 greeted = self._announced.get(vid, set())
@@ -226,10 +234,11 @@ class VehicleServer:
         on the vehicle endpoints given (and the ground-station endpoints); ``counts``: at most
         that many datagrams from each of ``endpoints`` (what lockstep knows it is owed)."""
         truth = {tr.vehicle: tr for tr in self.world.truth()}
+        arrived = self._arrived if self.impairment is not None else self._datagram
         if endpoints is None:
             for vid, ep in self.endpoints.items():
                 for data, addr in ep.receive():
-                    self._arrived(data, addr, ep, truth, vid)
+                    arrived(data, addr, ep, truth, vid)
         else:
             vids = self._vids
             for k, ep in enumerate(endpoints):
@@ -237,7 +246,7 @@ class VehicleServer:
                 if vid is None:  # not a vehicle's (a ground station's is read below)
                     continue
                 for data, addr in ep.receive(None if counts is None else counts[k]):
-                    self._arrived(data, addr, ep, truth, vid)
+                    arrived(data, addr, ep, truth, vid)
         for ep in self.gcs:
             for data, addr in ep.receive():
                 self._arrived(data, addr, ep, truth, None)
