@@ -167,9 +167,10 @@ class MavlinkLink:
         """:data:`sitl_bridge.link.STATS_KEYS`, the keys of every link. Here telemetry samples
         are the GLOBAL_POSITION_INT the ground station took in, setpoints are guided commands
         (COMMAND_INT, sent on a change, a refresh or a retry; delivered: those the vehicles
-        handled), the impairment counts are of datagrams; the vehicle side does not count
-        what a link outage or the impairment dropped of the commands (``setpoints_cut``,
-        ``setpoints_lost`` and ``telemetry_cut`` None: see ``to_vehicles_lost``). ``own``: the
+        handled; cut: commands that arrived during the vehicle's link outage; lost: commands
+        in the datagrams the impairment lost toward the vehicles), ``telemetry_cut`` the steps
+        of a vehicle's telemetry an outage held back, the impairment counts are of datagrams.
+        ``own``: the
         ground station's counters (``ground_*``), the vehicles' (``vehicles_*``) and
         ``tlog_frames``."""
         ground, vehicles = self.ground.counts(), self.vehicles.stats()
@@ -181,10 +182,12 @@ class MavlinkLink:
         return {
             "link": self.name, "latency_s": 0.0 if imp is None else imp.delay,
             "impair": None if imp is None else str(imp),
-            "telemetry_samples": ground["positions"], "telemetry_cut": None,
+            "telemetry_samples": ground["positions"],
+            "telemetry_cut": self.vehicles.telemetry_cut,
             "setpoints_sent": ground["commands_sent"],
             "setpoints_delivered": vehicles["commands"],
-            "setpoints_cut": None, "setpoints_lost": None,
+            "setpoints_cut": self.vehicles.commands_cut,
+            "setpoints_lost": self.vehicles.commands_lost,
             **impairment_counts(self.vehicles.impairment if imp else None,
                                 self.ground.impairment if imp else None),
             "own": own,

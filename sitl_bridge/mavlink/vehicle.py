@@ -142,6 +142,10 @@ class VehicleServer:
         self._streamed: dict[int, tuple[Address, ...]] = {}  # the destinations last published to
         self._vids = {id(ep): vid for vid, ep in self.endpoints.items()}
         self.bad_datagrams = 0
+        # what the link's faults kept from the aircraft: steps of a vehicle's telemetry an
+        # outage held back, commands that arrived during its outage, commands in datagrams the
+        # impairment lost on their way to it (the link's common ``link_stats``)
+        self.telemetry_cut = self.commands_cut = self.commands_lost = 0
         self.tlog_skipped_datagrams = 0  # arrived with something not logged (junk, refused)
         self.tlog_skipped_bytes = 0
         self.impairment: Impairment | None = None  # what the link does to arriving datagrams
@@ -199,7 +203,10 @@ class VehicleServer:
         ground_key = tuple(a for _, a in ground)
         for tr in world.truth():
             vid = tr.vehicle
-            if world.lost(vid) or (outages and self._cut(vid, t)):
+            if world.lost(vid):
+                continue
+            if outages and self._cut(vid, t):
+                self.telemetry_cut += 1
                 continue
             sysm = self.systems[vid]
             ep = self.endpoints[vid]
@@ -255,10 +262,14 @@ class VehicleServer:
                 self._datagram(data, addr, ep, truth, only)
 
     def _arrived(self, data: bytes, addr: Address, ep: Endpoint, truth: dict, only: int | None):
-        if self.impairment is None:
+        imp = self.impairment
+        if imp is None:
             self._datagram(data, addr, ep, truth, only)
-        else:
-            self.impairment.push((data, addr, ep, only), self.world.time_s)
+            return
+        lost = imp.lost
+        imp.push((data, addr, ep, only), self.world.time_s)
+        if imp.lost > lost:  # the commands it carried never reach the aircraft
+            self.commands_lost += sum(_commanding(msg) for msg, _ in _messages(data)[0])
 
     def _datagram(self, data: bytes, addr: Address, ep: Endpoint, truth: dict, only: int | None):
         """One datagram: its messages acted on, and (``tlog``) only what was accepted logged:
@@ -317,7 +328,10 @@ class VehicleServer:
         comp = getattr(msg, "target_component", 0)
         for vid in targets:
             sysm = self.systems.get(vid)
-            if sysm is None or self.world.lost(vid) or self._cut(vid, self.world.time_s):
+            if sysm is None or self.world.lost(vid):
+                continue
+            if self._cut(vid, self.world.time_s):
+                self.commands_cut += _commanding(msg)
                 continue
             if comp not in (0, 1):
                 sysm.stats.ignored += 1

@@ -377,3 +377,54 @@ def test_the_link_reads_no_airframe_file_the_backend_has_read(monkeypatch):
     link.close()
     assert at_reset >= 1
     assert len(reads) == at_reset
+
+
+def _steer_through(link, world, steps: int, dt: float = 0.05) -> dict[float, dict]:
+    """A new heading for vehicle 1 every step; the link's stats after each step, by time (and
+    under ``"cut"`` the steps at which the world had vehicle 1's link cut, under ``"sent_in_cut"``
+    the commands sent at those steps)."""
+    seen: dict = {"cut": 0, "sent_in_cut": 0}
+    for _ in range(steps):
+        t = world.time_s
+        cut = world.link_cut(1, t)
+        sent = link.stats()["setpoints_sent"]
+        link.to_planner()
+        link.telemetry(t)
+        link.send([Setpoint(1, 10.0 * t % 360.0, 130.0, 1000.0)], t)
+        link.to_world()
+        seen[round(t, 2)] = link.stats()
+        seen["cut"] += cut
+        seen["sent_in_cut"] += cut * (seen[round(t, 2)]["setpoints_sent"] - sent)
+        world.advance(dt)
+    return seen
+
+
+def test_the_mavlink_link_counts_what_an_outage_kept_from_the_aircraft():
+    world = World(parse_scenario(PAIR, "pair"), "kinematic", outages={1: (0.5, 1.0)})
+    link = make_link("mavlink", world)
+    try:
+        seen = _steer_through(link, world, 30)
+    finally:
+        link.close()
+    st = seen[1.45]
+    # vehicle 1's telemetry held back at every step of the cut (9 or 10 steps of 0.5-1.0 s, as
+    # floating-point time falls); every command sent in them arrived (lockstep) and was
+    # dropped, and none before or after
+    assert seen["cut"] >= 9 and st["telemetry_cut"] == seen["cut"]
+    assert seen["sent_in_cut"] >= seen["cut"] and st["setpoints_cut"] == seen["sent_in_cut"]
+    assert seen[0.45]["setpoints_cut"] == 0
+    assert st["setpoints_delivered"] + st["setpoints_cut"] == st["setpoints_sent"]
+
+
+def test_the_mavlink_link_counts_the_commands_the_impairment_lost():
+    world = World(parse_scenario(PAIR, "pair"), "kinematic")
+    link = make_link("mavlink", world, impair="loss=0.3")
+    try:
+        st = _steer_through(link, world, 40)[1.95]
+    finally:
+        link.close()
+    # every command was handled or lost on its way (no delay, no duplicates; a datagram may
+    # carry several commands, measured 11 in 9 lost datagrams)
+    assert st["setpoints_lost"] > 0 and st["to_vehicles_lost"] > 0
+    assert st["setpoints_delivered"] + st["setpoints_lost"] == st["setpoints_sent"]
+    assert st["setpoints_cut"] == st["telemetry_cut"] == 0
