@@ -69,6 +69,18 @@ def use_compiler(compiler: Compiler | None) -> None:
         ev.bind(compiler)
 
 
+def _bind(sx_function: ca.Function, compiler: Compiler | None, args, res: np.ndarray):
+    """(compiled?, the function, its buffer, its trigger): ``sx_function`` as ``compiler``
+    compiles it (else itself), evaluated from the arrays ``args`` into ``res`` in place."""
+    fn = compiler(sx_function) if compiler is not None else None
+    function = fn if fn is not None else sx_function
+    buf, trigger = function.buffer()
+    for k, arr in enumerate(args):
+        buf.set_arg(k, memoryview(arr))
+    buf.set_res(0, memoryview(res))
+    return fn is not None, function, buf, trigger
+
+
 class CompiledFunction:
     """A CasADi Function evaluated into preallocated buffers (one input and one output vector,
     floats), by what the installed compiler (:func:`use_compiler`) makes of it, else by
@@ -82,12 +94,10 @@ class CompiledFunction:
         _built.append(self)
 
     def bind(self, compiler: Compiler | None) -> None:
-        fn = compiler(self.sx_function) if compiler is not None else None
-        self.compiled = fn is not None
-        self.function = fn if fn is not None else self.sx_function
-        self._buf, self._trigger = self.function.buffer()
-        self._buf.set_arg(0, memoryview(self._arg))
-        self._buf.set_res(0, memoryview(self._res))
+        """Evaluate by the compiled function if ``compiler`` gives one, else by the SX one."""
+        self.compiled, self.function, self._buf, self._trigger = _bind(
+            self.sx_function, compiler, (self._arg,), self._res
+        )
 
     @property
     def arg(self) -> np.ndarray:
@@ -148,22 +158,13 @@ class _Evaluator:
         self.bind(None)
 
     def bind(self, compiler: Compiler | None) -> None:
-        """Evaluate by the compiled function if ``compiler`` gives one, else by the SX one."""
-        fn = compiler(self.sx_function) if compiler is not None else None
-        self.compiled = fn is not None
-        self.function = fn if fn is not None else self.sx_function
-        self._buf, self._trigger = self.function.buffer()
-        self._buf.set_arg(0, memoryview(self._z))
-        self._buf.set_arg(1, memoryview(self._p))
-        self._buf.set_arg(2, memoryview(self._lam))
-        self._buf.set_res(0, memoryview(self._res))
-        sfn = compiler(self.step_sx_function) if compiler is not None else None
-        self.step_compiled = sfn is not None
-        self.step_function = sfn if sfn is not None else self.step_sx_function
-        self._sbuf, self._strigger = self.step_function.buffer()
-        for k, arr in enumerate((self._z, self._p, self._lam, self._act)):
-            self._sbuf.set_arg(k, memoryview(arr))
-        self._sbuf.set_res(0, memoryview(self._sres))
+        """Evaluate by the compiled functions if ``compiler`` gives them, else by the SX ones."""
+        self.compiled, self.function, self._buf, self._trigger = _bind(
+            self.sx_function, compiler, (self._z, self._p, self._lam), self._res
+        )
+        self.step_compiled, self.step_function, self._sbuf, self._strigger = _bind(
+            self.step_sx_function, compiler, (self._z, self._p, self._lam, self._act), self._sres
+        )
 
     def __call__(self, z: np.ndarray, p: np.ndarray, lam: np.ndarray):
         """(gf, c, J (nc x nz), Hessian of the Lagrangian, f) at z for parameters p and
@@ -337,37 +338,53 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
     lam = np.zeros(nc)
     if not FAST_STEPS:
         return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, 0, 0, NEWTON_ITERS, True)
-    out = ev.step(z, p, lam, rate_act, q_act, s_act, 1.0)
-    if out is None:
+    # the iterate lives in the step function's own input buffers (z, lam, the active set),
+    # updated in place, and its output is read in place: no copies, no conversions per step
+    # (measured: a step's Python fell from about 40 us to 20 us around 5 us of C)
+    zb, lb, act, res = ev._z, ev._lam, ev._act, ev._sres
+    zb[:] = z
+    ev._p[:] = p
+    lb[:] = 0.0
+    _set_active(act, n, rate_act, q_act, s_act)
+    act[3 * n], act[3 * n + 1] = 1.0, 0.0
+    trigger = ev._strigger
+    trigger()
+    if not math.isfinite(res.sum()):
         return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, 0, 0, NEWTON_ITERS, True)
-    lam = out[7]  # least-squares multipliers, so the first Hessian is sensible
-    fval = out[2]
+    nz = ev.nz
+    k_lam = 4 + nz
+    k_stat = k_lam + nc
+    k_lsq = k_stat + nz
+    dz, lam_sol, stat = res[4:k_lam], res[k_lam:k_stat], res[k_stat:k_lsq]
+    lb[:] = res[k_lsq:]  # least-squares multipliers, so the first Hessian is sensible
+    fval = float(res[2])
     releases, since = 0, 0  # iterations since the start or the last release
     for it in range(NEWTON_ITERS):
         since += 1
-        out = ev.step(z, p, lam, rate_act, q_act, s_act, max(rho0 * RHO_DECAY ** (since - 1), 1e-9))
-        if out is None:
-            return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, releases, since - 1,
-                              NEWTON_ITERS - it)  # fmt: skip
-        red, cmax, fval, lam_max, dz, lam_sol, stat, _ = out
+        act[3 * n] = max(rho0 * RHO_DECAY ** (since - 1), 1e-9)
+        trigger()
+        if not math.isfinite(res.sum()):
+            return _newton_py(ev, zb.copy(), p, lb.copy(), rate_act, q_act, s_act, rho0,
+                              releases, since - 1, NEWTON_ITERS - it)  # fmt: skip
+        red, cmax, fval, lam_max = res[:4].tolist()
         if not lam_max < 1e12:  # diverging multipliers
-            return z, fval, False
+            return zb.copy(), fval, False
         if red < STAT_TOL and cmax < FEAS_TOL:
             wrong = _wrong_sign(stat, n, rate_act, q_act, s_act)
             if wrong is None:  # the second-order check (and a saddle's way out) by numpy
-                return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, releases,
-                                  since - 1, NEWTON_ITERS - it)  # fmt: skip
+                return _newton_py(ev, zb.copy(), p, lb.copy(), rate_act, q_act, s_act, rho0,
+                                  releases, since - 1, NEWTON_ITERS - it)  # fmt: skip
             if releases >= MAX_RELEASES:
-                return z, fval, False
+                return zb.copy(), fval, False
             releases += 1
             _release(wrong, rate_act, q_act, s_act)
+            _set_active(act, n, rate_act, q_act, s_act)
             since = RELEASE_SINCE  # a release: shorter steps again
             continue
-        alpha, block = _step_length(z, dz, n, rate_act, q_act, s_act)
-        alpha = min(alpha, 0.5 / max(np.abs(dz).max(initial=0.0), 1e-300))  # damp long steps
+        alpha, block = _step_length(zb, dz, n, rate_act, q_act, s_act, damp=True)
         if alpha < 1e-12 and block is None:
-            return z, fval, False
-        lam = lam + alpha * (lam_sol - lam)
+            return zb.copy(), fval, False
+        lb += alpha * (lam_sol - lb)
         if block is not None:  # the bound that stopped the step becomes active
             kind, j, val = block
             if kind == "q":
@@ -376,10 +393,18 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
                 rate_act[j] = val
             else:  # a piece shrinks to MIN_S: its duration's lower bound is active
                 s_act[j] = True
+            _set_active(act, n, rate_act, q_act, s_act)
         if alpha > 0.0 or block is not None:
-            z = z + alpha * dz
-            _project(z, n, rate_act, q_act, s_act)
-    return z, fval, False
+            zb += alpha * dz
+            _project(zb, n, rate_act, q_act, s_act)
+    return zb.copy(), fval, False
+
+
+def _set_active(act: np.ndarray, n: int, rate_act, q_act, s_act) -> None:
+    """The active bounds into the step function's input (:meth:`_Evaluator.step`'s layout)."""
+    act[:n] = rate_act
+    act[n : 2 * n] = q_act
+    act[2 * n : 3 * n] = s_act
 
 
 FAST_STEPS = True  # Newton's steps by the compiled step function (False: numpy throughout)
@@ -484,9 +509,11 @@ def _newton_py(ev: _Evaluator, z, p, lam, rate_act, q_act, s_act, rho0: float, r
     return z, fval, False
 
 
-def _step_length(z, dz, n, rate_act, q_act, s_act):
+def _step_length(z, dz, n, rate_act, q_act, s_act, damp: bool = False):
     """Largest step in [0, 1] keeping the inactive bounds, and the bound that blocks it:
-    ('q', piece, 0 or 1), ('rate', piece, -1 or +1) or ('s', piece, 0)."""
+    ('q', piece, 0 or 1), ('rate', piece, -1 or +1) or ('s', piece, 0). With ``damp``, the
+    step is then also cut to at most 0.5 / max|dz| (long steps damped; the blocking bound
+    stays the one found)."""
     alpha, block = 1.0, None
     zl, dl = z.tolist(), dz.tolist()
     for j in range(n):
@@ -509,6 +536,8 @@ def _step_length(z, dz, n, rate_act, q_act, s_act):
             a = (s - MIN_S) / -ds
             if a < alpha:
                 alpha, block = max(a, 0.0), ("s", j, 0.0)
+    if damp:
+        alpha = min(alpha, 0.5 / max(max(map(abs, dl), default=0.0), 1e-300))
     return alpha, block
 
 
