@@ -386,6 +386,52 @@ NEAR_MIN_FACTOR = 1.05  # below this times the minimum time, the bang start goes
 STRETCH_FIRST_FACTOR = 1.01  # below this, the stretched minimum-time plan goes first
 
 
+UNREACHABLE_MSG = (
+    "no path ends at the target at time_s: every path of the length the speeds allow ends "
+    "farther away, even the tightest turn (Schur's bound)"
+)
+UNREACHABLE_SAMPLES = 48
+
+
+def unreachable_at(state: State, target: tuple[float, float], vt: VehicleType, T: float) -> bool:
+    """Whether no admissible path ends at ``target`` exactly T after ``state`` (a proof, never a
+    guess): a path's curvature is at most w / v and its length L in [L_lo, L_hi] (the speed
+    command held at v_min or v_max). By Schur's comparison theorem a curve whose curvature is
+    at most that of a convex arc of the same length, point by point of arc length, has a chord
+    at least the arc's. Two such arcs: the circle of radius v_min / w (convex for a turn up to
+    2 pi), and the full-rate turn at the command v_min (its speed at each arc length is the
+    lowest any path has there; used up to a turn of pi). A target nearer than the smaller
+    chord of either arc over [L_lo, L_hi] cannot be reached at T: measured on Problem 2's
+    whole-range cases, the target 300-900 m ahead with T between the minimum time and a loop
+    (the NLP alone reports those infeasible too)."""
+    w, vmin, vmax, a = vt.turn_rate_max_rps, vt.v_min_mps, vt.v_max_mps, vt.alpha_v
+    v0 = state.speed_mps
+    if not (w > 0.0 and vmin > 0.0 and vmin <= v0 <= vmax and T > 0.0):
+        return False
+    d = math.hypot(target[0] - state.x_m, target[1] - state.y_m)
+
+    def length(v_bar: float, t):
+        return v_bar * t + (v0 - v_bar) * (1.0 - np.exp(-a * t)) / a
+
+    l_lo, l_hi = float(length(vmin, T)), float(length(vmax, T))
+    r = vmin / w
+    bound = 0.0
+    if l_hi <= TWO_PI * r:  # the circle's chord, concave in L: its least at an end
+        bound = 2.0 * r * min(math.sin(l_lo / (2.0 * r)), math.sin(l_hi / (2.0 * r)))
+    if d >= bound:
+        # the full-rate turn at v_min from the present speed: at the times where its arc
+        # length spans [L_lo, L_hi] (from T on), its chord, less the arc length between
+        # samples (a chord moves no faster than the arc length)
+        t_hi = T + (l_hi - l_lo) / vmin  # its speed is at least v_min: L_hi is reached by then
+        if w * t_hi > math.pi:
+            return False
+        t = np.linspace(T, t_hi, UNREACHABLE_SAMPLES)
+        x, y, _, _ = propagate_piece(0.0, 0.0, 0.0, v0, w, vmin, t, a)
+        gap = v0 * (t[1] - t[0]) if len(t) > 1 else 0.0
+        bound = max(bound, float(np.hypot(x, y).min()) - gap)
+    return d < bound * (1.0 - 1e-9)
+
+
 def _newton(
     z0: np.ndarray, params: np.ndarray, rho0: float | None = None, failed: list | None = None
 ):
@@ -556,6 +602,8 @@ def _solve_one(
             t, plan, "min-time",
             "time_s is the minimum time: the minimum-time plan",
         )  # fmt: skip
+    if use_fast and unreachable_at(t.state, t.target, t.vtype, t.time_s):
+        return Solution(2, "failed", "default", None, None, message=UNREACHABLE_MSG)
     slow = _slow_pieces(t.state, t.target, t.vtype, t.time_s, mt.plan, orbit=False)
     # where even v_min is too fast (no slow-down start), the path must be lengthened: arcs
     arcs = _arc_starts(t, mt.plan) if use_fast and slow is None else []

@@ -360,3 +360,36 @@ def test_problem2_decision_fast_path_over_the_whole_range_lands_on_the_target_at
     # largest distance of a finely integrated end from the target 0.00095 m
     assert settled >= 240 - 2 * 8
     assert worst <= 0.002
+
+
+def test_unreachable_at_never_refuses_a_point_a_plan_reaches():
+    """Issue 16: the proof that no path ends at a target at T (Schur's bound) is sound: the end
+    points of 4000 seeded admissible plans (random full-rate, partial and straight pieces at
+    random speed commands, close to the tightest turns, durations summing to T), each posed as
+    the target at its T, are never called unreachable; and it does refuse targets nearer than
+    the tightest turn's chord."""
+    from planners.model import TYPE2
+    from planners.problem2 import unreachable_at
+
+    rng = np.random.default_rng(1617)
+    refused = 0
+    for k in range(4000):
+        vt = (TYPE1, TYPE2)[k % 2]
+        w = vt.turn_rate_max_rps
+        state = State(0.0, 0.0, rng.uniform(-math.pi, math.pi), rng.uniform(121.0, 148.0))
+        T = float(rng.uniform(1.0, 30.0))
+        taus = rng.dirichlet(np.ones(4)) * T
+        x, y, th, v = state.x_m, state.y_m, state.theta_rad, state.speed_mps
+        for tau in taus:  # most pieces at the full rate (the tightest paths), some slower
+            om = rng.choice([-w, w]) * (1.0 if rng.random() < 0.7 else rng.uniform(0.0, 1.0))
+            vb = vt.v_min_mps if rng.random() < 0.6 else rng.uniform(vt.v_min_mps, vt.v_max_mps)
+            x, y, th, v = (float(c) for c in propagate_piece(x, y, th, v, om, vb, tau, vt.alpha_v))
+        assert not unreachable_at(state, (x, y), vt, T), (k, state, T)
+        # the same T with the target pulled halfway back toward the start: often unreachable
+        refused += unreachable_at(state, (0.5 * x, 0.5 * y), vt, T)
+    # measured: 1418 of the 4000 pulled-back targets refused (and no reached end of 100,000
+    # more plans of 1-6 pieces, mostly full-rate turns at v_min, was refused)
+    assert refused >= 700
+    ahead = State(0.0, 0.0, 0.0, 121.0)
+    assert unreachable_at(ahead, (450.0, 0.0), TYPE1, 5.0)  # 605+ m of path, chord >= 540 m
+    assert not unreachable_at(ahead, (450.0, 0.0), TYPE1, 30.0)  # time for a loop: no proof
