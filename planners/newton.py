@@ -287,22 +287,26 @@ def newton_kkt(
 def _free_basis(n: int, rate_act, q_act, s_act) -> np.ndarray:
     """Columns spanning the moves that keep the active bounds: z = z_active + E y. A piece's
     heading change at its bound moves with its duration (d = rate_act s); a speed command at a
-    bound and a duration at its lower bound are fixed."""
-    cols = []
+    bound and a duration at its lower bound are fixed. (The columns have disjoint supports:
+    orthogonal, of norm 1, or sqrt 2 where a heading change moves with its duration.)"""
+    cols: list[tuple[int, int, float]] = []  # (row, second row or -1, its entry)
     for j in range(n):
         if not s_act[j]:
             if rate_act[j] != 0:
-                e = np.zeros(3 * n)
-                e[j], e[2 * n + j] = rate_act[j], 1.0
-                cols.append(e)
+                cols.append((2 * n + j, j, rate_act[j]))
             else:
-                cols.append(_unit(3 * n, j))
-                cols.append(_unit(3 * n, 2 * n + j))
+                cols.append((j, -1, 0.0))
+                cols.append((2 * n + j, -1, 0.0))
         elif rate_act[j] == 0:
-            cols.append(_unit(3 * n, j))
+            cols.append((j, -1, 0.0))
         if q_act[j] < 0:
-            cols.append(_unit(3 * n, n + j))
-    return np.array(cols).T if cols else np.zeros((3 * n, 0))
+            cols.append((n + j, -1, 0.0))
+    basis = np.zeros((3 * n, len(cols)))
+    for k, (row, row2, val) in enumerate(cols):
+        basis[row, k] = 1.0
+        if row2 >= 0:
+            basis[row2, k] = val
+    return basis
 
 
 def _unit(size: int, j: int) -> np.ndarray:
@@ -601,14 +605,19 @@ def descent_direction(hess, jr, basis) -> np.ndarray | None:
     """None if the Hessian of the Lagrangian is positive semi-definite on the moves that keep
     the constraints and the active bounds (the second-order necessary condition; flat
     directions are pieces that can trade time with identical controls); otherwise the move
-    (in z, max-norm 1) of its most negative curvature."""
+    (in z, max-norm 1) of its most negative curvature. ``basis``'s columns must be orthogonal
+    (as :func:`_free_basis` makes them)."""
     if basis.shape[1] == 0:
         return None
-    null = _null_space(jr)
+    # orthonormal coordinates of the moves themselves, so the tolerance is in z's metric: the
+    # basis's columns are orthogonal (:func:`_free_basis`), so scaled to unit length they are
+    # orthonormal, and so are they times an orthonormal null space of the scaled Jacobian
+    norms = np.sqrt((basis * basis).sum(axis=0))
+    unit = basis / norms
+    null = _null_space(jr / norms)
     if null.shape[1] == 0:
         return None
-    # orthonormal coordinates of the moves themselves, so the tolerance is in z's metric
-    q, _ = np.linalg.qr(basis @ null)
+    q = unit @ null
     red = q.T @ hess @ q
     scale = max(1.0, np.abs(red).max())
     vals, vecs = np.linalg.eigh(0.5 * (red + red.T))

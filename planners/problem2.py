@@ -346,29 +346,41 @@ def _solve_arc(
     z[2 * N_PIECES + k0 :] = s_arc
     if k0:
         z[0], z[2 * N_PIECES] = sign * t_turn / T_SCALE_S, t_turn / T_SCALE_S
-    u = np.array([a0, 0.0])
-    lam = np.zeros(ev.nc)
+    # the KKT function's own buffers, read in place (the constraints' rows 0-1 and their
+    # Jacobian's columns of the arc's heading changes: J is stored column by column)
+    zb, res = ev._z, ev._res
+    zb[:] = z
+    ev._p[:] = params
+    ev._lam[:] = 0.0
+    nz, nc = ev.nz, ev.nc
+    k_jac = nz + nc
+    j0 = slice(k_jac + k0 * nc, k_jac + N_PIECES * nc, nc)
+    j1 = slice(k_jac + k0 * nc + 1, k_jac + N_PIECES * nc + 1, nc)
+    u0, u1 = float(a0), 0.0
+    mm = m.tolist()
     for _ in range(ARC_ITERS):
-        rates = u[0] + u[1] * m
-        if np.abs(rates).max() > 1.0:
+        rates = [u0 + u1 * mk for mk in mm]
+        if max(map(abs, rates)) > 1.0:
             return None
-        z[k0:N_PIECES] = rates * s_arc
-        parts = ev(z, params, lam)
-        if parts is None:
+        zb[k0:N_PIECES] = [r * s_arc for r in rates]
+        ev._trigger()
+        if not np.isfinite(res).all():
             return None
-        c, jac = parts[1][:2], parts[2][:2, k0:N_PIECES]
-        if np.abs(c).max() < ARC_TOL_KM:
-            return float(parts[4]), z.copy()
+        c0, c1 = float(res[nz]), float(res[nz + 1])
+        if max(abs(c0), abs(c1)) < ARC_TOL_KM:
+            return float(res[-1]), zb.copy()
         # the 2 x 2 Newton system on (a, b), by Cramer's rule (numpy's solve costs 10x more)
-        a11, a21 = float(jac[0].sum()) * s_arc, float(jac[1].sum()) * s_arc
-        a12, a22 = float(jac[0] @ m) * s_arc, float(jac[1] @ m) * s_arc
+        g0, g1 = res[j0].tolist(), res[j1].tolist()
+        a11, a21 = sum(g0) * s_arc, sum(g1) * s_arc
+        a12 = sum(g * mk for g, mk in zip(g0, mm, strict=True)) * s_arc
+        a22 = sum(g * mk for g, mk in zip(g1, mm, strict=True)) * s_arc
         det = a11 * a22 - a12 * a21
         if det == 0.0 or not math.isfinite(det):
             return None
-        du0 = (-float(c[0]) * a22 + float(c[1]) * a12) / det
-        du1 = (-float(c[1]) * a11 + float(c[0]) * a21) / det
-        du = np.array([du0, du1])
-        u += du * min(1.0, 0.2 / max(abs(du0), abs(du1), 1e-300))
+        du0 = (-c0 * a22 + c1 * a12) / det
+        du1 = (-c1 * a11 + c0 * a21) / det
+        scale = min(1.0, 0.2 / max(abs(du0), abs(du1), 1e-300))
+        u0, u1 = u0 + du0 * scale, u1 + du1 * scale
     return None
 
 
