@@ -209,7 +209,7 @@ class _Evaluator:
         k = 4 + nz
         return (float(r[0]), float(r[1]), float(r[2]), float(r[3]), r[4:k].copy(),
                 r[k : k + nc].copy(), r[k + nc : k + nc + nz].copy(),
-                r[k + nc + nz :].copy())  # fmt: skip
+                r[k + nc + nz : k + 2 * nc + nz].copy())  # fmt: skip
 
 
 def _step_function(problem: int, n: int, z, P, lam, f, c, hess, parts) -> ca.Function:
@@ -251,11 +251,53 @@ def _step_function(problem: int, n: int, z, P, lam, f, c, hess, parts) -> ca.Fun
     normal = jr @ jr.T
     lam0 = ca.solve(normal + 1e-14 * ca.trace(normal) * ca.SX.eye(nc) + 1e-300 * ca.SX.eye(nc),
                     -(jr @ (tf.T @ gf)))  # fmt: skip
+    alpha, code, z_new, lam_new = _step_update(n, z, lam, dz, sol[nz:], rate, qa, sa)
     out = ca.vertcat(
         ca.mmax(ca.fabs(red)), ca.mmax(ca.fabs(cc)), f, ca.mmax(ca.fabs(lam)), dz, sol[nz:],
-        stat, lam0,
+        stat, lam0, alpha, code, z_new, lam_new,
     )  # fmt: skip
     return ca.Function(f"p{problem}_step{n}", [z, P, lam, act], [out])
+
+
+def _step_update(n: int, z, lam, dz, lam_sol, rate, qa, sa):
+    """:func:`_step_length` (damped) and the update after it, symbolically, in the same
+    floating-point operations: the step length alpha, the blocking bound's code (5 j + 0 or 1
+    for piece j's speed command at v_min or v_max, + 2 or 3 for its heading change at +-full
+    rate, + 4 for its duration at MIN_S; -1 for none), the new z on its active bounds (the
+    blocking one included: :func:`_project`) and the new multipliers."""
+    best, code = ca.SX(1.0), ca.SX(-1.0)
+
+    def consider(cond, a, k):
+        nonlocal best, code
+        take = ca.logic_and(cond, a < best)
+        best = ca.if_else(take, ca.fmax(a, 0.0), best)
+        code = ca.if_else(take, float(k), code)
+
+    for j in range(n):
+        d, q, s = z[j], z[n + j], z[2 * n + j]
+        dd, dq, ds = dz[j], dz[n + j], dz[2 * n + j]
+        safe_dq = ca.if_else(dq == 0, 1.0, dq)
+        for b, (bound, sign) in enumerate(((0.0, -1.0), (1.0, 1.0))):
+            consider(ca.logic_and(qa[j] < 0, sign * dq > 0), (bound - q) / safe_dq, 5 * j + b)
+        for b, sign in enumerate((1.0, -1.0)):
+            r = sign * dd - ds
+            consider(ca.logic_and(rate[j] == 0, r > 0),
+                     (s - sign * d) / ca.if_else(r > 0, r, 1.0), 5 * j + 2 + b)  # fmt: skip
+        consider(ca.logic_and(ds < 0, sa[j] == 0), (s - MIN_S) / ca.if_else(ds < 0, -ds, 1.0),
+                 5 * j + 4)  # fmt: skip
+    alpha = ca.fmin(best, 0.5 / ca.fmax(ca.mmax(ca.fabs(dz)), 1e-300))
+    lam_new = lam + alpha * (lam_sol - lam)
+    z_new = z + alpha * dz
+    parts = [[], [], []]
+    for j in range(n):
+        r_j = ca.if_else(code == 5 * j + 2, 1.0, ca.if_else(code == 5 * j + 3, -1.0, rate[j]))
+        q_j = ca.if_else(code == 5 * j, 0.0, ca.if_else(code == 5 * j + 1, 1.0, qa[j]))
+        s_j = ca.logic_or(code == 5 * j + 4, sa[j] != 0)
+        s_new = ca.if_else(s_j, MIN_S, z_new[2 * n + j])
+        parts[0].append(ca.if_else(r_j != 0, r_j * s_new, z_new[j]))
+        parts[1].append(ca.if_else(q_j >= 0, q_j, z_new[n + j]))
+        parts[2].append(s_new)
+    return alpha, code, ca.vertcat(*parts[0], *parts[1], *parts[2]), lam_new
 
 
 def newton_kkt(
@@ -359,8 +401,10 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
     k_lam = 4 + nz
     k_stat = k_lam + nc
     k_lsq = k_stat + nz
-    dz, lam_sol, stat = res[4:k_lam], res[k_lam:k_stat], res[k_stat:k_lsq]
-    lb[:] = res[k_lsq:]  # least-squares multipliers, so the first Hessian is sensible
+    k_new = k_lsq + nc
+    k_lam_new = k_new + 2 + nz
+    stat = res[k_stat:k_lsq]
+    lb[:] = res[k_lsq:k_new]  # least-squares multipliers, so the first Hessian is sensible
     fval = float(res[2])
     releases, since = 0, 0  # iterations since the start or the last release
     for it in range(NEWTON_ITERS):
@@ -385,22 +429,20 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
             _set_active(act, n, rate_act, q_act, s_act)
             since = RELEASE_SINCE  # a release: shorter steps again
             continue
-        alpha, block = _step_length(zb, dz, n, rate_act, q_act, s_act, damp=True)
-        if alpha < 1e-12 and block is None:
+        alpha, code = res[k_new : k_new + 2].tolist()  # the step length, in C
+        if alpha < 1e-12 and code < 0:
             return zb.copy(), fval, False
-        lb += alpha * (lam_sol - lb)
-        if block is not None:  # the bound that stopped the step becomes active
-            kind, j, val = block
-            if kind == "q":
-                q_act[j] = val
-            elif kind == "rate":
-                rate_act[j] = val
+        lb[:] = res[k_lam_new:]
+        if code >= 0:  # the bound that stopped the step becomes active
+            j, kind = divmod(int(code), 5)
+            if kind < 2:
+                q_act[j] = float(kind)
+            elif kind < 4:
+                rate_act[j] = 1.0 if kind == 2 else -1.0
             else:  # a piece shrinks to MIN_S: its duration's lower bound is active
                 s_act[j] = True
             _set_active(act, n, rate_act, q_act, s_act)
-        if alpha > 0.0 or block is not None:
-            zb += alpha * dz
-            _project(zb, n, rate_act, q_act, s_act)
+        zb[:] = res[k_new + 2 : k_lam_new]  # z + alpha dz on the active bounds, in C
     return zb.copy(), fval, False
 
 
