@@ -397,23 +397,32 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
     trigger()
     if not math.isfinite(res.sum()):
         return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, 0, 0, NEWTON_ITERS, True)
-    nz = ev.nz
-    k_lam = 4 + nz
-    k_stat = k_lam + nc
-    k_lsq = k_stat + nz
-    k_new = k_lsq + nc
+    k_lsq = 4 + 2 * ev.nz + nc
+    lb[:] = res[k_lsq : k_lsq + nc]  # least-squares multipliers, so the first Hessian is sensible
+    return _newton_fast(ev, p, rate_act, q_act, s_act, rho0, 0, 0, NEWTON_ITERS, float(res[2]))
+
+
+def _newton_fast(ev: _Evaluator, p, rate_act, q_act, s_act, rho0: float, releases: int,
+                 since: int, iters: int, fval: float, decay: float = RHO_DECAY):  # fmt: skip
+    """The compiled Newton iteration from the iterate in ``ev``'s step buffers (z, lam; the
+    active bounds given; objective ``fval``), at most ``iters`` steps, the counts so far
+    given."""
+    n, nc, nz = ev.n, ev.nc, ev.nz
+    zb, lb, act, res, trigger = ev._z, ev._lam, ev._act, ev._sres, ev._strigger
+    ev._p[:] = p
+    _set_active(act, n, rate_act, q_act, s_act)
+    act[3 * n + 1] = 0.0
+    k_stat = 4 + nz + nc
+    k_new = k_stat + nz + nc
     k_lam_new = k_new + 2 + nz
-    stat = res[k_stat:k_lsq]
-    lb[:] = res[k_lsq:k_new]  # least-squares multipliers, so the first Hessian is sensible
-    fval = float(res[2])
-    releases, since = 0, 0  # iterations since the start or the last release
-    for it in range(NEWTON_ITERS):
+    stat = res[k_stat : k_stat + nz]
+    for it in range(iters):
         since += 1
-        act[3 * n] = max(rho0 * RHO_DECAY ** (since - 1), 1e-9)
+        act[3 * n] = max(rho0 * decay ** (since - 1), 1e-9)
         trigger()
         if not math.isfinite(res.sum()):
             return _newton_py(ev, zb.copy(), p, lb.copy(), rate_act, q_act, s_act, rho0,
-                              releases, since - 1, NEWTON_ITERS - it)  # fmt: skip
+                              releases, since - 1, iters - it)  # fmt: skip
         red, cmax, fval, lam_max = res[:4].tolist()
         if not lam_max < 1e12:  # diverging multipliers
             return zb.copy(), fval, False
@@ -421,7 +430,7 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
             wrong = _wrong_sign(stat, n, rate_act, q_act, s_act)
             if wrong is None:  # the second-order check (and a saddle's way out) by numpy
                 return _newton_py(ev, zb.copy(), p, lb.copy(), rate_act, q_act, s_act, rho0,
-                                  releases, since - 1, NEWTON_ITERS - it)  # fmt: skip
+                                  releases, since - 1, iters - it)  # fmt: skip
             if releases >= MAX_RELEASES:
                 return zb.copy(), fval, False
             releases += 1
@@ -454,6 +463,9 @@ def _set_active(act: np.ndarray, n: int, rate_act, q_act, s_act) -> None:
 
 
 FAST_STEPS = True  # Newton's steps by the compiled step function (False: numpy throughout)
+SADDLE_FAST = True  # off a saddle, on by the compiled steps too
+SADDLE_SCALE = 2.0
+SADDLE_DECAY = 0.7
 FAST_FEASIBILITY = True  # restore_feasibility's steps by it too
 
 
@@ -507,6 +519,17 @@ def _newton_py(ev: _Evaluator, z, p, lam, rate_act, q_act, s_act, rho0: float, r
                 if best is None:
                     return z, fval, False
                 z, (gf, c, jac, hess, fval) = best[0], best[1]
+                if FAST_STEPS and SADDLE_FAST:
+                    # on by the compiled steps, the proximal term starting at what makes the
+                    # reduced Hessian positive definite there and shrinking as Newton leaves
+                    # the saddle behind (measured: ...)
+                    hr = bt @ hess @ basis
+                    shift = _inertia_shift(hr, jac @ basis)
+                    ev._z[:] = z
+                    ev._lam[:] = lam
+                    return _newton_fast(ev, p, rate_act, q_act, s_act,
+                                        max(SADDLE_SCALE * shift, 1e-9), releases, 0,
+                                        iters - _it - 1, fval, SADDLE_DECAY)  # fmt: skip
                 since, convexify = RELEASE_SINCE, True
                 continue
             if releases >= MAX_RELEASES:
