@@ -428,9 +428,15 @@ def _newton_fast(ev: _Evaluator, p, rate_act, q_act, s_act, rho0: float, release
             return zb.copy(), fval, False
         if red < STAT_TOL and cmax < FEAS_TOL:
             wrong = _wrong_sign(stat, n, rate_act, q_act, s_act)
-            if wrong is None:  # the second-order check (and a saddle's way out) by numpy
-                return _newton_py(ev, zb.copy(), p, lb.copy(), rate_act, q_act, s_act, rho0,
-                                  releases, since - 1, iters - it)  # fmt: skip
+            if wrong is None:  # the second-order check by numpy (and a saddle's way out)
+                z, lam = zb.copy(), lb.copy()
+                parts = ev(z, p, lam)
+                if parts is not None:
+                    basis = _free_basis(n, rate_act, q_act, s_act)
+                    if descent_direction(parts[3], parts[2] @ basis, basis) is None:
+                        return z, fval, True
+                return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, releases,
+                                  since - 1, iters - it)  # fmt: skip
             if releases >= MAX_RELEASES:
                 return zb.copy(), fval, False
             releases += 1

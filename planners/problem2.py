@@ -27,6 +27,7 @@ has only drifted; the cold starts only if that does not verify.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -201,6 +202,22 @@ def _problem2_start(
     )
 
 
+@functools.cache
+def _speed_grid(vmin: float, vmax: float) -> np.ndarray:
+    """The slow-down family's speed grid (made once per speed range; read only)."""
+    grid = np.linspace(vmin, vmax, SLOW_DOWN_SPEEDS)
+    grid.flags.writeable = False
+    return grid
+
+
+@functools.cache
+def _arc_grid(n_arc: int) -> np.ndarray:
+    """The arc start's m, evenly spaced in [-1, 1] (made once; read only)."""
+    grid = np.linspace(-1.0, 1.0, n_arc)
+    grid.flags.writeable = False
+    return grid
+
+
 def _slow_pieces(
     state: State,
     target: tuple[float, float],
@@ -215,7 +232,7 @@ def _slow_pieces(
     w, vmin, vmax = vt.turn_rate_max_rps, vt.v_min_mps, vt.v_max_mps
     first_turn = next((om for om in p1.omega_rps if abs(om) > 1e-9), 1.0)
     turn = 1.0 if first_turn > 0 else -1.0
-    speeds = np.linspace(vmin, vmax, SLOW_DOWN_SPEEDS)
+    speeds = _speed_grid(vmin, vmax)
 
     def ts_times(st: State, speeds=speeds) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         # turn_then_straight from the CS guess at each speed, in one compiled call
@@ -340,7 +357,7 @@ def _solve_arc(
     ev = kkt_function(2, N_PIECES)
     k0 = 1 if with_turn else 0
     n_arc = N_PIECES - k0
-    m = np.linspace(-1.0, 1.0, n_arc)
+    m = _arc_grid(n_arc)
     s_arc = (T - k0 * t_turn) / n_arc / T_SCALE_S
     z = np.zeros(3 * N_PIECES)
     z[2 * N_PIECES + k0 :] = s_arc
