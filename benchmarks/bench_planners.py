@@ -27,6 +27,11 @@
    Problems 2 and 3 over the whole range as decisions solve them (no IPOPT), this code and the
    code of git revision REV side by side: two worker processes at once over the same cases,
    each case's CPU time (the machine is shared), methods, energy against the NLP alone.
+
+    python benchmarks/bench_planners.py --profile [--cases 500]
+
+   Where Problem 2's time goes over the whole range, by T / T_min bucket: Newton starts and
+   compiled steps per case, numpy evaluations, CPU time by stage.
 """
 
 from __future__ import annotations
@@ -40,7 +45,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from planners import cptd, newton
+from planners import cptd, newton, problem2
 from planners.allocation import TargetNow, VehicleNow, min_time_matrix
 from planners.model import TYPE1, TYPE2, State
 from planners.strategy import StrategyConfig
@@ -262,6 +267,111 @@ def bench_whole_range(n_cases: int, rng: np.random.Generator) -> None:
               f"{max(rr, default=0):.3f}")  # fmt: skip
 
 
+def bench_profile(n_cases: int, rng: np.random.Generator) -> None:
+    """Where Problem 2's time goes, as decisions solve it (no IPOPT, the decision's Newton
+    budget), by T / T_min bucket: Newton starts per case, compiled Newton steps per case, the
+    numpy evaluations (second-order checks, saddles, arc starts), and the CPU time by stage
+    (each stage's functions wrapped with a timer; the compiled steps' own C time estimated
+    from the measured cost of one call)."""
+    import collections
+
+    from planners import nlp as nlp_module
+
+    cptd.warm_up(ipopt=False)
+    cases = group_cases(n_cases, rng)
+    count: collections.Counter = collections.Counter()
+    cpu: collections.Counter = collections.Counter()
+
+    def timed_stage(module, name: str, key: str) -> None:
+        fn = getattr(module, name)
+
+        def wrapper(*args, **kwargs):
+            count[key] += 1
+            t0 = time.thread_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                cpu[key] += time.thread_time() - t0
+
+        setattr(module, name, wrapper)
+
+    evs = [newton.kkt_function(2, n) for n in range(1, nlp_module.N_PIECES + 1)]
+    step_s = []
+    for ev in evs:  # the compiled step's own cost, then count its calls
+        trigger = ev._strigger
+        t0 = time.thread_time()
+        for _ in range(2000):
+            trigger()
+        step_s.append((time.thread_time() - t0) / 2000)
+
+        def counting(trigger=trigger):
+            count["steps"] += 1
+            trigger()
+
+        ev._strigger = counting
+    real_call = newton._Evaluator.__call__
+
+    def counting_call(self, *args):
+        count["numpy evaluations"] += 1
+        return real_call(self, *args)
+
+    stages = ("_newton", "_arc_starts", "_slow_pieces", "_feasible_fallback", "_problem2_start")
+    saved = {name: getattr(problem2, name) for name in stages}
+    newton._Evaluator.__call__ = counting_call
+    for name, key in (("_newton", "newton"), ("_arc_starts", "arcs"),
+                      ("_slow_pieces", "slow-down"), ("_feasible_fallback", "fallback"),
+                      ("_problem2_start", "other starts")):  # fmt: skip
+        timed_stage(problem2, name, key)
+    rows = []
+    try:
+        for s, t, vt, T, p1 in cases:
+            count.clear()
+            cpu.clear()
+            t0 = time.thread_time()
+            sol = cptd.solve_problem2(s, t, vt, T, min_time=p1, ipopt=False,
+                                      max_starts=DECISION_STARTS)  # fmt: skip
+            total = time.thread_time() - t0
+            rows.append((T / p1.time_s, total, sol, dict(count), dict(cpu)))
+    finally:
+        newton._Evaluator.__call__ = real_call
+        for name, fn in saved.items():
+            setattr(problem2, name, fn)
+        for ev in evs:
+            ev.bind(newton._compiler)
+    c_step = statistics.median(step_s)
+    print(f"\n== Problem 2 profile: {len(cases)} cases as decisions solve them (one compiled "
+          f"step {1e6 * c_step:.1f} us of C)")  # fmt: skip
+    print(f"{'T / T_min':>10} {'cases':>5} {'Newton':>6} {'feas.':>5} {'fail':>4} "
+          f"{'starts':>6} {'steps':>6} {'numpy':>6} {'ms/case':>7} {'newton':>7} "
+          f"{'(C)':>6} {'arcs':>6} {'slow':>6} {'others':>6} {'fallbk':>6}")  # fmt: skip
+    bins = [(1.0, 1.1), (1.1, 1.2), (1.2, 1.4), (1.4, 2.0), (2.0, 3.01), (1.0, 3.01)]
+    for lo, hi in bins:
+        sel = [r for r in rows if lo <= r[0] < hi]
+        if not sel:
+            continue
+
+        def mean(key, part, sel=sel):
+            return statistics.fmean(r[part].get(key, 0) for r in sel)
+
+        methods = [r[2].method for r in sel]
+        total = statistics.fmean(r[1] for r in sel)
+        print(f"{lo:>4.1f}-{hi:<5.1f} {len(sel):>5} "
+              f"{methods.count('newton') + methods.count('min-time'):>6} "
+              f"{methods.count('feasible'):>5} {sum(not r[2].ok for r in sel):>4} "
+              f"{mean('newton', 3):>6.2f} {mean('steps', 3):>6.1f} "
+              f"{mean('numpy evaluations', 3):>6.1f} {1e3 * total:>7.2f} "
+              f"{1e3 * mean('newton', 4):>7.2f} {1e3 * c_step * mean('steps', 3):>6.2f} "
+              f"{1e3 * mean('arcs', 4):>6.2f} {1e3 * mean('slow-down', 4):>6.2f} "
+              f"{1e3 * mean('other starts', 4):>6.2f} "
+              f"{1e3 * mean('fallback', 4):>6.2f}")  # fmt: skip
+    print(
+        "(means per case; starts: Newton runs; steps: compiled Newton steps; numpy: numpy "
+        "KKT evaluations; times in ms of CPU, 'newton' including its C; stages nest: 'others' "
+        "(the other starts) and 'fallbk' (the feasible fallback) include their own slow-down "
+        "and arc calls)"
+    )
+
+
 # --------------------------------------------------------------------------- old vs new
 
 VTYPES = {"type1": TYPE1, "type2": TYPE2}
@@ -352,6 +462,8 @@ def bench_old_vs_new(baseline: str, n2: int, n3: int, rng: np.random.Generator) 
             results[label] = json.loads(out)
     nlp = [cptd.solve_problem2(s, t, vt, T, min_time=p1, use_fast=False)
            for s, t, vt, T, p1 in cases2]  # fmt: skip
+    # the cases no path reaches at T (proved: planners.problem2.unreachable_at), for both codes
+    unreachable = [problem2.unreachable_at(s, t, vt, T) for s, t, vt, T, _p1 in cases2]
     ratios = np.array([T / p1.time_s for _, _, _, T, p1 in cases2])
     print(f"\n== Old ({baseline}) vs new, as decisions solve them (no IPOPT), CPU time of each "
           f"case, both at once on the same cases")  # fmt: skip
@@ -362,6 +474,7 @@ def bench_old_vs_new(baseline: str, n2: int, n3: int, rng: np.random.Generator) 
           f"{'p99 ms':>8} {'max ms':>8} {'<= 1 ms':>8} {'<= 5 ms':>8} "
           f"{'vs NLP alone: median, # > 1.01 (P2 energy)':>44}")  # fmt: skip
     med = {}
+    answered: dict[str, tuple[int, int]] = {}
     for problem in ("2", "3"):
         for label in ("old", "new"):
             res = results[label][problem]
@@ -374,6 +487,8 @@ def bench_old_vs_new(baseline: str, n2: int, n3: int, rng: np.random.Generator) 
                 e = np.array([r["energy"] / b.energy for r, b in zip(res, nlp, strict=True)
                               if r["ok"] and b.ok and b.energy and r["energy"]])  # fmt: skip
                 extra = f"{np.median(e):.4f}, {int((e > 1.01).sum())}"
+                reach = [r for r, u in zip(res, unreachable, strict=True) if not u]
+                answered[label] = (sum(r["ok"] for r in reach), len(reach))
             print(f"{'P' + problem:>4} {label:>5} {sum(r['ok'] for r in res):>4}/{len(res):<3} "
                   f"{settled:>10} "
                   f"{methods.count('feasible'):>9} {np.median(cpu):>10.2f} "
@@ -386,6 +501,11 @@ def bench_old_vs_new(baseline: str, n2: int, n3: int, rng: np.random.Generator) 
         print(f"{'':>4} old / new CPU time per case: median {np.median(r):.2f} (p10 "
               f"{np.percentile(r, 10):.2f}, p90 {np.percentile(r, 90):.2f}); the same method in "
               f"{same} of {len(r)}")  # fmt: skip
+        if problem == "2":
+            print(f"{'':>4} {sum(unreachable)} cases proved unreachable at T (Schur's bound); "
+                  "of the others answered without IPOPT: "
+                  + ", ".join(f"{k} {a}/{n} ({100 * a / n:.1f} %)"
+                              for k, (a, n) in answered.items()))  # fmt: skip
 
 
 def _solve(problem: int, form: str, s, t, vt, p1):
@@ -487,6 +607,8 @@ def main() -> None:
         help="only Problems 2 and 3 over the whole range, this code against git revision REV "
         "(e.g. the commit before a change), both at once in two worker processes",
     )  # fmt: skip
+    parser.add_argument("--profile", action="store_true",
+                        help="only where Problem 2's time goes over the whole range")  # fmt: skip
     parser.add_argument("--worker", metavar="CASES_JSON", help=argparse.SUPPRESS)
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
@@ -496,6 +618,9 @@ def main() -> None:
 
         rows = json.loads(Path(args.worker).read_text())
         print(json.dumps({k: run_worker(int(k), v) for k, v in rows.items()}))
+        return
+    if args.profile:
+        bench_profile(args.cases, rng)
         return
     if args.baseline:
         bench_old_vs_new(args.baseline, args.cases, args.problem3_cases, rng)

@@ -349,9 +349,12 @@ def turn_then_straight_compiled(x0, y0, th0, v0, tx, ty, v_bar, turn, radius, ci
         for col, a in enumerate(inputs):
             if not isinstance(a, np.ndarray):
                 rows[:, col] = a
+            elif a.shape == shape:  # no broadcast to make (Problem 2's speed grid)
+                rows[:m, col] = a.reshape(-1)[lo : lo + m]
+                rows[m:, col] = rows[m - 1, col]
             else:
                 rows[:m, col] = np.broadcast_to(a, shape).ravel()[lo : lo + m]
-        rows[m:] = rows[m - 1]  # padding: copies of the last entry
+                rows[m:, col] = rows[m - 1, col]
         out[:, lo : lo + m] = fn.call().reshape(4, k)[:, :m]
     t1, t2, conv, inside = (a.reshape(shape) for a in out)
     return t1, t2, conv > 0.5, inside > 0.5
