@@ -28,9 +28,10 @@ has only drifted; the cold starts only if that does not verify.
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -484,7 +485,7 @@ def _feasible_fallback(
     params: np.ndarray,
     held: tuple[float, RatePlan] | None,
     arcs: list[tuple[float, np.ndarray]],
-    candidates: list[np.ndarray],
+    candidates: Iterable[np.ndarray],
     p1: RatePlan,
 ) -> tuple[RatePlan, str] | None:
     """A verified feasible plan without IPOPT, lowest energy first: Newton's held answer (a
@@ -504,7 +505,7 @@ def _feasible_fallback(
             found.append((arcs_k[0][0], plan, "a feasible arc start (not shown optimal)"))
             break
     if not found:
-        for z in candidates[:FALLBACK_PROJECTIONS]:
+        for z in itertools.islice(candidates, FALLBACK_PROJECTIONS):
             zf = restore_feasibility(z, params, 2)
             plan = None if zf is None else _accept(t, zf)
             if plan is not None:
@@ -650,8 +651,11 @@ def _solve_one(
     if use_fast:
         bound = arcs[0][0] if arcs else math.inf
         starts = []
-        for z in _cold_starts(t, mt, slow, arcs, other_start):
+        cold = _cold_starts(t, mt, slow, arcs, other_start)
+        untried: list[np.ndarray] = []  # the start the budget stopped at, if any
+        for z in cold:
             if max_starts is not None and len(starts) >= max_starts:
+                untried.append(z)
                 break
             starts.append(z)
             found = _newton(z, params, None, candidates)
@@ -663,7 +667,11 @@ def _solve_one(
             if held is None or found[0] < held[0]:
                 held = (found[0], plan)
         if not ipopt:  # a verified feasible plan now; Newton refines it at the next replan
-            fb = _feasible_fallback(t, params, held, arcs, candidates + starts, mt.plan)
+            # the starts past the budget too (made only if restoration is reached: measured on
+            # the 504 whole-range cases, one long wait close by settled by restoring the S-turn)
+            fb = _feasible_fallback(t, params, held, arcs,
+                                    itertools.chain(candidates, starts, untried, cold),
+                                    mt.plan)  # fmt: skip
             if fb is None:
                 return Solution(2, "failed", "default", None, None,
                                 message="no verified plan without IPOPT")  # fmt: skip
