@@ -141,7 +141,7 @@ class _Evaluator:
     def __init__(self, problem: int, n: int) -> None:
         z, P, f, g, _ = default_expressions(problem, n)
         c = ca.vertcat(*g)
-        self.n, self.nz, self.nc = n, 3 * n, c.shape[0]
+        self.problem, self.n, self.nz, self.nc = problem, n, 3 * n, c.shape[0]
         lam = ca.SX.sym("lam", self.nc)
         hess = ca.hessian(f + ca.dot(lam, c), z)[0]
         parts = [ca.gradient(f, z), c, ca.vec(ca.densify(ca.jacobian(c, z)))]
@@ -469,7 +469,10 @@ def _set_active(act: np.ndarray, n: int, rate_act, q_act, s_act) -> None:
 
 
 FAST_STEPS = True  # Newton's steps by the compiled step function (False: numpy throughout)
-SADDLE_FAST = True  # off a saddle, on by the compiled steps too
+# off a saddle, on by the compiled steps too, for these problems (measured on the 504
+# whole-range cases of Problem 2: 291 settled by Newton against 287, median 1.6x faster; on
+# Problem 3's 300 cases 195 against 200, so Problem 3 keeps numpy's convexified steps there)
+SADDLE_FAST = (2,)
 SADDLE_SCALE = 2.0
 SADDLE_DECAY = 0.7
 FAST_FEASIBILITY = True  # restore_feasibility's steps by it too
@@ -525,10 +528,11 @@ def _newton_py(ev: _Evaluator, z, p, lam, rate_act, q_act, s_act, rho0: float, r
                 if best is None:
                     return z, fval, False
                 z, (gf, c, jac, hess, fval) = best[0], best[1]
-                if FAST_STEPS and SADDLE_FAST:
-                    # on by the compiled steps, the proximal term starting at what makes the
-                    # reduced Hessian positive definite there and shrinking as Newton leaves
-                    # the saddle behind (measured: ...)
+                if FAST_STEPS and ev.problem in SADDLE_FAST:
+                    # on by the compiled steps, the proximal term starting at twice what makes
+                    # the reduced Hessian positive definite there and shrinking as Newton
+                    # leaves the saddle behind (SADDLE_SCALE, SADDLE_DECAY: tuned on the 504
+                    # seeded whole-range cases, checked on 504 others)
                     hr = bt @ hess @ basis
                     shift = _inertia_shift(hr, jac @ basis)
                     ev._z[:] = z
