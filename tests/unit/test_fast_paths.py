@@ -30,6 +30,9 @@ def near_pairs(n: int, seed: int):
 FAR = far_pairs(12, 909)
 NEAR = near_pairs(6, 910)
 FACTORS = (1.02, 1.1, 1.4, 2.0)
+# the fast path's energy over the NLP's alone (measured at most 1.0029 on the FAR and NEAR
+# cases, at FAR[10] x 1.02; the goal is 1.01)
+ENERGY_BOUND = 1.006
 
 
 def closest_approach(ts, xs, point):
@@ -60,8 +63,8 @@ def test_problem2_fast_at_least_as_good_as_nlp_and_resimulates(index, factor):
     fast = cptd.solve_problem2(state, target, vt, T, min_time=p1)
     nlp = cptd.solve_problem2(state, target, vt, T, min_time=p1, use_fast=False)
     check_problem2_answer(fast, state, target, vt, T)
-    if nlp.ok:
-        assert fast.energy <= 1.01 * nlp.energy
+    if nlp.ok:  # measured (these and the near targets): at most 1.0029 x the NLP's energy
+        assert fast.energy <= ENERGY_BOUND * nlp.energy
     assert fast.energy == pytest.approx(cptd.plan_energy(fast.plan, state, vt))
 
 
@@ -77,7 +80,7 @@ def test_problem2_near_targets(index, factor):
     nlp = cptd.solve_problem2(state, target, vt, T, min_time=p1, use_fast=False)
     check_problem2_answer(fast, state, target, vt, T)
     if nlp.ok:
-        assert fast.energy <= 1.01 * nlp.energy
+        assert fast.energy <= ENERGY_BOUND * nlp.energy
 
 
 def test_problem2_newton_settles_most_slow_down_cases():
@@ -87,7 +90,7 @@ def test_problem2_newton_settles_most_slow_down_cases():
     for state, target, vt in FAR:
         p1 = cptd.solve_problem1(state, target, vt)
         methods.append(cptd.solve_problem2(state, target, vt, 1.1 * p1.time_s, min_time=p1).method)
-    assert methods.count("newton") >= 0.75 * len(methods)
+    assert methods.count("newton") >= len(methods) - 1  # measured 12 of 12 (was >= 9)
 
 
 def test_problem2_batch_equals_single_calls():
@@ -170,10 +173,10 @@ def test_problem2_long_group_times_lengthen_the_path_by_arcs(factor):
         check_problem2_answer(fast, state, target, vt, T)
         newton_count += fast.method == "newton"
         if nlp.ok:
-            assert fast.energy <= 1.01 * nlp.energy
+            assert fast.energy <= ENERGY_BOUND * nlp.energy
             ratios.append(fast.energy / nlp.energy)
-    assert newton_count >= 7
-    assert np.median(ratios) < 0.5
+    assert newton_count >= 7  # measured 8 (x 2) and 10 (x 3) of 12
+    assert np.median(ratios) < 0.15  # measured 0.075 (x 2) and 0.012 (x 3)
 
 
 def test_problem2_at_the_minimum_time_is_the_minimum_time_plan():
@@ -356,10 +359,11 @@ def test_problem2_decision_fast_path_over_the_whole_range_lands_on_the_target_at
         end = end_by_fine_integration(sol.plan, state, vt)
         worst = max(worst, math.hypot(end[0] - target[0], end[1] - target[1]))
     assert nlp_module.ipopt_solves == before
-    # measured: 232 of 240 settled (the NLP alone, with IPOPT, fails on 6 of the other 8), the
-    # largest distance of a finely integrated end from the target 0.00095 m
-    assert settled >= 240 - 2 * 8
-    assert worst <= 0.002
+    # measured: 234 of 240 settled (232 before the fourth round; the 6 left include targets
+    # proved unreachable at T), the largest distance of a finely integrated end from the target
+    # 0.000952 m
+    assert settled >= 240 - 2 * 6
+    assert worst <= 0.0019
 
 
 def test_unreachable_at_never_refuses_a_point_a_plan_reaches():

@@ -46,8 +46,8 @@ def group_cases(n_cases: int, seed: int):
 def test_problem2_decision_path_resimulates_onto_the_target_at_the_group_time():
     """200 seeded cases, no IPOPT, at most ``decision_starts`` Newton starts: every answer is
     a plan that the fine integrator (0.05 s RK4, steps on the control switches; the model's
-    lags are 1 s and 5 s) flies onto the target at T. Measured: 193 of 200 answered (the other
-    7, targets 0.4-0.8 km away with T under 15 s, are ones the NLP alone fails on too)."""
+    lags are 1 s and 5 s) flies onto the target at T. Measured: 194 of 200 answered (the other
+    6, targets 0.4-0.8 km away with T under 15 s, are ones the NLP alone fails on too)."""
     answered, nlp_fails_too = 0, 0
     for st, vt, T, p1 in group_cases(200, 1616):
         sol = cptd.solve_problem2(
@@ -63,9 +63,9 @@ def test_problem2_decision_path_resimulates_onto_the_target_at_the_group_time():
         ts, xs = resimulate(sol.plan, st, vt, dt_s=0.05)
         d = np.hypot(xs[:, 0], xs[:, 1])
         k = int(np.argmin(d))
-        assert d[-1] <= 1.0  # ends on the target (measured: at most 0.01 m)
-        assert abs(ts[k] - T) <= 0.05
-    assert answered >= 190  # measured 193
+        assert d[-1] <= 0.002  # ends on the target (measured: at most 0.0010 m)
+        assert abs(ts[k] - T) <= 0.05  # measured 0 (the integrator's point at T; its step 0.05 s)
+    assert answered >= 190  # measured 194 (193 before the fourth round)
     assert nlp_fails_too >= 200 - answered - 3  # what it leaves, the NLP mostly fails too
 
 

@@ -253,8 +253,8 @@ def test_problem2_arrives_at_the_given_time(index):
     assert sol.energy is not None and sol.energy > 0
     ts, xs = resimulate(sol.plan, state, vt, dt_s=0.01)
     t_hit, miss = closest_approach(ts, xs, target)
-    assert miss <= 5.0
-    assert abs(t_hit - T) <= 0.05
+    assert miss <= 0.0002  # measured at most 8.7e-6 m (answers are verified to 0.1 mm)
+    assert abs(t_hit - T) <= 0.05  # measured 0 (the resimulation's point at T)
 
 
 @pytest.mark.slow
@@ -266,7 +266,7 @@ def test_problem2_long_delay_and_warm_start():
     assert sol.ok
     ts, xs = resimulate(sol.plan, state, vt)
     t_hit, miss = closest_approach(ts, xs, target)
-    assert miss <= 5.0 and abs(t_hit - T) <= 0.05
+    assert miss <= 0.0002 and abs(t_hit - T) <= 0.05  # measured 7.6e-6 m and 0 s
     # replan 10 s later from the plan's own state, warm-started from it: same arrival time
     _ts10, xs10 = resimulate(RatePlan(0.0, *_truncate(sol.plan, 10.0)), state, vt)
     mid = State(*xs10[-1])
@@ -274,7 +274,7 @@ def test_problem2_long_delay_and_warm_start():
     assert again.ok
     ts2, xs2 = resimulate(again.plan, mid, vt)
     t_hit2, miss2 = closest_approach(ts2, xs2, target)
-    assert miss2 <= 5.0 and abs(t_hit2 - T) <= 0.05
+    assert miss2 <= 0.0002 and abs(t_hit2 - T) <= 0.05  # measured 5.5e-5 m and 0 s
 
 
 def _truncate(plan: RatePlan, t_s: float):
