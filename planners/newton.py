@@ -18,10 +18,13 @@ short. Any number of pieces n works (a warm replan of a plan with pieces already
 fewer than ``N_PIECES``).
 
 Each step is one call of a second compiled function (issue 16: :meth:`_Evaluator.step`, the
-reduced KKT system solved in C, with the quantities the iteration tests), so that an iteration
-is about 30 us of Python around 5 us of C rather than numpy's small-matrix calls; the checks at
-a stationary point stay in numpy (``FAST_STEPS`` and ``FAST_FEASIBILITY`` False: numpy
-throughout, the reference the compiled steps are measured against).
+reduced KKT system solved in C, with the quantities the iteration tests, and the step length,
+the multipliers' update and the projection onto the active bounds in the same floating-point
+operations as the numpy path's), the iterate kept in that function's own buffers, so that an
+iteration is about 19 us in all (2.5 us of it C) rather than numpy's small-matrix calls; the
+checks at a stationary point stay in numpy, and so does Problem 3's way off a saddle
+(``FAST_STEPS`` and ``FAST_FEASIBILITY`` False: numpy throughout, the reference the compiled
+steps are measured against).
 """
 
 from __future__ import annotations
