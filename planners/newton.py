@@ -263,7 +263,8 @@ def _step_function(problem: int, n: int, z, P, lam, f, c, hess, parts) -> ca.Fun
 
 
 def _step_update(n: int, z, lam, dz, lam_sol, rate, qa, sa):
-    """:func:`_step_length` (damped) and the update after it, symbolically, in the same
+    """:func:`_step_length`, the damping of long steps (at most 0.5 / max|dz|; the blocking
+    bound stays the one found) and the update after them, symbolically, in the same
     floating-point operations: the step length alpha, the blocking bound's code (5 j + 0 or 1
     for piece j's speed command at v_min or v_max, + 2 or 3 for its heading change at +-full
     rate, + 4 for its duration at MIN_S; -1 for none), the new z on its active bounds (the
@@ -591,11 +592,9 @@ def _newton_py(ev: _Evaluator, z, p, lam, rate_act, q_act, s_act, rho0: float, r
     return z, fval, False
 
 
-def _step_length(z, dz, n, rate_act, q_act, s_act, damp: bool = False):
+def _step_length(z, dz, n, rate_act, q_act, s_act):
     """Largest step in [0, 1] keeping the inactive bounds, and the bound that blocks it:
-    ('q', piece, 0 or 1), ('rate', piece, -1 or +1) or ('s', piece, 0). With ``damp``, the
-    step is then also cut to at most 0.5 / max|dz| (long steps damped; the blocking bound
-    stays the one found)."""
+    ('q', piece, 0 or 1), ('rate', piece, -1 or +1) or ('s', piece, 0)."""
     alpha, block = 1.0, None
     zl, dl = z.tolist(), dz.tolist()
     for j in range(n):
@@ -618,8 +617,6 @@ def _step_length(z, dz, n, rate_act, q_act, s_act, damp: bool = False):
             a = (s - MIN_S) / -ds
             if a < alpha:
                 alpha, block = max(a, 0.0), ("s", j, 0.0)
-    if damp:
-        alpha = min(alpha, 0.5 / max(max(map(abs, dl), default=0.0), 1e-300))
     return alpha, block
 
 
