@@ -18,10 +18,13 @@ short. Any number of pieces n works (a warm replan of a plan with pieces already
 fewer than ``N_PIECES``).
 
 Each step is one call of a second compiled function (issue 16: :meth:`_Evaluator.step`, the
-reduced KKT system solved in C, with the quantities the iteration tests), so that an iteration
-is about 30 us of Python around 5 us of C rather than numpy's small-matrix calls; the checks at
-a stationary point stay in numpy (``FAST_STEPS`` and ``FAST_FEASIBILITY`` False: numpy
-throughout, the reference the compiled steps are measured against).
+reduced KKT system solved in C, with the quantities the iteration tests, and the step length,
+the multipliers' update and the projection onto the active bounds in the same floating-point
+operations as the numpy path's), the iterate kept in that function's own buffers, so that an
+iteration is about 19 us in all (2.5 us of it C) rather than numpy's small-matrix calls; the
+checks at a stationary point stay in numpy, and so does Problem 3's way off a saddle
+(``FAST_STEPS`` and ``FAST_FEASIBILITY`` False: numpy throughout, the reference the compiled
+steps are measured against).
 """
 
 from __future__ import annotations
@@ -69,6 +72,18 @@ def use_compiler(compiler: Compiler | None) -> None:
         ev.bind(compiler)
 
 
+def _bind(sx_function: ca.Function, compiler: Compiler | None, args, res: np.ndarray):
+    """(compiled?, the function, its buffer, its trigger): ``sx_function`` as ``compiler``
+    compiles it (else itself), evaluated from the arrays ``args`` into ``res`` in place."""
+    fn = compiler(sx_function) if compiler is not None else None
+    function = fn if fn is not None else sx_function
+    buf, trigger = function.buffer()
+    for k, arr in enumerate(args):
+        buf.set_arg(k, memoryview(arr))
+    buf.set_res(0, memoryview(res))
+    return fn is not None, function, buf, trigger
+
+
 class CompiledFunction:
     """A CasADi Function evaluated into preallocated buffers (one input and one output vector,
     floats), by what the installed compiler (:func:`use_compiler`) makes of it, else by
@@ -82,12 +97,10 @@ class CompiledFunction:
         _built.append(self)
 
     def bind(self, compiler: Compiler | None) -> None:
-        fn = compiler(self.sx_function) if compiler is not None else None
-        self.compiled = fn is not None
-        self.function = fn if fn is not None else self.sx_function
-        self._buf, self._trigger = self.function.buffer()
-        self._buf.set_arg(0, memoryview(self._arg))
-        self._buf.set_res(0, memoryview(self._res))
+        """Evaluate by the compiled function if ``compiler`` gives one, else by the SX one."""
+        self.compiled, self.function, self._buf, self._trigger = _bind(
+            self.sx_function, compiler, (self._arg,), self._res
+        )
 
     @property
     def arg(self) -> np.ndarray:
@@ -131,7 +144,7 @@ class _Evaluator:
     def __init__(self, problem: int, n: int) -> None:
         z, P, f, g, _ = default_expressions(problem, n)
         c = ca.vertcat(*g)
-        self.n, self.nz, self.nc = n, 3 * n, c.shape[0]
+        self.problem, self.n, self.nz, self.nc = problem, n, 3 * n, c.shape[0]
         lam = ca.SX.sym("lam", self.nc)
         hess = ca.hessian(f + ca.dot(lam, c), z)[0]
         parts = [ca.gradient(f, z), c, ca.vec(ca.densify(ca.jacobian(c, z)))]
@@ -148,22 +161,13 @@ class _Evaluator:
         self.bind(None)
 
     def bind(self, compiler: Compiler | None) -> None:
-        """Evaluate by the compiled function if ``compiler`` gives one, else by the SX one."""
-        fn = compiler(self.sx_function) if compiler is not None else None
-        self.compiled = fn is not None
-        self.function = fn if fn is not None else self.sx_function
-        self._buf, self._trigger = self.function.buffer()
-        self._buf.set_arg(0, memoryview(self._z))
-        self._buf.set_arg(1, memoryview(self._p))
-        self._buf.set_arg(2, memoryview(self._lam))
-        self._buf.set_res(0, memoryview(self._res))
-        sfn = compiler(self.step_sx_function) if compiler is not None else None
-        self.step_compiled = sfn is not None
-        self.step_function = sfn if sfn is not None else self.step_sx_function
-        self._sbuf, self._strigger = self.step_function.buffer()
-        for k, arr in enumerate((self._z, self._p, self._lam, self._act)):
-            self._sbuf.set_arg(k, memoryview(arr))
-        self._sbuf.set_res(0, memoryview(self._sres))
+        """Evaluate by the compiled functions if ``compiler`` gives them, else by the SX ones."""
+        self.compiled, self.function, self._buf, self._trigger = _bind(
+            self.sx_function, compiler, (self._z, self._p, self._lam), self._res
+        )
+        self.step_compiled, self.step_function, self._sbuf, self._strigger = _bind(
+            self.step_sx_function, compiler, (self._z, self._p, self._lam, self._act), self._sres
+        )
 
     def __call__(self, z: np.ndarray, p: np.ndarray, lam: np.ndarray):
         """(gf, c, J (nc x nz), Hessian of the Lagrangian, f) at z for parameters p and
@@ -208,7 +212,7 @@ class _Evaluator:
         k = 4 + nz
         return (float(r[0]), float(r[1]), float(r[2]), float(r[3]), r[4:k].copy(),
                 r[k : k + nc].copy(), r[k + nc : k + nc + nz].copy(),
-                r[k + nc + nz :].copy())  # fmt: skip
+                r[k + nc + nz : k + 2 * nc + nz].copy())  # fmt: skip
 
 
 def _step_function(problem: int, n: int, z, P, lam, f, c, hess, parts) -> ca.Function:
@@ -250,11 +254,54 @@ def _step_function(problem: int, n: int, z, P, lam, f, c, hess, parts) -> ca.Fun
     normal = jr @ jr.T
     lam0 = ca.solve(normal + 1e-14 * ca.trace(normal) * ca.SX.eye(nc) + 1e-300 * ca.SX.eye(nc),
                     -(jr @ (tf.T @ gf)))  # fmt: skip
+    alpha, code, z_new, lam_new = _step_update(n, z, lam, dz, sol[nz:], rate, qa, sa)
     out = ca.vertcat(
         ca.mmax(ca.fabs(red)), ca.mmax(ca.fabs(cc)), f, ca.mmax(ca.fabs(lam)), dz, sol[nz:],
-        stat, lam0,
+        stat, lam0, alpha, code, z_new, lam_new,
     )  # fmt: skip
     return ca.Function(f"p{problem}_step{n}", [z, P, lam, act], [out])
+
+
+def _step_update(n: int, z, lam, dz, lam_sol, rate, qa, sa):
+    """:func:`_step_length`, the damping of long steps (at most 0.5 / max|dz|; the blocking
+    bound stays the one found) and the update after them, symbolically, in the same
+    floating-point operations: the step length alpha, the blocking bound's code (5 j + 0 or 1
+    for piece j's speed command at v_min or v_max, + 2 or 3 for its heading change at +-full
+    rate, + 4 for its duration at MIN_S; -1 for none), the new z on its active bounds (the
+    blocking one included: :func:`_project`) and the new multipliers."""
+    best, code = ca.SX(1.0), ca.SX(-1.0)
+
+    def consider(cond, a, k):
+        nonlocal best, code
+        take = ca.logic_and(cond, a < best)
+        best = ca.if_else(take, ca.fmax(a, 0.0), best)
+        code = ca.if_else(take, float(k), code)
+
+    for j in range(n):
+        d, q, s = z[j], z[n + j], z[2 * n + j]
+        dd, dq, ds = dz[j], dz[n + j], dz[2 * n + j]
+        safe_dq = ca.if_else(dq == 0, 1.0, dq)
+        for b, (bound, sign) in enumerate(((0.0, -1.0), (1.0, 1.0))):
+            consider(ca.logic_and(qa[j] < 0, sign * dq > 0), (bound - q) / safe_dq, 5 * j + b)
+        for b, sign in enumerate((1.0, -1.0)):
+            r = sign * dd - ds
+            consider(ca.logic_and(rate[j] == 0, r > 0),
+                     (s - sign * d) / ca.if_else(r > 0, r, 1.0), 5 * j + 2 + b)  # fmt: skip
+        consider(ca.logic_and(ds < 0, sa[j] == 0), (s - MIN_S) / ca.if_else(ds < 0, -ds, 1.0),
+                 5 * j + 4)  # fmt: skip
+    alpha = ca.fmin(best, 0.5 / ca.fmax(ca.mmax(ca.fabs(dz)), 1e-300))
+    lam_new = lam + alpha * (lam_sol - lam)
+    z_new = z + alpha * dz
+    parts = [[], [], []]
+    for j in range(n):
+        r_j = ca.if_else(code == 5 * j + 2, 1.0, ca.if_else(code == 5 * j + 3, -1.0, rate[j]))
+        q_j = ca.if_else(code == 5 * j, 0.0, ca.if_else(code == 5 * j + 1, 1.0, qa[j]))
+        s_j = ca.logic_or(code == 5 * j + 4, sa[j] != 0)
+        s_new = ca.if_else(s_j, MIN_S, z_new[2 * n + j])
+        parts[0].append(ca.if_else(r_j != 0, r_j * s_new, z_new[j]))
+        parts[1].append(ca.if_else(q_j >= 0, q_j, z_new[n + j]))
+        parts[2].append(s_new)
+    return alpha, code, ca.vertcat(*parts[0], *parts[1], *parts[2]), lam_new
 
 
 def newton_kkt(
@@ -286,22 +333,26 @@ def newton_kkt(
 def _free_basis(n: int, rate_act, q_act, s_act) -> np.ndarray:
     """Columns spanning the moves that keep the active bounds: z = z_active + E y. A piece's
     heading change at its bound moves with its duration (d = rate_act s); a speed command at a
-    bound and a duration at its lower bound are fixed."""
-    cols = []
+    bound and a duration at its lower bound are fixed. (The columns have disjoint supports:
+    orthogonal, of norm 1, or sqrt 2 where a heading change moves with its duration.)"""
+    cols: list[tuple[int, int, float]] = []  # (row, second row or -1, its entry)
     for j in range(n):
         if not s_act[j]:
             if rate_act[j] != 0:
-                e = np.zeros(3 * n)
-                e[j], e[2 * n + j] = rate_act[j], 1.0
-                cols.append(e)
+                cols.append((2 * n + j, j, rate_act[j]))
             else:
-                cols.append(_unit(3 * n, j))
-                cols.append(_unit(3 * n, 2 * n + j))
+                cols.append((j, -1, 0.0))
+                cols.append((2 * n + j, -1, 0.0))
         elif rate_act[j] == 0:
-            cols.append(_unit(3 * n, j))
+            cols.append((j, -1, 0.0))
         if q_act[j] < 0:
-            cols.append(_unit(3 * n, n + j))
-    return np.array(cols).T if cols else np.zeros((3 * n, 0))
+            cols.append((n + j, -1, 0.0))
+    basis = np.zeros((3 * n, len(cols)))
+    for k, (row, row2, val) in enumerate(cols):
+        basis[row, k] = 1.0
+        if row2 >= 0:
+            basis[row2, k] = val
+    return basis
 
 
 def _unit(size: int, j: int) -> np.ndarray:
@@ -337,52 +388,97 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
     lam = np.zeros(nc)
     if not FAST_STEPS:
         return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, 0, 0, NEWTON_ITERS, True)
-    out = ev.step(z, p, lam, rate_act, q_act, s_act, 1.0)
-    if out is None:
+    # the iterate lives in the step function's own input buffers (z, lam, the active set),
+    # updated in place, and its output is read in place: no copies, no conversions per step
+    # (measured: a step's Python fell from about 40 us to 20 us around 5 us of C)
+    zb, lb, act, res = ev._z, ev._lam, ev._act, ev._sres
+    zb[:] = z
+    ev._p[:] = p
+    lb[:] = 0.0
+    _set_active(act, n, rate_act, q_act, s_act)
+    act[3 * n], act[3 * n + 1] = 1.0, 0.0
+    trigger = ev._strigger
+    trigger()
+    if not math.isfinite(res.sum()):
         return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, 0, 0, NEWTON_ITERS, True)
-    lam = out[7]  # least-squares multipliers, so the first Hessian is sensible
-    fval = out[2]
-    releases, since = 0, 0  # iterations since the start or the last release
-    for it in range(NEWTON_ITERS):
+    k_lsq = 4 + 2 * ev.nz + nc
+    lb[:] = res[k_lsq : k_lsq + nc]  # least-squares multipliers, so the first Hessian is sensible
+    return _newton_fast(ev, p, rate_act, q_act, s_act, rho0, 0, 0, NEWTON_ITERS, float(res[2]))
+
+
+def _newton_fast(ev: _Evaluator, p, rate_act, q_act, s_act, rho0: float, releases: int,
+                 since: int, iters: int, fval: float, decay: float = RHO_DECAY):  # fmt: skip
+    """The compiled Newton iteration from the iterate in ``ev``'s step buffers (z, lam; the
+    active bounds given; objective ``fval``), at most ``iters`` steps, the counts so far
+    given."""
+    n, nc, nz = ev.n, ev.nc, ev.nz
+    zb, lb, act, res, trigger = ev._z, ev._lam, ev._act, ev._sres, ev._strigger
+    ev._p[:] = p
+    _set_active(act, n, rate_act, q_act, s_act)
+    act[3 * n + 1] = 0.0
+    k_stat = 4 + nz + nc
+    k_new = k_stat + nz + nc
+    k_lam_new = k_new + 2 + nz
+    stat = res[k_stat : k_stat + nz]
+    for it in range(iters):
         since += 1
-        out = ev.step(z, p, lam, rate_act, q_act, s_act, max(rho0 * RHO_DECAY ** (since - 1), 1e-9))
-        if out is None:
-            return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, releases, since - 1,
-                              NEWTON_ITERS - it)  # fmt: skip
-        red, cmax, fval, lam_max, dz, lam_sol, stat, _ = out
+        act[3 * n] = max(rho0 * decay ** (since - 1), 1e-9)
+        trigger()
+        if not math.isfinite(res.sum()):
+            return _newton_py(ev, zb.copy(), p, lb.copy(), rate_act, q_act, s_act, rho0,
+                              releases, since - 1, iters - it)  # fmt: skip
+        red, cmax, fval, lam_max = res[:4].tolist()
         if not lam_max < 1e12:  # diverging multipliers
-            return z, fval, False
+            return zb.copy(), fval, False
         if red < STAT_TOL and cmax < FEAS_TOL:
             wrong = _wrong_sign(stat, n, rate_act, q_act, s_act)
-            if wrong is None:  # the second-order check (and a saddle's way out) by numpy
+            if wrong is None:  # the second-order check by numpy (and a saddle's way out)
+                z, lam = zb.copy(), lb.copy()
+                parts = ev(z, p, lam)
+                if parts is not None:
+                    basis = _free_basis(n, rate_act, q_act, s_act)
+                    if descent_direction(parts[3], parts[2] @ basis, basis) is None:
+                        return z, fval, True
                 return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, releases,
-                                  since - 1, NEWTON_ITERS - it)  # fmt: skip
+                                  since - 1, iters - it)  # fmt: skip
             if releases >= MAX_RELEASES:
-                return z, fval, False
+                return zb.copy(), fval, False
             releases += 1
             _release(wrong, rate_act, q_act, s_act)
+            _set_active(act, n, rate_act, q_act, s_act)
             since = RELEASE_SINCE  # a release: shorter steps again
             continue
-        alpha, block = _step_length(z, dz, n, rate_act, q_act, s_act)
-        alpha = min(alpha, 0.5 / max(np.abs(dz).max(initial=0.0), 1e-300))  # damp long steps
-        if alpha < 1e-12 and block is None:
-            return z, fval, False
-        lam = lam + alpha * (lam_sol - lam)
-        if block is not None:  # the bound that stopped the step becomes active
-            kind, j, val = block
-            if kind == "q":
-                q_act[j] = val
-            elif kind == "rate":
-                rate_act[j] = val
+        alpha, code = res[k_new : k_new + 2].tolist()  # the step length, in C
+        if alpha < 1e-12 and code < 0:
+            return zb.copy(), fval, False
+        lb[:] = res[k_lam_new:]
+        if code >= 0:  # the bound that stopped the step becomes active
+            j, kind = divmod(int(code), 5)
+            if kind < 2:
+                q_act[j] = float(kind)
+            elif kind < 4:
+                rate_act[j] = 1.0 if kind == 2 else -1.0
             else:  # a piece shrinks to MIN_S: its duration's lower bound is active
                 s_act[j] = True
-        if alpha > 0.0 or block is not None:
-            z = z + alpha * dz
-            _project(z, n, rate_act, q_act, s_act)
-    return z, fval, False
+            _set_active(act, n, rate_act, q_act, s_act)
+        zb[:] = res[k_new + 2 : k_lam_new]  # z + alpha dz on the active bounds, in C
+    return zb.copy(), fval, False
+
+
+def _set_active(act: np.ndarray, n: int, rate_act, q_act, s_act) -> None:
+    """The active bounds into the step function's input (:meth:`_Evaluator.step`'s layout)."""
+    act[:n] = rate_act
+    act[n : 2 * n] = q_act
+    act[2 * n : 3 * n] = s_act
 
 
 FAST_STEPS = True  # Newton's steps by the compiled step function (False: numpy throughout)
+# off a saddle, on by the compiled steps too, for these problems (measured on the 504
+# whole-range cases of Problem 2: 291 settled by Newton against 287, median 1.6x faster; on
+# Problem 3's 300 cases 195 against 200, so Problem 3 keeps numpy's convexified steps there)
+SADDLE_FAST = (2,)
+SADDLE_SCALE = 2.0
+SADDLE_DECAY = 0.7
 FAST_FEASIBILITY = True  # restore_feasibility's steps by it too
 
 
@@ -436,6 +532,18 @@ def _newton_py(ev: _Evaluator, z, p, lam, rate_act, q_act, s_act, rho0: float, r
                 if best is None:
                     return z, fval, False
                 z, (gf, c, jac, hess, fval) = best[0], best[1]
+                if FAST_STEPS and ev.problem in SADDLE_FAST:
+                    # on by the compiled steps, the proximal term starting at twice what makes
+                    # the reduced Hessian positive definite there and shrinking as Newton
+                    # leaves the saddle behind (SADDLE_SCALE, SADDLE_DECAY: tuned on the 504
+                    # seeded whole-range cases, checked on 504 others)
+                    hr = bt @ hess @ basis
+                    shift = _inertia_shift(hr, jac @ basis)
+                    ev._z[:] = z
+                    ev._lam[:] = lam
+                    return _newton_fast(ev, p, rate_act, q_act, s_act,
+                                        max(SADDLE_SCALE * shift, 1e-9), releases, 0,
+                                        iters - _it - 1, fval, SADDLE_DECAY)  # fmt: skip
                 since, convexify = RELEASE_SINCE, True
                 continue
             if releases >= MAX_RELEASES:
@@ -572,14 +680,19 @@ def descent_direction(hess, jr, basis) -> np.ndarray | None:
     """None if the Hessian of the Lagrangian is positive semi-definite on the moves that keep
     the constraints and the active bounds (the second-order necessary condition; flat
     directions are pieces that can trade time with identical controls); otherwise the move
-    (in z, max-norm 1) of its most negative curvature."""
+    (in z, max-norm 1) of its most negative curvature. ``basis``'s columns must be orthogonal
+    (as :func:`_free_basis` makes them)."""
     if basis.shape[1] == 0:
         return None
-    null = _null_space(jr)
+    # orthonormal coordinates of the moves themselves, so the tolerance is in z's metric: the
+    # basis's columns are orthogonal (:func:`_free_basis`), so scaled to unit length they are
+    # orthonormal, and so are they times an orthonormal null space of the scaled Jacobian
+    norms = np.sqrt((basis * basis).sum(axis=0))
+    unit = basis / norms
+    null = _null_space(jr / norms)
     if null.shape[1] == 0:
         return None
-    # orthonormal coordinates of the moves themselves, so the tolerance is in z's metric
-    q, _ = np.linalg.qr(basis @ null)
+    q = unit @ null
     red = q.T @ hess @ q
     scale = max(1.0, np.abs(red).max())
     vals, vecs = np.linalg.eigh(0.5 * (red + red.T))

@@ -27,9 +27,11 @@ has only drifted; the cold starts only if that does not verify.
 
 from __future__ import annotations
 
+import functools
+import itertools
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -201,6 +203,22 @@ def _problem2_start(
     )
 
 
+@functools.cache
+def _speed_grid(vmin: float, vmax: float) -> np.ndarray:
+    """The slow-down family's speed grid (made once per speed range; read only)."""
+    grid = np.linspace(vmin, vmax, SLOW_DOWN_SPEEDS)
+    grid.flags.writeable = False
+    return grid
+
+
+@functools.cache
+def _arc_grid(n_arc: int) -> np.ndarray:
+    """The arc start's m, evenly spaced in [-1, 1] (made once; read only)."""
+    grid = np.linspace(-1.0, 1.0, n_arc)
+    grid.flags.writeable = False
+    return grid
+
+
 def _slow_pieces(
     state: State,
     target: tuple[float, float],
@@ -215,7 +233,7 @@ def _slow_pieces(
     w, vmin, vmax = vt.turn_rate_max_rps, vt.v_min_mps, vt.v_max_mps
     first_turn = next((om for om in p1.omega_rps if abs(om) > 1e-9), 1.0)
     turn = 1.0 if first_turn > 0 else -1.0
-    speeds = np.linspace(vmin, vmax, SLOW_DOWN_SPEEDS)
+    speeds = _speed_grid(vmin, vmax)
 
     def ts_times(st: State, speeds=speeds) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         # turn_then_straight from the CS guess at each speed, in one compiled call
@@ -340,35 +358,47 @@ def _solve_arc(
     ev = kkt_function(2, N_PIECES)
     k0 = 1 if with_turn else 0
     n_arc = N_PIECES - k0
-    m = np.linspace(-1.0, 1.0, n_arc)
+    m = _arc_grid(n_arc)
     s_arc = (T - k0 * t_turn) / n_arc / T_SCALE_S
     z = np.zeros(3 * N_PIECES)
     z[2 * N_PIECES + k0 :] = s_arc
     if k0:
         z[0], z[2 * N_PIECES] = sign * t_turn / T_SCALE_S, t_turn / T_SCALE_S
-    u = np.array([a0, 0.0])
-    lam = np.zeros(ev.nc)
+    # the KKT function's own buffers, read in place (the constraints' rows 0-1 and their
+    # Jacobian's columns of the arc's heading changes: J is stored column by column)
+    zb, res = ev._z, ev._res
+    zb[:] = z
+    ev._p[:] = params
+    ev._lam[:] = 0.0
+    nz, nc = ev.nz, ev.nc
+    k_jac = nz + nc
+    j0 = slice(k_jac + k0 * nc, k_jac + N_PIECES * nc, nc)
+    j1 = slice(k_jac + k0 * nc + 1, k_jac + N_PIECES * nc + 1, nc)
+    u0, u1 = float(a0), 0.0
+    mm = m.tolist()
     for _ in range(ARC_ITERS):
-        rates = u[0] + u[1] * m
-        if np.abs(rates).max() > 1.0:
+        rates = [u0 + u1 * mk for mk in mm]
+        if max(map(abs, rates)) > 1.0:
             return None
-        z[k0:N_PIECES] = rates * s_arc
-        parts = ev(z, params, lam)
-        if parts is None:
+        zb[k0:N_PIECES] = [r * s_arc for r in rates]
+        ev._trigger()
+        if not np.isfinite(res).all():
             return None
-        c, jac = parts[1][:2], parts[2][:2, k0:N_PIECES]
-        if np.abs(c).max() < ARC_TOL_KM:
-            return float(parts[4]), z.copy()
+        c0, c1 = float(res[nz]), float(res[nz + 1])
+        if max(abs(c0), abs(c1)) < ARC_TOL_KM:
+            return float(res[-1]), zb.copy()
         # the 2 x 2 Newton system on (a, b), by Cramer's rule (numpy's solve costs 10x more)
-        a11, a21 = float(jac[0].sum()) * s_arc, float(jac[1].sum()) * s_arc
-        a12, a22 = float(jac[0] @ m) * s_arc, float(jac[1] @ m) * s_arc
+        g0, g1 = res[j0].tolist(), res[j1].tolist()
+        a11, a21 = sum(g0) * s_arc, sum(g1) * s_arc
+        a12 = sum(g * mk for g, mk in zip(g0, mm, strict=True)) * s_arc
+        a22 = sum(g * mk for g, mk in zip(g1, mm, strict=True)) * s_arc
         det = a11 * a22 - a12 * a21
         if det == 0.0 or not math.isfinite(det):
             return None
-        du0 = (-float(c[0]) * a22 + float(c[1]) * a12) / det
-        du1 = (-float(c[1]) * a11 + float(c[0]) * a21) / det
-        du = np.array([du0, du1])
-        u += du * min(1.0, 0.2 / max(abs(du0), abs(du1), 1e-300))
+        du0 = (-c0 * a22 + c1 * a12) / det
+        du1 = (-c1 * a11 + c0 * a21) / det
+        scale = min(1.0, 0.2 / max(abs(du0), abs(du1), 1e-300))
+        u0, u1 = u0 + du0 * scale, u1 + du1 * scale
     return None
 
 
@@ -384,6 +414,52 @@ AT_MIN_TIME_S = 1e-6  # a group time this close to the minimum time: the minimum
 # on JSBSim a missed pass and a loop, 341 s against 320 s)
 NEAR_MIN_FACTOR = 1.05  # below this times the minimum time, the bang start goes first
 STRETCH_FIRST_FACTOR = 1.01  # below this, the stretched minimum-time plan goes first
+
+
+UNREACHABLE_MSG = (
+    "no path ends at the target at time_s: every path of the length the speeds allow ends "
+    "farther away, even the tightest turn (Schur's bound)"
+)
+UNREACHABLE_SAMPLES = 48
+
+
+def unreachable_at(state: State, target: tuple[float, float], vt: VehicleType, T: float) -> bool:
+    """Whether no admissible path ends at ``target`` exactly T after ``state`` (a proof, never a
+    guess): a path's curvature is at most w / v and its length L in [L_lo, L_hi] (the speed
+    command held at v_min or v_max). By Schur's comparison theorem a curve whose curvature is
+    at most that of a convex arc of the same length, point by point of arc length, has a chord
+    at least the arc's. Two such arcs: the circle of radius v_min / w (convex for a turn up to
+    2 pi), and the full-rate turn at the command v_min (its speed at each arc length is the
+    lowest any path has there; used up to a turn of pi). A target nearer than the smaller
+    chord of either arc over [L_lo, L_hi] cannot be reached at T: measured on Problem 2's
+    whole-range cases, the target 300-900 m ahead with T between the minimum time and a loop
+    (the NLP alone reports those infeasible too)."""
+    w, vmin, vmax, a = vt.turn_rate_max_rps, vt.v_min_mps, vt.v_max_mps, vt.alpha_v
+    v0 = state.speed_mps
+    if not (w > 0.0 and vmin > 0.0 and vmin <= v0 <= vmax and T > 0.0):
+        return False
+    d = math.hypot(target[0] - state.x_m, target[1] - state.y_m)
+
+    def length(v_bar: float, t):
+        return v_bar * t + (v0 - v_bar) * (1.0 - np.exp(-a * t)) / a
+
+    l_lo, l_hi = float(length(vmin, T)), float(length(vmax, T))
+    r = vmin / w
+    bound = 0.0
+    if l_hi <= TWO_PI * r:  # the circle's chord, concave in L: its least at an end
+        bound = 2.0 * r * min(math.sin(l_lo / (2.0 * r)), math.sin(l_hi / (2.0 * r)))
+    if d >= bound:
+        # the full-rate turn at v_min from the present speed: at the times where its arc
+        # length spans [L_lo, L_hi] (from T on), its chord, less the arc length between
+        # samples (a chord moves no faster than the arc length)
+        t_hi = T + (l_hi - l_lo) / vmin  # its speed is at least v_min: L_hi is reached by then
+        if w * t_hi > math.pi:
+            return False
+        t = np.linspace(T, t_hi, UNREACHABLE_SAMPLES)
+        x, y, _, _ = propagate_piece(0.0, 0.0, 0.0, v0, w, vmin, t, a)
+        gap = v0 * (t[1] - t[0]) if len(t) > 1 else 0.0
+        bound = max(bound, float(np.hypot(x, y).min()) - gap)
+    return d < bound * (1.0 - 1e-9)
 
 
 def _newton(
@@ -409,7 +485,7 @@ def _feasible_fallback(
     params: np.ndarray,
     held: tuple[float, RatePlan] | None,
     arcs: list[tuple[float, np.ndarray]],
-    candidates: list[np.ndarray],
+    candidates: Iterable[np.ndarray],
     p1: RatePlan,
 ) -> tuple[RatePlan, str] | None:
     """A verified feasible plan without IPOPT, lowest energy first: Newton's held answer (a
@@ -429,7 +505,7 @@ def _feasible_fallback(
             found.append((arcs_k[0][0], plan, "a feasible arc start (not shown optimal)"))
             break
     if not found:
-        for z in candidates[:FALLBACK_PROJECTIONS]:
+        for z in itertools.islice(candidates, FALLBACK_PROJECTIONS):
             zf = restore_feasibility(z, params, 2)
             plan = None if zf is None else _accept(t, zf)
             if plan is not None:
@@ -556,6 +632,8 @@ def _solve_one(
             t, plan, "min-time",
             "time_s is the minimum time: the minimum-time plan",
         )  # fmt: skip
+    if use_fast and unreachable_at(t.state, t.target, t.vtype, t.time_s):
+        return Solution(2, "failed", "default", None, None, message=UNREACHABLE_MSG)
     slow = _slow_pieces(t.state, t.target, t.vtype, t.time_s, mt.plan, orbit=False)
     # where even v_min is too fast (no slow-down start), the path must be lengthened: arcs
     arcs = _arc_starts(t, mt.plan) if use_fast and slow is None else []
@@ -573,8 +651,11 @@ def _solve_one(
     if use_fast:
         bound = arcs[0][0] if arcs else math.inf
         starts = []
-        for z in _cold_starts(t, mt, slow, arcs, other_start):
+        cold = _cold_starts(t, mt, slow, arcs, other_start)
+        untried: list[np.ndarray] = []  # the start the budget stopped at, if any
+        for z in cold:
             if max_starts is not None and len(starts) >= max_starts:
+                untried.append(z)
                 break
             starts.append(z)
             found = _newton(z, params, None, candidates)
@@ -586,7 +667,11 @@ def _solve_one(
             if held is None or found[0] < held[0]:
                 held = (found[0], plan)
         if not ipopt:  # a verified feasible plan now; Newton refines it at the next replan
-            fb = _feasible_fallback(t, params, held, arcs, candidates + starts, mt.plan)
+            # the starts past the budget too (made only if restoration is reached: measured on
+            # the 504 whole-range cases, one long wait close by settled by restoring the S-turn)
+            fb = _feasible_fallback(t, params, held, arcs,
+                                    itertools.chain(candidates, starts, untried, cold),
+                                    mt.plan)  # fmt: skip
             if fb is None:
                 return Solution(2, "failed", "default", None, None,
                                 message="no verified plan without IPOPT")  # fmt: skip

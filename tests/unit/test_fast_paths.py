@@ -30,6 +30,9 @@ def near_pairs(n: int, seed: int):
 FAR = far_pairs(12, 909)
 NEAR = near_pairs(6, 910)
 FACTORS = (1.02, 1.1, 1.4, 2.0)
+# the fast path's energy over the NLP's alone (measured at most 1.0029 on the FAR and NEAR
+# cases, at FAR[10] x 1.02; the issue's goal is 1.01)
+ENERGY_BOUND = 1.006
 
 
 def closest_approach(ts, xs, point):
@@ -60,8 +63,8 @@ def test_problem2_fast_at_least_as_good_as_nlp_and_resimulates(index, factor):
     fast = cptd.solve_problem2(state, target, vt, T, min_time=p1)
     nlp = cptd.solve_problem2(state, target, vt, T, min_time=p1, use_fast=False)
     check_problem2_answer(fast, state, target, vt, T)
-    if nlp.ok:
-        assert fast.energy <= 1.01 * nlp.energy
+    if nlp.ok:  # measured (these and the near targets): at most 1.0029 x the NLP's energy
+        assert fast.energy <= ENERGY_BOUND * nlp.energy
     assert fast.energy == pytest.approx(cptd.plan_energy(fast.plan, state, vt))
 
 
@@ -77,7 +80,7 @@ def test_problem2_near_targets(index, factor):
     nlp = cptd.solve_problem2(state, target, vt, T, min_time=p1, use_fast=False)
     check_problem2_answer(fast, state, target, vt, T)
     if nlp.ok:
-        assert fast.energy <= 1.01 * nlp.energy
+        assert fast.energy <= ENERGY_BOUND * nlp.energy
 
 
 def test_problem2_newton_settles_most_slow_down_cases():
@@ -87,7 +90,7 @@ def test_problem2_newton_settles_most_slow_down_cases():
     for state, target, vt in FAR:
         p1 = cptd.solve_problem1(state, target, vt)
         methods.append(cptd.solve_problem2(state, target, vt, 1.1 * p1.time_s, min_time=p1).method)
-    assert methods.count("newton") >= 0.75 * len(methods)
+    assert methods.count("newton") >= len(methods) - 1  # measured 12 of 12 (was >= 9)
 
 
 def test_problem2_batch_equals_single_calls():
@@ -170,10 +173,10 @@ def test_problem2_long_group_times_lengthen_the_path_by_arcs(factor):
         check_problem2_answer(fast, state, target, vt, T)
         newton_count += fast.method == "newton"
         if nlp.ok:
-            assert fast.energy <= 1.01 * nlp.energy
+            assert fast.energy <= ENERGY_BOUND * nlp.energy
             ratios.append(fast.energy / nlp.energy)
-    assert newton_count >= 7
-    assert np.median(ratios) < 0.5
+    assert newton_count >= 7  # measured 8 (x 2) and 10 (x 3) of 12
+    assert np.median(ratios) < 0.15  # measured 0.075 (x 2) and 0.012 (x 3)
 
 
 def test_problem2_at_the_minimum_time_is_the_minimum_time_plan():
@@ -356,7 +359,41 @@ def test_problem2_decision_fast_path_over_the_whole_range_lands_on_the_target_at
         end = end_by_fine_integration(sol.plan, state, vt)
         worst = max(worst, math.hypot(end[0] - target[0], end[1] - target[1]))
     assert nlp_module.ipopt_solves == before
-    # measured: 232 of 240 settled (the NLP alone, with IPOPT, fails on 6 of the other 8), the
-    # largest distance of a finely integrated end from the target 0.00095 m
-    assert settled >= 240 - 2 * 8
-    assert worst <= 0.002
+    # measured: 234 of 240 settled (232 before the fourth round; the 6 left include targets
+    # proved unreachable at T), the largest distance of a finely integrated end from the target
+    # 0.000952 m
+    assert settled >= 240 - 2 * 6
+    assert worst <= 0.0019
+
+
+def test_unreachable_at_never_refuses_a_point_a_plan_reaches():
+    """Issue 16: the proof that no path ends at a target at T (Schur's bound) is sound: the end
+    points of 4000 seeded admissible plans (random full-rate, partial and straight pieces at
+    random speed commands, close to the tightest turns, durations summing to T), each posed as
+    the target at its T, are never called unreachable; and it does refuse targets nearer than
+    the tightest turn's chord."""
+    from planners.model import TYPE2
+    from planners.problem2 import unreachable_at
+
+    rng = np.random.default_rng(1617)
+    refused = 0
+    for k in range(4000):
+        vt = (TYPE1, TYPE2)[k % 2]
+        w = vt.turn_rate_max_rps
+        state = State(0.0, 0.0, rng.uniform(-math.pi, math.pi), rng.uniform(121.0, 148.0))
+        T = float(rng.uniform(1.0, 30.0))
+        taus = rng.dirichlet(np.ones(4)) * T
+        x, y, th, v = state.x_m, state.y_m, state.theta_rad, state.speed_mps
+        for tau in taus:  # most pieces at the full rate (the tightest paths), some slower
+            om = rng.choice([-w, w]) * (1.0 if rng.random() < 0.7 else rng.uniform(0.0, 1.0))
+            vb = vt.v_min_mps if rng.random() < 0.6 else rng.uniform(vt.v_min_mps, vt.v_max_mps)
+            x, y, th, v = (float(c) for c in propagate_piece(x, y, th, v, om, vb, tau, vt.alpha_v))
+        assert not unreachable_at(state, (x, y), vt, T), (k, state, T)
+        # the same T with the target pulled halfway back toward the start: often unreachable
+        refused += unreachable_at(state, (0.5 * x, 0.5 * y), vt, T)
+    # measured: 1418 of the 4000 pulled-back targets refused (and no reached end of 100,000
+    # more plans of 1-6 pieces, mostly full-rate turns at v_min, was refused)
+    assert refused >= 700
+    ahead = State(0.0, 0.0, 0.0, 121.0)
+    assert unreachable_at(ahead, (450.0, 0.0), TYPE1, 5.0)  # 605+ m of path, chord >= 540 m
+    assert not unreachable_at(ahead, (450.0, 0.0), TYPE1, 30.0)  # time for a loop: no proof
