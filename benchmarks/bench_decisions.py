@@ -206,24 +206,18 @@ def distribution(
             f"{'builds':>7} {'engaged':>8} {'total s med':>12} {'spread max':>11}")  # fmt: skip
     print(head)
     with tempfile.TemporaryDirectory() as tmp:
-        for m, q in sizes:
-            n = per_size if m < 30 else max(2, per_size // 3)
+        by_size: dict[tuple[int, int], list[tuple[str, Path]]] = {}
+        for m, q, placement, path in random_scenarios(sizes, per_size, seed0, tmp):
+            by_size.setdefault((m, q), []).append((placement, path))
+        for (m, q), scenarios in by_size.items():
+            n = len(scenarios)
             rows: dict[str, list[dict]] = {c: [] for c in codes}
-            for k in range(n):
-                seed = seed0 + 100 * m + k
-                text = subprocess.run(
-                    [sys.executable, "-m", "sitl_bridge.cli", "scenario", "random", "--vehicles",
-                     str(m), "--targets", str(q), "--required", "1:4", "--seed", str(seed)],
-                    env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True, text=True,
-                    check=True,
-                ).stdout  # fmt: skip
-                path = Path(tmp) / f"s{m}x{q}-{k}.yaml"
-                path.write_text(place(text, PLACEMENTS[k % len(PLACEMENTS)]))
+            for k, (placement, path) in enumerate(scenarios):
                 for c, code in codes.items():  # alternated: drift hits both alike
                     r = _fresh_run(code, path, Path(tmp) / f"out-{c}-{m}-{k}")
                     rows[c].append(r)
                     if verbose:
-                        print(f"   {path.stem} {PLACEMENTS[k % len(PLACEMENTS)]:>9} {c:>6}: "
+                        print(f"   {path.stem} {placement:>9} {c:>6}: "
                               f"largest {r['max_decision_s']:.4f} s (CPU "
                               f"{r['max_decision_cpu_s']:.4f} s), first "
                               f"{r['decisions_s'][0] if r['decisions_s'] else 0:.4f} s (warm "
@@ -395,9 +389,11 @@ def replay(names: list[str], before: str | None, repeats: int) -> None:
         print(f"largest after/before: median {statistics.median(r):.3f}")
 
 
-def _random_scenarios(sizes, per_size: int, seed0: int, tmp: str) -> list[str]:
-    """The distribution mode's scenarios, written to ``tmp``."""
-    out = []
+def random_scenarios(sizes, per_size: int, seed0: int, tmp: str):
+    """The seeded random scenarios of the distribution and replay modes, written to ``tmp``:
+    ``per_size`` a size (30x40: a third of it, at least 2) from ``sitl-bridge scenario
+    random`` (m_j 1-4), each seed's placement varied in turn (:data:`PLACEMENTS`); yields
+    (vehicles, targets, placement, path) one scenario at a time."""
     for m, q in sizes:
         n = per_size if m < 30 else max(2, per_size // 3)
         for k in range(n):
@@ -408,10 +404,10 @@ def _random_scenarios(sizes, per_size: int, seed0: int, tmp: str) -> list[str]:
                 env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True, text=True,
                 check=True,
             ).stdout  # fmt: skip
+            placement = PLACEMENTS[k % len(PLACEMENTS)]
             path = Path(tmp) / f"s{m}x{q}-{k}.yaml"
-            path.write_text(place(text, PLACEMENTS[k % len(PLACEMENTS)]))
-            out.append(str(path))
-    return out
+            path.write_text(place(text, placement))
+            yield m, q, placement, path
 
 
 def _ratio(rows: dict[str, list[dict]], key: str) -> float:
@@ -454,7 +450,7 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as tmp:
             names = args.replay.split(",")
             if args.replay == "random":
-                names = _random_scenarios(sizes, args.per_size, args.seed, tmp)
+                names = [str(p) for *_, p in random_scenarios(sizes, args.per_size, args.seed, tmp)]
             replay(names, args.before, args.repeats)
         return
     if args.distribution:
