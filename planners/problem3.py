@@ -44,6 +44,12 @@ from planners.paper import solve_paper
 from planners.problem1 import min_time_without_ipopt
 
 CLEARANCE_FACTOR = 1.05  # the circle must clear both turning circles (radius at v_max) by 5 %
+# Newton's gain over a turn-onto-the-circle start (start duration minus answer), measured on
+# 1,022 entries of bench_planners' Problem 3 range (three seeds): at most 0.274 s, 4.2 %. A
+# circulation whose start is slower than a verified answer by more than 10 % + 1 s (over twice
+# that) is not polished: it cannot win.
+ONTO_GAIN_REL = 0.10
+ONTO_GAIN_S = 1.0
 
 
 def closed_form_to_circle(
@@ -110,35 +116,55 @@ def _onto_circle_batch(
     radii_m: Sequence[float],
     vtypes: Sequence[VehicleType],
     t0_s: float,
-) -> dict[tuple[int, int], object]:
-    """Newton (all entries at once) from the turn-onto-the-circle starts; verified plans."""
-    rows, Z0, Pm = [], [], []
-    toward = {}  # the extremal toward each centre, both circulations' starts use it
-    for vt in dict.fromkeys(vtypes[i] for i, _ in entries):
-        idx = sorted({i for i, _ in entries if vtypes[i] == vt})
-        st = np.array([states[i].as_array() for i in idx])
-        cen = np.array([centers[i] for i in idx], dtype=float)
-        cf = plain_extremal(st[:, 0], st[:, 1], st[:, 2], st[:, 3], cen[:, 0], cen[:, 1], vt)
-        for a, i in enumerate(idx):
-            toward[i] = tuple(
-                float(x[a]) for x in (cf.time_s, cf.tau0_s, cf.tau1_s, cf.tau2_s, cf.turn)
-            )
+    toward: dict[int, tuple[float, float, float, float, float]],
+    upper: dict[tuple[int, int], float],
+) -> tuple[dict[tuple[int, int], object], set[tuple[int, int]]]:
+    """Newton from the turn-onto-the-circle starts: (verified plans, the entries left out).
+    ``toward`` is each entry's extremal toward its centre (time, tau0, tau1, tau2, turn: both
+    circulations' starts cut it); ``upper`` the verified times known already (the closed
+    forms). A vehicle's second circulation is left out where its start is slower than a
+    verified answer by more than Newton ever gains from such a start."""
+    starts: dict[tuple[int, int], list] = {}
     for i, c in entries:
         pieces = _onto_circle_pieces(states[i], centers[i], radii_m[i], c, vtypes[i], toward[i])
-        if pieces is None or min(p[2] for p in pieces) <= 1e-3:
+        if pieces is not None and min(p[2] for p in pieces) > 1e-3:
+            starts[(i, c)] = pieces
+    dur = {key: sum(p[2] for p in pieces) for key, pieces in starts.items()}
+    # Round 1: each vehicle's circulation with the shorter start; round 2: the other one only
+    # where its start could still win (see ONTO_GAIN_*).
+    first: dict[int, tuple[int, int]] = {}
+    for key in starts:
+        if key[0] not in first or dur[key] < dur[first[key[0]]]:
+            first[key[0]] = key
+    out = _onto_newton(list(first.values()), starts, states, centers, radii_m, vtypes, t0_s)
+    skipped: set[tuple[int, int]] = set()
+    second = []
+    for key in starts:
+        if key in first.values():
             continue
-        rows.append((i, c))
-        Z0.append(pieces_to_z(pieces, vtypes[i]))
-        Pm.append(nlp_params(states[i], centers[i], vtypes[i], radii_m[i], c))
-    if not rows:
+        i = key[0]
+        best = min([out[k].duration_s for k in out if k[0] == i]
+                   + [t for k, t in upper.items() if k[0] == i], default=math.inf)  # fmt: skip
+        if dur[key] * (1.0 - ONTO_GAIN_REL) - ONTO_GAIN_S >= best:
+            skipped.add(key)
+        else:
+            second.append(key)
+    out.update(_onto_newton(second, starts, states, centers, radii_m, vtypes, t0_s))
+    return out, skipped
+
+
+def _onto_newton(keys, starts, states, centers, radii_m, vtypes, t0_s: float) -> dict:
+    """Newton from the turn-onto-the-circle starts of ``keys`` (all at once): verified plans."""
+    if not keys:
         return {}
-    Z0 = np.stack(Z0)
+    Z0 = np.stack([pieces_to_z(starts[(i, c)], vtypes[i]) for i, c in keys])
+    Pm = np.stack([nlp_params(states[i], centers[i], vtypes[i], radii_m[i], c) for i, c in keys])
     acts = [active_from(z) for z in Z0]
     Z, _f, ok = newton_kkt(
-        Z0, np.stack(Pm), np.stack([a[0] for a in acts]), np.stack([a[1] for a in acts]), 3
+        Z0, Pm, np.stack([a[0] for a in acts]), np.stack([a[1] for a in acts]), 3
     )
     out = {}
-    for (i, c), z, good in zip(rows, Z, ok, strict=True):
+    for (i, c), z, good in zip(keys, Z, ok, strict=True):
         if not good:
             continue
         plan = z_to_plan(z, vtypes[i], t0_s)
@@ -229,33 +255,49 @@ def solve_problem3_batch(
     pending: list[tuple[int, int]] = []  # (entry, circulation) the NLP must settle
     cands: dict[tuple[int, int], tuple[float, object, str]] = {}  # verified answers
     clear: list[tuple[int, int]] = []  # entries where the two families are the whole story
-    r_max = {vt: vt.v_max_mps / vt.turn_rate_max_rps for vt in vtypes}
+    toward: dict[int, tuple[float, float, float, float, float]] = {}
     for vt in dict.fromkeys(vtypes):
         idx = [i for i in range(n) if vtypes[i] == vt]
-        st = np.array([states[i].as_array() for i in idx])[:, None]
-        cen = np.array([centers[i] for i in idx], dtype=float)[:, None]
-        rad = np.array([radii_m[i] for i in idx], dtype=float)[:, None]
-        circ = np.array(circs, dtype=float)[None, :]
-        args = (st[..., 0], st[..., 1], st[..., 2], st[..., 3], cen[..., 0], cen[..., 1], rad)
-        cf = closed_form_to_circle(*args, circ, vt, prefix=False)
+        st = np.array([states[i].as_array() for i in idx])
+        cen = np.array([centers[i] for i in idx], dtype=float)
+        rad = np.array([radii_m[i] for i in idx], dtype=float)
         region = turning_centres_clear(
-            st[..., 0], st[..., 1], st[..., 2], cen[..., 0], cen[..., 1], vt,
-            rad + CLEARANCE_FACTOR * r_max[vt],
+            st[:, 0], st[:, 1], st[:, 2], cen[:, 0], cen[:, 1], vt,
+            rad + CLEARANCE_FACTOR * vt.v_max_mps / vt.turn_rate_max_rps,
         )  # fmt: skip
-        for a, i in enumerate(idx):
+        near = [i for a, i in enumerate(idx) if not region[a]]
+        pending.extend((i, c) for i in near for c in circs)  # the families are not the story
+        rows = np.flatnonzero(region)
+        if not rows.size:
+            continue
+        # One compiled extremal call for the clear entries: the turn-then-straight family to
+        # the circle for each circulation (columns 0..), and the extremal toward the centre
+        # that the turn-onto-the-circle starts cut (last column), every entry on its own.
+        goal_r = np.concatenate(
+            [np.repeat(rad[rows, None], len(circs), 1), np.zeros((rows.size, 1))], axis=1
+        )
+        goal_c = np.array([*circs, 1.0], dtype=float)[None, :]
+        s_c, c_c = st[rows][:, None], cen[rows][:, None]
+        cf = plain_extremal(s_c[..., 0], s_c[..., 1], s_c[..., 2], s_c[..., 3], c_c[..., 0],
+                            c_c[..., 1], vt, goal_r, goal_c)  # fmt: skip
+        last = len(circs)
+        for a, row in enumerate(rows):
+            i = idx[row]
+            toward[i] = tuple(
+                float(x[a, last]) for x in (cf.time_s, cf.tau0_s, cf.tau1_s, cf.tau2_s, cf.turn)
+            )
             for b, c in enumerate(circs):
-                if not region[a, 0]:
-                    pending.append((i, c))
-                    continue
                 clear.append((i, c))
                 if cf.valid[a, b]:
                     plan = cf.plan((a, b), vt, t0_s)
                     cands[(i, c)] = (float(cf.time_s[a, b]), plan, "closed-form")
-    for key, plan in _onto_circle_batch(clear, states, centers, radii_m, vtypes, t0_s).items():
+    upper = {key: t for key, (t, _plan, _m) in cands.items()}
+    onto, skipped = _onto_circle_batch(clear, states, centers, radii_m, vtypes, t0_s, toward, upper)
+    for key, plan in onto.items():
         if key not in cands or plan.duration_s < cands[key][0]:
             cands[key] = (plan.duration_s, plan, "newton")
     for key in clear:
-        if key in cands:
+        if key in cands or key in skipped:  # settled, or slower than a verified answer
             continue
         i, c = key  # neither family verified: the slow prefix, then the NLP
         s_i = states[i]
