@@ -16,8 +16,13 @@ import time
 
 import numpy as np
 
-from planners.extremal import ClosedForm, extremal_min_time, prefixed_time, turning_centres_clear
-from planners.model import TWO_PI, State, VehicleType
+from planners.extremal import (
+    ClosedForm,
+    extremal_min_time,
+    turn_then_straight_compiled,
+    turning_centres_clear,
+)
+from planners.model import TWO_PI, State, VehicleType, propagate_piece
 from planners.newton import active_from, newton_kkt, restore_feasibility
 from planners.nlp import (
     Solution,
@@ -83,7 +88,7 @@ def _turn_back_starts(state: State, target: tuple[float, float], vt: VehicleType
     t_arc = math.pi / w
     out = []
     for turn in (1.0, -1.0):
-        for away, back in ((0.2, 1.0), (0.1, 0.6), (0.4, 1.3)):
+        for away, back in TURN_BACK_FRACTIONS:
             straight = max(dist / vmax - 1.0, 0.5)
             pieces = [(-turn * w, vmin, away * t_arc), (turn * w, vmin, back * t_arc),
                       (turn * w, vmax, 0.3 * t_arc), (0.0, vmax, straight)]  # fmt: skip
@@ -91,23 +96,36 @@ def _turn_back_starts(state: State, target: tuple[float, float], vt: VehicleType
     return out
 
 
+# The turn-away-then-back starts: (away, back) as fractions of a half turn at the full rate.
+TURN_BACK_FRACTIONS = ((0.2, 1.0), (0.1, 0.6), (0.4, 1.3))
+# Spare starts (indices into TURN_BACK_FRACTIONS): Newton runs from them only where no other
+# start gives a verified optimum. On 900 seeded pairs the closed form does not settle (within
+# five turning radii, every bearing and heading, both types) the (0.1, 0.6) starts never gave
+# the fastest verified answer, not even a tie, while costing two of the 9-10 Newton runs.
+TURN_BACK_SPARE = (1,)
+
+
+def _turn_back_spare(n_first: int, n_turn_back: int) -> list[bool]:
+    """Which of ``n_first`` Problem 1 starts then ``n_turn_back`` turn-back starts are spare."""
+    k = len(TURN_BACK_FRACTIONS)
+    spare = [False] * n_first
+    spare += [(m % k) in TURN_BACK_SPARE for m in range(n_turn_back)]
+    return spare
+
+
 def _one_side(state: State, target: tuple[float, float], vt: VehicleType, turn: float):
-    w, vmin, vmax = vt.turn_rate_max_rps, vt.v_min_mps, vt.v_max_mps
-    args = (
-        state.x_m,
-        state.y_m,
-        state.theta_rad,
-        state.speed_mps,
-        target[0],
-        target[1],
-        vt.alpha_v,
-        vmin,
-        vmax,
-        w,
-        turn,
-    )
+    """The slow-prefix extremal on side ``turn`` (the best of a grid of prefix lengths), as
+    pieces, or None: :func:`planners.extremal.prefixed_time` with its turn-then-straight
+    iterations in one compiled call for the whole grid."""
+    w, vmin, vmax, av = vt.turn_rate_max_rps, vt.v_min_mps, vt.v_max_mps, vt.alpha_v
     grid = np.linspace(0.0, TWO_PI / w, 24)
-    total, tau1, tau2 = prefixed_time(*args, grid)
+    x1, y1, th1, v1 = propagate_piece(
+        state.x_m, state.y_m, state.theta_rad, state.speed_mps, turn * w, vmin, grid, av
+    )
+    tau1, tau2, conv, inside = turn_then_straight_compiled(
+        x1, y1, th1, v1, target[0], target[1], vmax, turn, 0.0, 1.0, av, w, 0.0
+    )
+    total = np.where(conv & ~inside, grid + tau1 + tau2, np.inf)
     k = int(np.argmin(total))
     if not np.isfinite(total[k]):
         return None
@@ -157,8 +175,11 @@ def solve_problem1(
                 wall_s=time.perf_counter() - start,
             )
     if not ipopt:
-        starts = _problem1_starts(state, target, vt) + _turn_back_starts(state, target, vt)
-        sol = _without_ipopt(state, target, vt, starts, t0_s)
+        first, back = _problem1_starts(state, target, vt), _turn_back_starts(state, target, vt)
+        sol = min_time_without_ipopt(
+            1, state, target, vt, first + back, t0_s=t0_s,
+            spare=_turn_back_spare(len(first), len(back)),
+        )  # fmt: skip
         return _with_wall(sol, time.perf_counter() - start)
     plan, _f, msg = solve_default_nlp(
         1, state, target, vt, _problem1_starts(state, target, vt), t0_s=t0_s
@@ -171,13 +192,6 @@ def solve_problem1(
     )
 
 
-def _without_ipopt(
-    state: State, target: tuple[float, float], vt: VehicleType, starts: list, t0_s: float
-) -> Solution:
-    """Problem 1 near the target without IPOPT (:func:`min_time_without_ipopt`)."""
-    return min_time_without_ipopt(1, state, target, vt, starts, t0_s=t0_s)
-
-
 def min_time_without_ipopt(
     problem: int,
     state: State,
@@ -187,26 +201,38 @@ def min_time_without_ipopt(
     radius_m: float = 0.0,
     circ: int = 0,
     t0_s: float = 0.0,
+    spare: list[bool] | None = None,
 ) -> Solution:
     """A minimum-time problem (1, or 3 with ``radius_m`` and ``circ``) of the default NLP
     without IPOPT: Newton on its KKT system from every start, the fastest answer that
     verifies (or a start feasible as it is and faster still); if none verifies, the fastest
     start that is feasible as it is or once restored to the terminal conditions (Gauss-Newton:
-    :func:`planners.newton.restore_feasibility`), status 'feasible'."""
+    :func:`planners.newton.restore_feasibility`), status 'feasible'. Starts marked ``spare``
+    (one flag per start) are polished only where no other start's answer verifies."""
     P = nlp_params(state, center, vt, radius_m, circ)
     Z0 = np.stack(starts)
-    acts = [active_from(z) for z in Z0]
-    Z, _f, ok = newton_kkt(
-        Z0, np.repeat(P[None], len(Z0), 0), np.stack([a[0] for a in acts]),
-        np.stack([a[1] for a in acts]), problem,
-    )  # fmt: skip
+    spare_mask = np.zeros(len(Z0), dtype=bool) if spare is None else np.array(spare, dtype=bool)
+    Z, ok = Z0.copy(), np.zeros(len(Z0), dtype=bool)
+
+    def polish(rows: np.ndarray) -> None:
+        if not rows.size:
+            return
+        acts = [active_from(z) for z in Z0[rows]]
+        Z[rows], _f, ok[rows] = newton_kkt(
+            Z0[rows], np.repeat(P[None], rows.size, 0), np.stack([a[0] for a in acts]),
+            np.stack([a[1] for a in acts]), problem,
+        )  # fmt: skip
 
     def verified(z: np.ndarray):
         plan = z_to_plan(z, vt, t0_s)
         good, _ = check_end(problem, plan.final_state(state, vt), center, radius_m, circ)
         return plan if good else None
 
+    polish(np.flatnonzero(~spare_mask))
     optimal = [pl for z, good in zip(Z, ok, strict=True) if good and (pl := verified(z))]
+    if not optimal and spare_mask.any():
+        polish(np.flatnonzero(spare_mask))
+        optimal = [pl for z, good in zip(Z, ok, strict=True) if good and (pl := verified(z))]
     feasible = [pl for z in Z0 if (pl := verified(z)) is not None]
     if optimal:
         plan = min(optimal + feasible, key=lambda pl: pl.duration_s)
