@@ -314,9 +314,12 @@ def test_problem3_reaches_circle_tangentially(index, circulation):
     _ts, xs = resimulate(sol.plan, state, vt, dt_s=0.01)
     end = xs[-1]
     dx, dy = end[0] - center[0], end[1] - center[1]
-    assert abs(math.hypot(dx, dy) - radius) <= 5.0
+    # Measured on these 26 cases (issue 16, q16): at most 1.4e-08 m off the circle and 1.7e-09
+    # deg off the tangent (were bounded by 5 m and 2 deg). The bounds keep room for other
+    # iterates of the same stationary point (Newton's and IPOPT's stopping tolerances).
+    assert abs(math.hypot(dx, dy) - radius) <= 1e-6
     tangent = math.atan2(dy, dx) + circulation * math.pi / 2
-    assert abs(math.degrees(wrap_pi(end[2] - tangent))) <= 2.0
+    assert abs(math.degrees(wrap_pi(end[2] - tangent))) <= 1e-6
 
 
 def test_problem3_auto_direction_is_the_faster():
