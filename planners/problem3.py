@@ -44,12 +44,6 @@ from planners.paper import solve_paper
 from planners.problem1 import min_time_without_ipopt
 
 CLEARANCE_FACTOR = 1.05  # the circle must clear both turning circles (radius at v_max) by 5 %
-# Newton's gain over a turn-onto-the-circle start (start duration minus answer), measured on
-# 1,022 entries of bench_planners' Problem 3 range (three seeds): at most 0.274 s, 4.2 %. A
-# circulation whose start is slower than a verified answer by more than 10 % + 1 s (over twice
-# that) is not polished: it cannot win.
-ONTO_GAIN_REL = 0.10
-ONTO_GAIN_S = 1.0
 
 
 def closed_form_to_circle(
@@ -117,40 +111,16 @@ def _onto_circle_batch(
     vtypes: Sequence[VehicleType],
     t0_s: float,
     toward: dict[int, tuple[float, float, float, float, float]],
-    upper: dict[tuple[int, int], float],
-) -> tuple[dict[tuple[int, int], object], set[tuple[int, int]]]:
-    """Newton from the turn-onto-the-circle starts: (verified plans, the entries left out).
+) -> dict[tuple[int, int], object]:
+    """Newton (all entries at once) from the turn-onto-the-circle starts; verified plans.
     ``toward`` is each entry's extremal toward its centre (time, tau0, tau1, tau2, turn: both
-    circulations' starts cut it); ``upper`` the verified times known already (the closed
-    forms). A vehicle's second circulation is left out where its start is slower than a
-    verified answer by more than Newton ever gains from such a start."""
+    circulations' starts cut it)."""
     starts: dict[tuple[int, int], list] = {}
     for i, c in entries:
         pieces = _onto_circle_pieces(states[i], centers[i], radii_m[i], c, vtypes[i], toward[i])
         if pieces is not None and min(p[2] for p in pieces) > 1e-3:
             starts[(i, c)] = pieces
-    dur = {key: sum(p[2] for p in pieces) for key, pieces in starts.items()}
-    # Round 1: each vehicle's circulation with the shorter start; round 2: the other one only
-    # where its start could still win (see ONTO_GAIN_*).
-    first: dict[int, tuple[int, int]] = {}
-    for key in starts:
-        if key[0] not in first or dur[key] < dur[first[key[0]]]:
-            first[key[0]] = key
-    out = _onto_newton(list(first.values()), starts, states, centers, radii_m, vtypes, t0_s)
-    skipped: set[tuple[int, int]] = set()
-    second = []
-    for key in starts:
-        if key in first.values():
-            continue
-        i = key[0]
-        best = min([out[k].duration_s for k in out if k[0] == i]
-                   + [t for k, t in upper.items() if k[0] == i], default=math.inf)  # fmt: skip
-        if dur[key] * (1.0 - ONTO_GAIN_REL) - ONTO_GAIN_S >= best:
-            skipped.add(key)
-        else:
-            second.append(key)
-    out.update(_onto_newton(second, starts, states, centers, radii_m, vtypes, t0_s))
-    return out, skipped
+    return _onto_newton(list(starts), starts, states, centers, radii_m, vtypes, t0_s)
 
 
 def _onto_newton(keys, starts, states, centers, radii_m, vtypes, t0_s: float) -> dict:
@@ -291,13 +261,12 @@ def solve_problem3_batch(
                 if cf.valid[a, b]:
                     plan = cf.plan((a, b), vt, t0_s)
                     cands[(i, c)] = (float(cf.time_s[a, b]), plan, "closed-form")
-    upper = {key: t for key, (t, _plan, _m) in cands.items()}
-    onto, skipped = _onto_circle_batch(clear, states, centers, radii_m, vtypes, t0_s, toward, upper)
+    onto = _onto_circle_batch(clear, states, centers, radii_m, vtypes, t0_s, toward)
     for key, plan in onto.items():
         if key not in cands or plan.duration_s < cands[key][0]:
             cands[key] = (plan.duration_s, plan, "newton")
     for key in clear:
-        if key in cands or key in skipped:  # settled, or slower than a verified answer
+        if key in cands:
             continue
         i, c = key  # neither family verified: the slow prefix, then the NLP
         s_i = states[i]

@@ -213,6 +213,29 @@ def test_problem1_near_random_targets_within_half_percent_of_reference(index):
     assert closest_approach(ts, xs, target)[1] <= 5.0
 
 
+@pytest.mark.slow
+def test_problem1_without_ipopt_spare_starts_change_no_answer():
+    """Issue 16 (q16): the (0.1, 0.6) turn-back starts are polished only where no other start
+    verifies. On seeded pairs the closed form does not settle, the answers are those of
+    polishing every start, and they re-simulate onto the target."""
+    from planners import problem1
+
+    pairs = [p for p in near_pairs(60, 1616) if not bool(cptd.closed_form_min_time(
+        p[0].x_m, p[0].y_m, p[0].theta_rad, p[0].speed_mps, *p[1], p[2]).valid)][:10]  # fmt: skip
+    assert len(pairs) == 10
+    misses = []
+    for state, target, vt in pairs:
+        sol = cptd.solve_problem1(state, target, vt, ipopt=False)
+        starts = problem1._problem1_starts(state, target, vt)
+        starts += problem1._turn_back_starts(state, target, vt)
+        every = problem1.min_time_without_ipopt(1, state, target, vt, starts)
+        assert sol.method == every.method and sol.ok
+        assert sol.time_s == pytest.approx(every.time_s, rel=1e-12)
+        ts, xs = resimulate(sol.plan, state, vt)
+        misses.append(closest_approach(ts, xs, target)[1])
+    assert max(misses) <= 5e-4  # measured 2.2e-4 m (16 pairs)
+
+
 def test_problem1_reported_case_turns_the_short_way():
     from planners.model import compass_deg_to_theta
 
@@ -320,6 +343,35 @@ def test_problem3_reaches_circle_tangentially(index, circulation):
     assert abs(math.hypot(dx, dy) - radius) <= 1e-6
     tangent = math.atan2(dy, dx) + circulation * math.pi / 2
     assert abs(math.degrees(wrap_pi(end[2] - tangent))) <= 1e-6
+
+
+@pytest.mark.slow
+def test_problem3_auto_direction_equals_the_faster_single_circulation():
+    """Issue 16 (q16): with circulation 0 both circulations' families come from one compiled
+    extremal call (with the extremal toward the centre); over seeded vehicles 0.3-12 km from
+    circles of 800-3,000 m the answer is exactly the faster of the two circulations solved
+    alone, and it re-simulates onto the circle."""
+    rng = np.random.default_rng(1616)
+    errors = []
+    for k in range(10):
+        vt = (TYPE1, TYPE2)[k % 2]
+        dist = float(np.exp(rng.uniform(math.log(300.0), math.log(12000.0))))
+        bearing = rng.uniform(-math.pi, math.pi)
+        state = State(dist * math.cos(bearing), dist * math.sin(bearing),
+                      rng.uniform(-math.pi, math.pi), rng.uniform(121.0, 148.0))  # fmt: skip
+        radius = float(rng.uniform(800.0, 3000.0))
+        auto = cptd.solve_problem3(state, (0.0, 0.0), radius, vt, 0, ipopt=False)
+        alone = [cptd.solve_problem3(state, (0.0, 0.0), radius, vt, c, ipopt=False)
+                 for c in (1, -1)]  # fmt: skip
+        best = min((s for s in alone if s.ok), key=lambda s: s.time_s, default=None)
+        if best is None:
+            assert not auto.ok
+            continue
+        assert auto.ok and auto.time_s == best.time_s and auto.circulation == best.circulation
+        _ts, xs = resimulate(auto.plan, state, vt)
+        end = xs[-1]
+        errors.append(abs(math.hypot(end[0], end[1]) - radius))
+    assert max(errors) <= 3e-6  # measured 1.5e-6 m
 
 
 def test_problem3_auto_direction_is_the_faster():
