@@ -3,7 +3,7 @@ for examples 1-3 and a seeded random scenario of 30 vehicles and 40 targets (``r
 on the kinematic backend, with plain map (one core) and with a process pool (both cores), side
 by side in one run; plus total time and worst spread beside the paper's.
 
-    python benchmarks/bench_decisions.py [--repeats 3]
+    python benchmarks/bench_decisions.py [--repeats 3] [--scenarios example1,example2]
 
 Distribution mode (issue 16): scenarios nobody tuned for, each flown through the CLI
 (``sitl-bridge run --workers 1``, kinematic, direct link: one core, as the goals are stated, and
@@ -426,6 +426,11 @@ def main() -> None:
     parser.add_argument("--sizes", help="e.g. 5x10,10x15 (default: all four)")
     parser.add_argument("--verbose", action="store_true", help="a line per run too")
     parser.add_argument(
+        "--scenarios", default="example1,example2,example3,random30x40",
+        help="the default mode's scenarios, comma-separated (default: the examples and "
+        "random30x40)",
+    )  # fmt: skip
+    parser.add_argument(
         "--replay",
         metavar="NAMES",
         nargs="?",
@@ -470,7 +475,7 @@ def main() -> None:
         f"{'paper s':>8} {'median decision s 1/2':>22}"
     )
     with worker_pool(None) as (pool_map, n):
-        for name in ("example1", "example2", "example3", "random30x40"):
+        for name in args.scenarios.split(","):
             if name.startswith("random"):
                 sc = parse_scenario(random_scenario(), name)
             else:
@@ -487,7 +492,7 @@ def main() -> None:
             miss = max(
                 (d for a in r1.attempts if a.engaged for _, d in a.miss_m), default=float("nan")
             )
-            p_total, p_dec = PAPER[name]
+            p_total, p_dec = PAPER.get(name, (None, None))
             total = r1.total_time_s or float("nan")
             print(
                 f"{name:>11} {total:>8.2f} {p_total or '-':>8} {spread:>14.4f} "
