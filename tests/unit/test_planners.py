@@ -338,11 +338,12 @@ def test_problem3_reaches_circle_tangentially(index, circulation):
     end = xs[-1]
     dx, dy = end[0] - center[0], end[1] - center[1]
     # Measured on these 26 cases (issue 16, q16): at most 1.4e-08 m off the circle and 1.7e-09
-    # deg off the tangent (were bounded by 5 m and 2 deg). The bounds keep room for other
-    # iterates of the same stationary point (Newton's and IPOPT's stopping tolerances).
-    assert abs(math.hypot(dx, dy) - radius) <= 1e-6
+    # deg off the tangent (were bounded by 5 m and 2 deg). Tightened to twice Newton's own
+    # stopping tolerance on the terminal residuals (newton.FEAS_TOL, 0.1 mm), not to the
+    # measurement: a converged answer may legitimately sit anywhere within it.
+    assert abs(math.hypot(dx, dy) - radius) <= 2e-4
     tangent = math.atan2(dy, dx) + circulation * math.pi / 2
-    assert abs(math.degrees(wrap_pi(end[2] - tangent))) <= 1e-6
+    assert abs(math.degrees(wrap_pi(end[2] - tangent))) <= 1e-3
 
 
 @pytest.mark.slow
@@ -371,7 +372,7 @@ def test_problem3_auto_direction_equals_the_faster_single_circulation():
         _ts, xs = resimulate(auto.plan, state, vt)
         end = xs[-1]
         errors.append(abs(math.hypot(end[0], end[1]) - radius))
-    assert max(errors) <= 3e-6  # measured 1.5e-6 m
+    assert max(errors) <= 2e-4  # measured 1.5e-6 m; twice Newton's tolerance (FEAS_TOL, 0.1 mm)
 
 
 def test_problem3_auto_direction_is_the_faster():
