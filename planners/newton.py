@@ -473,10 +473,14 @@ def _set_active(act: np.ndarray, n: int, rate_act, q_act, s_act) -> None:
 
 
 FAST_STEPS = True  # Newton's steps by the compiled step function (False: numpy throughout)
-# off a saddle, on by the compiled steps too, for these problems (measured on the 504
-# whole-range cases of Problem 2: 291 settled by Newton against 287, median 1.6x faster; on
-# Problem 3's 300 cases 195 against 200, so Problem 3 keeps numpy's convexified steps there)
-SADDLE_FAST = (2,)
+# off a saddle, on by the compiled steps too, for these problems (none by default). Measured
+# on the 504 whole-range cases of Problem 2 (2026-12-17, bench_planners --baseline, quiet
+# machine): with (2,), 291 settled by Newton against 287 and 138 against 139 above 1.01x the
+# NLP's energy, at the same speed (per-case ratio 0.99-1.00 in two runs); on Problem 3's 300
+# cases 195 against 200. Off, because its other local optima changed a flown run's tracking:
+# tests/system/test_mavlink_run.py's dup/reorder/jitter run's worst spread went from 0.0012 s
+# to 0.0042 s (a vehicle left with more time to burn inside terminal homing's window)
+SADDLE_FAST: tuple[int, ...] = ()
 SADDLE_SCALE = 2.0
 SADDLE_DECAY = 0.7
 FAST_FEASIBILITY = True  # restore_feasibility's steps by it too
