@@ -21,11 +21,14 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+
+from sitl_bridge.runspec import BOUNDS  # each setting's range, RunSpec's own
 
 
 @dataclass(frozen=True)
@@ -50,12 +53,20 @@ class ImpairSpec:
                 x = float(val)
             except ValueError:
                 raise ValueError(f"--impair: {key}: not a number: {val!r}") from None
-            if key in ("loss", "dup", "reorder") and not 0.0 <= x <= 1.0:
-                raise ValueError(f"--impair: {key}: a probability in 0..1, got {val}")
-            if key in ("delay", "jitter") and not 0.0 <= x <= 10.0:
-                raise ValueError(f"--impair: {key}: seconds in 0..10, got {val}")
+            b = BOUNDS[f"impair.{key}"]
+            if not (math.isfinite(x) and b.low <= x <= b.high):
+                raise ValueError(f"--impair: {key}: {b.what} in {b.low:g}..{b.high:g}, got {val}")
             values[key] = x
         return cls(**values)
+
+    @classmethod
+    def of(cls, impair: ImpairSpec | str | None, latency_s: float = 0.0) -> ImpairSpec | None:
+        """What a link does to what it carries: ``impair`` (a spec, its text or None) with
+        ``latency_s`` added to its delay; None where that does nothing."""
+        spec = cls.parse(impair) if isinstance(impair, str) else (impair or cls())
+        if latency_s:
+            spec = replace(spec, delay=spec.delay + latency_s)
+        return spec if spec.active else None
 
     @property
     def active(self) -> bool:

@@ -107,18 +107,15 @@ class DirectLink:
         self._envelope = (
             planning_envelope(world.scenario, world.name) if envelope is None else envelope
         )
-        spec = ImpairSpec.parse(impair) if isinstance(impair, str) else impair
-        self.impair = spec if spec is not None and spec.active else None
+        self.impair = ImpairSpec.of(impair)
         self.timeout_s = float(heartbeat_timeout_s)
-        base = self.impair or ImpairSpec()
-        carried = replace(base, delay=base.delay + self.latency_s)  # as on the mavlink link
-        self.carried = carried if carried.active else None  # what the link does, latency too
+        self.carried = ImpairSpec.of(self.impair, self.latency_s)  # what the link does, latency too
         # latency or impairment: both directions queued (one generator a direction)
         self._to_vehicles = self._to_planner = None
         if self.carried is not None:
             seed = world.scenario.seed
-            self._to_vehicles = Impairment(carried, seed, 0)
-            self._to_planner = Impairment(carried, seed, 1)
+            self._to_vehicles = Impairment(self.carried, seed, 0)
+            self._to_planner = Impairment(self.carried, seed, 1)
         self._order = [v.vehicle for v in world.starts]
         self._view: dict[int, Telemetry] = {}  # the newest sample arrived, by vehicle
         self._heard: dict[int, float] = {}  # when something last arrived from it

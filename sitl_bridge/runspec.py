@@ -16,7 +16,7 @@ import json
 import math
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
@@ -229,9 +229,8 @@ class RunSpec:
                 direct["impair"] = self.impair
             return direct
 
-        imp = self.impair or ImpairSpec()
         opts: dict[str, Any] = {
-            "impair": replace(imp, delay=imp.delay + self.latency_s),
+            "impair": ImpairSpec.of(self.impair, self.latency_s),
             **self.link_extra,
         }
         if self.realtime is not None:

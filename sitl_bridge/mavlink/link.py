@@ -86,8 +86,7 @@ class MavlinkLink:
                 ep.pin(*ours)
                 for g in self.ground.endpoints:
                     g.pin(ep.address)
-            spec = ImpairSpec.parse(impair) if isinstance(impair, str) else impair
-            self.impair = spec if spec is not None and spec.active else None
+            self.impair = ImpairSpec.of(impair)
             if self.impair is not None:  # one generator a direction, from the scenario seed
                 self.vehicles.impairment = Impairment(self.impair, world.scenario.seed, 0)
                 self.ground.impairment = Impairment(self.impair, world.scenario.seed, 1)
