@@ -321,18 +321,14 @@ class JSBSimBackend(ScenarioBound):
         if got is None:  # (each file read once a backend: reset and the link both ask)
             load_identified(airframe)  # checked: AirframeError when it is not usable
             got = self._identified[airframe] = {}
-        if self.reference is not None:
-            ref = self.reference
-        else:
-            if "reference" not in got:
-                got["reference"] = load_reference(airframe)
-            ref = got["reference"]
-        if self.fuel_lbs is not None:
-            fuel = self.fuel_lbs
-        else:
-            if "fuel_lbs" not in got:
-                got["fuel_lbs"] = load_fuel_lbs(airframe)
-            fuel = got["fuel_lbs"]
+
+        def memo(key: str, load):  # None is a valid fuel answer (the file's own load)
+            if key not in got:
+                got[key] = load(airframe)
+            return got[key]
+
+        ref = self.reference if self.reference is not None else memo("reference", load_reference)
+        fuel = self.fuel_lbs if self.fuel_lbs is not None else memo("fuel_lbs", load_fuel_lbs)
         return ref, fuel
 
     def accepted_limits(self, vtype: VehicleType) -> tuple[float, float, float]:
