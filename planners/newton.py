@@ -151,6 +151,7 @@ class _Evaluator:
         out = ca.vertcat(*parts, ca.vec(ca.densify(hess)), f)
         self.sx_function = ca.Function(f"p{problem}_kkt{n}", [z, P, lam], [out])
         self.step_sx_function = _step_function(problem, n, z, P, lam, f, c, hess, parts)
+        self.chunk_sx_function = _chunk_function(problem, n, self.step_sx_function, CHUNK_STEPS)
         self.compiled = False
         self._z = np.zeros(self.nz)
         self._p = np.zeros(N_PARAMS)
@@ -158,6 +159,10 @@ class _Evaluator:
         self._res = np.zeros(out.shape[0])
         self._act = np.zeros(3 * n + 2)
         self._sres = np.zeros(self.step_sx_function.size1_out(0))
+        self._cin = np.zeros(self.chunk_sx_function.nnz_in(0))  # the chunk's state in and out
+        self._cp = np.zeros(N_PARAMS)
+        self._cconst = np.zeros(2)  # rho0, decay
+        self._cout = np.zeros(self.chunk_sx_function.nnz_out(0))
         self.bind(None)
 
     def bind(self, compiler: Compiler | None) -> None:
@@ -167,6 +172,9 @@ class _Evaluator:
         )
         self.step_compiled, self.step_function, self._sbuf, self._strigger = _bind(
             self.step_sx_function, compiler, (self._z, self._p, self._lam, self._act), self._sres
+        )
+        self.chunk_compiled, self.chunk_function, self._cbuf, self._ctrigger = _bind(
+            self.chunk_sx_function, compiler, (self._cin, self._cp, self._cconst), self._cout
         )
 
     def __call__(self, z: np.ndarray, p: np.ndarray, lam: np.ndarray):
@@ -304,6 +312,86 @@ def _step_update(n: int, z, lam, dz, lam_sol, rate, qa, sa):
     return alpha, code, ca.vertcat(*parts[0], *parts[1], *parts[2]), lam_new
 
 
+# the chunked iteration's state (:func:`_chunk_function`): z, lam, the active bounds (rate,
+# speed, duration per piece), since, the steps left, the stop code, the objective, the
+# gradient of the Lagrangian at the last stationary point
+STOP_NONE, STOP_SINGULAR, STOP_DIVERGED, STOP_STATIONARY, STOP_STUCK = range(5)
+
+
+def _chunk_layout(n: int, nc: int) -> tuple[int, int]:
+    """(the offset of ``since`` in the chunk's state, the state's size)."""
+    nz = 3 * n
+    o = nz + nc + 3 * n
+    return o, o + 4 + nz
+
+
+def _chunk_function(problem: int, n: int, step: ca.Function, length: int) -> ca.Function:
+    """``length`` Newton steps of :func:`_newton_fast` in one call: (state, P, (rho0, decay))
+    -> state (:func:`_chunk_layout`). Each step is the compiled step (``step``, called, not
+    inlined: the same C) with the proximal term ``max(rho0 decay^(since - 1), 1e-9)``, then
+    the stop tests in ``_newton_fast``'s order (the step not finite; |lam| >= 1e12; stationary
+    and feasible; alpha < 1e-12 with no blocking bound), else the multipliers, z and the
+    active set from the blocking bound's code. Once a stop test fires or no steps are left the
+    state is frozen (a switch: the frozen steps evaluate nothing but a copy). Every value is
+    copied or computed by the same floating-point operations as the per-step loop."""
+    nz = 3 * n
+    nc = step.size1_in(2)
+    o, ns = _chunk_layout(n, nc)
+    nr = step.size1_out(0)
+    k_stat = 4 + nz + nc
+    k_new = k_stat + nz + nc
+    k_lam_new = k_new + 2 + nz
+    s = ca.SX.sym("s", ns)
+    c2 = ca.SX.sym("c", 2)
+    r = ca.SX.sym("r", nr)
+    p = ca.SX.sym("p", N_PARAMS)
+    # the step's active-set input: the bounds, the proximal term (since - 1 = the state's)
+    rho = ca.fmax(c2[0] * ca.power(c2[1], s[o]), 1e-9)
+    pre = ca.Function(f"p{problem}_pre{n}", [s, c2], [ca.vertcat(s[nz + nc : o], rho, 0.0)])
+    finite = ca.fabs(ca.sum1(r)) < ca.inf
+    red, cmax, lam_max, alpha, block = r[0], r[1], r[3], r[k_new], r[k_new + 1]
+    code = ca.if_else(
+        ca.logic_not(finite), STOP_SINGULAR,
+        ca.if_else(ca.logic_not(lam_max < 1e12), STOP_DIVERGED,
+                   ca.if_else(ca.logic_and(red < STAT_TOL, cmax < FEAS_TOL), STOP_STATIONARY,
+                              ca.if_else(ca.logic_and(alpha < 1e-12, block < 0), STOP_STUCK,
+                                         STOP_NONE))),
+    )  # fmt: skip
+    stop_code = ca.Function(f"p{problem}_stop{n}", [r], [code])
+    z, lam, acts = s[:nz], s[nz : nz + nc], s[nz + nc : o]
+    since, left, fval, stat = s[o], s[o + 1], s[o + 3], s[o + 4 :]
+    rates, qs, ss = [], [], []
+    for j in range(n):
+        rate_j, q_j, s_j = acts[j], acts[n + j], acts[2 * n + j]
+        rates.append(ca.if_else(block == 5 * j + 2, 1.0,
+                                ca.if_else(block == 5 * j + 3, -1.0, rate_j)))  # fmt: skip
+        qs.append(ca.if_else(block == 5 * j, 0.0, ca.if_else(block == 5 * j + 1, 1.0, q_j)))
+        ss.append(ca.if_else(ca.logic_or(block == 5 * j + 4, s_j != 0), 1.0, 0.0))
+    moved = ca.vertcat(r[k_new + 2 : k_lam_new], r[k_lam_new:], *rates, *qs, *ss, since + 1,
+                       left - 1, STOP_NONE, r[2], stat)  # fmt: skip
+    frozen = [
+        ca.vertcat(z, lam, acts, since, left, STOP_SINGULAR, fval, stat),
+        ca.vertcat(z, lam, acts, since, left, STOP_DIVERGED, r[2], stat),
+        ca.vertcat(z, lam, acts, since + 1, left - 1, STOP_STATIONARY, r[2],
+                   r[k_stat : k_stat + nz]),
+        ca.vertcat(z, lam, acts, since, left, STOP_STUCK, r[2], stat),
+    ]  # fmt: skip
+    branches = [ca.Function(f"p{problem}_next{n}_{k}", [s, r], [out])
+                for k, out in enumerate([moved, *frozen])]  # fmt: skip
+    after = ca.Function.conditional(f"p{problem}_after{n}", branches[:-1], branches[-1])
+    S = ca.MX.sym("s", ns)
+    Pm = ca.MX.sym("p", N_PARAMS)
+    C = ca.MX.sym("c", 2)
+    res = step(S[:nz], Pm, S[nz : nz + nc], pre(S, C))
+    body = ca.Function(f"p{problem}_body{n}", [S, Pm, C], [after(stop_code(res), S, res)])
+    keep = ca.Function(f"p{problem}_keep{n}", [s, p, c2], [s])
+    one = ca.Function.conditional(f"p{problem}_one{n}", [body], keep)
+    x = S
+    for _ in range(length):
+        x = one(ca.logic_or(x[o + 2] != 0, x[o + 1] <= 0), x, Pm, C)
+    return ca.Function(f"p{problem}_chunk{n}_{length}", [S, Pm, C], [x])
+
+
 def newton_kkt(
     Z0: np.ndarray,
     Pm: np.ndarray,
@@ -403,7 +491,7 @@ def _newton_one(ev: _Evaluator, z0, p, rate0, q0, rho0: float = RHO0):
         return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, 0, 0, NEWTON_ITERS, True)
     k_lsq = 4 + 2 * ev.nz + nc
     lb[:] = res[k_lsq : k_lsq + nc]  # least-squares multipliers, so the first Hessian is sensible
-    return _newton_fast(ev, p, rate_act, q_act, s_act, rho0, 0, 0, NEWTON_ITERS, float(res[2]))
+    return _newton_steps(ev, p, rate_act, q_act, s_act, rho0, 0, 0, NEWTON_ITERS, float(res[2]))
 
 
 def _newton_fast(ev: _Evaluator, p, rate_act, q_act, s_act, rho0: float, releases: int,
@@ -465,6 +553,69 @@ def _newton_fast(ev: _Evaluator, p, rate_act, q_act, s_act, rho0: float, release
     return zb.copy(), fval, False
 
 
+def _newton_chunked(ev: _Evaluator, p, rate_act, q_act, s_act, rho0: float, releases: int,
+                    since: int, iters: int, fval: float, decay: float = RHO_DECAY):  # fmt: skip
+    """:func:`_newton_fast` with its steps :data:`CHUNK_STEPS` at a time in one compiled call
+    (:func:`_chunk_function`): the same iterates, counts and answers. Python handles only
+    what stops a chunk: a stationary point (the release of a wrong-sign bound, the
+    second-order check), a singular step (the numpy path from the same iterate), the other
+    stops, and a spent chunk (called again with the steps left)."""
+    n, nc, nz = ev.n, ev.nc, ev.nz
+    o, _ns = _chunk_layout(n, nc)
+    cin, cout, trigger = ev._cin, ev._cout, ev._ctrigger
+    cin[:nz] = ev._z
+    cin[nz : nz + nc] = ev._lam
+    _set_active(cin[nz + nc : o], n, rate_act, q_act, s_act)
+    cin[o : o + 4] = since, iters, STOP_NONE, fval
+    ev._cp[:] = p
+    ev._cconst[:] = rho0, decay
+    while True:
+        trigger()
+        since_f, left_f, stop_f, fval = cout[o : o + 4].tolist()
+        stop = int(stop_f)
+        if stop == STOP_NONE:
+            if left_f <= 0:  # the budget is spent
+                return cout[:nz].copy(), fval, False
+            cin[:] = cout  # the chunk is: the next one goes on
+            continue
+        if stop in (STOP_DIVERGED, STOP_STUCK):
+            return cout[:nz].copy(), fval, False
+        acts = cout[nz + nc : o].tolist()
+        rate_act[:] = acts[:n]
+        q_act[:] = acts[n : 2 * n]
+        s_act[:] = [a != 0.0 for a in acts[2 * n :]]
+        z, lam = cout[:nz].copy(), cout[nz : nz + nc].copy()
+        if stop == STOP_SINGULAR:  # numpy from the same iterate, this step not counted
+            return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, releases,
+                              int(since_f), int(left_f))  # fmt: skip
+        # a stationary, feasible point (this step counted)
+        wrong = _wrong_sign(cout[o + 4 :], n, rate_act, q_act, s_act)
+        if wrong is None:  # the second-order check by numpy (and a saddle's way out)
+            parts = ev(z, p, lam)
+            if parts is not None:
+                basis = _free_basis(n, rate_act, q_act, s_act)
+                if descent_direction(parts[3], parts[2] @ basis, basis) is None:
+                    return z, fval, True
+            return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, releases,
+                              int(since_f) - 1, int(left_f) + 1)  # fmt: skip
+        if releases >= MAX_RELEASES:
+            return z, fval, False
+        releases += 1
+        _release(wrong, rate_act, q_act, s_act)
+        cin[:] = cout
+        _set_active(cin[nz + nc : o], n, rate_act, q_act, s_act)
+        cin[o] = RELEASE_SINCE  # a release: shorter steps again
+        cin[o + 2] = STOP_NONE
+
+
+def _newton_steps(ev: _Evaluator, p, rate_act, q_act, s_act, rho0: float, releases: int,
+                  since: int, iters: int, fval: float, decay: float = RHO_DECAY):  # fmt: skip
+    """The compiled iteration: chunked (:func:`_newton_chunked`) with ``FAST_CHUNKS``, else
+    one call a step (:func:`_newton_fast`)."""
+    loop = _newton_chunked if FAST_CHUNKS else _newton_fast
+    return loop(ev, p, rate_act, q_act, s_act, rho0, releases, since, iters, fval, decay)
+
+
 def _set_active(act: np.ndarray, n: int, rate_act, q_act, s_act) -> None:
     """The active bounds into the step function's input (:meth:`_Evaluator.step`'s layout)."""
     act[:n] = rate_act
@@ -473,6 +624,8 @@ def _set_active(act: np.ndarray, n: int, rate_act, q_act, s_act) -> None:
 
 
 FAST_STEPS = True  # Newton's steps by the compiled step function (False: numpy throughout)
+FAST_CHUNKS = True  # and CHUNK_STEPS of them in one compiled call (False: one call a step)
+CHUNK_STEPS = 40
 # off a saddle, on by the compiled steps too, for these problems (none by default). Measured
 # on the 504 whole-range cases of Problem 2 (2026-12-17, bench_planners --baseline, quiet
 # machine): with (2,), 291 settled by Newton against 287 and 138 against 139 above 1.01x the
@@ -545,7 +698,7 @@ def _newton_py(ev: _Evaluator, z, p, lam, rate_act, q_act, s_act, rho0: float, r
                     shift = _inertia_shift(hr, jac @ basis)
                     ev._z[:] = z
                     ev._lam[:] = lam
-                    return _newton_fast(ev, p, rate_act, q_act, s_act,
+                    return _newton_steps(ev, p, rate_act, q_act, s_act,
                                         max(SADDLE_SCALE * shift, 1e-9), releases, 0,
                                         iters - _it - 1, fval, SADDLE_DECAY)  # fmt: skip
                 since, convexify = RELEASE_SINCE, True
