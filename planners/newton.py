@@ -20,11 +20,16 @@ fewer than ``N_PIECES``).
 Each step is one call of a second compiled function (issue 16: :meth:`_Evaluator.step`, the
 reduced KKT system solved in C, with the quantities the iteration tests, and the step length,
 the multipliers' update and the projection onto the active bounds in the same floating-point
-operations as the numpy path's), the iterate kept in that function's own buffers, so that an
-iteration is about 19 us in all (2.5 us of it C) rather than numpy's small-matrix calls; the
-checks at a stationary point stay in numpy, and so does Problem 3's way off a saddle
-(``FAST_STEPS`` and ``FAST_FEASIBILITY`` False: numpy throughout, the reference the compiled
-steps are measured against).
+operations as the numpy path's). The loop itself runs in C too (:func:`_newton_chunked`): one
+call of a third compiled function (:func:`_chunk_function`) makes up to ``CHUNK_STEPS`` steps,
+the proximal term, the active set's update from the blocking bound and the stop tests
+(stationary and feasible; a step not finite; |lam| >= 1e12; alpha < 1e-12 with no blocking
+bound; the budget spent) included, the state frozen once a test fires. Python handles only
+those events, as the per-step loop (:func:`_newton_fast`, ``FAST_CHUNKS`` False) does: the
+release of a wrong-sign bound, the second-order check in numpy, and numpy's way off a saddle
+or past a singular step; the iterates, counts and answers are the per-step loop's bit for bit
+(tests/unit/test_newton_loop.py). ``FAST_STEPS`` and ``FAST_FEASIBILITY`` False: numpy
+throughout, the reference the compiled steps are measured against.
 """
 
 from __future__ import annotations
@@ -170,11 +175,13 @@ class _Evaluator:
         self.compiled, self.function, self._buf, self._trigger = _bind(
             self.sx_function, compiler, (self._z, self._p, self._lam), self._res
         )
-        self.step_compiled, self.step_function, self._sbuf, self._strigger = _bind(
-            self.step_sx_function, compiler, (self._z, self._p, self._lam, self._act), self._sres
-        )
+        # the chunk first: its library exports the step it calls (sitl_bridge.compiled), so
+        # the step is compiled once
         self.chunk_compiled, self.chunk_function, self._cbuf, self._ctrigger = _bind(
             self.chunk_sx_function, compiler, (self._cin, self._cp, self._cconst), self._cout
+        )
+        self.step_compiled, self.step_function, self._sbuf, self._strigger = _bind(
+            self.step_sx_function, compiler, (self._z, self._p, self._lam, self._act), self._sres
         )
 
     def __call__(self, z: np.ndarray, p: np.ndarray, lam: np.ndarray):

@@ -11,7 +11,9 @@ C source and of the CasADi version (so a changed function is compiled anew) and 
 of the library itself, recorded when it is built and checked before it is loaded: a truncated
 or changed library is rebuilt with one warning, never loaded. It is written under a temporary
 name and renamed into place, so processes that compile at once (batch workers) never load a
-half-written file.
+half-written file. A library also exports the functions its function calls (a Newton chunk's
+step: ``planners.newton._chunk_function``), and asked for next in the same process they are
+loaded from it, so that code is compiled once.
 
 Loading a library runs its code, so the cache is trusted only when nobody but the caller (and
 root) can change it (:func:`trusted_directory`): a real directory, not a symbolic link, owned by
@@ -56,12 +58,23 @@ def compiler(directory: Path | None = None, cc: str | None = None) -> newton.Com
     directory = cache_dir() if directory is None else Path(directory)
     cc = cc or os.environ.get("CC") or "cc"
     failed: list[str] = []
+    # the functions that a library built or loaded here exports besides its own (the ones it
+    # calls: a Newton chunk's step), by CasADi's identity of the function (held, so never
+    # reused): asked for next, they come from that library, compiled once
+    exported: dict[int, tuple[ca.Function, Path]] = {}
 
     def compile_function(fn: ca.Function) -> ca.Function | None:
         if failed:  # one warning, and no retrying a compiler that does not work
             return None
         try:
-            return ca.external(fn.name(), str(_library(fn, directory, cc)))
+            known = exported.get(hash(fn))
+            if known is not None and known[0].name() == fn.name():
+                return ca.external(fn.name(), str(known[1]))
+            calls = fn.find_functions()
+            lib = _library(fn, directory, cc, calls)
+            for dep in calls:
+                exported[hash(dep)] = (dep, lib)
+            return ca.external(fn.name(), str(lib))
         except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
             failed.append(str(exc))
             warnings.warn(
@@ -75,8 +88,12 @@ def compiler(directory: Path | None = None, cc: str | None = None) -> newton.Com
     return compile_function
 
 
-def _library(fn: ca.Function, directory: Path, cc: str) -> Path:
+def _library(fn: ca.Function, directory: Path, cc: str, calls: list | tuple = ()) -> Path:
+    """The verified library of ``fn`` (built now if there is none), exporting also the
+    functions ``calls`` that ``fn`` calls (their code is in it once either way)."""
     gen = ca.CodeGenerator(fn.name(), {"with_header": False})
+    for dep in calls:
+        gen.add(dep)
     gen.add(fn)
     source = gen.dump()
     stem = library_stem(fn.name(), source, cc)

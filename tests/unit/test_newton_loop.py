@@ -143,3 +143,19 @@ def test_every_piece_count_has_its_chunk_built_with_the_kkt_functions():
             ev = newton._build_kkt(problem, n)
             assert ev.chunk_sx_function.name() == f"p{problem}_chunk{n}_{newton.CHUNK_STEPS}"
             assert ev.chunk_compiled == ev.step_compiled
+
+
+@pytest.mark.slow
+def test_the_step_is_compiled_once_in_its_chunks_library(tmp_path, starts):
+    from sitl_bridge import compiled as sitl_compiled
+
+    ev = newton._Evaluator(2, 4)
+    ev.bind(sitl_compiled.compiler(tmp_path))
+    if not ev.compiled:
+        pytest.skip("no C compiler here")
+    assert ev.chunk_compiled and ev.step_compiled
+    # two libraries (the KKT parts; the chunk, which exports the step it calls), not three
+    names = sorted(lib.name.partition("-")[0] for lib in tmp_path.glob("*.so"))
+    assert names == [f"p2_chunk4_{newton.CHUNK_STEPS}", "p2_kkt4"]
+    for call in [c for c in starts if c[:2] == (2, 4)][:5]:
+        assert_same(*both_loops(call, ev))
