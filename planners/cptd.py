@@ -20,6 +20,7 @@ Formulations: ``default`` (reaches the true optimum of model (1) under (2)-(3)) 
 
 from __future__ import annotations
 
+from planners import extremal
 from planners.extremal import ClosedForm
 from planners.model import TYPE1, State
 from planners.newton import kkt_function, restore_feasibility
@@ -59,6 +60,7 @@ def warm_up(formulation: str = "default", n_p: int = 5, p: int = 10, ipopt: bool
     ``p`` with that formulation, and one solve along each path a decision takes (the closed
     forms, Newton, the feasible fallbacks, and IPOPT's only with ``ipopt``), so that the
     first decision of a fresh process pays for nothing the later ones do not."""
+    extremal.warm_up()  # the closed form's compiled functions, every entry count
     for problem in (1, 2, 3):
         default_nlp(problem)
     if formulation == "paper":

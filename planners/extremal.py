@@ -26,6 +26,18 @@ import casadi as ca
 import numpy as np
 
 from planners.model import TWO_PI, RatePlan, VehicleType, lag_response, propagate_piece
+from planners.nlp import CASADI_OPS
+
+# The closed form's arithmetic (:func:`prefixed_time` and :func:`pontryagin_ok`, so the whole
+# of :func:`extremal_min_time`'s turn-then-straight iterations and Pontryagin checks) in
+# compiled functions mapped over the entries (built at warm-up: :func:`warm_up`; CasADi's
+# virtual machine without a C compiler). False: numpy throughout, the reference the compiled
+# functions are measured against (the same iterations; numpy stops a loop once every entry
+# has converged, the compiled functions run each to its full count).
+COMPILED_CLOSED_FORM = True
+_MAP_SIZES = (8, 32, 128, 512)  # the mapped functions' entry counts (the largest that fits a
+# call's entries left, else the smallest, padded)
+_PONTRYAGIN_POINTS = 40  # the checks' points along each turn
 
 
 def turn_then_straight(
@@ -88,8 +100,11 @@ def pontryagin_ok(tau0, tau1, tau2, alpha_v, w, switch_margin_s) -> np.ndarray:
     costate is e^{-alpha u} mu (L0/mu - I(u)) with I(u) = int_0^u e^{alpha s} cos(w s) ds and
     L0/mu = (e^{-alpha tau2} - 1)/alpha. v_bar = v_max needs it <= 0 over the fast turn
     (u in [0, tau1]) and v_bar = v_min needs it >= 0 over the slow turn (u in [tau1, tau1+tau0])."""
+    if COMPILED_CLOSED_FORM:
+        (ok,) = _mapped(_pontryagin_function, (alpha_v, w), (tau0, tau1, tau2, switch_margin_s))
+        return ok > 0.5
     ratio = (np.exp(-alpha_v * tau2) - 1.0) / alpha_v
-    frac = np.linspace(0.0, 1.0, 40)
+    frac = np.linspace(0.0, 1.0, _PONTRYAGIN_POINTS)
     u_fast = tau1[..., None] * frac
     u_slow = tau1[..., None] + tau0[..., None] * frac
 
@@ -136,7 +151,15 @@ class ClosedForm:
 
 
 def prefixed_time(x0, y0, th0, v0, tx, ty, av, vmin, vmax, w, turn, tau0, radius=0.0, circ=1.0):
-    """Total time of the slow-prefix extremal for given prefix durations (broadcast)."""
+    """Total time of the slow-prefix extremal for given prefix durations (broadcast):
+    (total, inf where it does not exist; tau1; tau2)."""
+    if COMPILED_CLOSED_FORM:
+        total, tau1, tau2 = _mapped(
+            _prefixed_function,
+            (av, vmin, vmax, w),
+            (x0, y0, th0, v0, tx, ty, turn, tau0, radius, circ),
+        )
+        return total, tau1, tau2
     x1, y1, th1, v1 = propagate_piece(x0, y0, th0, v0, turn * w, vmin, tau0, av)
     guess = cs_turn_time(x1, y1, th1, tx, ty, vmax / w, w, turn, radius, circ)
     inside = np.isnan(guess)
@@ -363,11 +386,20 @@ def turn_then_straight_compiled(x0, y0, th0, v0, tx, ty, v_bar, turn, radius, ci
 @functools.cache
 def _tts_function(k: int):
     from planners.newton import CompiledFunction  # the compiler is installed there
-    from planners.nlp import CASADI_OPS
 
     a = ca.SX.sym("a", 13)  # one entry; mapped over k of them (a loop, not k copies)
-    av, w, guess_inside = a[0], a[1], a[2]
-    x0, y0, th0, v0, tx, ty, vb, turn, goal_r, circ = (a[3 + i] for i in range(10))
+    tau1, tau2, conv, inside = _tts_expr(*(a[3 + i] for i in range(10)), a[0], a[1], a[2])
+    one_entry = ca.Function("tts_one", [a], [ca.vertcat(tau1, tau2, conv, inside)])
+    grid = ca.MX.sym("a", 3 + 10 * k)
+    entries = ca.reshape(grid[3:], 10, k)
+    res = one_entry.map(k)(ca.vertcat(ca.repmat(grid[:3], 1, k), entries))
+    return CompiledFunction(ca.Function(f"tts{k}", [grid], [ca.vec(res.T)]))
+
+
+def _tts_expr(x0, y0, th0, v0, tx, ty, vb, turn, goal_r, circ, av, w, guess_inside):
+    """CasADi expressions of :func:`turn_then_straight` from the guess of
+    :func:`cs_turn_time` (``guess_inside`` where there is none), run to its full iteration
+    counts: (tau1, tau2, converged, inside)."""
     radius = vb / w
     cx = x0 - turn * radius * ca.sin(th0)
     cy = y0 + turn * radius * ca.cos(th0)
@@ -401,8 +433,98 @@ def _tts_function(k: int):
         d = vb * tau2 + (v1 - vb) * (1.0 - e) / av - dist
         tau2 = ca.fmax(tau2 - d / (vb + (v1 - vb) * e), 0.0)
     conv = ca.logic_and(ca.fabs(lateral) < 1e-4, along > 0.0)
-    one_entry = ca.Function("tts_one", [a], [ca.vertcat(tau1, tau2, conv, inside)])
-    grid = ca.MX.sym("a", 3 + 10 * k)
-    entries = ca.reshape(grid[3:], 10, k)
-    res = one_entry.map(k)(ca.vertcat(ca.repmat(grid[:3], 1, k), entries))
-    return CompiledFunction(ca.Function(f"tts{k}", [grid], [ca.vec(res.T)]))
+    return tau1, tau2, conv, inside
+
+
+def _mapped(factory, consts, arrays) -> list[np.ndarray]:
+    """The outputs of the compiled functions ``factory(k)`` (one entry's inputs: ``consts``,
+    then one value of each of ``arrays``, broadcast together; k entries a call) for every
+    entry, each output in the broadcast shape."""
+    arrays = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in arrays))
+    shape = arrays[0].shape
+    cols = np.stack([a.reshape(-1) for a in arrays], axis=1)
+    n, nc = cols.shape[0], len(consts)
+    out = np.empty((n, _N_OUT[factory]))
+    lo = 0
+    while lo < n:
+        m = n - lo
+        k = max((size for size in _MAP_SIZES if size <= m), default=_MAP_SIZES[0])
+        m = min(m, k)
+        fn = factory(k)
+        fn.arg[:nc] = consts
+        rows = fn.arg[nc:].reshape(k, cols.shape[1])  # one row per entry, written in place
+        rows[:m] = cols[lo : lo + m]
+        rows[m:] = cols[lo + m - 1]
+        out[lo : lo + m] = fn.call().reshape(k, -1)[:m]
+        lo += m
+    return [out[:, j].reshape(shape) for j in range(out.shape[1])]
+
+
+def _map_function(name: str, n_const: int, n_col: int, one_entry: ca.Function, k: int):
+    """``one_entry`` (constants then one entry's columns -> its outputs) mapped over k entries
+    (a loop in C, not k copies), as a :class:`planners.newton.CompiledFunction` taking the
+    constants then the entries' rows and giving the entries' outputs one entry after another."""
+    from planners.newton import CompiledFunction  # the compiler is installed there
+
+    flat = ca.MX.sym("a", n_const + n_col * k)
+    entries = ca.reshape(flat[n_const:], n_col, k)
+    res = one_entry.map(k)(ca.vertcat(ca.repmat(flat[:n_const], 1, k), entries))
+    return CompiledFunction(ca.Function(f"{name}{k}", [flat], [ca.vec(res)]))
+
+
+@functools.cache
+def _prefixed_function(k: int):
+    """:func:`prefixed_time` for k entries: constants (alpha_v, v_min, v_max, w), then per
+    entry (x0, y0, th0, v0, tx, ty, turn, tau0, radius, circ) -> (total, tau1, tau2)."""
+    a = ca.SX.sym("a", 14)
+    av, vmin, vmax, w = a[0], a[1], a[2], a[3]
+    x0, y0, th0, v0, tx, ty, turn, tau0, goal_r, circ = (a[4 + i] for i in range(10))
+    x1, y1, th1, v1 = propagate_piece(x0, y0, th0, v0, turn * w, vmin, tau0, av, CASADI_OPS)
+    tau1, tau2, conv, inside = _tts_expr(
+        x1, y1, th1, v1, tx, ty, vmax, turn, goal_r, circ, av, w, 0.0
+    )
+    total = ca.if_else(ca.logic_and(conv, ca.logic_not(inside)), tau0 + tau1 + tau2, ca.inf)
+    out = ca.cse(ca.vertcat(total, tau1, tau2))
+    return _map_function("prefixed", 4, 10, ca.Function("prefixed_one", [a], [out]), k)
+
+
+@functools.cache
+def _pontryagin_function(k: int):
+    """:func:`pontryagin_ok` for k entries: constants (alpha_v, w), then per entry (tau0,
+    tau1, tau2, margin) -> ok (1 or 0). The integral along each turn by recurrences (a
+    rotation and a growth factor a point, not three transcendental functions: rounding of a
+    few ulps, against tolerances of 1e-9 s and more)."""
+    a = ca.SX.sym("a", 6)
+    av, w, tau0, tau1, tau2, margin = (a[i] for i in range(6))
+    ratio = (ca.exp(-av * tau2) - 1.0) / av
+    tol = 1e-9 + 1e-6 * ca.fabs(ratio)
+    den = av * av + w * w
+    frac = np.linspace(0.0, 1.0, _PONTRYAGIN_POINTS)
+    step = 1.0 / (_PONTRYAGIN_POINTS - 1)
+    ok = ca.SX(1.0)
+    for start, length, fast in ((0.0, tau1, True), (tau1, tau0, False)):
+        h = length * step
+        grow, cos_h, sin_h = ca.exp(av * h), ca.cos(w * h), ca.sin(w * h)
+        e, c, s = ca.exp(av * start), ca.cos(w * start), ca.sin(w * start)
+        for j, f in enumerate(frac):
+            if j:
+                e, c, s = e * grow, c * cos_h - s * sin_h, s * cos_h + c * sin_h
+            u = tau1 * f if fast else tau1 + tau0 * f
+            d = (e * (av * c + w * s) - av) / den - ratio
+            if fast:
+                good = ca.logic_or(d >= -tol, u >= tau1 - margin)
+            else:
+                good = ca.logic_or(d <= tol, u <= tau1 + margin)
+            ok = ca.logic_and(ok, good)
+    return _map_function("pontryagin", 2, 4, ca.Function("pontryagin_one", [a], [ok]), k)
+
+
+_N_OUT = {_prefixed_function: 3, _pontryagin_function: 1}
+
+
+def warm_up() -> None:
+    """Build the closed form's compiled functions (every entry count a call can use), so that
+    no decision builds one."""
+    for k in _MAP_SIZES:
+        _prefixed_function(k)
+        _pontryagin_function(k)
