@@ -32,6 +32,16 @@
 
    Where Problem 2's time goes over the whole range, by T / T_min bucket: Newton starts and
    compiled steps per case, numpy evaluations, CPU time by stage.
+
+5. Step (i) old vs new (``--matrix --before DIR``): ``min_time_matrix`` as decisions call it
+   (plans too, no IPOPT) on seeded random fleets at 5x10, 10x15 and 30x40 (``sitl-bridge
+   scenario random``, the placements of bench_decisions: as drawn, clustered, spread, behind,
+   close), by this code and by the code at DIR (e.g. a worktree of the commit before), in two
+   worker processes at once over the same cases, each case's CPU time the median of
+   ``--repeats``; medians, maxima and ratios per size, and whether the matrices agree (the
+   same finite entries, the largest difference):
+
+    python benchmarks/bench_planners.py --matrix --before /work/wt/base994 [--fleets 10]
 """
 
 from __future__ import annotations
@@ -47,7 +57,7 @@ import numpy as np
 
 from planners import cptd, newton, problem2
 from planners.allocation import TargetNow, VehicleNow, min_time_matrix
-from planners.model import TYPE1, TYPE2, State
+from planners.model import TYPE1, TYPE2, State, compass_deg_to_theta
 from planners.strategy import StrategyConfig
 from sitl_bridge import compiled as sitl_compiled
 
@@ -587,6 +597,106 @@ def bench_matrix(repeats: int, rng: np.random.Generator) -> None:
     )
 
 
+MATRIX_SIZES = ((5, 10), (10, 15), (30, 40))
+
+
+def matrix_cases(fleets: int, seed0: int) -> list[dict]:
+    """Seeded random fleets a size (:data:`MATRIX_SIZES`; 30x40: a third as many, at least 2),
+    each seed's placement varied in turn as bench_decisions varies them."""
+    from bench_decisions import PLACEMENTS, place
+
+    from sitl_bridge.scenario import parse_scenario
+    from sitl_bridge.scenario_gen import random_scenario
+
+    cases = []
+    for m, q in MATRIX_SIZES:
+        for k in range(fleets if m < 30 else max(2, fleets // 3)):
+            placement = PLACEMENTS[k % len(PLACEMENTS)]
+            text = place(random_scenario(m, q, (1, 4), seed=seed0 + 100 * m + k), placement)
+            sc = parse_scenario(text, "<random>")
+            vehicles = [[v.x_m, v.y_m, compass_deg_to_theta(v.heading_deg), v.speed_mps, v.type]
+                        for v in sc.vehicles]  # fmt: skip
+            targets = [[t.x_m, t.y_m, t.required] for t in sc.targets]
+            cases.append({"size": f"{m}x{q}", "placement": placement, "vehicles": vehicles,
+                          "targets": targets})  # fmt: skip
+    return cases
+
+
+def run_matrix_worker(cases: list[dict], repeats: int) -> list[dict]:
+    """Each case's ``min_time_matrix`` as a decision calls it, ``repeats`` times: the median
+    thread CPU time and the matrix (None for inf)."""
+    cptd.warm_up(ipopt=False)
+    out = []
+    for case in cases:
+        vehicles = [VehicleNow(i + 1, VTYPES[name], State(x, y, th, v))
+                    for i, (x, y, th, v, name) in enumerate(case["vehicles"])]  # fmt: skip
+        targets = [TargetNow(j + 1, x, y, r) for j, (x, y, r) in enumerate(case["targets"])]
+        cpu = []
+        for _ in range(repeats):
+            t0 = time.thread_time()
+            times, _plans = min_time_matrix(vehicles, targets, with_plans=True, ipopt=False)
+            cpu.append(time.thread_time() - t0)
+        out.append({"cpu_s": statistics.median(cpu),
+                    "times": [[float(t) if np.isfinite(t) else None for t in row]
+                              for row in times]})  # fmt: skip
+    return out
+
+
+def bench_matrix_old_vs_new(before: str, fleets: int, repeats: int, seed0: int) -> None:
+    """The ``--matrix`` mode (see the module's docstring)."""
+    import json
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    cases = matrix_cases(fleets, seed0)
+    repo = Path(__file__).resolve().parents[1]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "cases.json"
+        path.write_text(json.dumps(cases))
+        procs = {}
+        for label, tree in (("old", Path(before)), ("new", repo)):
+            env = dict(os.environ, PYTHONPATH=str(tree))
+            procs[label] = subprocess.Popen(
+                [sys.executable, str(Path(__file__).resolve()), "--matrix-worker", str(path),
+                 "--repeats", str(repeats)],
+                env=env, stdout=subprocess.PIPE, cwd=str(tree),
+            )  # fmt: skip
+        results = {}
+        for label, proc in procs.items():
+            out, _ = proc.communicate()
+            if proc.returncode != 0:
+                raise SystemExit(f"the {label} worker failed")
+            results[label] = json.loads(out)
+    print(
+        f"\n== Step (i) old ({before}) vs new: min_time_matrix as decisions call it, CPU "
+        f"time (median of {repeats}) of each case, both codes at once on the same cases"
+    )
+    print(f"{'size':>6} {'cases':>5} {'old median':>10} {'new median':>10} {'ratio':>6} "
+          f"{'case ratio':>10} {'old max':>8} {'new max':>8}  matrices")  # fmt: skip
+    for size in dict.fromkeys(c["size"] for c in cases):
+        idx = [i for i, c in enumerate(cases) if c["size"] == size]
+        old = [results["old"][i]["cpu_s"] for i in idx]
+        new = [results["new"][i]["cpu_s"] for i in idx]
+        entries = mask = 0
+        worst = 0.0
+        for i in idx:
+            a = np.array(results["old"][i]["times"], dtype=float)  # None -> nan
+            b = np.array(results["new"][i]["times"], dtype=float)
+            entries += a.size
+            mask += int((np.isfinite(a) != np.isfinite(b)).sum())
+            both = np.isfinite(a) & np.isfinite(b)
+            if both.any():
+                worst = max(worst, float(np.abs(a[both] - b[both]).max()))
+        ratio = statistics.median(new) / statistics.median(old)
+        per_case = statistics.median(n / o for n, o in zip(new, old, strict=True))
+        print(f"{size:>6} {len(idx):>5} {statistics.median(old):>10.4f} "
+              f"{statistics.median(new):>10.4f} {ratio:>6.3f} {per_case:>10.3f} {max(old):>8.4f} "
+              f"{max(new):>8.4f}  {entries} entries, {mask} finite/inf changes, largest "
+              f"difference {worst:.2e} s")  # fmt: skip
+
+
 def _noop(x):
     return x
 
@@ -609,7 +719,16 @@ def main() -> None:
     )  # fmt: skip
     parser.add_argument("--profile", action="store_true",
                         help="only where Problem 2's time goes over the whole range")  # fmt: skip
+    parser.add_argument("--matrix", action="store_true",
+                        help="only step (i), this code against --before")  # fmt: skip
+    parser.add_argument(
+        "--before",
+        metavar="DIR",
+        help="with --matrix: the code before (a worktree, as a PYTHONPATH)",
+    )
+    parser.add_argument("--fleets", type=int, default=10, help="with --matrix: fleets a size")
     parser.add_argument("--worker", metavar="CASES_JSON", help=argparse.SUPPRESS)
+    parser.add_argument("--matrix-worker", metavar="CASES_JSON", help=argparse.SUPPRESS)
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     if args.worker:
@@ -618,6 +737,18 @@ def main() -> None:
 
         rows = json.loads(Path(args.worker).read_text())
         print(json.dumps({k: run_worker(int(k), v) for k, v in rows.items()}))
+        return
+    if args.matrix_worker:
+        import json
+        from pathlib import Path
+
+        cases = json.loads(Path(args.matrix_worker).read_text())
+        print(json.dumps(run_matrix_worker(cases, args.repeats)))
+        return
+    if args.matrix:
+        if not args.before:
+            parser.error("--matrix needs --before DIR (the code to compare against)")
+        bench_matrix_old_vs_new(args.before, args.fleets, min(args.repeats, 5), args.seed)
         return
     if args.profile:
         bench_profile(args.cases, rng)

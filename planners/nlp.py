@@ -192,8 +192,9 @@ def pieces_to_z(
         raise ValueError(f"a warm start has {len(pieces)} pieces, more than {n}")
     w, dv = vt.turn_rate_max_rps, vt.v_max_mps - vt.v_min_mps
     s = [tau / T_SCALE_S for _, _, tau in pieces]
-    d = [float(np.clip(om / w, -1.0, 1.0)) * sk for (om, _, _), sk in zip(pieces, s, strict=True)]
-    q = [np.clip((vb - vt.v_min_mps) / dv, 0.0, 1.0) for _, vb, _ in pieces]
+    # min/max, not np.clip: the same values, without numpy's cost on scalars (10 starts a pair)
+    d = [min(max(om / w, -1.0), 1.0) * sk for (om, _, _), sk in zip(pieces, s, strict=True)]
+    q = [min(max((vb - vt.v_min_mps) / dv, 0.0), 1.0) for _, vb, _ in pieces]
     return np.array(d + q + s)
 
 

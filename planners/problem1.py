@@ -16,13 +16,14 @@ import time
 
 import numpy as np
 
+from planners.dubins import min_time_lower_bound_s
 from planners.extremal import (
     ClosedForm,
     extremal_min_time,
-    turn_then_straight_compiled,
+    prefixed_time,
     turning_centres_clear,
 )
-from planners.model import TWO_PI, State, VehicleType, propagate_piece
+from planners.model import TWO_PI, State, VehicleType
 from planners.newton import active_from, newton_kkt, restore_feasibility
 from planners.nlp import (
     Solution,
@@ -55,25 +56,22 @@ def _problem1_starts(state: State, target: tuple[float, float], vt: VehicleType)
     """Starts for the NLP: the closed-form extremal of each side where it exists (feasible by
     construction); for a target within two turning diameters, also turn-away-then-back
     starts (the CC family of Dubins paths)."""
+    return [z for z, _away in _problem1_starts_marked(state, target, vt)]
+
+
+def _problem1_starts_marked(state: State, target: tuple[float, float], vt: VehicleType):
+    """:func:`_problem1_starts` as (start, whether it is a turn-away-then-back start)."""
     w, vmin, vmax = vt.turn_rate_max_rps, vt.v_min_mps, vt.v_max_mps
     dist = math.hypot(target[0] - state.x_m, target[1] - state.y_m)
     starts = []
-    for turn in (1.0, -1.0):
-        cf = _one_side(state, target, vt, turn)
+    for turn, cf in zip((1.0, -1.0), _sides(state, target, vt), strict=True):
         if cf is not None:
-            starts.append(pieces_to_z(cf, vt))
+            starts.append((pieces_to_z(cf, vt), False))
         if cf is None or dist < 4.0 * vmax / w:
             t_arc = math.pi / w
-            starts.append(
-                pieces_to_z(
-                    [
-                        (-turn * w, vmin, 0.3 * t_arc),
-                        (turn * w, vmin, t_arc),
-                        (0.0, vmax, dist / vmax + 1.0),
-                    ],
-                    vt,
-                )
-            )
+            away = [(-turn * w, vmin, 0.3 * t_arc), (turn * w, vmin, t_arc),
+                    (0.0, vmax, dist / vmax + 1.0)]  # fmt: skip
+            starts.append((pieces_to_z(away, vt), True))
     return starts
 
 
@@ -103,33 +101,55 @@ TURN_BACK_FRACTIONS = ((0.2, 1.0), (0.1, 0.6), (0.4, 1.3))
 # five turning radii, every bearing and heading, both types) the (0.1, 0.6) starts never gave
 # the fastest verified answer, not even a tie, while costing two of the 9-10 Newton runs.
 TURN_BACK_SPARE = (1,)
+# The turn-away-then-back starts of :func:`_problem1_starts` are spare too, and all spares also
+# run where the fastest verified optimum is more than SPARE_BOUND_RATIO times the Dubins lower
+# bound (:func:`planners.dubins.min_time_lower_bound_s`). Measured on 800 seeded close pairs
+# (the closed form settles none; 0.05-5 turning radii, every bearing and heading, both types,
+# three seeds): those two starts verified in 12 of 1600 Newton runs and cost 40 % of Newton's
+# time; they gave the fastest optimum in only 3 pairs (2.3-2.7 % faster than the answer
+# without them), each where the other starts' best optimum was 1.75-3.2 times the bound
+# (theirs 1.17-1.18): the rule runs them there (in 8-11 % of the pairs), and every answer of
+# the 800 is the one with all starts run.
+SPARE_BOUND_RATIO = 1.5
 
 
 def _turn_back_spare(n_first: int, n_turn_back: int) -> list[bool]:
-    """Which of ``n_first`` Problem 1 starts then ``n_turn_back`` turn-back starts are spare."""
+    """Which of ``n_first`` Problem 1 starts then ``n_turn_back`` turn-back starts are spare
+    (the turn-back starts' spare fractions only)."""
     k = len(TURN_BACK_FRACTIONS)
     spare = [False] * n_first
     spare += [(m % k) in TURN_BACK_SPARE for m in range(n_turn_back)]
     return spare
 
 
-def _one_side(state: State, target: tuple[float, float], vt: VehicleType, turn: float):
-    """The slow-prefix extremal on side ``turn`` (the best of a grid of prefix lengths), as
-    pieces, or None: :func:`planners.extremal.prefixed_time` with its turn-then-straight
-    iterations in one compiled call for the whole grid."""
+def _sides(state: State, target: tuple[float, float], vt: VehicleType) -> list:
+    """The slow-prefix extremal of the left then the right turn (the best of a grid of prefix
+    lengths each), as pieces, or None: both grids in one call of
+    :func:`planners.extremal.prefixed_time` (compiled)."""
     w, vmin, vmax, av = vt.turn_rate_max_rps, vt.v_min_mps, vt.v_max_mps, vt.alpha_v
-    grid = np.linspace(0.0, TWO_PI / w, 24)
-    x1, y1, th1, v1 = propagate_piece(
-        state.x_m, state.y_m, state.theta_rad, state.speed_mps, turn * w, vmin, grid, av
-    )
-    tau1, tau2, conv, inside = turn_then_straight_compiled(
-        x1, y1, th1, v1, target[0], target[1], vmax, turn, 0.0, 1.0, av, w, 0.0
-    )
-    total = np.where(conv & ~inside, grid + tau1 + tau2, np.inf)
-    k = int(np.argmin(total))
-    if not np.isfinite(total[k]):
-        return None
-    return [(turn * w, vmin, grid[k]), (turn * w, vmax, tau1[k]), (0.0, vmax, tau2[k])]
+    grid = np.linspace(0.0, TWO_PI / w, _SIDE_GRID)
+    turns = np.repeat([1.0, -1.0], _SIDE_GRID)
+    total, tau1, tau2 = prefixed_time(
+        state.x_m, state.y_m, state.theta_rad, state.speed_mps, target[0], target[1], av, vmin,
+        vmax, w, turns, np.concatenate([grid, grid]),
+    )  # fmt: skip
+    out = []
+    for side, turn in enumerate((1.0, -1.0)):
+        sl = slice(side * _SIDE_GRID, (side + 1) * _SIDE_GRID)
+        k = int(np.argmin(total[sl]))
+        if not np.isfinite(total[sl][k]):
+            out.append(None)
+            continue
+        pieces = [
+            (turn * w, vmin, grid[k]),
+            (turn * w, vmax, tau1[sl][k]),
+            (0.0, vmax, tau2[sl][k]),
+        ]
+        out.append(pieces)
+    return out
+
+
+_SIDE_GRID = 24  # prefix lengths a side, from none to a whole turn at v_min
 
 
 def solve_problem1(
@@ -175,10 +195,18 @@ def solve_problem1(
                 wall_s=time.perf_counter() - start,
             )
     if not ipopt:
-        first, back = _problem1_starts(state, target, vt), _turn_back_starts(state, target, vt)
+        marked, back = (
+            _problem1_starts_marked(state, target, vt),
+            _turn_back_starts(state, target, vt),
+        )
+        spare = [away for _z, away in marked] + _turn_back_spare(0, len(back))
+        bound = min_time_lower_bound_s(
+            state.x_m, state.y_m, state.theta_rad, *target, vt.v_min_mps, vt.v_max_mps,
+            vt.turn_rate_max_rps,
+        )  # fmt: skip
         sol = min_time_without_ipopt(
-            1, state, target, vt, first + back, t0_s=t0_s,
-            spare=_turn_back_spare(len(first), len(back)),
+            1, state, target, vt, [z for z, _away in marked] + back, t0_s=t0_s, spare=spare,
+            lower_bound_s=bound,
         )  # fmt: skip
         return _with_wall(sol, time.perf_counter() - start)
     plan, _f, msg = solve_default_nlp(
@@ -202,13 +230,17 @@ def min_time_without_ipopt(
     circ: int = 0,
     t0_s: float = 0.0,
     spare: list[bool] | None = None,
+    lower_bound_s: float | None = None,
 ) -> Solution:
     """A minimum-time problem (1, or 3 with ``radius_m`` and ``circ``) of the default NLP
     without IPOPT: Newton on its KKT system from every start, the fastest answer that
     verifies (or a start feasible as it is and faster still); if none verifies, the fastest
     start that is feasible as it is or once restored to the terminal conditions (Gauss-Newton:
     :func:`planners.newton.restore_feasibility`), status 'feasible'. Starts marked ``spare``
-    (one flag per start) are polished only where no other start's answer verifies."""
+    (one flag per start) are polished only where no other start's answer verifies, or (with
+    ``lower_bound_s``, a lower bound on the time) where the fastest that does is more than
+    :data:`SPARE_BOUND_RATIO` times the bound. The answer is the one with every start
+    polished wherever the spares would not have given a faster one."""
     P = nlp_params(state, center, vt, radius_m, circ)
     Z0 = np.stack(starts)
     spare_mask = np.zeros(len(Z0), dtype=bool) if spare is None else np.array(spare, dtype=bool)
@@ -225,19 +257,28 @@ def min_time_without_ipopt(
 
     def verified(z: np.ndarray):
         plan = z_to_plan(z, vt, t0_s)
-        good, _ = check_end(problem, plan.final_state(state, vt), center, radius_m, circ)
-        return plan if good else None
+        return plan if _reaches(problem, plan, state, vt, center, radius_m, circ) else None
 
     polish(np.flatnonzero(~spare_mask))
     optimal = [pl for z, good in zip(Z, ok, strict=True) if good and (pl := verified(z))]
-    if not optimal and spare_mask.any():
+    far_above = (
+        optimal
+        and lower_bound_s is not None
+        and min(pl.duration_s for pl in optimal) > SPARE_BOUND_RATIO * lower_bound_s
+    )
+    if spare_mask.any() and (not optimal or far_above):
         polish(np.flatnonzero(spare_mask))
         optimal = [pl for z, good in zip(Z, ok, strict=True) if good and (pl := verified(z))]
-    feasible = [pl for z in Z0 if (pl := verified(z)) is not None]
     if optimal:
+        # a start feasible as it is wins only if faster still (ties go to the optimum, listed
+        # first): the others need no check
+        best = min(pl.duration_s for pl in optimal)
+        faster = [pl for z in Z0 if (pl := z_to_plan(z, vt, t0_s)).duration_s < best]
+        feasible = [pl for pl in faster if _reaches(problem, pl, state, vt, center, radius_m, circ)]
         plan = min(optimal + feasible, key=lambda pl: pl.duration_s)
         return Solution(problem, "optimal", "default", plan.duration_s, plan, method="newton",
                         message="KKT conditions hold", circulation=circ)  # fmt: skip
+    feasible = [pl for z in Z0 if (pl := verified(z)) is not None]
     for z in [*Z, *Z0]:
         zf = restore_feasibility(z, P, problem) if np.isfinite(z).all() else None
         if zf is not None and (pl := verified(zf)) is not None:
@@ -248,6 +289,11 @@ def min_time_without_ipopt(
     plan = min(feasible, key=lambda pl: pl.duration_s)
     return Solution(problem, "feasible", "default", plan.duration_s, plan, method="feasible",
                     message="a feasible start (not shown optimal)", circulation=circ)  # fmt: skip
+
+
+def _reaches(problem: int, plan, state: State, vt: VehicleType, center, radius_m, circ) -> bool:
+    """Whether ``plan``, flown exactly from ``state``, meets ``problem``'s terminal conditions."""
+    return check_end(problem, plan.final_state(state, vt), center, radius_m, circ)[0]
 
 
 def _with_wall(sol: Solution, wall_s: float) -> Solution:

@@ -215,9 +215,10 @@ def test_problem1_near_random_targets_within_half_percent_of_reference(index):
 
 @pytest.mark.slow
 def test_problem1_without_ipopt_spare_starts_change_no_answer():
-    """Issue 16 (q16): the (0.1, 0.6) turn-back starts are polished only where no other start
-    verifies. On seeded pairs the closed form does not settle, the answers are those of
-    polishing every start, and they re-simulate onto the target."""
+    """Issue 16: the (0.1, 0.6) turn-back starts (q16) and the turn-away-then-back starts of
+    ``_problem1_starts`` (c17) are polished only where no other start verifies or the best
+    that does is far above the Dubins bound. On seeded pairs the closed form does not settle,
+    the answers are those of polishing every start, and they re-simulate onto the target."""
     from planners import problem1
 
     pairs = [p for p in near_pairs(60, 1616) if not bool(cptd.closed_form_min_time(
@@ -234,6 +235,47 @@ def test_problem1_without_ipopt_spare_starts_change_no_answer():
         ts, xs = resimulate(sol.plan, state, vt)
         misses.append(closest_approach(ts, xs, target)[1])
     assert max(misses) <= 5e-4  # measured 2.2e-4 m (16 pairs)
+
+
+# Found on 800 seeded close pairs: the only ones where a turn-away-then-back start of
+# _problem1_starts gave the fastest answer (the best verified optimum of the other starts
+# 1.75-3.2 times the Dubins bound, where theirs is 1.17-1.18 times)
+TURN_AWAY_WINS = [  # (theta, speed, target x, target y), from (0, 0); exact (their basins are
+    # narrow: rounded to 0.01 m, the first one's other starts find 7.43 s, not 10.82 s)
+    ((0.051347912395337314, 134.70550867416082, 243.84977529847563, -673.1314906257738), TYPE1),
+    ((1.9517437923322172, 127.88552715905575, -711.0560085775192, -173.66054753900633), TYPE2),
+    ((0.2130286902329206, 132.52107696687858, 281.46348692153913, -682.9809003342175), TYPE1),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("index", range(len(TURN_AWAY_WINS)))
+def test_problem1_without_ipopt_runs_the_spare_starts_far_above_the_bound(index):
+    """Issue 16 (c17): where the best of the starts that are not spare is more than
+    SPARE_BOUND_RATIO times the Dubins bound, the spare starts run too, and here one of them
+    gives the fastest answer by far."""
+    from planners import problem1
+    from planners.dubins import min_time_lower_bound_s
+
+    (theta, speed, tx, ty), vt = TURN_AWAY_WINS[index]
+    state, target = State(0.0, 0.0, theta, speed), (tx, ty)
+    sol = cptd.solve_problem1(state, target, vt, ipopt=False)
+    marked = problem1._problem1_starts_marked(state, target, vt)
+    back = problem1._turn_back_starts(state, target, vt)
+    spare = [away for _, away in marked] + problem1._turn_back_spare(0, len(back))
+    starts = [z for z, _ in marked] + back
+    kept = [z for z, sp in zip(starts, spare, strict=True) if not sp]
+    others = problem1.min_time_without_ipopt(1, state, target, vt, kept)  # no spare start
+    every = problem1.min_time_without_ipopt(1, state, target, vt, starts)
+    bound = min_time_lower_bound_s(state.x_m, state.y_m, state.theta_rad, *target,
+                                   vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps)  # fmt: skip
+    assert sol.ok and sol.time_s == pytest.approx(every.time_s, rel=1e-12)
+    # without the spare starts, a start feasible as it is (not shown optimal) is the answer,
+    # while the best verified optimum is far above the bound
+    assert others.time_s > 1.01 * sol.time_s  # measured 1.023-1.027 times
+    assert bound < sol.time_s
+    ts, xs = resimulate(sol.plan, state, vt)
+    assert closest_approach(ts, xs, target)[1] <= 5e-4
 
 
 def test_problem1_reported_case_turns_the_short_way():
