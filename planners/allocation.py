@@ -93,10 +93,14 @@ def min_time_rows(
         times[rows] = np.where(cf.valid, cf.time_s, np.inf)
         if with_plans:
             w, vmin, vmax = vtype.turn_rate_max_rps, vtype.v_min_mps, vtype.v_max_mps
-            for r, j in zip(*np.nonzero(cf.valid), strict=True):
-                om = float(cf.turn[r, j]) * w
-                taus = (float(cf.tau0_s[r, j]), float(cf.tau1_s[r, j]), float(cf.tau2_s[r, j]))
-                plans[rows[r], j] = ((om, om, 0.0), (vmin, vmax, vmax), taus)
+            r_at, j_at = np.nonzero(cf.valid)
+            # plain floats by tolist (numpy's scalars one by one cost more than the closed form
+            # itself at 30 x 40)
+            at = (r_at, j_at)
+            columns = [np.asarray(rows)[r_at], j_at, cf.turn[at] * w, cf.tau0_s[at],
+                       cf.tau1_s[at], cf.tau2_s[at]]  # fmt: skip
+            for i, j, om, t0, t1, t2 in zip(*(c.tolist() for c in columns), strict=True):
+                plans[i, j] = ((om, om, 0.0), (vmin, vmax, vmax), (t0, t1, t2))
         for r, j in zip(*np.nonzero(~cf.valid), strict=True):
             i = rows[r]
             sol = cptd.solve_problem1(

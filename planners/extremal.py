@@ -400,6 +400,16 @@ def _tts_expr(x0, y0, th0, v0, tx, ty, vb, turn, goal_r, circ, av, w, guess_insi
     """CasADi expressions of :func:`turn_then_straight` from the guess of
     :func:`cs_turn_time` (``guess_inside`` where there is none), run to its full iteration
     counts: (tau1, tau2, converged, inside)."""
+    tau1, inside = _tts_guess(x0, y0, th0, tx, ty, vb, turn, goal_r, circ, w, guess_inside)
+    tmax = TWO_PI / w
+    for _ in range(_TTS_ITERS[0]):
+        tau1, _ = _tts_step(x0, y0, th0, v0, tx, ty, vb, turn, goal_r, circ, av, w, tau1, tmax)
+    tau2, conv = _tts_finish(x0, y0, th0, v0, tx, ty, vb, turn, goal_r, circ, av, w, tau1)
+    return tau1, tau2, conv, inside
+
+
+def _tts_guess(x0, y0, th0, tx, ty, vb, turn, goal_r, circ, w, guess_inside):
+    """:func:`cs_turn_time`'s guess of the turn time as CasADi expressions: (tau1, inside)."""
     radius = vb / w
     cx = x0 - turn * radius * ca.sin(th0)
     cy = y0 + turn * radius * ca.cos(th0)
@@ -410,17 +420,24 @@ def _tts_expr(x0, y0, th0, v0, tx, ty, vb, turn, goal_r, circ, av, w, guess_insi
     ang = turn * (phi - th0)
     ang = ang - TWO_PI * ca.floor(ang / TWO_PI)
     inside = d2 <= 0
-    tau1 = ca.if_else(inside, guess_inside, ang / w)
-    tmax = TWO_PI / w
-    for _ in range(_TTS_ITERS[0]):
-        x1, y1, th1, _v = propagate_piece(x0, y0, th0, v0, turn * w, vb, tau1, av, CASADI_OPS)
-        ddx, ddy = tx - x1, ty - y1
-        c, s = ca.cos(th1), ca.sin(th1)
-        f = circ * (c * ddy - s * ddx) - goal_r
-        along = c * ddx + s * ddy
-        fp = -circ * turn * w * ca.if_else(ca.fabs(along) > 1.0, along, 1.0)
-        step = ca.fmin(ca.fmax(-f / fp, -0.5 / w), 0.5 / w)
-        tau1 = ca.fmin(ca.fmax(tau1 + step, 0.0), tmax)
+    return ca.if_else(inside, guess_inside, ang / w), inside
+
+
+def _tts_step(x0, y0, th0, v0, tx, ty, vb, turn, goal_r, circ, av, w, tau1, tmax):
+    """One Newton step of :func:`turn_then_straight` on the turn time (kept in [0, tmax]):
+    (tau1, the step)."""
+    x1, y1, th1, _v = propagate_piece(x0, y0, th0, v0, turn * w, vb, tau1, av, CASADI_OPS)
+    ddx, ddy = tx - x1, ty - y1
+    c, s = ca.cos(th1), ca.sin(th1)
+    f = circ * (c * ddy - s * ddx) - goal_r
+    along = c * ddx + s * ddy
+    fp = -circ * turn * w * ca.if_else(ca.fabs(along) > 1.0, along, 1.0)
+    step = ca.fmin(ca.fmax(-f / fp, -0.5 / w), 0.5 / w)
+    return ca.fmin(ca.fmax(tau1 + step, 0.0), tmax), step
+
+
+def _tts_finish(x0, y0, th0, v0, tx, ty, vb, turn, goal_r, circ, av, w, tau1):
+    """:func:`turn_then_straight` after the turn time: (tau2, converged)."""
     x1, y1, th1, v1 = propagate_piece(x0, y0, th0, v0, turn * w, vb, tau1, av, CASADI_OPS)
     ddx, ddy = tx - x1, ty - y1
     c, s = ca.cos(th1), ca.sin(th1)
@@ -432,8 +449,7 @@ def _tts_expr(x0, y0, th0, v0, tx, ty, vb, turn, goal_r, circ, av, w, guess_insi
         e = ca.exp(-av * tau2)
         d = vb * tau2 + (v1 - vb) * (1.0 - e) / av - dist
         tau2 = ca.fmax(tau2 - d / (vb + (v1 - vb) * e), 0.0)
-    conv = ca.logic_and(ca.fabs(lateral) < 1e-4, along > 0.0)
-    return tau1, tau2, conv, inside
+    return tau2, ca.logic_and(ca.fabs(lateral) < 1e-4, along > 0.0)
 
 
 def _mapped(factory, consts, arrays) -> list[np.ndarray]:
@@ -475,17 +491,40 @@ def _map_function(name: str, n_const: int, n_col: int, one_entry: ca.Function, k
 @functools.cache
 def _prefixed_function(k: int):
     """:func:`prefixed_time` for k entries: constants (alpha_v, v_min, v_max, w), then per
-    entry (x0, y0, th0, v0, tx, ty, turn, tau0, radius, circ) -> (total, tau1, tau2)."""
+    entry (x0, y0, th0, v0, tx, ty, turn, tau0, radius, circ) -> (total, tau1, tau2). Each
+    entry's Newton iteration on the turn time stops at its first step under 1e-12 s (numpy's
+    stops once every entry's has; from the geometric guess it takes about 3 steps, measured
+    over 29,000 entries of random fleets, 0.6 % of them all 12)."""
     a = ca.SX.sym("a", 14)
     av, vmin, vmax, w = a[0], a[1], a[2], a[3]
     x0, y0, th0, v0, tx, ty, turn, tau0, goal_r, circ = (a[4 + i] for i in range(10))
+    goal = (tx, ty, vmax, turn, goal_r, circ)
     x1, y1, th1, v1 = propagate_piece(x0, y0, th0, v0, turn * w, vmin, tau0, av, CASADI_OPS)
-    tau1, tau2, conv, inside = _tts_expr(
-        x1, y1, th1, v1, tx, ty, vmax, turn, goal_r, circ, av, w, 0.0
+    tau1, inside = _tts_guess(x1, y1, th1, *goal, w, 0.0)
+    start = ca.Function("prefixed_start", [a], [ca.cse(ca.vertcat(x1, y1, th1, v1, tau1, inside))])
+    b = ca.SX.sym("b", 19)  # a, then x1, y1, th1, v1 and the turn time
+    tau_new, step = _tts_step(*(b[14 + i] for i in range(4)), *goal, av, w, b[18], TWO_PI / w)
+    b = ca.vertcat(a, b[14:])
+    step_fn = ca.Function(
+        "prefixed_step", [b], [ca.cse(ca.vertcat(tau_new, ca.fabs(step) < 1e-12))]
     )
-    total = ca.if_else(ca.logic_and(conv, ca.logic_not(inside)), tau0 + tau1 + tau2, ca.inf)
-    out = ca.cse(ca.vertcat(total, tau1, tau2))
-    return _map_function("prefixed", 4, 10, ca.Function("prefixed_one", [a], [out]), k)
+    c = ca.SX.sym("c", 6)  # x1, y1, th1, v1, the turn time, inside
+    tau2, conv = _tts_finish(*(c[i] for i in range(4)), *goal, av, w, c[4])
+    total = ca.if_else(ca.logic_and(conv, ca.logic_not(c[5])), tau0 + c[4] + tau2, ca.inf)
+    finish = ca.Function("prefixed_finish", [ca.vertcat(a, c)],
+                         [ca.cse(ca.vertcat(total, c[4], tau2))])  # fmt: skip
+    # a step only while the last one was not under 1e-12 s (a switch between the step and
+    # keeping the turn time, its arguments computed outside it)
+    hold = ca.Function("prefixed_hold", [b], [ca.vertcat(b[18], 1.0)])
+    maybe_step = ca.Function.if_else("prefixed_maybe_step", hold, step_fn)
+    entry = ca.MX.sym("a", 14)
+    state = start(entry)
+    tau, done = state[4], ca.MX(0.0)
+    for _ in range(_TTS_ITERS[0]):
+        res = maybe_step(done, ca.vertcat(entry, state[:4], tau))
+        tau, done = res[0], res[1]
+    out = finish(ca.vertcat(entry, state[:4], tau, state[5]))
+    return _map_function("prefixed", 4, 10, ca.Function("prefixed_one", [entry], [out]), k)
 
 
 @functools.cache

@@ -56,8 +56,8 @@ def assert_same(ref, new, counts):
     np.testing.assert_array_equal(new.turn[v], ref.turn[v])
     for a, b in ((new.time_s, ref.time_s), (new.tau0_s, ref.tau0_s), (new.tau1_s, ref.tau1_s),
                  (new.tau2_s, ref.tau2_s)):  # fmt: skip
-        if v.any():
-            assert np.abs(a[v] - b[v]).max() <= 1e-9  # measured: 8.4e-12 s over 8726 pairs
+        if v.any():  # measured: at most 2.8e-12 s (2740 pairs, 286 of them with a prefix)
+            assert np.abs(a[v] - b[v]).max() <= 1e-9
     counts["prefix"] += int((ref.tau0_s[v] > 0).sum())
 
 
