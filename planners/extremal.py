@@ -35,8 +35,9 @@ from planners.nlp import CASADI_OPS
 # functions are measured against (the same iterations; numpy stops a loop once every entry
 # has converged, the compiled functions run each to its full count).
 COMPILED_CLOSED_FORM = True
-_MAP_SIZES = (8, 32, 128, 512)  # the mapped functions' entry counts (the largest that fits a
-# call's entries left, else the smallest, padded)
+_MAP_SIZES = (8, 16, 32, 64, 128, 256, 512)  # the mapped functions' entry counts: a call
+# takes the smallest that holds the entries left if it pads them by at most half, else the
+# largest that they fill (each call costs about 10 us of Python, an entry about 1 us of C)
 _PONTRYAGIN_POINTS = 40  # the checks' points along each turn
 
 
@@ -456,21 +457,29 @@ def _mapped(factory, consts, arrays) -> list[np.ndarray]:
     """The outputs of the compiled functions ``factory(k)`` (one entry's inputs: ``consts``,
     then one value of each of ``arrays``, broadcast together; k entries a call) for every
     entry, each output in the broadcast shape."""
-    arrays = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in arrays))
-    shape = arrays[0].shape
-    cols = np.stack([a.reshape(-1) for a in arrays], axis=1)
-    n, nc = cols.shape[0], len(consts)
+    arrays = [np.asarray(a, dtype=float) for a in arrays]
+    shape = np.broadcast_shapes(*(a.shape for a in arrays))
+    n, nc = math.prod(shape), len(consts)
+    # each column flat, or a number (written into the call's buffer as it is: no stacking)
+    cols = [a.reshape(-1) if a.shape == shape else float(a.reshape(-1)[0]) if a.size == 1
+            else np.broadcast_to(a, shape).reshape(-1) for a in arrays]  # fmt: skip
     out = np.empty((n, _N_OUT[factory]))
     lo = 0
     while lo < n:
         m = n - lo
-        k = max((size for size in _MAP_SIZES if size <= m), default=_MAP_SIZES[0])
+        k = next((size for size in _MAP_SIZES if size >= m), _MAP_SIZES[-1])
+        if k > 1.5 * m and k > _MAP_SIZES[0]:
+            k = max(size for size in _MAP_SIZES if size <= m)
         m = min(m, k)
         fn = factory(k)
         fn.arg[:nc] = consts
-        rows = fn.arg[nc:].reshape(k, cols.shape[1])  # one row per entry, written in place
-        rows[:m] = cols[lo : lo + m]
-        rows[m:] = cols[lo + m - 1]
+        rows = fn.arg[nc:].reshape(k, len(cols))  # one row per entry, written in place
+        for j, col in enumerate(cols):
+            if isinstance(col, float):
+                rows[:, j] = col
+            else:
+                rows[:m, j] = col[lo : lo + m]
+                rows[m:, j] = col[lo + m - 1]
         out[lo : lo + m] = fn.call().reshape(k, -1)[:m]
         lo += m
     return [out[:, j].reshape(shape) for j in range(out.shape[1])]

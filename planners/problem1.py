@@ -26,6 +26,7 @@ from planners.extremal import (
 from planners.model import TWO_PI, State, VehicleType
 from planners.newton import active_from, newton_kkt, restore_feasibility
 from planners.nlp import (
+    T_SCALE_S,
     Solution,
     check_end,
     check_formulation,
@@ -273,7 +274,7 @@ def min_time_without_ipopt(
         # a start feasible as it is wins only if faster still (ties go to the optimum, listed
         # first): the others need no check
         best = min(pl.duration_s for pl in optimal)
-        faster = [pl for z in Z0 if (pl := z_to_plan(z, vt, t0_s)).duration_s < best]
+        faster = [z_to_plan(z, vt, t0_s) for z in Z0 if _duration_s(z) < best]
         feasible = [pl for pl in faster if _reaches(problem, pl, state, vt, center, radius_m, circ)]
         plan = min(optimal + feasible, key=lambda pl: pl.duration_s)
         return Solution(problem, "optimal", "default", plan.duration_s, plan, method="newton",
@@ -289,6 +290,12 @@ def min_time_without_ipopt(
     plan = min(feasible, key=lambda pl: pl.duration_s)
     return Solution(problem, "feasible", "default", plan.duration_s, plan, method="feasible",
                     message="a feasible start (not shown optimal)", circulation=circ)  # fmt: skip
+
+
+def _duration_s(z: np.ndarray) -> float:
+    """``z_to_plan(z, ...).duration_s`` without making the plan (the same sum of the same
+    floats)."""
+    return sum((np.maximum(z[2 * (len(z) // 3) :], 0.0) * T_SCALE_S).tolist())
 
 
 def _reaches(problem: int, plan, state: State, vt: VehicleType, center, radius_m, circ) -> bool:
