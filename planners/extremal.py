@@ -499,8 +499,14 @@ def _map_function(name: str, n_const: int, n_col: int, one_entry: ca.Function, k
 
 @functools.cache
 def _prefixed_function(k: int):
-    """:func:`prefixed_time` for k entries: constants (alpha_v, v_min, v_max, w), then per
-    entry (x0, y0, th0, v0, tx, ty, turn, tau0, radius, circ) -> (total, tau1, tau2). Each
+    """:func:`prefixed_time` for k entries (:func:`_prefixed_one` mapped)."""
+    return _map_function("prefixed", 4, 10, _prefixed_one(), k)
+
+
+@functools.cache
+def _prefixed_one() -> ca.Function:
+    """:func:`prefixed_time` for one entry: constants (alpha_v, v_min, v_max, w), then
+    (x0, y0, th0, v0, tx, ty, turn, tau0, radius, circ) -> (total, tau1, tau2). Each
     entry's Newton iteration on the turn time stops at its first step under 1e-12 s (numpy's
     stops once every entry's has; from the geometric guess it takes about 3 steps, measured
     over 29,000 entries of random fleets, 0.6 % of them all 12)."""
@@ -533,13 +539,19 @@ def _prefixed_function(k: int):
         res = maybe_step(done, ca.vertcat(entry, state[:4], tau))
         tau, done = res[0], res[1]
     out = finish(ca.vertcat(entry, state[:4], tau, state[5]))
-    return _map_function("prefixed", 4, 10, ca.Function("prefixed_one", [entry], [out]), k)
+    return ca.Function("prefixed_one", [entry], [out])
 
 
 @functools.cache
 def _pontryagin_function(k: int):
-    """:func:`pontryagin_ok` for k entries: constants (alpha_v, w), then per entry (tau0,
-    tau1, tau2, margin) -> ok (1 or 0). The integral along each turn by recurrences (a
+    """:func:`pontryagin_ok` for k entries (:func:`_pontryagin_one` mapped)."""
+    return _map_function("pontryagin", 2, 4, _pontryagin_one(), k)
+
+
+@functools.cache
+def _pontryagin_one() -> ca.Function:
+    """:func:`pontryagin_ok` for one entry: constants (alpha_v, w), then (tau0, tau1, tau2,
+    margin) -> ok (1 or 0). The integral along each turn by recurrences (a
     rotation and a growth factor a point, not three transcendental functions: rounding of a
     few ulps, against tolerances of 1e-9 s and more)."""
     a = ca.SX.sym("a", 6)
@@ -564,7 +576,7 @@ def _pontryagin_function(k: int):
             else:
                 good = ca.logic_or(d <= tol, u <= tau1 + margin)
             ok = ca.logic_and(ok, good)
-    return _map_function("pontryagin", 2, 4, ca.Function("pontryagin_one", [a], [ok]), k)
+    return ca.Function("pontryagin_one", [a], [ok])
 
 
 _N_OUT = {_prefixed_function: 3, _pontryagin_function: 1}
