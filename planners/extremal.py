@@ -26,6 +26,19 @@ import casadi as ca
 import numpy as np
 
 from planners.model import TWO_PI, RatePlan, VehicleType, lag_response, propagate_piece
+from planners.nlp import CASADI_OPS
+
+# The closed form's arithmetic (:func:`prefixed_time` and :func:`pontryagin_ok`, so the whole
+# of :func:`extremal_min_time`'s turn-then-straight iterations and Pontryagin checks) in
+# compiled functions mapped over the entries (built at warm-up: :func:`warm_up`; CasADi's
+# virtual machine without a C compiler). False: numpy throughout, the reference the compiled
+# functions are measured against (the same iterations; numpy stops a loop once every entry
+# has converged, the compiled functions run each to its full count).
+COMPILED_CLOSED_FORM = True
+_MAP_SIZES = (8, 16, 32, 64, 128, 256, 512)  # the mapped functions' entry counts: a call
+# takes the smallest that holds the entries left if it pads them by at most half, else the
+# largest that they fill (each call costs about 10 us of Python, an entry about 1 us of C)
+_PONTRYAGIN_POINTS = 40  # the checks' points along each turn
 
 
 def turn_then_straight(
@@ -88,8 +101,11 @@ def pontryagin_ok(tau0, tau1, tau2, alpha_v, w, switch_margin_s) -> np.ndarray:
     costate is e^{-alpha u} mu (L0/mu - I(u)) with I(u) = int_0^u e^{alpha s} cos(w s) ds and
     L0/mu = (e^{-alpha tau2} - 1)/alpha. v_bar = v_max needs it <= 0 over the fast turn
     (u in [0, tau1]) and v_bar = v_min needs it >= 0 over the slow turn (u in [tau1, tau1+tau0])."""
+    if COMPILED_CLOSED_FORM:
+        (ok,) = _mapped(_pontryagin_function, (alpha_v, w), (tau0, tau1, tau2, switch_margin_s))
+        return ok > 0.5
     ratio = (np.exp(-alpha_v * tau2) - 1.0) / alpha_v
-    frac = np.linspace(0.0, 1.0, 40)
+    frac = np.linspace(0.0, 1.0, _PONTRYAGIN_POINTS)
     u_fast = tau1[..., None] * frac
     u_slow = tau1[..., None] + tau0[..., None] * frac
 
@@ -136,7 +152,15 @@ class ClosedForm:
 
 
 def prefixed_time(x0, y0, th0, v0, tx, ty, av, vmin, vmax, w, turn, tau0, radius=0.0, circ=1.0):
-    """Total time of the slow-prefix extremal for given prefix durations (broadcast)."""
+    """Total time of the slow-prefix extremal for given prefix durations (broadcast):
+    (total, inf where it does not exist; tau1; tau2)."""
+    if COMPILED_CLOSED_FORM:
+        total, tau1, tau2 = _mapped(
+            _prefixed_function,
+            (av, vmin, vmax, w),
+            (x0, y0, th0, v0, tx, ty, turn, tau0, radius, circ),
+        )
+        return total, tau1, tau2
     x1, y1, th1, v1 = propagate_piece(x0, y0, th0, v0, turn * w, vmin, tau0, av)
     guess = cs_turn_time(x1, y1, th1, tx, ty, vmax / w, w, turn, radius, circ)
     inside = np.isnan(guess)
@@ -363,11 +387,30 @@ def turn_then_straight_compiled(x0, y0, th0, v0, tx, ty, v_bar, turn, radius, ci
 @functools.cache
 def _tts_function(k: int):
     from planners.newton import CompiledFunction  # the compiler is installed there
-    from planners.nlp import CASADI_OPS
 
     a = ca.SX.sym("a", 13)  # one entry; mapped over k of them (a loop, not k copies)
-    av, w, guess_inside = a[0], a[1], a[2]
-    x0, y0, th0, v0, tx, ty, vb, turn, goal_r, circ = (a[3 + i] for i in range(10))
+    tau1, tau2, conv, inside = _tts_expr(*(a[3 + i] for i in range(10)), a[0], a[1], a[2])
+    one_entry = ca.Function("tts_one", [a], [ca.vertcat(tau1, tau2, conv, inside)])
+    grid = ca.MX.sym("a", 3 + 10 * k)
+    entries = ca.reshape(grid[3:], 10, k)
+    res = one_entry.map(k)(ca.vertcat(ca.repmat(grid[:3], 1, k), entries))
+    return CompiledFunction(ca.Function(f"tts{k}", [grid], [ca.vec(res.T)]))
+
+
+def _tts_expr(x0, y0, th0, v0, tx, ty, vb, turn, goal_r, circ, av, w, guess_inside):
+    """CasADi expressions of :func:`turn_then_straight` from the guess of
+    :func:`cs_turn_time` (``guess_inside`` where there is none), run to its full iteration
+    counts: (tau1, tau2, converged, inside)."""
+    tau1, inside = _tts_guess(x0, y0, th0, tx, ty, vb, turn, goal_r, circ, w, guess_inside)
+    tmax = TWO_PI / w
+    for _ in range(_TTS_ITERS[0]):
+        tau1, _ = _tts_step(x0, y0, th0, v0, tx, ty, vb, turn, goal_r, circ, av, w, tau1, tmax)
+    tau2, conv = _tts_finish(x0, y0, th0, v0, tx, ty, vb, turn, goal_r, circ, av, w, tau1)
+    return tau1, tau2, conv, inside
+
+
+def _tts_guess(x0, y0, th0, tx, ty, vb, turn, goal_r, circ, w, guess_inside):
+    """:func:`cs_turn_time`'s guess of the turn time as CasADi expressions: (tau1, inside)."""
     radius = vb / w
     cx = x0 - turn * radius * ca.sin(th0)
     cy = y0 + turn * radius * ca.cos(th0)
@@ -378,17 +421,24 @@ def _tts_function(k: int):
     ang = turn * (phi - th0)
     ang = ang - TWO_PI * ca.floor(ang / TWO_PI)
     inside = d2 <= 0
-    tau1 = ca.if_else(inside, guess_inside, ang / w)
-    tmax = TWO_PI / w
-    for _ in range(_TTS_ITERS[0]):
-        x1, y1, th1, _v = propagate_piece(x0, y0, th0, v0, turn * w, vb, tau1, av, CASADI_OPS)
-        ddx, ddy = tx - x1, ty - y1
-        c, s = ca.cos(th1), ca.sin(th1)
-        f = circ * (c * ddy - s * ddx) - goal_r
-        along = c * ddx + s * ddy
-        fp = -circ * turn * w * ca.if_else(ca.fabs(along) > 1.0, along, 1.0)
-        step = ca.fmin(ca.fmax(-f / fp, -0.5 / w), 0.5 / w)
-        tau1 = ca.fmin(ca.fmax(tau1 + step, 0.0), tmax)
+    return ca.if_else(inside, guess_inside, ang / w), inside
+
+
+def _tts_step(x0, y0, th0, v0, tx, ty, vb, turn, goal_r, circ, av, w, tau1, tmax):
+    """One Newton step of :func:`turn_then_straight` on the turn time (kept in [0, tmax]):
+    (tau1, the step)."""
+    x1, y1, th1, _v = propagate_piece(x0, y0, th0, v0, turn * w, vb, tau1, av, CASADI_OPS)
+    ddx, ddy = tx - x1, ty - y1
+    c, s = ca.cos(th1), ca.sin(th1)
+    f = circ * (c * ddy - s * ddx) - goal_r
+    along = c * ddx + s * ddy
+    fp = -circ * turn * w * ca.if_else(ca.fabs(along) > 1.0, along, 1.0)
+    step = ca.fmin(ca.fmax(-f / fp, -0.5 / w), 0.5 / w)
+    return ca.fmin(ca.fmax(tau1 + step, 0.0), tmax), step
+
+
+def _tts_finish(x0, y0, th0, v0, tx, ty, vb, turn, goal_r, circ, av, w, tau1):
+    """:func:`turn_then_straight` after the turn time: (tau2, converged)."""
     x1, y1, th1, v1 = propagate_piece(x0, y0, th0, v0, turn * w, vb, tau1, av, CASADI_OPS)
     ddx, ddy = tx - x1, ty - y1
     c, s = ca.cos(th1), ca.sin(th1)
@@ -400,9 +450,141 @@ def _tts_function(k: int):
         e = ca.exp(-av * tau2)
         d = vb * tau2 + (v1 - vb) * (1.0 - e) / av - dist
         tau2 = ca.fmax(tau2 - d / (vb + (v1 - vb) * e), 0.0)
-    conv = ca.logic_and(ca.fabs(lateral) < 1e-4, along > 0.0)
-    one_entry = ca.Function("tts_one", [a], [ca.vertcat(tau1, tau2, conv, inside)])
-    grid = ca.MX.sym("a", 3 + 10 * k)
-    entries = ca.reshape(grid[3:], 10, k)
-    res = one_entry.map(k)(ca.vertcat(ca.repmat(grid[:3], 1, k), entries))
-    return CompiledFunction(ca.Function(f"tts{k}", [grid], [ca.vec(res.T)]))
+    return tau2, ca.logic_and(ca.fabs(lateral) < 1e-4, along > 0.0)
+
+
+def _mapped(factory, consts, arrays) -> list[np.ndarray]:
+    """The outputs of the compiled functions ``factory(k)`` (one entry's inputs: ``consts``,
+    then one value of each of ``arrays``, broadcast together; k entries a call) for every
+    entry, each output in the broadcast shape."""
+    arrays = [np.asarray(a, dtype=float) for a in arrays]
+    shape = np.broadcast_shapes(*(a.shape for a in arrays))
+    n, nc = math.prod(shape), len(consts)
+    # each column flat, or a number (written into the call's buffer as it is: no stacking)
+    cols = [a.reshape(-1) if a.shape == shape else float(a.reshape(-1)[0]) if a.size == 1
+            else np.broadcast_to(a, shape).reshape(-1) for a in arrays]  # fmt: skip
+    out = np.empty((n, _N_OUT[factory]))
+    lo = 0
+    while lo < n:
+        m = n - lo
+        k = next((size for size in _MAP_SIZES if size >= m), _MAP_SIZES[-1])
+        if k > 1.5 * m and k > _MAP_SIZES[0]:
+            k = max(size for size in _MAP_SIZES if size <= m)
+        m = min(m, k)
+        fn = factory(k)
+        fn.arg[:nc] = consts
+        rows = fn.arg[nc:].reshape(k, len(cols))  # one row per entry, written in place
+        for j, col in enumerate(cols):
+            if isinstance(col, float):
+                rows[:, j] = col
+            else:
+                rows[:m, j] = col[lo : lo + m]
+                rows[m:, j] = col[lo + m - 1]
+        out[lo : lo + m] = fn.call().reshape(k, -1)[:m]
+        lo += m
+    return [out[:, j].reshape(shape) for j in range(out.shape[1])]
+
+
+def _map_function(name: str, n_const: int, n_col: int, one_entry: ca.Function, k: int):
+    """``one_entry`` (constants then one entry's columns -> its outputs) mapped over k entries
+    (a loop in C, not k copies), as a :class:`planners.newton.CompiledFunction` taking the
+    constants then the entries' rows and giving the entries' outputs one entry after another."""
+    from planners.newton import CompiledFunction  # the compiler is installed there
+
+    flat = ca.MX.sym("a", n_const + n_col * k)
+    entries = ca.reshape(flat[n_const:], n_col, k)
+    res = one_entry.map(k)(ca.vertcat(ca.repmat(flat[:n_const], 1, k), entries))
+    return CompiledFunction(ca.Function(f"{name}{k}", [flat], [ca.vec(res)]))
+
+
+@functools.cache
+def _prefixed_function(k: int):
+    """:func:`prefixed_time` for k entries (:func:`_prefixed_one` mapped)."""
+    return _map_function("prefixed", 4, 10, _prefixed_one(), k)
+
+
+@functools.cache
+def _prefixed_one() -> ca.Function:
+    """:func:`prefixed_time` for one entry: constants (alpha_v, v_min, v_max, w), then
+    (x0, y0, th0, v0, tx, ty, turn, tau0, radius, circ) -> (total, tau1, tau2). Each
+    entry's Newton iteration on the turn time stops at its first step under 1e-12 s (numpy's
+    stops once every entry's has; from the geometric guess it takes about 3 steps, measured
+    over 29,000 entries of random fleets, 0.6 % of them all 12)."""
+    a = ca.SX.sym("a", 14)
+    av, vmin, vmax, w = a[0], a[1], a[2], a[3]
+    x0, y0, th0, v0, tx, ty, turn, tau0, goal_r, circ = (a[4 + i] for i in range(10))
+    goal = (tx, ty, vmax, turn, goal_r, circ)
+    x1, y1, th1, v1 = propagate_piece(x0, y0, th0, v0, turn * w, vmin, tau0, av, CASADI_OPS)
+    tau1, inside = _tts_guess(x1, y1, th1, *goal, w, 0.0)
+    start = ca.Function("prefixed_start", [a], [ca.cse(ca.vertcat(x1, y1, th1, v1, tau1, inside))])
+    b = ca.SX.sym("b", 19)  # a, then x1, y1, th1, v1 and the turn time
+    tau_new, step = _tts_step(*(b[14 + i] for i in range(4)), *goal, av, w, b[18], TWO_PI / w)
+    b = ca.vertcat(a, b[14:])
+    step_fn = ca.Function(
+        "prefixed_step", [b], [ca.cse(ca.vertcat(tau_new, ca.fabs(step) < 1e-12))]
+    )
+    c = ca.SX.sym("c", 6)  # x1, y1, th1, v1, the turn time, inside
+    tau2, conv = _tts_finish(*(c[i] for i in range(4)), *goal, av, w, c[4])
+    total = ca.if_else(ca.logic_and(conv, ca.logic_not(c[5])), tau0 + c[4] + tau2, ca.inf)
+    finish = ca.Function("prefixed_finish", [ca.vertcat(a, c)],
+                         [ca.cse(ca.vertcat(total, c[4], tau2))])  # fmt: skip
+    # a step only while the last one was not under 1e-12 s (a switch between the step and
+    # keeping the turn time, its arguments computed outside it)
+    hold = ca.Function("prefixed_hold", [b], [ca.vertcat(b[18], 1.0)])
+    maybe_step = ca.Function.if_else("prefixed_maybe_step", hold, step_fn)
+    entry = ca.MX.sym("a", 14)
+    state = start(entry)
+    tau, done = state[4], ca.MX(0.0)
+    for _ in range(_TTS_ITERS[0]):
+        res = maybe_step(done, ca.vertcat(entry, state[:4], tau))
+        tau, done = res[0], res[1]
+    out = finish(ca.vertcat(entry, state[:4], tau, state[5]))
+    return ca.Function("prefixed_one", [entry], [out])
+
+
+@functools.cache
+def _pontryagin_function(k: int):
+    """:func:`pontryagin_ok` for k entries (:func:`_pontryagin_one` mapped)."""
+    return _map_function("pontryagin", 2, 4, _pontryagin_one(), k)
+
+
+@functools.cache
+def _pontryagin_one() -> ca.Function:
+    """:func:`pontryagin_ok` for one entry: constants (alpha_v, w), then (tau0, tau1, tau2,
+    margin) -> ok (1 or 0). The integral along each turn by recurrences (a
+    rotation and a growth factor a point, not three transcendental functions: rounding of a
+    few ulps, against tolerances of 1e-9 s and more)."""
+    a = ca.SX.sym("a", 6)
+    av, w, tau0, tau1, tau2, margin = (a[i] for i in range(6))
+    ratio = (ca.exp(-av * tau2) - 1.0) / av
+    tol = 1e-9 + 1e-6 * ca.fabs(ratio)
+    den = av * av + w * w
+    frac = np.linspace(0.0, 1.0, _PONTRYAGIN_POINTS)
+    step = 1.0 / (_PONTRYAGIN_POINTS - 1)
+    ok = ca.SX(1.0)
+    for start, length, fast in ((0.0, tau1, True), (tau1, tau0, False)):
+        h = length * step
+        grow, cos_h, sin_h = ca.exp(av * h), ca.cos(w * h), ca.sin(w * h)
+        e, c, s = ca.exp(av * start), ca.cos(w * start), ca.sin(w * start)
+        for j, f in enumerate(frac):
+            if j:
+                e, c, s = e * grow, c * cos_h - s * sin_h, s * cos_h + c * sin_h
+            u = tau1 * f if fast else tau1 + tau0 * f
+            d = (e * (av * c + w * s) - av) / den - ratio
+            if fast:
+                good = ca.logic_or(d >= -tol, u >= tau1 - margin)
+            else:
+                good = ca.logic_or(d <= tol, u <= tau1 + margin)
+            ok = ca.logic_and(ok, good)
+    return ca.Function("pontryagin_one", [a], [ok])
+
+
+_N_OUT = {_prefixed_function: 3, _pontryagin_function: 1}
+
+
+def warm_up() -> None:
+    """Build the closed form's compiled functions (every entry count a call can use), so that
+    no decision builds one."""
+    for k in _MAP_SIZES:
+        _prefixed_function(k)
+        _pontryagin_function(k)
