@@ -163,6 +163,7 @@ def _problem2_starts(
 
 
 N_OTHER_STARTS = 4
+OTHER_NAMES = ("constant speed", "stretched", "stretched at v_min", "S-turn")
 
 
 def _problem2_start(
@@ -406,6 +407,108 @@ MIN_TURN_S = 0.5
 ARC_ITERS = 30
 ARC_TOL_KM = 1e-6  # 1 mm
 
+# The shapes of the default NLP's answers where even v_min is too fast (measured on the 504
+# seeded whole-range cases, the 377 where the path must lengthen: the NLP's four pieces at
+# v_min approximate the pendulum-like extremal whose rate fades to zero at the free final
+# heading, in three shapes): (name, duration fractions, two rate bases over the pieces, as
+# fractions of the full rate). The rates u0 b0 + u1 b1 are solved for the exact end point.
+TEMPLATES = (
+    # a weave: the rate linear over three pieces (crossing zero where the path must bulge
+    # out and come back), the last piece a third of the third
+    ("weave", (0.16, 0.16, 0.50, 0.18), (1.0, 1.0, 1.0, 1.0 / 3.0), (-1.0, 0.0, 1.0, 1.0 / 3.0)),
+    # the same rates, front-loaded: a wide arc whose curvature decays to the target
+    ("wide arc", (0.35, 0.18, 0.21, 0.26), (1.0, 1.0, 1.0, 1.0 / 3.0), (-1.0, 0.0, 1.0, 1.0 / 3.0)),
+    # a long turn at a peak rate after an easier first piece, tapering by 0.6 and 0.2
+    ("peak arc", (0.20, 0.47, 0.16, 0.17), (0.0, 1.0, 0.6, 0.2), (1.0, 0.0, 0.0, 0.0)),
+)
+# the starting rates (u0, u1) of each shape's 2 x 2 Newton: both sides, both tilts (each was
+# the best start in 14-68 of the 377 cases)
+TEMPLATE_GUESSES = ((0.3, 0.3), (-0.3, -0.3), (0.3, -0.3), (-0.3, 0.3))
+TEMPLATE_ITERS = 24  # the 2 x 2 Newton's steps (measured: 7 median, 25 at p99, from the guesses)
+TEMPLATE_TOL_M = 1e-3
+
+
+@functools.cache
+def _template_function():
+    """Every shape of :data:`TEMPLATES` from every guess of :data:`TEMPLATE_GUESSES`, solved for
+    the exact end point at the target (the origin) by a 2 x 2 Newton on (u0, u1) in one compiled
+    call (each step at most 0.2 in the rates): input the case (x0, y0, theta0, v0, alpha_v,
+    v_min, w, T), output per entry (u0, u1, miss in m, largest |rate| fraction)."""
+    import casadi as ca
+
+    from planners.newton import CompiledFunction  # the compiler is installed there
+    from planners.nlp import CASADI_OPS
+
+    a = ca.SX.sym("a", 8 + 14)  # the case, then one entry's shape and guess
+    x0, y0, th0, v0, av, vmin, w, T = (a[i] for i in range(8))
+    fr, b0, b1 = a[8:12], a[12:16], a[16:20]
+    uu = ca.SX.sym("u", 2)
+
+    def rates(u):
+        return [u[0] * b0[k] + u[1] * b1[k] for k in range(N_PIECES)]
+
+    x, y, th, v = x0, y0, th0, v0
+    for k, r in enumerate(rates(uu)):
+        x, y, th, v = propagate_piece(x, y, th, v, r * w, vmin, fr[k] * T, av, CASADI_OPS)
+    end = ca.vertcat(x, y)
+    end_fn = ca.Function("tpl_end", [uu, a], [end, ca.jacobian(end, uu)])
+    u = a[20:22]
+    for _ in range(TEMPLATE_ITERS):
+        e, jac = end_fn(u, a)
+        det = jac[0, 0] * jac[1, 1] - jac[0, 1] * jac[1, 0]
+        safe = ca.if_else(det == 0, 1.0, det)
+        du0 = ca.if_else(det == 0, 0.0, (-e[0] * jac[1, 1] + e[1] * jac[0, 1]) / safe)
+        du1 = ca.if_else(det == 0, 0.0, (-e[1] * jac[0, 0] + e[0] * jac[1, 0]) / safe)
+        scale = ca.fmin(1.0, 0.2 / ca.fmax(ca.fmax(ca.fabs(du0), ca.fabs(du1)), 1e-300))
+        u = ca.vertcat(u[0] + scale * du0, u[1] + scale * du1)
+    e, _ = end_fn(u, a)
+    top = ca.mmax(ca.fabs(ca.vertcat(*rates(u))))
+    one = ca.Function("tpl_one", [a], [ca.vertcat(u, ca.norm_2(e), top)])
+    entries = [list(fr_) + list(b0_) + list(b1_) + list(g)
+               for _, fr_, b0_, b1_ in TEMPLATES for g in TEMPLATE_GUESSES]  # fmt: skip
+    k = len(entries)
+    case = ca.MX.sym("case", 8)
+    res = one.map(k)(ca.vertcat(ca.repmat(case, 1, k), ca.DM(entries).T))
+    return CompiledFunction(ca.Function(f"p2_templates{k}", [case], [ca.vec(res.T)]))
+
+
+def _template_starts(task: Problem2Task) -> list[tuple[float, np.ndarray]]:
+    """Feasible starts in the NLP's own shapes where the path must lengthen (:data:`TEMPLATES`):
+    (objective, z) pairs, each ending at the target at T (checked on the NLP's constraints),
+    distinct, unsorted. Measured on the 504 seeded whole-range cases: the lowest of them was
+    within 1 % of the NLP's energy (or below it) in 320 of the 377 cases where the path must
+    lengthen, and Newton from it verified in 269."""
+    fn = _template_function()
+    st, vt, T = task.state, task.vtype, task.time_s
+    tx, ty = task.target
+    fn.arg[:] = (st.x_m - tx, st.y_m - ty, st.theta_rad, st.speed_mps, vt.alpha_v,
+                 vt.v_min_mps, vt.turn_rate_max_rps, T)  # fmt: skip
+    k = len(TEMPLATES) * len(TEMPLATE_GUESSES)
+    out = fn.call().reshape(4, k)
+    good = np.flatnonzero((out[2] < TEMPLATE_TOL_M) & (out[3] <= 1.0))
+    if not good.size:
+        return []
+    ev = kkt_function(2, N_PIECES)
+    zb, res = ev._z, ev._res
+    ev._p[:] = nlp_params(st, task.target, vt, T)
+    ev._lam[:] = 0.0
+    nz = ev.nz
+    found, seen = [], set()
+    for j in good.tolist():
+        _name, fr, b0, b1 = TEMPLATES[j // len(TEMPLATE_GUESSES)]
+        u0, u1 = float(out[0, j]), float(out[1, j])
+        s = [f * T / T_SCALE_S for f in fr]
+        d = [(u0 * p + u1 * q) * sk for p, q, sk in zip(b0, b1, s, strict=True)]
+        key = tuple(round(x, 5) for x in d + s)
+        if key in seen:
+            continue
+        seen.add(key)
+        zb[:] = d + [0.0] * N_PIECES + s
+        ev._trigger()
+        if np.isfinite(res).all() and max(abs(res[nz]), abs(res[nz + 1])) < ARC_TOL_KM:
+            found.append((float(res[-1]), zb.copy()))
+    return found
+
 
 # --------------------------------------------------------------------------- solvers
 
@@ -555,7 +658,7 @@ def _cold_starts(
     v_max, within 1 % the minimum-time plan stretched to T, within 5 % the bang-to-cruise
     taper; where slowing down is enough the taper; where the path must be lengthened the
     feasible arcs (lowest first); then the other families (``other_start(k)``: those of
-    :func:`_problem2_starts`), made only when they are reached."""
+    :func:`_problem2_starts`), made only when they are reached. Yields (family name, z)."""
     if t.time_s - mt.time_s < NEAR_MIN_SLACK_S:
         turn = [(om, tau) for om, tau in zip(mt.plan.omega_rps, mt.plan.tau_s, strict=True)
                 if abs(om) > 1e-9]  # fmt: skip
@@ -564,26 +667,26 @@ def _cold_starts(
         fast = [(turn[0][0] if turn else 0.0, vmax, t_turn), (0.0, vmax, t.time_s - t_turn)]
         pieces = _taper_pieces(fast, t.state, t.vtype, t.time_s, taper=NEAR_MIN_TAPER)
         if pieces is not None:
-            yield pieces_to_z(pieces, t.vtype)
+            yield "near-min taper", pieces_to_z(pieces, t.vtype)
     # the others, split to N_PIECES; the stretched minimum-time plan (the second) first when
     # T is that close to the minimum time (slowing down is then enough: no orbit to make)
     first = None
     if t.time_s < STRETCH_FIRST_FACTOR * mt.time_s:
         first = _split_start(other_start(1), t)
         if first is not None:
-            yield first
+            yield "stretched", first
     bangs = (True, False) if t.time_s < NEAR_MIN_FACTOR * mt.time_s else (False, True)
     for bang in bangs:
         pieces = _taper_pieces(slow, t.state, t.vtype, t.time_s, bang)
         if pieces is not None:
-            yield pieces_to_z(pieces, t.vtype)
-    for _, z in arcs:
-        yield z
+            yield ("bang taper" if bang else "taper"), pieces_to_z(pieces, t.vtype)
+    for k, (_, z) in enumerate(arcs):
+        yield f"arc {k}", z
     for k in range(N_OTHER_STARTS):
         if k == 1 and first is not None:
             continue
         if (zk := _split_start(other_start(k), t)) is not None:
-            yield zk
+            yield OTHER_NAMES[k], zk
 
 
 def _split_start(z: np.ndarray, t: Problem2Task) -> np.ndarray | None:
@@ -636,7 +739,9 @@ def _solve_one(
         return Solution(2, "failed", "default", None, None, message=UNREACHABLE_MSG)
     slow = _slow_pieces(t.state, t.target, t.vtype, t.time_s, mt.plan, orbit=False)
     # where even v_min is too fast (no slow-down start), the path must be lengthened: arcs
-    arcs = _arc_starts(t, mt.plan) if use_fast and slow is None else []
+    arcs = []
+    if use_fast and slow is None:  # the arcs and the NLP's own shapes, lowest objective first
+        arcs = sorted(_arc_starts(t, mt.plan) + _template_starts(t), key=lambda fz: fz[0])
     others: dict[int, np.ndarray] = {}
 
     def other_start(k: int) -> np.ndarray:  # each made once (the orbit start costs), if needed
@@ -653,7 +758,7 @@ def _solve_one(
         starts = []
         cold = _cold_starts(t, mt, slow, arcs, other_start)
         untried: list[np.ndarray] = []  # the start the budget stopped at, if any
-        for z in cold:
+        for _name, z in cold:
             if max_starts is not None and len(starts) >= max_starts:
                 untried.append(z)
                 break
@@ -669,9 +774,8 @@ def _solve_one(
         if not ipopt:  # a verified feasible plan now; Newton refines it at the next replan
             # the starts past the budget too (made only if restoration is reached: measured on
             # the 504 whole-range cases, one long wait close by settled by restoring the S-turn)
-            fb = _feasible_fallback(t, params, held, arcs,
-                                    itertools.chain(candidates, starts, untried, cold),
-                                    mt.plan)  # fmt: skip
+            rest = itertools.chain(candidates, starts, untried, (z for _, z in cold))
+            fb = _feasible_fallback(t, params, held, arcs, rest, mt.plan)
             if fb is None:
                 return Solution(2, "failed", "default", None, None,
                                 message="no verified plan without IPOPT")  # fmt: skip
