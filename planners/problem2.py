@@ -37,7 +37,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from planners.extremal import SLOW_DOWN_SPEEDS, slow_down_times
-from planners.model import MATH_OPS, TWO_PI, RatePlan, State, VehicleType, propagate_piece
+from planners.model import (
+    MATH_OPS,
+    TWO_PI,
+    RatePlan,
+    State,
+    VehicleType,
+    piece_energy,
+    propagate_piece,
+)
 from planners.newton import (
     active_from,
     kkt_function,
@@ -424,7 +432,9 @@ TEMPLATES = (
 # the starting rates (u0, u1) of each shape's 2 x 2 Newton: both sides, both tilts (each was
 # the best start in 14-68 of the 377 cases)
 TEMPLATE_GUESSES = ((0.3, 0.3), (-0.3, -0.3), (0.3, -0.3), (-0.3, 0.3))
-TEMPLATE_ITERS = 24  # the 2 x 2 Newton's steps (measured: 7 median, 25 at p99, from the guesses)
+TEMPLATE_ITERS = 12  # the 2 x 2 Newton's steps (measured: 7 median, 25 at p99, from the guesses;
+# 12 lose 23 of the 260 cases within 1 % of the NLP's energy against 24, but the arc starts
+# then settle all but one of them, at 60 % of the time)
 TEMPLATE_TOL_M = 1e-3
 
 
@@ -433,26 +443,33 @@ def _template_function():
     """Every shape of :data:`TEMPLATES` from every guess of :data:`TEMPLATE_GUESSES`, solved for
     the exact end point at the target (the origin) by a 2 x 2 Newton on (u0, u1) in one compiled
     call (each step at most 0.2 in the rates): input the case (x0, y0, theta0, v0, alpha_v,
-    v_min, w, T), output per entry (u0, u1, miss in m, largest |rate| fraction)."""
+    v_min, v_max, w, T), output per entry (the NLP's objective, the miss in m, the largest
+    |rate| fraction, z)."""
     import casadi as ca
 
     from planners.newton import CompiledFunction  # the compiler is installed there
-    from planners.nlp import CASADI_OPS
+    from planners.nlp import _TAU_EPS_S, CASADI_OPS
 
-    a = ca.SX.sym("a", 8 + 14)  # the case, then one entry's shape and guess
-    x0, y0, th0, v0, av, vmin, w, T = (a[i] for i in range(8))
-    fr, b0, b1 = a[8:12], a[12:16], a[16:20]
-    uu = ca.SX.sym("u", 2)
+    a = ca.SX.sym("a", 9 + 14)  # the case, then one entry's shape and guess
+    x0, y0, th0, v0, av, vmin, vmax, w, T = (a[i] for i in range(9))
+    fr, b0, b1 = a[9:13], a[13:17], a[17:21]
 
     def rates(u):
         return [u[0] * b0[k] + u[1] * b1[k] for k in range(N_PIECES)]
 
-    x, y, th, v = x0, y0, th0, v0
-    for k, r in enumerate(rates(uu)):
-        x, y, th, v = propagate_piece(x, y, th, v, r * w, vmin, fr[k] * T, av, CASADI_OPS)
-    end = ca.vertcat(x, y)
+    def fly(u):
+        x, y, th, v, energy = x0, y0, th0, v0, 0.0
+        for k, r in enumerate(rates(u)):
+            tau = fr[k] * T
+            om = r * w * tau / (tau + _TAU_EPS_S)  # the NLP's own rate of heading change d
+            energy += piece_energy(v, om, vmin, tau, av, vmin, vmax, w, CASADI_OPS)
+            x, y, th, v = propagate_piece(x, y, th, v, om, vmin, tau, av, CASADI_OPS)
+        return ca.vertcat(x, y), energy
+
+    uu = ca.SX.sym("u", 2)
+    end = fly(uu)[0]
     end_fn = ca.Function("tpl_end", [uu, a], [end, ca.jacobian(end, uu)])
-    u = a[20:22]
+    u = a[21:23]
     for _ in range(TEMPLATE_ITERS):
         e, jac = end_fn(u, a)
         det = jac[0, 0] * jac[1, 1] - jac[0, 1] * jac[1, 0]
@@ -461,52 +478,40 @@ def _template_function():
         du1 = ca.if_else(det == 0, 0.0, (-e[1] * jac[0, 0] + e[0] * jac[1, 0]) / safe)
         scale = ca.fmin(1.0, 0.2 / ca.fmax(ca.fmax(ca.fabs(du0), ca.fabs(du1)), 1e-300))
         u = ca.vertcat(u[0] + scale * du0, u[1] + scale * du1)
-    e, _ = end_fn(u, a)
-    top = ca.mmax(ca.fabs(ca.vertcat(*rates(u))))
-    one = ca.Function("tpl_one", [a], [ca.vertcat(u, ca.norm_2(e), top)])
+    e, energy = fly(u)
+    r = ca.vertcat(*rates(u))
+    s = fr * T / T_SCALE_S
+    d = r * s
+    f = energy / T_SCALE_S + 1e-5 * ca.sumsqr(d)  # the NLP's objective (q = 0: v_min)
+    z = ca.vertcat(d, ca.SX.zeros(N_PIECES), s)
+    one = ca.Function("tpl_one", [a], [ca.vertcat(f, ca.norm_2(e), ca.mmax(ca.fabs(r)), z)])
     entries = [list(fr_) + list(b0_) + list(b1_) + list(g)
                for _, fr_, b0_, b1_ in TEMPLATES for g in TEMPLATE_GUESSES]  # fmt: skip
     k = len(entries)
-    case = ca.MX.sym("case", 8)
+    case = ca.MX.sym("case", 9)
     res = one.map(k)(ca.vertcat(ca.repmat(case, 1, k), ca.DM(entries).T))
-    return CompiledFunction(ca.Function(f"p2_templates{k}", [case], [ca.vec(res.T)]))
+    return CompiledFunction(ca.Function(f"p2_templates{k}", [case], [ca.vec(res)]))
 
 
 def _template_starts(task: Problem2Task) -> list[tuple[float, np.ndarray]]:
     """Feasible starts in the NLP's own shapes where the path must lengthen (:data:`TEMPLATES`):
-    (objective, z) pairs, each ending at the target at T (checked on the NLP's constraints),
-    distinct, unsorted. Measured on the 504 seeded whole-range cases: the lowest of them was
-    within 1 % of the NLP's energy (or below it) in 320 of the 377 cases where the path must
-    lengthen, and Newton from it verified in 269."""
+    (objective, z) pairs, each ending at the target at T (to 1 mm), distinct, unsorted.
+    Measured on the 504 seeded whole-range cases: with the arc starts, the lowest start was
+    within 1 % of the NLP's energy (or below it) in 363 of the 431 cases where the path must
+    lengthen (the arcs alone: 262)."""
     fn = _template_function()
     st, vt, T = task.state, task.vtype, task.time_s
     tx, ty = task.target
     fn.arg[:] = (st.x_m - tx, st.y_m - ty, st.theta_rad, st.speed_mps, vt.alpha_v,
-                 vt.v_min_mps, vt.turn_rate_max_rps, T)  # fmt: skip
-    k = len(TEMPLATES) * len(TEMPLATE_GUESSES)
-    out = fn.call().reshape(4, k)
-    good = np.flatnonzero((out[2] < TEMPLATE_TOL_M) & (out[3] <= 1.0))
-    if not good.size:
-        return []
-    ev = kkt_function(2, N_PIECES)
-    zb, res = ev._z, ev._res
-    ev._p[:] = nlp_params(st, task.target, vt, T)
-    ev._lam[:] = 0.0
-    nz = ev.nz
+                 vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps, T)  # fmt: skip
+    out = fn.call().reshape(-1, 3 + 3 * N_PIECES)  # one row per entry
+    good = (out[:, 1] < TEMPLATE_TOL_M) & (out[:, 2] <= 1.0)
     found, seen = [], set()
-    for j in good.tolist():
-        _name, fr, b0, b1 = TEMPLATES[j // len(TEMPLATE_GUESSES)]
-        u0, u1 = float(out[0, j]), float(out[1, j])
-        s = [f * T / T_SCALE_S for f in fr]
-        d = [(u0 * p + u1 * q) * sk for p, q, sk in zip(b0, b1, s, strict=True)]
-        key = tuple(round(x, 5) for x in d + s)
-        if key in seen:
-            continue
-        seen.add(key)
-        zb[:] = d + [0.0] * N_PIECES + s
-        ev._trigger()
-        if np.isfinite(res).all() and max(abs(res[nz]), abs(res[nz + 1])) < ARC_TOL_KM:
-            found.append((float(res[-1]), zb.copy()))
+    for row in out[good]:
+        key = round(float(row[0]), 9)  # the same objective: the same start from two guesses
+        if key not in seen:
+            seen.add(key)
+            found.append((float(row[0]), row[3:].copy()))
     return found
 
 
