@@ -428,10 +428,18 @@ TEMPLATES = (
     ("wide arc", (0.35, 0.18, 0.21, 0.26), (1.0, 1.0, 1.0, 1.0 / 3.0), (-1.0, 0.0, 1.0, 1.0 / 3.0)),
     # a long turn at a peak rate after an easier first piece, tapering by 0.6 and 0.2
     ("peak arc", (0.20, 0.47, 0.16, 0.17), (0.0, 1.0, 0.6, 0.2), (1.0, 0.0, 0.0, 0.0)),
+    # the weave of the long waits (gentle rates over minutes)
+    ("long weave", (0.20, 0.19, 0.46, 0.15), (1.0, 1.0, 1.0, 1 / 3), (-1.0, 0.0, 1.0, 1 / 3)),
 )
 # the starting rates (u0, u1) of each shape's 2 x 2 Newton: both sides, both tilts (each was
 # the best start in 14-68 of the 377 cases)
-TEMPLATE_GUESSES = ((0.3, 0.3), (-0.3, -0.3), (0.3, -0.3), (-0.3, 0.3))
+TEMPLATE_GUESS = 0.3
+TEMPLATE_GUESSES = tuple((TEMPLATE_GUESS * a, TEMPLATE_GUESS * b) for a, b in
+                         ((1.0, 1.0), (-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0)))  # fmt: skip
+# over long times the guesses (and the steps, at most TEMPLATE_STEP) shrink so that they turn
+# at most TEMPLATE_TURN_RAD in all (a rate of 0.3 over 500 s would be loops)
+TEMPLATE_STEP = 0.2
+TEMPLATE_TURN_RAD = 3.0
 TEMPLATE_ITERS = 12  # the 2 x 2 Newton's steps (measured: 7 median, 25 at p99, from the guesses;
 # 12 lose 23 of the 260 cases within 1 % of the NLP's energy against 24, but the arc starts
 # then settle all but one of them, at 60 % of the time)
@@ -450,9 +458,9 @@ def _template_function():
     from planners.newton import CompiledFunction  # the compiler is installed there
     from planners.nlp import _TAU_EPS_S, CASADI_OPS
 
-    a = ca.SX.sym("a", 9 + 14)  # the case, then one entry's shape and guess
-    x0, y0, th0, v0, av, vmin, vmax, w, T = (a[i] for i in range(9))
-    fr, b0, b1 = a[9:13], a[13:17], a[17:21]
+    a = ca.SX.sym("a", 10 + 14)  # the case, then one entry's shape and guess
+    x0, y0, th0, v0, av, vmin, vmax, w, T, scale = (a[i] for i in range(10))
+    fr, b0, b1 = a[10:14], a[14:18], a[18:22]
 
     def rates(u):
         return [u[0] * b0[k] + u[1] * b1[k] for k in range(N_PIECES)]
@@ -469,15 +477,16 @@ def _template_function():
     uu = ca.SX.sym("u", 2)
     end = fly(uu)[0]
     end_fn = ca.Function("tpl_end", [uu, a], [end, ca.jacobian(end, uu)])
-    u = a[21:23]
+    u = scale * a[22:24]
+    cap = TEMPLATE_STEP * scale
     for _ in range(TEMPLATE_ITERS):
         e, jac = end_fn(u, a)
         det = jac[0, 0] * jac[1, 1] - jac[0, 1] * jac[1, 0]
         safe = ca.if_else(det == 0, 1.0, det)
         du0 = ca.if_else(det == 0, 0.0, (-e[0] * jac[1, 1] + e[1] * jac[0, 1]) / safe)
         du1 = ca.if_else(det == 0, 0.0, (-e[1] * jac[0, 0] + e[0] * jac[1, 0]) / safe)
-        scale = ca.fmin(1.0, 0.2 / ca.fmax(ca.fmax(ca.fabs(du0), ca.fabs(du1)), 1e-300))
-        u = ca.vertcat(u[0] + scale * du0, u[1] + scale * du1)
+        damp = ca.fmin(1.0, cap / ca.fmax(ca.fmax(ca.fabs(du0), ca.fabs(du1)), 1e-300))
+        u = ca.vertcat(u[0] + damp * du0, u[1] + damp * du1)
     e, energy = fly(u)
     r = ca.vertcat(*rates(u))
     s = fr * T / T_SCALE_S
@@ -488,7 +497,7 @@ def _template_function():
     entries = [list(fr_) + list(b0_) + list(b1_) + list(g)
                for _, fr_, b0_, b1_ in TEMPLATES for g in TEMPLATE_GUESSES]  # fmt: skip
     k = len(entries)
-    case = ca.MX.sym("case", 9)
+    case = ca.MX.sym("case", 10)
     res = one.map(k)(ca.vertcat(ca.repmat(case, 1, k), ca.DM(entries).T))
     return CompiledFunction(ca.Function(f"p2_templates{k}", [case], [ca.vec(res)]))
 
@@ -502,8 +511,10 @@ def _template_starts(task: Problem2Task) -> list[tuple[float, np.ndarray]]:
     fn = _template_function()
     st, vt, T = task.state, task.vtype, task.time_s
     tx, ty = task.target
+    w = vt.turn_rate_max_rps
     fn.arg[:] = (st.x_m - tx, st.y_m - ty, st.theta_rad, st.speed_mps, vt.alpha_v,
-                 vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps, T)  # fmt: skip
+                 vt.v_min_mps, vt.v_max_mps, w, T,
+                 min(1.0, TEMPLATE_TURN_RAD / (TEMPLATE_GUESS * w * T)))  # fmt: skip
     out = fn.call().reshape(-1, 3 + 3 * N_PIECES)  # one row per entry
     good = (out[:, 1] < TEMPLATE_TOL_M) & (out[:, 2] <= 1.0)
     found, seen = [], set()
@@ -746,7 +757,9 @@ def _solve_one(
     # where even v_min is too fast (no slow-down start), the path must be lengthened: arcs
     arcs = []
     if use_fast and slow is None:  # the arcs and the NLP's own shapes, lowest objective first
-        arcs = sorted(_arc_starts(t, mt.plan) + _template_starts(t), key=lambda fz: fz[0])
+        # (the shapes beat the arcs in 419 of the 431 seeded cases where the path must
+        # lengthen: the arcs, at 1.7x the shapes' time, only where no shape ends at the target)
+        arcs = sorted(_template_starts(t), key=lambda fz: fz[0]) or _arc_starts(t, mt.plan)
     others: dict[int, np.ndarray] = {}
 
     def other_start(k: int) -> np.ndarray:  # each made once (the orbit start costs), if needed
