@@ -437,13 +437,15 @@ TEMPLATE_GUESS = 0.3
 TEMPLATE_GUESSES = tuple((TEMPLATE_GUESS * a, TEMPLATE_GUESS * b) for a, b in
                          ((1.0, 1.0), (-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0)))  # fmt: skip
 # over long times the guesses (and the steps, at most TEMPLATE_STEP) shrink so that they turn
-# at most TEMPLATE_TURN_RAD in all (a rate of 0.3 over 500 s would be loops)
+# at most TEMPLATE_TURN_RAD in all (a rate of 0.3 over 500 s would be loops; measured on the
+# 431 cases: 379 shape starts within 1 % of the NLP's energy, against 306 unscaled)
 TEMPLATE_STEP = 0.2
 TEMPLATE_TURN_RAD = 3.0
 TEMPLATE_ITERS = 12  # the 2 x 2 Newton's steps (measured: 7 median, 25 at p99, from the guesses;
 # 12 lose 23 of the 260 cases within 1 % of the NLP's energy against 24, but the arc starts
 # then settle all but one of them, at 60 % of the time)
 TEMPLATE_TOL_M = 1e-3
+TEMPLATE_FROM = 1.2
 
 
 @functools.cache
@@ -458,9 +460,12 @@ def _template_function():
     from planners.newton import CompiledFunction  # the compiler is installed there
     from planners.nlp import _TAU_EPS_S, CASADI_OPS
 
-    a = ca.SX.sym("a", 10 + 14)  # the case, then one entry's shape and guess
-    x0, y0, th0, v0, av, vmin, vmax, w, T, scale = (a[i] for i in range(10))
-    fr, b0, b1 = a[10:14], a[14:18], a[18:22]
+    a = ca.SX.sym("a", 9 + 14)  # the case, then one entry's shape and guess
+    x0, y0, th0, v0, av, vmin, vmax, w, T = (a[i] for i in range(9))
+    fr, b0, b1 = a[9:13], a[13:17], a[17:21]
+    # over long times the guess and the steps shrink: at most TEMPLATE_TURN_RAD of turn
+    per_u = w * T * sum(ca.fabs(b0[k]) * fr[k] for k in range(N_PIECES))
+    scale = ca.fmin(1.0, TEMPLATE_TURN_RAD / (TEMPLATE_GUESS * per_u))
 
     def rates(u):
         return [u[0] * b0[k] + u[1] * b1[k] for k in range(N_PIECES)]
@@ -477,7 +482,7 @@ def _template_function():
     uu = ca.SX.sym("u", 2)
     end = fly(uu)[0]
     end_fn = ca.Function("tpl_end", [uu, a], [end, ca.jacobian(end, uu)])
-    u = scale * a[22:24]
+    u = scale * a[21:23]
     cap = TEMPLATE_STEP * scale
     for _ in range(TEMPLATE_ITERS):
         e, jac = end_fn(u, a)
@@ -497,7 +502,7 @@ def _template_function():
     entries = [list(fr_) + list(b0_) + list(b1_) + list(g)
                for _, fr_, b0_, b1_ in TEMPLATES for g in TEMPLATE_GUESSES]  # fmt: skip
     k = len(entries)
-    case = ca.MX.sym("case", 10)
+    case = ca.MX.sym("case", 9)
     res = one.map(k)(ca.vertcat(ca.repmat(case, 1, k), ca.DM(entries).T))
     return CompiledFunction(ca.Function(f"p2_templates{k}", [case], [ca.vec(res)]))
 
@@ -511,10 +516,8 @@ def _template_starts(task: Problem2Task) -> list[tuple[float, np.ndarray]]:
     fn = _template_function()
     st, vt, T = task.state, task.vtype, task.time_s
     tx, ty = task.target
-    w = vt.turn_rate_max_rps
     fn.arg[:] = (st.x_m - tx, st.y_m - ty, st.theta_rad, st.speed_mps, vt.alpha_v,
-                 vt.v_min_mps, vt.v_max_mps, w, T,
-                 min(1.0, TEMPLATE_TURN_RAD / (TEMPLATE_GUESS * w * T)))  # fmt: skip
+                 vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps, T)  # fmt: skip
     out = fn.call().reshape(-1, 3 + 3 * N_PIECES)  # one row per entry
     good = (out[:, 1] < TEMPLATE_TOL_M) & (out[:, 2] <= 1.0)
     found, seen = [], set()
@@ -760,6 +763,10 @@ def _solve_one(
         # (the shapes beat the arcs in 419 of the 431 seeded cases where the path must
         # lengthen: the arcs, at 1.7x the shapes' time, only where no shape ends at the target)
         arcs = sorted(_template_starts(t), key=lambda fz: fz[0]) or _arc_starts(t, mt.plan)
+    elif use_fast and t.time_s >= TEMPLATE_FROM * mt.time_s:
+        # slowing down looks enough, but close by the NLP's answer may still be a lengthened
+        # path: the shapes too, after the slow-down starts (feasible: they bound the optimum)
+        arcs = sorted(_template_starts(t), key=lambda fz: fz[0])
     others: dict[int, np.ndarray] = {}
 
     def other_start(k: int) -> np.ndarray:  # each made once (the orbit start costs), if needed
