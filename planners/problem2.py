@@ -445,7 +445,7 @@ TEMPLATE_ITERS = 12  # the 2 x 2 Newton's steps (measured: 7 median, 25 at p99, 
 # 12 lose 23 of the 260 cases within 1 % of the NLP's energy against 24, but the arc starts
 # then settle all but one of them, at 60 % of the time)
 TEMPLATE_TOL_M = 1e-3
-TEMPLATE_FROM = 1.2
+TEMPLATE_FROM = 1.2  # (from 1.0: one more case within 1 % of the NLP, of 55 more solved)
 
 
 @functools.cache
