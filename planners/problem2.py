@@ -510,22 +510,29 @@ def _template_function():
 def _template_starts(task: Problem2Task) -> list[tuple[float, np.ndarray]]:
     """Feasible starts in the NLP's own shapes where the path must lengthen (:data:`TEMPLATES`):
     (objective, z) pairs, each ending at the target at T (to 1 mm), distinct, unsorted.
-    Measured on the 504 seeded whole-range cases: with the arc starts, the lowest start was
-    within 1 % of the NLP's energy (or below it) in 363 of the 431 cases where the path must
-    lengthen (the arcs alone: 262)."""
+    Measured on the 504 seeded whole-range cases: the lowest was within 1 % of the NLP's
+    energy (or below it) in 395 of the 431 cases where the path must lengthen (the arc starts
+    alone: 262)."""
+    return [(f, z) for _name, f, z in template_starts(task)]
+
+
+def template_starts(task: Problem2Task) -> list[tuple[str, float, np.ndarray]]:
+    """:func:`_template_starts` with each start's shape: (name, objective, z) triples."""
     fn = _template_function()
     st, vt, T = task.state, task.vtype, task.time_s
     tx, ty = task.target
     fn.arg[:] = (st.x_m - tx, st.y_m - ty, st.theta_rad, st.speed_mps, vt.alpha_v,
                  vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps, T)  # fmt: skip
     out = fn.call().reshape(-1, 3 + 3 * N_PIECES)  # one row per entry
-    good = (out[:, 1] < TEMPLATE_TOL_M) & (out[:, 2] <= 1.0)
+    good = np.flatnonzero((out[:, 1] < TEMPLATE_TOL_M) & (out[:, 2] <= 1.0))
     found, seen = [], set()
-    for row in out[good]:
+    for j in good.tolist():
+        row = out[j]
         key = round(float(row[0]), 9)  # the same objective: the same start from two guesses
         if key not in seen:
             seen.add(key)
-            found.append((float(row[0]), row[3:].copy()))
+            name = TEMPLATES[j // len(TEMPLATE_GUESSES)][0]
+            found.append((name, float(row[0]), row[3:].copy()))
     return found
 
 

@@ -397,3 +397,93 @@ def test_unreachable_at_never_refuses_a_point_a_plan_reaches():
     ahead = State(0.0, 0.0, 0.0, 121.0)
     assert unreachable_at(ahead, (450.0, 0.0), TYPE1, 5.0)  # 605+ m of path, chord >= 540 m
     assert not unreachable_at(ahead, (450.0, 0.0), TYPE1, 30.0)  # time for a loop: no proof
+
+
+# --------------------------------------------------------------------------- Problem 2's shapes
+
+
+def _lengthened_cases(n: int, seed: int):
+    """Seeded whole-range cases (not examples 1-3) where even v_min is too fast at T: the path
+    must lengthen (no constant-speed turn-then-straight takes T)."""
+    from planners import problem2
+
+    out = []
+    for state, target, vt, T, p1 in whole_range_cases(4 * n, seed):
+        if problem2.unreachable_at(state, target, vt, T):
+            continue
+        if problem2._slow_pieces(state, target, vt, T, p1.plan, orbit=False) is None:
+            out.append((state, target, vt, T, p1))
+        if len(out) == n:
+            break
+    return out
+
+
+LENGTHENED = _lengthened_cases(40, 1717)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("family", ["weave", "wide arc", "peak arc", "long weave"])
+def test_problem2_shape_starts_end_on_the_target_at_t(family):
+    """Issue 16: each shape of the NLP's answers where the path must lengthen (a weave, a wide
+    arc, a peak arc, the long weave) gives feasible starts on seeded cases: each start as a plan,
+    integrated finely (RK4, independent of the planners' pieces), lasts T and ends on the
+    target; Newton from it verifies in most cases, and its answer lands there too."""
+    from planners import problem2
+    from planners.nlp import z_to_plan
+
+    starts = verified = 0
+    worst = 0.0
+    for state, target, vt, T, p1 in LENGTHENED:
+        task = problem2.Problem2Task(state, target, vt, T, 0.0, None, p1)
+        params = nlp_params(state, target, vt, T)
+        for name, f, z in problem2.template_starts(task):
+            if name != family:
+                continue
+            starts += 1
+            plan = z_to_plan(z, vt, 0.0)
+            assert plan.duration_s == pytest.approx(T, abs=1e-6)
+            assert max(abs(om) for om in plan.omega_rps) <= vt.turn_rate_max_rps * (1 + 1e-12)
+            assert all(vb == vt.v_min_mps for vb in plan.v_bar_mps)  # the shapes fly at v_min
+            end = end_by_fine_integration(plan, state, vt)
+            worst = max(worst, math.hypot(end[0] - target[0], end[1] - target[1]))
+            assert f > 0.0
+            found = problem2._newton(z, params)
+            if found is not None and (answer := problem2._accept(task, found[1])) is not None:
+                verified += 1
+                assert found[0] <= f + 1e-9  # Newton descends from the feasible start
+                end = end_by_fine_integration(answer, state, vt)
+                worst = max(worst, math.hypot(end[0] - target[0], end[1] - target[1]))
+    # measured on these 40 cases: weave 64 starts (Newton verified 45), wide arc 70 (43), peak
+    # arc 70 (49), long weave 55 (40); the largest miss 0.00019 m
+    assert starts >= 28
+    assert verified >= 20
+    assert worst <= 0.0004
+
+
+@pytest.mark.slow
+def test_problem2_lengthened_paths_near_the_nlps_energy_without_ipopt():
+    """Issue 16: where the path must lengthen, a decision's Problem 2 (no IPOPT, two Newton
+    starts, then a verified feasible plan) is within 1 % of the NLP's energy, or below it, on
+    nearly every seeded case, mostly settled by Newton, and lands on the target at T."""
+    from planners import nlp as nlp_module
+
+    above = newton_count = compared = 0
+    worst = 0.0
+    for state, target, vt, T, p1 in LENGTHENED[:24]:
+        before = nlp_module.ipopt_solves
+        sol = cptd.solve_problem2(state, target, vt, T, min_time=p1, ipopt=False, max_starts=2)
+        assert nlp_module.ipopt_solves == before
+        assert sol.ok and sol.plan.duration_s == pytest.approx(T, abs=1e-6)
+        end = end_by_fine_integration(sol.plan, state, vt)
+        worst = max(worst, math.hypot(end[0] - target[0], end[1] - target[1]))
+        newton_count += sol.method == "newton"
+        nlp = cptd.solve_problem2(state, target, vt, T, min_time=p1, use_fast=False)
+        if nlp.ok:
+            compared += 1
+            above += sol.energy > 1.01 * nlp.energy
+    # measured: 0 of 24 above 1.01 x the NLP's energy (before the shapes, 994fdb6: 10), 22 by
+    # Newton (before: 10); the largest miss of a finely integrated answer 0.0002 m
+    assert worst <= 0.001
+    assert compared == 24
+    assert above <= 1
+    assert newton_count >= 20
