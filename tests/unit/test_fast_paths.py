@@ -482,8 +482,8 @@ def test_problem2_lengthened_paths_near_the_nlps_energy_without_ipopt():
             compared += 1
             above += sol.energy > 1.01 * nlp.energy
     # measured: 0 of 24 above 1.01 x the NLP's energy (before the shapes, 994fdb6: 10), 22 by
-    # Newton (before: 10); the largest miss of a finely integrated answer 0.0002 m
-    assert worst <= 0.001
+    # Newton (before: 10); the largest miss of a finely integrated answer 0.00016 m
+    assert worst <= 0.0004
     assert compared == 24
     assert above <= 1
     assert newton_count >= 20
