@@ -20,6 +20,7 @@ Formulations: ``default`` (reaches the true optimum of model (1) under (2)-(3)) 
 
 from __future__ import annotations
 
+from planners import extremal
 from planners.extremal import ClosedForm
 from planners.model import TYPE1, State
 from planners.newton import kkt_function, restore_feasibility
@@ -75,6 +76,10 @@ def warm_up(formulation: str = "default", n_p: int = 5, p: int = 10, ipopt: bool
             solve_problem3(st, target, 1500.0, vt, 0, ipopt=with_ipopt)
     z = pieces_to_z([(0.0, vt.v_max_mps, 60.0), (0.0, vt.v_min_mps, 60.0)], vt)
     restore_feasibility(z, nlp_params(st, far, vt, 120.0), 2)  # the fallback's own path
+    # every size of the compiled turn-then-straight (the solves above need one; Problem 2's
+    # orbit start, reached in a fallback, the other: 40-50 ms inside a decision otherwise)
+    for size in extremal._TTS_SIZES:
+        extremal._tts_function(size)
 
 
 __all__ = [
