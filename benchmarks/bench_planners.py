@@ -315,11 +315,13 @@ def bench_profile(n_cases: int, rng: np.random.Generator) -> None:
         count["numpy evaluations"] += 1
         return real_call(self, *args)
 
-    stages = ("_newton", "_arc_starts", "_slow_pieces", "_feasible_fallback", "_problem2_start")
+    stages = ("_newton", "_arc_starts", "_template_starts", "_slow_pieces", "_feasible_fallback",
+              "_problem2_start")  # fmt: skip
     saved = {name: getattr(problem2, name) for name in stages}
     newton._Evaluator.__call__ = counting_call
     for name, key in (("_newton", "newton"), ("_arc_starts", "arcs"),
-                      ("_slow_pieces", "slow-down"), ("_feasible_fallback", "fallback"),
+                      ("_template_starts", "shapes"), ("_slow_pieces", "slow-down"),
+                      ("_feasible_fallback", "fallback"),
                       ("_problem2_start", "other starts")):  # fmt: skip
         timed_stage(problem2, name, key)
     rows = []
@@ -343,7 +345,8 @@ def bench_profile(n_cases: int, rng: np.random.Generator) -> None:
           f"step {1e6 * c_step:.1f} us of C)")  # fmt: skip
     print(f"{'T / T_min':>10} {'cases':>5} {'Newton':>6} {'feas.':>5} {'fail':>4} "
           f"{'starts':>6} {'steps':>6} {'numpy':>6} {'ms/case':>7} {'newton':>7} "
-          f"{'(C)':>6} {'arcs':>6} {'slow':>6} {'others':>6} {'fallbk':>6}")  # fmt: skip
+          f"{'(C)':>6} {'arcs':>6} {'shapes':>6} {'slow':>6} {'others':>6} "
+          f"{'fallbk':>6}")  # fmt: skip
     bins = [(1.0, 1.1), (1.1, 1.2), (1.2, 1.4), (1.4, 2.0), (2.0, 3.01), (1.0, 3.01)]
     for lo, hi in bins:
         sel = [r for r in rows if lo <= r[0] < hi]
@@ -361,7 +364,8 @@ def bench_profile(n_cases: int, rng: np.random.Generator) -> None:
               f"{mean('newton', 3):>6.2f} {mean('steps', 3):>6.1f} "
               f"{mean('numpy evaluations', 3):>6.1f} {1e3 * total:>7.2f} "
               f"{1e3 * mean('newton', 4):>7.2f} {1e3 * c_step * mean('steps', 3):>6.2f} "
-              f"{1e3 * mean('arcs', 4):>6.2f} {1e3 * mean('slow-down', 4):>6.2f} "
+              f"{1e3 * mean('arcs', 4):>6.2f} {1e3 * mean('shapes', 4):>6.2f} "
+              f"{1e3 * mean('slow-down', 4):>6.2f} "
               f"{1e3 * mean('other starts', 4):>6.2f} "
               f"{1e3 * mean('fallback', 4):>6.2f}")  # fmt: skip
     print(
