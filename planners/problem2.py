@@ -37,7 +37,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from planners.extremal import SLOW_DOWN_SPEEDS, slow_down_times
-from planners.model import MATH_OPS, TWO_PI, RatePlan, State, VehicleType, propagate_piece
+from planners.model import (
+    MATH_OPS,
+    TWO_PI,
+    RatePlan,
+    State,
+    VehicleType,
+    piece_energy,
+    propagate_piece,
+)
 from planners.newton import (
     active_from,
     kkt_function,
@@ -70,6 +78,7 @@ TAPER = ((0.55, 1.5), (0.19, 3.1))
 # at 0.1 s above, 19)
 NEAR_MIN_TAPER = tuple((f, 0.46 * d) for f, d in TAPER)
 NEAR_MIN_SLACK_S = 0.05
+SLOW_MARGIN = 1e-3  # v_min this much faster than T: no sweep (the path must lengthen)
 
 
 @dataclass(frozen=True)
@@ -163,6 +172,7 @@ def _problem2_starts(
 
 
 N_OTHER_STARTS = 4
+OTHER_NAMES = ("constant speed", "stretched", "stretched at v_min", "S-turn")
 
 
 def _problem2_start(
@@ -242,6 +252,14 @@ def _slow_pieces(
             speeds, turn,
         )  # fmt: skip
 
+    if not orbit:
+        # the slowest speed first: where even it arrives before T, slowing down is not enough
+        # (the path must lengthen) and the sweep is not needed (measured on 1005 seeded
+        # whole-range cases: the sweep's longest time was v_min's in all but 3, and in those
+        # the answer was the same; it saves about 0.2 ms where the path lengthens)
+        t_vmin = float(ts_times(state, speeds[:1])[0][0])
+        if math.isfinite(t_vmin) and t_vmin < T * (1.0 - SLOW_MARGIN):
+            return None
     total, t1, _ = ts_times(state)
     if np.all(np.isnan(total)):
         return list(zip(p1.omega_rps, p1.v_bar_mps, p1.tau_s, strict=True))
@@ -406,6 +424,126 @@ MIN_TURN_S = 0.5
 ARC_ITERS = 30
 ARC_TOL_KM = 1e-6  # 1 mm
 
+# The shapes of the default NLP's answers where even v_min is too fast (measured on the 504
+# seeded whole-range cases, the 377 where the path must lengthen: the NLP's four pieces at
+# v_min approximate the pendulum-like extremal whose rate fades to zero at the free final
+# heading, in three shapes): (name, duration fractions, two rate bases over the pieces, as
+# fractions of the full rate). The rates u0 b0 + u1 b1 are solved for the exact end point.
+TEMPLATES = (
+    # a weave: the rate linear over three pieces (crossing zero where the path must bulge
+    # out and come back), the last piece a third of the third
+    ("weave", (0.16, 0.16, 0.50, 0.18), (1.0, 1.0, 1.0, 1.0 / 3.0), (-1.0, 0.0, 1.0, 1.0 / 3.0)),
+    # the same rates, front-loaded: a wide arc whose curvature decays to the target
+    ("wide arc", (0.35, 0.18, 0.21, 0.26), (1.0, 1.0, 1.0, 1.0 / 3.0), (-1.0, 0.0, 1.0, 1.0 / 3.0)),
+    # a long turn at a peak rate after an easier first piece, tapering by 0.6 and 0.2
+    ("peak arc", (0.20, 0.47, 0.16, 0.17), (0.0, 1.0, 0.6, 0.2), (1.0, 0.0, 0.0, 0.0)),
+    # the weave of the long waits (gentle rates over minutes)
+    ("long weave", (0.20, 0.19, 0.46, 0.15), (1.0, 1.0, 1.0, 1 / 3), (-1.0, 0.0, 1.0, 1 / 3)),
+)
+# the starting rates (u0, u1) of each shape's 2 x 2 Newton: both sides, both tilts (each was
+# the best start in 14-68 of the 377 cases)
+TEMPLATE_GUESS = 0.3
+TEMPLATE_GUESSES = tuple((TEMPLATE_GUESS * a, TEMPLATE_GUESS * b) for a, b in
+                         ((1.0, 1.0), (-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0)))  # fmt: skip
+# over long times the guesses (and the steps, at most TEMPLATE_STEP) shrink so that they turn
+# at most TEMPLATE_TURN_RAD in all (a rate of 0.3 over 500 s would be loops; measured on the
+# 431 cases: 379 shape starts within 1 % of the NLP's energy, against 306 unscaled)
+TEMPLATE_STEP = 0.2
+TEMPLATE_TURN_RAD = 3.0
+TEMPLATE_ITERS = 12  # the 2 x 2 Newton's steps (measured: 7 median, 25 at p99, from the guesses;
+# 12 lose 23 of the 260 cases within 1 % of the NLP's energy against 24, but the arc starts
+# then settle all but one of them, at 60 % of the time)
+TEMPLATE_TOL_M = 1e-3
+TEMPLATE_FROM = 1.2  # (from 1.0: one more case within 1 % of the NLP, of 55 more solved)
+
+
+@functools.cache
+def _template_function():
+    """Every shape of :data:`TEMPLATES` from every guess of :data:`TEMPLATE_GUESSES`, solved for
+    the exact end point at the target (the origin) by a 2 x 2 Newton on (u0, u1) in one compiled
+    call (each step at most 0.2 in the rates): input the case (x0, y0, theta0, v0, alpha_v,
+    v_min, v_max, w, T), output per entry (the NLP's objective, the miss in m, the largest
+    |rate| fraction, z)."""
+    import casadi as ca
+
+    from planners.newton import CompiledFunction  # the compiler is installed there
+    from planners.nlp import _TAU_EPS_S, CASADI_OPS
+
+    a = ca.SX.sym("a", 9 + 14)  # the case, then one entry's shape and guess
+    x0, y0, th0, v0, av, vmin, vmax, w, T = (a[i] for i in range(9))
+    fr, b0, b1 = a[9:13], a[13:17], a[17:21]
+    # over long times the guess and the steps shrink: at most TEMPLATE_TURN_RAD of turn
+    per_u = w * T * sum(ca.fabs(b0[k]) * fr[k] for k in range(N_PIECES))
+    scale = ca.fmin(1.0, TEMPLATE_TURN_RAD / (TEMPLATE_GUESS * per_u))
+
+    def rates(u):
+        return [u[0] * b0[k] + u[1] * b1[k] for k in range(N_PIECES)]
+
+    def fly(u):
+        x, y, th, v, energy = x0, y0, th0, v0, 0.0
+        for k, r in enumerate(rates(u)):
+            tau = fr[k] * T
+            om = r * w * tau / (tau + _TAU_EPS_S)  # the NLP's own rate of heading change d
+            energy += piece_energy(v, om, vmin, tau, av, vmin, vmax, w, CASADI_OPS)
+            x, y, th, v = propagate_piece(x, y, th, v, om, vmin, tau, av, CASADI_OPS)
+        return ca.vertcat(x, y), energy
+
+    uu = ca.SX.sym("u", 2)
+    end = fly(uu)[0]
+    end_fn = ca.Function("tpl_end", [uu, a], [end, ca.jacobian(end, uu)])
+    u = scale * a[21:23]
+    cap = TEMPLATE_STEP * scale
+    for _ in range(TEMPLATE_ITERS):
+        e, jac = end_fn(u, a)
+        det = jac[0, 0] * jac[1, 1] - jac[0, 1] * jac[1, 0]
+        safe = ca.if_else(det == 0, 1.0, det)
+        du0 = ca.if_else(det == 0, 0.0, (-e[0] * jac[1, 1] + e[1] * jac[0, 1]) / safe)
+        du1 = ca.if_else(det == 0, 0.0, (-e[1] * jac[0, 0] + e[0] * jac[1, 0]) / safe)
+        damp = ca.fmin(1.0, cap / ca.fmax(ca.fmax(ca.fabs(du0), ca.fabs(du1)), 1e-300))
+        u = ca.vertcat(u[0] + damp * du0, u[1] + damp * du1)
+    e, energy = fly(u)
+    r = ca.vertcat(*rates(u))
+    s = fr * T / T_SCALE_S
+    d = r * s
+    f = energy / T_SCALE_S + 1e-5 * ca.sumsqr(d)  # the NLP's objective (q = 0: v_min)
+    z = ca.vertcat(d, ca.SX.zeros(N_PIECES), s)
+    one = ca.Function("tpl_one", [a], [ca.vertcat(f, ca.norm_2(e), ca.mmax(ca.fabs(r)), z)])
+    entries = [list(fr_) + list(b0_) + list(b1_) + list(g)
+               for _, fr_, b0_, b1_ in TEMPLATES for g in TEMPLATE_GUESSES]  # fmt: skip
+    k = len(entries)
+    case = ca.MX.sym("case", 9)
+    res = one.map(k)(ca.vertcat(ca.repmat(case, 1, k), ca.DM(entries).T))
+    return CompiledFunction(ca.Function(f"p2_templates{k}", [case], [ca.vec(res)]))
+
+
+def _template_starts(task: Problem2Task) -> list[tuple[float, np.ndarray]]:
+    """Feasible starts in the NLP's own shapes where the path must lengthen (:data:`TEMPLATES`):
+    (objective, z) pairs, each ending at the target at T (to 1 mm), distinct, unsorted.
+    Measured on the 504 seeded whole-range cases: the lowest was within 1 % of the NLP's
+    energy (or below it) in 395 of the 431 cases where the path must lengthen (the arc starts
+    alone: 262)."""
+    return [(f, z) for _name, f, z in template_starts(task)]
+
+
+def template_starts(task: Problem2Task) -> list[tuple[str, float, np.ndarray]]:
+    """:func:`_template_starts` with each start's shape: (name, objective, z) triples."""
+    fn = _template_function()
+    st, vt, T = task.state, task.vtype, task.time_s
+    tx, ty = task.target
+    fn.arg[:] = (st.x_m - tx, st.y_m - ty, st.theta_rad, st.speed_mps, vt.alpha_v,
+                 vt.v_min_mps, vt.v_max_mps, vt.turn_rate_max_rps, T)  # fmt: skip
+    out = fn.call().reshape(-1, 3 + 3 * N_PIECES)  # one row per entry
+    good = np.flatnonzero((out[:, 1] < TEMPLATE_TOL_M) & (out[:, 2] <= 1.0))
+    found, seen = [], set()
+    for j in good.tolist():
+        row = out[j]
+        key = round(float(row[0]), 9)  # the same objective: the same start from two guesses
+        if key not in seen:
+            seen.add(key)
+            name = TEMPLATES[j // len(TEMPLATE_GUESSES)][0]
+            found.append((name, float(row[0]), row[3:].copy()))
+    return found
+
 
 # --------------------------------------------------------------------------- solvers
 
@@ -555,7 +693,7 @@ def _cold_starts(
     v_max, within 1 % the minimum-time plan stretched to T, within 5 % the bang-to-cruise
     taper; where slowing down is enough the taper; where the path must be lengthened the
     feasible arcs (lowest first); then the other families (``other_start(k)``: those of
-    :func:`_problem2_starts`), made only when they are reached."""
+    :func:`_problem2_starts`), made only when they are reached. Yields (family name, z)."""
     if t.time_s - mt.time_s < NEAR_MIN_SLACK_S:
         turn = [(om, tau) for om, tau in zip(mt.plan.omega_rps, mt.plan.tau_s, strict=True)
                 if abs(om) > 1e-9]  # fmt: skip
@@ -564,26 +702,26 @@ def _cold_starts(
         fast = [(turn[0][0] if turn else 0.0, vmax, t_turn), (0.0, vmax, t.time_s - t_turn)]
         pieces = _taper_pieces(fast, t.state, t.vtype, t.time_s, taper=NEAR_MIN_TAPER)
         if pieces is not None:
-            yield pieces_to_z(pieces, t.vtype)
+            yield "near-min taper", pieces_to_z(pieces, t.vtype)
     # the others, split to N_PIECES; the stretched minimum-time plan (the second) first when
     # T is that close to the minimum time (slowing down is then enough: no orbit to make)
     first = None
     if t.time_s < STRETCH_FIRST_FACTOR * mt.time_s:
         first = _split_start(other_start(1), t)
         if first is not None:
-            yield first
+            yield "stretched", first
     bangs = (True, False) if t.time_s < NEAR_MIN_FACTOR * mt.time_s else (False, True)
     for bang in bangs:
         pieces = _taper_pieces(slow, t.state, t.vtype, t.time_s, bang)
         if pieces is not None:
-            yield pieces_to_z(pieces, t.vtype)
-    for _, z in arcs:
-        yield z
+            yield ("bang taper" if bang else "taper"), pieces_to_z(pieces, t.vtype)
+    for k, (_, z) in enumerate(arcs):
+        yield f"arc {k}", z
     for k in range(N_OTHER_STARTS):
         if k == 1 and first is not None:
             continue
         if (zk := _split_start(other_start(k), t)) is not None:
-            yield zk
+            yield OTHER_NAMES[k], zk
 
 
 def _split_start(z: np.ndarray, t: Problem2Task) -> np.ndarray | None:
@@ -636,7 +774,15 @@ def _solve_one(
         return Solution(2, "failed", "default", None, None, message=UNREACHABLE_MSG)
     slow = _slow_pieces(t.state, t.target, t.vtype, t.time_s, mt.plan, orbit=False)
     # where even v_min is too fast (no slow-down start), the path must be lengthened: arcs
-    arcs = _arc_starts(t, mt.plan) if use_fast and slow is None else []
+    arcs = []
+    if use_fast and slow is None:  # the arcs and the NLP's own shapes, lowest objective first
+        # (the shapes beat the arcs in 419 of the 431 seeded cases where the path must
+        # lengthen: the arcs, at 1.7x the shapes' time, only where no shape ends at the target)
+        arcs = sorted(_template_starts(t), key=lambda fz: fz[0]) or _arc_starts(t, mt.plan)
+    elif use_fast and t.time_s >= TEMPLATE_FROM * mt.time_s:
+        # slowing down looks enough, but close by the NLP's answer may still be a lengthened
+        # path: the shapes too, after the slow-down starts (feasible: they bound the optimum)
+        arcs = sorted(_template_starts(t), key=lambda fz: fz[0])
     others: dict[int, np.ndarray] = {}
 
     def other_start(k: int) -> np.ndarray:  # each made once (the orbit start costs), if needed
@@ -653,7 +799,7 @@ def _solve_one(
         starts = []
         cold = _cold_starts(t, mt, slow, arcs, other_start)
         untried: list[np.ndarray] = []  # the start the budget stopped at, if any
-        for z in cold:
+        for _name, z in cold:
             if max_starts is not None and len(starts) >= max_starts:
                 untried.append(z)
                 break
@@ -669,9 +815,8 @@ def _solve_one(
         if not ipopt:  # a verified feasible plan now; Newton refines it at the next replan
             # the starts past the budget too (made only if restoration is reached: measured on
             # the 504 whole-range cases, one long wait close by settled by restoring the S-turn)
-            fb = _feasible_fallback(t, params, held, arcs,
-                                    itertools.chain(candidates, starts, untried, cold),
-                                    mt.plan)  # fmt: skip
+            rest = itertools.chain(candidates, starts, untried, (z for _, z in cold))
+            fb = _feasible_fallback(t, params, held, arcs, rest, mt.plan)
             if fb is None:
                 return Solution(2, "failed", "default", None, None,
                                 message="no verified plan without IPOPT")  # fmt: skip
