@@ -501,6 +501,8 @@ def bench_old_vs_new(baseline: str, n2: int, n3: int, rng: np.random.Generator) 
         print(f"{'':>4} old / new CPU time per case: median {np.median(r):.2f} (p10 "
               f"{np.percentile(r, 10):.2f}, p90 {np.percentile(r, 90):.2f}); the same method in "
               f"{same} of {len(r)}")  # fmt: skip
+        if problem == "3":
+            print(f"{'':>4} " + _problem3_no_worse(results["old"]["3"], results["new"]["3"]))
         if problem == "2":
             print(f"{'':>4} {sum(unreachable)} cases proved unreachable at T (Schur's bound); "
                   "of the others answered without IPOPT: "
@@ -585,6 +587,28 @@ def bench_matrix(repeats: int, rng: np.random.Generator) -> None:
         f"  target 0.19 s: {'met' if min(m_one, m_both) <= 0.19 else 'NOT met'};"
         f" goal 0.019 s: {'met' if min(m_one, m_both) <= 0.019 else 'not met'}"
     )
+
+
+def _problem3_no_worse(old: list[dict], new: list[dict], tol_s: float = 1e-6) -> str:
+    """Problem 3 is minimum time: how many new answers are slower than the old ones (by more
+    than ``tol_s``), faster, or lost, and the worst change (the cases, with their index)."""
+    worse, better, lost, gained, worst = [], 0, [], 0, (0.0, -1)
+    for k, (a, b) in enumerate(zip(old, new, strict=True)):
+        if a["ok"] and not b["ok"]:
+            lost.append(k)
+        elif b["ok"] and not a["ok"]:
+            gained += 1
+        elif a["ok"]:
+            d = b["time_s"] - a["time_s"]
+            if d > tol_s:
+                worse.append(k)
+            better += d < -tol_s
+            if d > worst[0]:
+                worst = (d, k)
+    return (f"new time <= old + {tol_s:g} s in {len(old) - len(worse) - len(lost)} of "
+            f"{len(old)} (faster in {better}); slower in {len(worse)} {worse[:10]}, worst "
+            f"+{worst[0]:.3g} s (case {worst[1]}); answered by old only {len(lost)} "
+            f"{lost[:10]}, by new only {gained}")  # fmt: skip
 
 
 def _noop(x):

@@ -21,17 +21,25 @@ default NLP is solved from Dubins-to-circle starts instead.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Sequence
 
+import casadi as ca
 import numpy as np
 
 from planners.dubins import cs_to_circle
-from planners.extremal import extremal_min_time, plain_extremal, turning_centres_clear
-from planners.model import State, VehicleType
-from planners.newton import active_from, newton_kkt
+from planners.extremal import (
+    extremal_min_time,
+    plain_extremal,
+    turn_then_straight_compiled,
+    turning_centres_clear,
+)
+from planners.model import RatePlan, State, VehicleType, propagate_piece
+from planners.newton import CompiledFunction, active_from, newton_kkt
 from planners.nlp import (
+    CASADI_OPS,
     Solution,
     check_end,
     check_formulation,
@@ -240,27 +248,29 @@ def solve_problem3_batch(
         rows = np.flatnonzero(region)
         if not rows.size:
             continue
-        # One compiled extremal call for the clear entries: the turn-then-straight family to
-        # the circle for each circulation (columns 0..), and the extremal toward the centre
-        # that the turn-onto-the-circle starts cut (last column), every entry on its own.
-        goal_r = np.concatenate(
-            [np.repeat(rad[rows, None], len(circs), 1), np.zeros((rows.size, 1))], axis=1
-        )
-        goal_c = np.array([*circs, 1.0], dtype=float)[None, :]
-        s_c, c_c = st[rows][:, None], cen[rows][:, None]
-        cf = plain_extremal(s_c[..., 0], s_c[..., 1], s_c[..., 2], s_c[..., 3], c_c[..., 0],
-                            c_c[..., 1], vt, goal_r, goal_c)  # fmt: skip
-        last = len(circs)
-        for a, row in enumerate(rows):
+        # the closed forms of both families for every clear entry, circulation and side in
+        # two compiled calls; Newton only where no turn-onto-the-circle extremal is valid
+        rel = st[rows] - np.concatenate([cen[rows], np.zeros((rows.size, 2))], axis=1)
+        cf = clear_closed_forms(rel, rad[rows], circs, vt)
+        times, tau1s, tau2s, tau3s = (cf[k].tolist() for k in ("time", "tau1", "tau2", "tau3"))
+        tw_t, tw_1, tw_2 = (x.tolist() for x in cf["toward"])
+        for a, row in enumerate(rows.tolist()):
             i = idx[row]
-            toward[i] = tuple(
-                float(x[a, last]) for x in (cf.time_s, cf.tau0_s, cf.tau1_s, cf.tau2_s, cf.turn)
-            )
             for b, c in enumerate(circs):
-                clear.append((i, c))
-                if cf.valid[a, b]:
-                    plan = cf.plan((a, b), vt, t0_s)
-                    cands[(i, c)] = (float(cf.time_s[a, b]), plan, "closed-form")
+                t_ab = times[a][b]
+                k = min(range(4), key=t_ab.__getitem__)
+                placed = False
+                if math.isfinite(t_ab[k]):
+                    plan = _closed_form_plan(k, c, tau1s[a][b][k], tau2s[a][b][k],
+                                             tau3s[a][b][k], vt, t0_s)  # fmt: skip
+                    end = plan.final_state(states[i], vt)
+                    if check_end(3, end, centers[i], radii_m[i], c)[0]:
+                        cands[(i, c)] = (plan.duration_s, plan, "closed-form")
+                        placed = True
+                if not placed or not math.isfinite(min(t_ab[:2])):
+                    clear.append((i, c))  # Newton from the turn-onto-the-circle start
+                    s = 1 if math.isfinite(tw_t[a][1]) and tw_t[a][1] < tw_t[a][0] else 0
+                    toward[i] = (tw_t[a][s], 0.0, tw_1[a][s], tw_2[a][s], (1.0, -1.0)[s])
     onto = _onto_circle_batch(clear, states, centers, radii_m, vtypes, t0_s, toward)
     for key, plan in onto.items():
         if key not in cands or plan.duration_s < cands[key][0]:
@@ -342,3 +352,176 @@ def _with_wall(sol: Solution, wall_s: float) -> Solution:
         sol.problem, sol.status, sol.formulation, sol.time_s, sol.plan, sol.energy, sol.method,
         wall_s, sol.message, sol.circulation,
     )  # fmt: skip
+
+
+# --------------------------------------------------------------------------- exact closed form
+#
+# Clear of both turning circles, the two families are the whole story, and both are closed
+# forms. The turn-onto-the-circle extremal (full-rate turn, straight, full-rate turn against
+# the circulation, all at v_max) is exact: the terminal set (on the circle, heading tangent)
+# and model (1) are invariant under rotations about the centre, so the costates' angular
+# momentum about it, lambda_theta - lambda_x y + lambda_y x, is conserved and is 0 at the end
+# (transversality); on the straight lambda_theta = 0 (a singular arc), so the straight's line
+# passes through the centre. The first turn is then Problem 1's extremal toward the centre
+# (its line condition), and the straight and the last turn are two equations (the end on the
+# circle, heading tangent) in two unknowns, solved by Newton in one compiled call for every
+# entry, both circulations and both sides of the first turn at once, with Pontryagin's
+# conditions checked in the same call: the speed command's costate (v_max throughout, the last
+# turn and the straight included in its tail) and the heading rate's sign on both turns.
+
+_ONTO_SIZES = (8, 64)  # rows per compiled call (entries x circulations x sides x families)
+_ONTO_NEWTON_ITERS = 10  # Newton on (straight, last turn); measured: converged in 4-6
+_ONTO_TOL_M = 1e-6  # the end's residuals (radial heading, distance off the circle), metres
+_ARC_SAMPLES = 12  # points of each turn where the heading costate's sign is checked
+_N_IN = 11  # per row: x0 y0 th0 v0 (centre at 0) R circ side tau1 tau2 onto conv
+
+
+@functools.cache
+def _onto_functions() -> tuple[CompiledFunction, ...]:
+    """The compiled closed-form functions, one for each of ``_ONTO_SIZES`` rows (all built at
+    once, so that warming up one Problem 3 builds every size a run can call)."""
+    return tuple(_build_onto(k) for k in _ONTO_SIZES)
+
+
+def _build_onto(k: int) -> CompiledFunction:
+    ops = CASADI_OPS
+    a = ca.SX.sym("a", 3 + _N_IN)
+    av, w, vmax = a[0], a[1], a[2]
+    x0, y0, th0, v0, radius, circ, side, tau1, tau2_in, onto, conv_in = (
+        a[3 + i] for i in range(_N_IN)
+    )
+    r = vmax / w
+    x1, y1, th1, v1 = propagate_piece(x0, y0, th0, v0, side * w, vmax, tau1, av, ops)
+    dist = -(x1 * ca.cos(th1) + y1 * ca.sin(th1))  # to the centre along the heading
+    t2, t3 = ca.SX.sym("t2"), ca.SX.sym("t3")
+    x2, y2, th2, v2 = propagate_piece(x1, y1, th1, v1, 0.0, vmax, t2, av, ops)
+    x3, y3, th3, _v3 = propagate_piece(x2, y2, th2, v2, -circ * w, vmax, t3, av, ops)
+    res = ca.vertcat(x3 * ca.cos(th3) + y3 * ca.sin(th3),
+                     circ * (x3 * ca.sin(th3) - y3 * ca.cos(th3)) - radius)  # fmt: skip
+    jac = ca.jacobian(res, ca.vertcat(t2, t3))
+    step = ca.Function("onto_step", [a, t2, t3], [res, jac])
+    # the constant-speed geometry as the first guess: the last turn's centre R + r from the
+    # circle's, r off the line through it
+    g3 = ca.acos(r / (radius + r)) / w
+    g2 = ca.fmax(dist - ca.sqrt((radius + r) ** 2 - r * r), 0.0) / vmax
+    for _ in range(_ONTO_NEWTON_ITERS):
+        f, jm = step(a, g2, g3)
+        det = jm[0, 0] * jm[1, 1] - jm[0, 1] * jm[1, 0]
+        det = ca.if_else(ca.fabs(det) > 1e-300, det, 1e-300)
+        d2 = (jm[1, 1] * f[0] - jm[0, 1] * f[1]) / det
+        d3 = (jm[0, 0] * f[1] - jm[1, 0] * f[0]) / det
+        g2 = ca.fmax(g2 - ca.fmin(ca.fmax(d2, -50.0), 50.0), 0.0)
+        g3 = ca.fmin(ca.fmax(g3 - ca.fmin(ca.fmax(d3, -5.0), 5.0), 0.0), math.pi / w)
+    f, _jm = step(a, g2, g3)
+    onto_ok = (ca.fabs(f[0]) < _ONTO_TOL_M) * (ca.fabs(f[1]) < _ONTO_TOL_M) * (g2 > 1e-6)
+    onto_ok = onto_ok * (dist > 0) * (g3 * w < 0.5 * math.pi)
+    # the heading rate's costate is mu (d x p) with mu < 0 (d the straight's direction, p the
+    # position from the centre): a turn at rate sign(omega) w needs (d x p) sign(omega) >= 0
+    # along it (checked at samples of both turns)
+    cd, sd = ca.cos(th1), ca.sin(th1)
+    xs, ys, ths, vs = propagate_piece(x1, y1, th1, v1, 0.0, vmax, g2, av, ops)
+    lat_ok = 1
+    for j in range(1, _ARC_SAMPLES):
+        frac = j / _ARC_SAMPLES
+        xa, ya, _t, _v = propagate_piece(x0, y0, th0, v0, side * w, vmax, frac * tau1, av, ops)
+        xb, yb, _t, _v = propagate_piece(xs, ys, ths, vs, -circ * w, vmax, frac * g3, av, ops)
+        tol_a = 1e-6 * (ca.fabs(xa) + ca.fabs(ya) + 1.0)
+        tol_b = 1e-6 * (ca.fabs(xb) + ca.fabs(yb) + 1.0)
+        lat_ok = lat_ok * ((cd * ya - sd * xa) * side >= -tol_a)
+        lat_ok = lat_ok * ((cd * yb - sd * xb) * (-circ) >= -tol_b)
+    tau2 = ca.if_else(onto > 0.5, g2, tau2_in)
+    tau3 = ca.if_else(onto > 0.5, g3, 0.0)
+    ok = ca.if_else(onto > 0.5, onto_ok * lat_ok, conv_in)
+    # the speed command's costate: lambda_v = mu e^{-alpha s} J(s) in time-to-go s, with
+    # J(s) = int_0^s e^{alpha u} cos(phi(u)) du (phi the heading off the straight's); v_max
+    # throughout needs J >= 0 over the first turn, where J = tail + e^{alpha T} I(u) with
+    # I(u) = int_0^u e^{alpha s} cos(w s) ds, whose least value over [0, tau1] is at
+    # min(tau1, 3 pi / (2 w)) (or 0 before pi / (2 w))
+    den = av * av + w * w
+    tail = (-av * ca.cos(w * tau3) + w * ca.sin(w * tau3) + av * ca.exp(av * tau3)) / den
+    tail = tail + (ca.exp(av * (tau2 + tau3)) - ca.exp(av * tau3)) / av
+    ratio = tail * ca.exp(-av * (tau2 + tau3))
+    u = ca.fmin(tau1, 1.5 * math.pi / w)
+    i_min = ca.fmin((ca.exp(av * u) * (av * ca.cos(w * u) + w * ca.sin(w * u)) - av) / den, 0.0)
+    speed_ok = i_min + ratio >= -(1e-9 + 1e-6 * ca.fabs(ratio))
+    ok = ok * speed_ok
+    one = ca.Function("onto_one", [a], [ca.vertcat(tau2, tau3, ok, tau1 + tau2 + tau3)])
+    grid = ca.MX.sym("a", 3 + _N_IN * k)
+    rows = ca.reshape(grid[3:], _N_IN, k)
+    out = one.map(k)(ca.vertcat(ca.repmat(grid[:3], 1, k), rows))
+    return CompiledFunction(ca.Function(f"p3_onto{k}", [grid], [ca.vec(out.T)]))
+
+
+def _onto_call(common: tuple[float, float, float], rows: np.ndarray) -> np.ndarray:
+    """The compiled closed form for ``rows`` (one row of ``_N_IN`` numbers each, padded to a
+    compiled size): (tau2, tau3, ok, time) per row."""
+    n = rows.shape[0]
+    out = np.empty((n, 4))
+    fns = _onto_functions()
+    big = _ONTO_SIZES[-1]
+    for lo in range(0, n, big):
+        m = min(big, n - lo)
+        idx = next(j for j, size in enumerate(_ONTO_SIZES) if size >= m)
+        k, fn = _ONTO_SIZES[idx], fns[idx]
+        fn.arg[:3] = common
+        buf = fn.arg[3:].reshape(k, _N_IN)
+        buf[:m] = rows[lo : lo + m]
+        buf[m:] = rows[lo + m - 1]
+        out[lo : lo + m] = fn.call().reshape(4, k)[:, :m].T
+    return out
+
+
+def clear_closed_forms(rel: np.ndarray, radii: np.ndarray, circs: tuple[int, ...],
+                       vt: VehicleType) -> dict:  # fmt: skip
+    """Problem 3's closed forms for entries clear of both turning circles (``rel``: rows of
+    x, y, theta, v with the circle's centre at the origin), for each circulation of ``circs``:
+    the turn-onto-the-circle extremal (exact, above) and the turn-then-straight path to the
+    tangent point, both sides of the first turn, Pontryagin's conditions checked; two compiled
+    calls for all of them. Returns arrays over (entry, circulation, candidate) with candidates
+    (onto left, onto right, tangent left, tangent right): ``time`` (inf where not valid),
+    ``tau1``, ``tau2``, ``tau3``; and ``toward``, the extremal toward the centre of each
+    entry and side (time, tau1, tau2; inf where none)."""
+    m, nc = rel.shape[0], len(circs)
+    av, w, vmax = vt.alpha_v, vt.turn_rate_max_rps, vt.v_max_mps
+    sides = np.array([1.0, -1.0])
+    # the first turn: to each circulation's tangent line, and toward the centre (last goal)
+    goal_r = np.concatenate([np.repeat(radii[:, None], nc, 1), np.zeros((m, 1))], 1)
+    goal_c = np.array([*circs, 1.0], dtype=float)[None, :]
+    x, y, th, v = (rel[:, j, None, None] for j in range(4))
+    t1, t2, conv, inside = turn_then_straight_compiled(
+        x, y, th, v, 0.0, 0.0, vmax, sides[None, None, :], goal_r[:, :, None],
+        goal_c[:, :, None], av, w, 0.0,
+    )  # fmt: skip
+    conv = conv & ~inside
+    toward_t = np.where(conv[:, nc], t1[:, nc] + t2[:, nc], np.inf)
+    rows = np.zeros((m, nc, 4, _N_IN))
+    rows[..., :4] = rel[:, None, None, :]
+    rows[..., 4] = radii[:, None, None]
+    rows[..., 5] = np.array(circs, dtype=float)[None, :, None]
+    rows[..., 6] = np.tile(sides, 2)[None, None, :]
+    rows[:, :, :2, 7] = t1[:, nc, None, :]  # onto: the first turn toward the centre
+    rows[:, :, :2, 9] = 1.0
+    rows[:, :, :2, 10] = conv[:, nc, None, :]
+    rows[:, :, 2:, 7] = t1[:, :nc]  # tangent: the first turn to the tangent line
+    rows[:, :, 2:, 8] = t2[:, :nc]
+    rows[:, :, 2:, 10] = conv[:, :nc]
+    out = _onto_call((av, w, vmax), rows.reshape(-1, _N_IN)).reshape(m, nc, 4, 4)
+    ok = (out[..., 2] > 0.5) & (rows[..., 10] > 0.5)
+    return {
+        "time": np.where(ok, out[..., 3], np.inf),
+        "tau1": rows[..., 7],
+        "tau2": out[..., 0],
+        "tau3": out[..., 1],
+        "toward": (toward_t, t1[:, nc], t2[:, nc]),
+    }
+
+
+def _closed_form_plan(kind: int, circ: int, tau1: float, tau2: float, tau3: float,
+                      vt: VehicleType, t0_s: float) -> RatePlan:  # fmt: skip
+    """Candidate ``kind`` of :func:`clear_closed_forms` as a plan."""
+    w, vmax = vt.turn_rate_max_rps, vt.v_max_mps
+    om = (w, -w)[kind % 2]
+    if kind < 2:  # turn, straight (two pieces, as Newton's answers have it), turn onto it
+        half = 0.5 * tau2
+        return RatePlan(t0_s, (om, 0.0, 0.0, -circ * w), (vmax,) * 4, (tau1, half, half, tau3))
+    return RatePlan(t0_s, (om, om, 0.0), (vt.v_min_mps, vmax, vmax), (0.0, tau1, tau2))
