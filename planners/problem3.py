@@ -52,6 +52,15 @@ from planners.paper import solve_paper
 from planners.problem1 import min_time_without_ipopt
 
 CLEARANCE_FACTOR = 1.05  # the circle must clear both turning circles (radius at v_max) by 5 %
+# Near the circle (issue 16, t17): Newton starts from the fastest of the exact closed-form
+# paths onto it (lines through the centre, two turns: :func:`_near_starts`), and from the
+# Dubins-to-circle starts only where that one does not verify. Measured on the 300-case range
+# (two seeds, against 994fdb6, which started from the Dubins ones alone): with 1 closed-form
+# start, 0 and 1 answers slower (the one by 0.79 s: a slow first turn no start has), mean CPU
+# 1.63-1.69 ms a case against 2.87-3.20 ms, 0 failures against 2 and 7; with 2 starts 1-2
+# slower at 2.2-2.3 ms; with the Dubins starts always polished too 13 slower at 4.8 ms.
+NEAR_CF_STARTS = 1
+NEAR_DUBINS_SPARE = True
 
 
 def closed_form_to_circle(
@@ -234,6 +243,7 @@ def solve_problem3_batch(
     cands: dict[tuple[int, int], tuple[float, object, str]] = {}  # verified answers
     clear: list[tuple[int, int]] = []  # entries where the two families are the whole story
     toward: dict[int, tuple[float, float, float, float, float]] = {}
+    near_starts: dict[tuple[int, int], list[np.ndarray]] = {}
     for vt in dict.fromkeys(vtypes):
         idx = [i for i in range(n) if vtypes[i] == vt]
         st = np.array([states[i].as_array() for i in idx])
@@ -245,6 +255,10 @@ def solve_problem3_batch(
         )  # fmt: skip
         near = [i for a, i in enumerate(idx) if not region[a]]
         pending.extend((i, c) for i in near for c in circs)  # the families are not the story
+        if near and not ipopt:
+            sel = np.flatnonzero(~region)
+            rel = st[sel] - np.concatenate([cen[sel], np.zeros((sel.size, 2))], axis=1)
+            near_starts.update(_near_starts(near, rel, rad[sel], circs, vt))
         rows = np.flatnonzero(region)
         if not rows.size:
             continue
@@ -303,10 +317,13 @@ def solve_problem3_batch(
             sol = _solve_nlp(states[i], centers[i], radii_m[i], vtypes[i], c, "default", 5, 10,
                              t0_s)  # fmt: skip
         else:
-            starts = _problem3_start(states[i], centers[i], radii_m[i], c, vtypes[i])
+            first = near_starts.get((i, c), [])
+            dubins = _problem3_start(states[i], centers[i], radii_m[i], c, vtypes[i])
+            spare = [False] * len(first) + [bool(first) and NEAR_DUBINS_SPARE] * len(dubins)
             sol = min_time_without_ipopt(
-                3, states[i], centers[i], vtypes[i], starts, radii_m[i], c, t0_s
-            )
+                3, states[i], centers[i], vtypes[i], first + dubins, radii_m[i], c, t0_s,
+                spare=spare,
+            )  # fmt: skip
         wall = shared + time.perf_counter() - t_nlp
         prev = results[i]
         if sol.ok and (prev is None or not prev.ok or sol.time_s < prev.time_s):
@@ -370,10 +387,66 @@ def _with_wall(sol: Solution, wall_s: float) -> Solution:
 # turn and the straight included in its tail) and the heading rate's sign on both turns.
 
 _ONTO_SIZES = (8, 64)  # rows per compiled call (entries x circulations x sides x families)
+_TURN_ITERS = 12  # Newton on the first turn (the line through the centre)
 _ONTO_NEWTON_ITERS = 10  # Newton on (straight, last turn); measured: converged in 4-6
 _ONTO_TOL_M = 1e-6  # the end's residuals (radial heading, distance off the circle), metres
 _ARC_SAMPLES = 12  # points of each turn where the heading costate's sign is checked
-_N_IN = 11  # per row: x0 y0 th0 v0 (centre at 0) R circ side tau1 tau2 onto conv
+_N_IN = 11  # per row: x0 y0 th0 v0 (centre at 0) R circ side kind tau1 tau2 conv
+# kinds of row: the turn-then-straight path to the tangent point (its turn and straight given:
+# only Pontryagin's check), and three lines through the centre: toward it and onto the circle
+# from outside (the last turn against the circulation), toward it or away from it and onto
+# the circle from inside (the last turn with the circulation; starts for Newton near it)
+TANGENT, OUTSIDE, INSIDE_TOWARD, INSIDE_AWAY = 0, 1, 2, 3
+# and two turns, no straight (the first turn's side, then the other onto the circle: from
+# outside it where the first turn is with the circulation, else from inside), at either of
+# the two points where the second turning circle touches the first (starts for Newton)
+TURN_TURN_A, TURN_TURN_B = 4, 5
+
+
+def _turn_turn(a, ops):
+    """Row ``a``'s two-turn path onto the circle (kinds :data:`TURN_TURN_A` and ``_B``):
+    (tau1, tau3, feasible), by the constant-speed geometry, then Newton on both durations."""
+    av, w, vmax = a[0], a[1], a[2]
+    x0, y0, th0, v0, radius, circ, side, kind = (a[3 + i] for i in range(8))
+    r = vmax / w
+    branch = ca.if_else(kind > 4.5, -1.0, 1.0)
+    outside = side * circ > 0  # the second turn against the circulation: from outside
+    rho = ca.if_else(outside, radius + r, ca.fmax(radius - r, 1e-3))
+    c1x, c1y = x0 - side * r * ca.sin(th0), y0 + side * r * ca.cos(th0)
+    # the second turn's centre: 2 r from the first's, rho from the circle's
+    dd = ca.sqrt(c1x * c1x + c1y * c1y)
+    along = (dd * dd + rho * rho - 4.0 * r * r) / (2.0 * dd)
+    h2 = rho * rho - along * along
+    h = ca.sqrt(ca.fmax(h2, 0.0))
+    ux, uy = c1x / dd, c1y / dd
+    c3x, c3y = along * ux - branch * h * uy, along * uy + branch * h * ux
+    px, py = 0.5 * (c1x + c3x), 0.5 * (c1y + c3y)
+    two_pi = 2.0 * math.pi
+    head_p = ca.atan2(py - c1y, px - c1x) + side * 0.5 * math.pi
+    ang1 = side * (head_p - th0)
+    g1 = (ang1 - two_pi * ca.floor(ang1 / two_pi)) / w
+    scale = radius / rho
+    tx, ty = c3x * scale, c3y * scale
+    head_t = ca.atan2(ty - c3y, tx - c3x) - side * 0.5 * math.pi
+    ang3 = -side * (head_t - head_p)
+    g3 = (ang3 - two_pi * ca.floor(ang3 / two_pi)) / w
+    t1, t3 = ca.SX.sym("t1"), ca.SX.sym("t3")
+    x1, y1, th1, v1 = propagate_piece(x0, y0, th0, v0, side * w, vmax, t1, av, ops)
+    x3, y3, th3, _v = propagate_piece(x1, y1, th1, v1, -side * w, vmax, t3, av, ops)
+    res = ca.vertcat(x3 * ca.cos(th3) + y3 * ca.sin(th3),
+                     circ * (x3 * ca.sin(th3) - y3 * ca.cos(th3)) - radius)  # fmt: skip
+    step = ca.Function("tt_step", [a, t1, t3], [res, ca.jacobian(res, ca.vertcat(t1, t3))])
+    for _ in range(_ONTO_NEWTON_ITERS):
+        f, jm = step(a, g1, g3)
+        det = jm[0, 0] * jm[1, 1] - jm[0, 1] * jm[1, 0]
+        det = ca.if_else(ca.fabs(det) > 1e-300, det, 1e-300)
+        d1 = (jm[1, 1] * f[0] - jm[0, 1] * f[1]) / det
+        d3 = (jm[0, 0] * f[1] - jm[1, 0] * f[0]) / det
+        g1 = ca.fmin(ca.fmax(g1 - ca.fmin(ca.fmax(d1, -2.0), 2.0), 0.0), two_pi / w)
+        g3 = ca.fmin(ca.fmax(g3 - ca.fmin(ca.fmax(d3, -2.0), 2.0), 0.0), two_pi / w)
+    f, _jm = step(a, g1, g3)
+    ok = (ca.fabs(f[0]) < _ONTO_TOL_M) * (ca.fabs(f[1]) < _ONTO_TOL_M) * (h2 > 0) * (g3 > 1e-6)
+    return g1, g3, ok
 
 
 @functools.cache
@@ -387,23 +460,47 @@ def _build_onto(k: int) -> CompiledFunction:
     ops = CASADI_OPS
     a = ca.SX.sym("a", 3 + _N_IN)
     av, w, vmax = a[0], a[1], a[2]
-    x0, y0, th0, v0, radius, circ, side, tau1, tau2_in, onto, conv_in = (
+    x0, y0, th0, v0, radius, circ, side, kind, tau1_in, tau2_in, conv_in = (
         a[3 + i] for i in range(_N_IN)
     )
     r = vmax / w
+    inside = kind > 1.5
+    ahead = ca.if_else(kind > 2.5, -1.0, 1.0)  # the centre ahead on the straight, or behind
+    last = ca.if_else(inside, circ, -circ) * w  # the last turn's rate
+    # the first turn: until the heading's line passes through the centre (the constant-speed
+    # tangent from the centre to the turning circle as the first guess, then Newton)
+    cx, cy = x0 - side * r * ca.sin(th0), y0 + side * r * ca.cos(th0)
+    kk = -side * r
+    disc = cx * cx + cy * cy - kk * kk
+    phi = ca.atan2(-cy, -cx) - ca.atan2(kk, ahead * ca.sqrt(ca.fmax(disc, 1e-300)))
+    ang = side * (phi - th0)
+    t1 = (ang - 2.0 * math.pi * ca.floor(ang / (2.0 * math.pi))) / w
+    tt = ca.SX.sym("tt")
+    xt, yt, tht, _vt = propagate_piece(x0, y0, th0, v0, side * w, vmax, tt, av, ops)
+    lateral = xt * ca.sin(tht) - yt * ca.cos(tht)
+    turn_step = ca.Function("turn_step", [a, tt], [lateral, ca.jacobian(lateral, tt)])
+    for _ in range(_TURN_ITERS):
+        f, fp = turn_step(a, t1)
+        fp = ca.if_else(ca.fabs(fp) > 1e-9, fp, 1e-9)
+        t1 = ca.fmin(ca.fmax(t1 - ca.fmin(ca.fmax(f / fp, -0.5 / w), 0.5 / w), 0.0),
+                     2.0 * math.pi / w)  # fmt: skip
+    f1, _fp = turn_step(a, t1)
+    tau1 = ca.if_else(kind > 0.5, t1, tau1_in)
     x1, y1, th1, v1 = propagate_piece(x0, y0, th0, v0, side * w, vmax, tau1, av, ops)
     dist = -(x1 * ca.cos(th1) + y1 * ca.sin(th1))  # to the centre along the heading
     t2, t3 = ca.SX.sym("t2"), ca.SX.sym("t3")
     x2, y2, th2, v2 = propagate_piece(x1, y1, th1, v1, 0.0, vmax, t2, av, ops)
-    x3, y3, th3, _v3 = propagate_piece(x2, y2, th2, v2, -circ * w, vmax, t3, av, ops)
+    x3, y3, th3, _v3 = propagate_piece(x2, y2, th2, v2, last, vmax, t3, av, ops)
     res = ca.vertcat(x3 * ca.cos(th3) + y3 * ca.sin(th3),
                      circ * (x3 * ca.sin(th3) - y3 * ca.cos(th3)) - radius)  # fmt: skip
     jac = ca.jacobian(res, ca.vertcat(t2, t3))
     step = ca.Function("onto_step", [a, t2, t3], [res, jac])
-    # the constant-speed geometry as the first guess: the last turn's centre R + r from the
-    # circle's, r off the line through it
-    g3 = ca.acos(r / (radius + r)) / w
-    g2 = ca.fmax(dist - ca.sqrt((radius + r) ** 2 - r * r), 0.0) / vmax
+    # the constant-speed geometry as the first guess: the last turn's centre R + r (outside)
+    # or R - r (inside) from the circle's, r off the line through it
+    rr = ca.if_else(inside, ca.fmax(radius - r, r), radius + r)
+    rho = ca.sqrt(ca.fmax(rr * rr - r * r, 0.0))
+    g3 = ca.if_else(inside, 0.5 * math.pi + ca.asin(r / rr), ca.acos(r / rr)) / w
+    g2 = ca.fmax(dist + ca.if_else(inside, rho, -rho), 0.0) / vmax
     for _ in range(_ONTO_NEWTON_ITERS):
         f, jm = step(a, g2, g3)
         det = jm[0, 0] * jm[1, 1] - jm[0, 1] * jm[1, 0]
@@ -414,7 +511,7 @@ def _build_onto(k: int) -> CompiledFunction:
         g3 = ca.fmin(ca.fmax(g3 - ca.fmin(ca.fmax(d3, -5.0), 5.0), 0.0), math.pi / w)
     f, _jm = step(a, g2, g3)
     onto_ok = (ca.fabs(f[0]) < _ONTO_TOL_M) * (ca.fabs(f[1]) < _ONTO_TOL_M) * (g2 > 1e-6)
-    onto_ok = onto_ok * (dist > 0) * (g3 * w < 0.5 * math.pi)
+    onto_ok = onto_ok * (ahead * dist > 0) * (disc > 0) * (ca.fabs(f1) < _ONTO_TOL_M)
     # the heading rate's costate is mu (d x p) with mu < 0 (d the straight's direction, p the
     # position from the centre): a turn at rate sign(omega) w needs (d x p) sign(omega) >= 0
     # along it (checked at samples of both turns)
@@ -424,39 +521,48 @@ def _build_onto(k: int) -> CompiledFunction:
     for j in range(1, _ARC_SAMPLES):
         frac = j / _ARC_SAMPLES
         xa, ya, _t, _v = propagate_piece(x0, y0, th0, v0, side * w, vmax, frac * tau1, av, ops)
-        xb, yb, _t, _v = propagate_piece(xs, ys, ths, vs, -circ * w, vmax, frac * g3, av, ops)
+        xb, yb, _t, _v = propagate_piece(xs, ys, ths, vs, last, vmax, frac * g3, av, ops)
         tol_a = 1e-6 * (ca.fabs(xa) + ca.fabs(ya) + 1.0)
         tol_b = 1e-6 * (ca.fabs(xb) + ca.fabs(yb) + 1.0)
         lat_ok = lat_ok * ((cd * ya - sd * xa) * side >= -tol_a)
-        lat_ok = lat_ok * ((cd * yb - sd * xb) * (-circ) >= -tol_b)
-    tau2 = ca.if_else(onto > 0.5, g2, tau2_in)
-    tau3 = ca.if_else(onto > 0.5, g3, 0.0)
-    ok = ca.if_else(onto > 0.5, onto_ok * lat_ok, conv_in)
+        lat_ok = lat_ok * ((cd * yb - sd * xb) * last >= -tol_b)
+    tau2 = ca.if_else(kind > 0.5, g2, tau2_in)
+    tau3 = ca.if_else(kind > 0.5, g3, 0.0)
+    feasible = ca.if_else(kind > 0.5, onto_ok, conv_in)
+    two = kind > 3.5
+    c1, c3, c_ok = _turn_turn(a, ops)
+    tau1, tau2 = ca.if_else(two, c1, tau1), ca.if_else(two, 0.0, tau2)
+    tau3, feasible = ca.if_else(two, c3, tau3), ca.if_else(two, c_ok, feasible)
     # the speed command's costate: lambda_v = mu e^{-alpha s} J(s) in time-to-go s, with
     # J(s) = int_0^s e^{alpha u} cos(phi(u)) du (phi the heading off the straight's); v_max
-    # throughout needs J >= 0 over the first turn, where J = tail + e^{alpha T} I(u) with
-    # I(u) = int_0^u e^{alpha s} cos(w s) ds, whose least value over [0, tau1] is at
-    # min(tau1, 3 pi / (2 w)) (or 0 before pi / (2 w))
+    # throughout needs J >= 0 (on the last turn too: a turn of less than a quarter); over the
+    # first turn J = tail + e^{alpha T} I(u) with I(u) = int_0^u e^{alpha s} cos(w s) ds,
+    # whose least value over [0, tau1] is at min(tau1, 3 pi / (2 w)) (0 before pi / (2 w))
     den = av * av + w * w
     tail = (-av * ca.cos(w * tau3) + w * ca.sin(w * tau3) + av * ca.exp(av * tau3)) / den
     tail = tail + (ca.exp(av * (tau2 + tau3)) - ca.exp(av * tau3)) / av
     ratio = tail * ca.exp(-av * (tau2 + tau3))
     u = ca.fmin(tau1, 1.5 * math.pi / w)
     i_min = ca.fmin((ca.exp(av * u) * (av * ca.cos(w * u) + w * ca.sin(w * u)) - av) / den, 0.0)
-    speed_ok = i_min + ratio >= -(1e-9 + 1e-6 * ca.fabs(ratio))
-    ok = ok * speed_ok
-    one = ca.Function("onto_one", [a], [ca.vertcat(tau2, tau3, ok, tau1 + tau2 + tau3)])
+    speed_ok = (i_min + ratio >= -(1e-9 + 1e-6 * ca.fabs(ratio))) * (w * tau3 < 0.5 * math.pi)
+    pmp = ca.if_else(kind > 0.5, lat_ok, 1) * speed_ok * (1 - two)  # (no check of two turns)
+    out = ca.vertcat(tau1, tau2, tau3, feasible, pmp, tau1 + tau2 + tau3)
+    one = ca.Function("onto_one", [a], [out])
     grid = ca.MX.sym("a", 3 + _N_IN * k)
     rows = ca.reshape(grid[3:], _N_IN, k)
-    out = one.map(k)(ca.vertcat(ca.repmat(grid[:3], 1, k), rows))
-    return CompiledFunction(ca.Function(f"p3_onto{k}", [grid], [ca.vec(out.T)]))
+    res_k = one.map(k)(ca.vertcat(ca.repmat(grid[:3], 1, k), rows))
+    return CompiledFunction(ca.Function(f"p3_onto{k}", [grid], [ca.vec(res_k.T)]))
+
+
+_N_OUT = 6  # per row: tau1 tau2 tau3 feasible pontryagin time
 
 
 def _onto_call(common: tuple[float, float, float], rows: np.ndarray) -> np.ndarray:
     """The compiled closed form for ``rows`` (one row of ``_N_IN`` numbers each, padded to a
-    compiled size): (tau2, tau3, ok, time) per row."""
+    compiled size): (tau1, tau2, tau3, feasible, Pontryagin's conditions hold, time) per
+    row."""
     n = rows.shape[0]
-    out = np.empty((n, 4))
+    out = np.empty((n, _N_OUT))
     fns = _onto_functions()
     big = _ONTO_SIZES[-1]
     for lo in range(0, n, big):
@@ -467,8 +573,31 @@ def _onto_call(common: tuple[float, float, float], rows: np.ndarray) -> np.ndarr
         buf = fn.arg[3:].reshape(k, _N_IN)
         buf[:m] = rows[lo : lo + m]
         buf[m:] = rows[lo + m - 1]
-        out[lo : lo + m] = fn.call().reshape(4, k)[:, :m].T
+        out[lo : lo + m] = fn.call().reshape(_N_OUT, k)[:, :m].T
     return out
+
+
+def closed_forms(rel: np.ndarray, radii: np.ndarray, circs: tuple[int, ...], vt: VehicleType,
+                 kinds: tuple[int, ...], tangent=None) -> np.ndarray:  # fmt: skip
+    """Problem 3's closed-form families (``kinds``: :data:`TANGENT`, :data:`OUTSIDE`,
+    :data:`INSIDE_TOWARD`, :data:`INSIDE_AWAY`), both sides of the first turn, for entries
+    ``rel`` (rows of x, y, theta, v with the circle's centre at the origin) and each
+    circulation of ``circs``, in one compiled call: an array (entry, circulation, candidate,
+    (tau1, tau2, tau3, feasible, Pontryagin, time)), the candidates each kind's left then
+    right turn. ``tangent`` is (tau1, tau2, converged) of the turn-then-straight path to the
+    tangent point, arrays (entry, circulation, side), for :data:`TANGENT`."""
+    m, nc, nk = rel.shape[0], len(circs), 2 * len(kinds)
+    rows = np.zeros((m, nc, nk, _N_IN))
+    rows[..., :4] = rel[:, None, None, :]
+    rows[..., 4] = radii[:, None, None]
+    rows[..., 5] = np.array(circs, dtype=float)[None, :, None]
+    rows[..., 6] = np.tile([1.0, -1.0], len(kinds))[None, None, :]
+    for j, kind in enumerate(kinds):
+        rows[:, :, 2 * j : 2 * j + 2, 7] = kind
+        if kind == TANGENT:
+            rows[:, :, 2 * j : 2 * j + 2, 8:] = np.stack(tangent, axis=-1)
+    av, w, vmax = vt.alpha_v, vt.turn_rate_max_rps, vt.v_max_mps
+    return _onto_call((av, w, vmax), rows.reshape(-1, _N_IN)).reshape(m, nc, nk, _N_OUT)
 
 
 def clear_closed_forms(rel: np.ndarray, radii: np.ndarray, circs: tuple[int, ...],
@@ -494,24 +623,14 @@ def clear_closed_forms(rel: np.ndarray, radii: np.ndarray, circs: tuple[int, ...
     )  # fmt: skip
     conv = conv & ~inside
     toward_t = np.where(conv[:, nc], t1[:, nc] + t2[:, nc], np.inf)
-    rows = np.zeros((m, nc, 4, _N_IN))
-    rows[..., :4] = rel[:, None, None, :]
-    rows[..., 4] = radii[:, None, None]
-    rows[..., 5] = np.array(circs, dtype=float)[None, :, None]
-    rows[..., 6] = np.tile(sides, 2)[None, None, :]
-    rows[:, :, :2, 7] = t1[:, nc, None, :]  # onto: the first turn toward the centre
-    rows[:, :, :2, 9] = 1.0
-    rows[:, :, :2, 10] = conv[:, nc, None, :]
-    rows[:, :, 2:, 7] = t1[:, :nc]  # tangent: the first turn to the tangent line
-    rows[:, :, 2:, 8] = t2[:, :nc]
-    rows[:, :, 2:, 10] = conv[:, :nc]
-    out = _onto_call((av, w, vmax), rows.reshape(-1, _N_IN)).reshape(m, nc, 4, 4)
-    ok = (out[..., 2] > 0.5) & (rows[..., 10] > 0.5)
+    tangent = (t1[:, :nc], t2[:, :nc], conv[:, :nc].astype(float))
+    out = closed_forms(rel, radii, circs, vt, (OUTSIDE, TANGENT), tangent)
+    ok = (out[..., 3] > 0.5) & (out[..., 4] > 0.5)
     return {
-        "time": np.where(ok, out[..., 3], np.inf),
-        "tau1": rows[..., 7],
-        "tau2": out[..., 0],
-        "tau3": out[..., 1],
+        "time": np.where(ok, out[..., 5], np.inf),
+        "tau1": out[..., 0],
+        "tau2": out[..., 1],
+        "tau3": out[..., 2],
         "toward": (toward_t, t1[:, nc], t2[:, nc]),
     }
 
@@ -525,3 +644,34 @@ def _closed_form_plan(kind: int, circ: int, tau1: float, tau2: float, tau3: floa
         half = 0.5 * tau2
         return RatePlan(t0_s, (om, 0.0, 0.0, -circ * w), (vmax,) * 4, (tau1, half, half, tau3))
     return RatePlan(t0_s, (om, om, 0.0), (vt.v_min_mps, vmax, vmax), (0.0, tau1, tau2))
+
+
+def _near_starts(near: list[int], rel: np.ndarray, radii: np.ndarray, circs: tuple[int, ...],
+                 vt: VehicleType) -> dict[tuple[int, int], list[np.ndarray]]:  # fmt: skip
+    """Newton's starts for the entries ``near`` the circle (``rel``: their rows of x, y,
+    theta, v with the circle's centre at the origin): the lines-through-the-centre families
+    (:data:`OUTSIDE`, :data:`INSIDE_TOWARD`, :data:`INSIDE_AWAY`, both sides) that end on the
+    circle, exactly, feasible as they are; the fastest first."""
+    kinds = (OUTSIDE, INSIDE_TOWARD, INSIDE_AWAY, TURN_TURN_A, TURN_TURN_B)
+    out = closed_forms(rel, radii, circs, vt, kinds)
+    w, vmax = vt.turn_rate_max_rps, vt.v_max_mps
+    starts: dict[tuple[int, int], list[np.ndarray]] = {}
+    for a, i in enumerate(near):
+        for b, c in enumerate(circs):
+            found = []
+            for j, (t1, t2, t3, feasible, _pmp, total) in enumerate(out[a, b].tolist()):
+                if feasible < 0.5:
+                    continue
+                kind = kinds[j // 2]
+                om = (w, -w)[j % 2]
+                if kind >= TURN_TURN_A:
+                    pieces = [(om, vmax, 0.5 * t1), (om, vmax, 0.5 * t1), (-om, vmax, 0.5 * t3),
+                              (-om, vmax, 0.5 * t3)]  # fmt: skip
+                else:
+                    last = (-c if kind == OUTSIDE else c) * w
+                    pieces = [(om, vmax, t1), (0.0, vmax, 0.5 * t2), (0.0, vmax, 0.5 * t2),
+                              (last, vmax, t3)]  # fmt: skip
+                found.append((total, pieces_to_z(pieces, vt)))
+            found.sort(key=lambda f: f[0])
+            starts[(i, c)] = [z for _t, z in found[:NEAR_CF_STARTS]]
+    return starts
