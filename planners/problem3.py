@@ -33,7 +33,6 @@ from planners.dubins import cs_to_circle
 from planners.extremal import (
     extremal_min_time,
     plain_extremal,
-    turn_then_straight_compiled,
     turning_centres_clear,
 )
 from planners.model import RatePlan, State, VehicleType, propagate_piece
@@ -134,7 +133,8 @@ def _onto_circle_batch(
     circulations' starts cut it)."""
     starts: dict[tuple[int, int], list] = {}
     for i, c in entries:
-        pieces = _onto_circle_pieces(states[i], centers[i], radii_m[i], c, vtypes[i], toward[i])
+        pieces = _onto_circle_pieces(states[i], centers[i], radii_m[i], c, vtypes[i],
+                                     toward.get(i))  # fmt: skip
         if pieces is not None and min(p[2] for p in pieces) > 1e-3:
             starts[(i, c)] = pieces
     return _onto_newton(list(starts), starts, states, centers, radii_m, vtypes, t0_s)
@@ -263,11 +263,12 @@ def solve_problem3_batch(
         if not rows.size:
             continue
         # the closed forms of both families for every clear entry, circulation and side in
-        # two compiled calls; Newton only where no turn-onto-the-circle extremal is valid
+        # one compiled call; Newton only where no turn-onto-the-circle extremal is valid
         rel = st[rows] - np.concatenate([cen[rows], np.zeros((rows.size, 2))], axis=1)
-        cf = clear_closed_forms(rel, rad[rows], circs, vt)
-        times, tau1s, tau2s, tau3s = (cf[k].tolist() for k in ("time", "tau1", "tau2", "tau3"))
-        tw_t, tw_1, tw_2 = (x.tolist() for x in cf["toward"])
+        out = closed_forms(rel, rad[rows], circs, vt, (OUTSIDE, TANGENT))
+        valid = (out[..., 3] > 0.5) & (out[..., 4] > 0.5)
+        times = np.where(valid, out[..., 5], np.inf).tolist()
+        taus = out[..., :3].tolist()
         for a, row in enumerate(rows.tolist()):
             i = idx[row]
             for b, c in enumerate(circs):
@@ -275,16 +276,13 @@ def solve_problem3_batch(
                 k = min(range(4), key=t_ab.__getitem__)
                 placed = False
                 if math.isfinite(t_ab[k]):
-                    plan = _closed_form_plan(k, c, tau1s[a][b][k], tau2s[a][b][k],
-                                             tau3s[a][b][k], vt, t0_s)  # fmt: skip
+                    plan = _closed_form_plan(k, c, *taus[a][b][k], vt, t0_s)
                     end = plan.final_state(states[i], vt)
                     if check_end(3, end, centers[i], radii_m[i], c)[0]:
                         cands[(i, c)] = (plan.duration_s, plan, "closed-form")
                         placed = True
                 if not placed or not math.isfinite(min(t_ab[:2])):
                     clear.append((i, c))  # Newton from the turn-onto-the-circle start
-                    s = 1 if math.isfinite(tw_t[a][1]) and tw_t[a][1] < tw_t[a][0] else 0
-                    toward[i] = (tw_t[a][s], 0.0, tw_1[a][s], tw_2[a][s], (1.0, -1.0)[s])
     onto = _onto_circle_batch(clear, states, centers, radii_m, vtypes, t0_s, toward)
     for key, plan in onto.items():
         if key not in cands or plan.duration_s < cands[key][0]:
@@ -386,16 +384,19 @@ def _with_wall(sol: Solution, wall_s: float) -> Solution:
 # conditions checked in the same call: the speed command's costate (v_max throughout, the last
 # turn and the straight included in its tail) and the heading rate's sign on both turns.
 
-_ONTO_SIZES = (8, 64)  # rows per compiled call (entries x circulations x sides x families)
-_TURN_ITERS = 12  # Newton on the first turn (the line through the centre)
+_LINE_SIZES = (8, 16, 64)  # rows per compiled call of the line families
+_TURN_TURN_SIZES = (8, 64)  # and of the two-turn family
+_TURN_ITERS = 12  # Newton on the first turn (as turn_then_straight's)
+_LAG_ITERS = 8  # Newton on the straight's duration with the speed lag (as turn_then_straight's)
 _ONTO_NEWTON_ITERS = 10  # Newton on (straight, last turn); measured: converged in 4-6
 _ONTO_TOL_M = 1e-6  # the end's residuals (radial heading, distance off the circle), metres
-_ARC_SAMPLES = 12  # points of each turn where the heading costate's sign is checked
-_N_IN = 11  # per row: x0 y0 th0 v0 (centre at 0) R circ side kind tau1 tau2 conv
-# kinds of row: the turn-then-straight path to the tangent point (its turn and straight given:
-# only Pontryagin's check), and three lines through the centre: toward it and onto the circle
-# from outside (the last turn against the circulation), toward it or away from it and onto
-# the circle from inside (the last turn with the circulation; starts for Newton near it)
+_ARC_SAMPLES = 8  # points of each turn where the heading costate's sign is checked
+_N_IN = 8  # per row: x0 y0 th0 v0 (the centre at 0), R, circ, side, kind
+_N_OUT = 6  # per row: tau1 tau2 tau3 feasible pontryagin time
+# kinds of row: the turn-then-straight path to the tangent point, and three lines through the
+# centre: toward it and onto the circle from outside (the last turn against the circulation),
+# toward it or away from it and onto the circle from inside (the last turn with the
+# circulation; starts for Newton near it)
 TANGENT, OUTSIDE, INSIDE_TOWARD, INSIDE_AWAY = 0, 1, 2, 3
 # and two turns, no straight (the first turn's side, then the other onto the circle: from
 # outside it where the first turn is with the circulation, else from inside), at either of
@@ -403,12 +404,121 @@ TANGENT, OUTSIDE, INSIDE_TOWARD, INSIDE_AWAY = 0, 1, 2, 3
 TURN_TURN_A, TURN_TURN_B = 4, 5
 
 
-def _turn_turn(a, ops):
-    """Row ``a``'s two-turn path onto the circle (kinds :data:`TURN_TURN_A` and ``_B``):
-    (tau1, tau3, feasible), by the constant-speed geometry, then Newton on both durations."""
+def _solve_2x2(step, a, g1, g2, lo1, hi1, lo2, hi2, max1, max2):
+    """Newton on two durations (g1, g2) for the two end conditions ``step`` gives with its
+    Jacobian, each step clipped to (max1, max2) and each duration to its bounds."""
+    for _ in range(_ONTO_NEWTON_ITERS):
+        f, jm = step(a, g1, g2)
+        det = jm[0, 0] * jm[1, 1] - jm[0, 1] * jm[1, 0]
+        det = ca.if_else(ca.fabs(det) > 1e-300, det, 1e-300)
+        d1 = (jm[1, 1] * f[0] - jm[0, 1] * f[1]) / det
+        d2 = (jm[0, 0] * f[1] - jm[1, 0] * f[0]) / det
+        g1 = ca.fmin(ca.fmax(g1 - ca.fmin(ca.fmax(d1, -max1), max1), lo1), hi1)
+        g2 = ca.fmin(ca.fmax(g2 - ca.fmin(ca.fmax(d2, -max2), max2), lo2), hi2)
+    f, _jm = step(a, g1, g2)
+    return g1, g2, (ca.fabs(f[0]) < _ONTO_TOL_M) * (ca.fabs(f[1]) < _ONTO_TOL_M)
+
+
+def _end_residuals(x, y, th, radius, circ):
+    """On the circle, heading tangent in the circulation's direction (metres)."""
+    return ca.vertcat(x * ca.cos(th) + y * ca.sin(th),
+                      circ * (x * ca.sin(th) - y * ca.cos(th)) - radius)  # fmt: skip
+
+
+def _line_row(a):
+    """One row of the line families (:data:`TANGENT` to :data:`INSIDE_AWAY`): (tau1, tau2,
+    tau3, feasible, Pontryagin, time)."""
+    ops = CASADI_OPS
     av, w, vmax = a[0], a[1], a[2]
-    x0, y0, th0, v0, radius, circ, side, kind = (a[3 + i] for i in range(8))
+    x0, y0, th0, v0, radius, circ, side, kind = (a[3 + i] for i in range(_N_IN))
     r = vmax / w
+    tangent = kind < 0.5
+    inside = kind > 1.5
+    ahead = ca.if_else(kind > 2.5, -1.0, 1.0)  # the centre ahead on the straight, or behind
+    last = ca.if_else(inside, circ, -circ) * w  # the last turn's rate
+    gc, gr = ca.if_else(tangent, circ, 1.0), ca.if_else(tangent, radius, 0.0)
+    # the first turn: until the heading's line passes gr to the side gc of the centre (the
+    # constant-speed tangent from the turning circle as the first guess, then Newton)
+    cx, cy = x0 - side * r * ca.sin(th0), y0 + side * r * ca.cos(th0)
+    kk = gc * gr - side * r
+    disc = cx * cx + cy * cy - kk * kk
+    phi = ca.atan2(-cy, -cx) - ca.atan2(kk, ahead * ca.sqrt(ca.fmax(disc, 1e-300)))
+    ang = side * (phi - th0)
+    t1 = (ang - 2.0 * math.pi * ca.floor(ang / (2.0 * math.pi))) / w
+    for _ in range(_TURN_ITERS):
+        x1, y1, th1, _v1 = propagate_piece(x0, y0, th0, v0, side * w, vmax, t1, av, ops)
+        f = gc * (x1 * ca.sin(th1) - y1 * ca.cos(th1)) - gr
+        along = -(x1 * ca.cos(th1) + y1 * ca.sin(th1))
+        fp = -gc * side * w * ca.if_else(ca.fabs(along) > 1.0, along, 1.0)
+        t1 = ca.fmin(ca.fmax(t1 + ca.fmin(ca.fmax(-f / fp, -0.5 / w), 0.5 / w), 0.0),
+                     2.0 * math.pi / w)  # fmt: skip
+    x1, y1, th1, v1 = propagate_piece(x0, y0, th0, v0, side * w, vmax, t1, av, ops)
+    lateral = gc * (x1 * ca.sin(th1) - y1 * ca.cos(th1)) - gr
+    dist = -(x1 * ca.cos(th1) + y1 * ca.sin(th1))  # to the centre's foot along the heading
+    # the tangent family: the straight to the tangent point, with the speed lag
+    tt = ca.fmax(dist, 0.0) / vmax
+    for _ in range(_LAG_ITERS):
+        e = ca.exp(-av * tt)
+        d = vmax * tt + (v1 - vmax) * (1.0 - e) / av - ca.fmax(dist, 0.0)
+        tt = ca.fmax(tt - d / (vmax + (v1 - vmax) * e), 0.0)
+    tangent_ok = (ca.fabs(lateral) < 1e-4) * (dist > 0) * (disc > 0)
+    # the lines through the centre: the straight and the last turn onto the circle
+    t2, t3 = ca.SX.sym("t2"), ca.SX.sym("t3")
+    x2, y2, th2, v2 = propagate_piece(x1, y1, th1, v1, 0.0, vmax, t2, av, ops)
+    x3, y3, th3, _v3 = propagate_piece(x2, y2, th2, v2, last, vmax, t3, av, ops)
+    res = _end_residuals(x3, y3, th3, radius, circ)
+    step = ca.Function("line_step", [a, t2, t3], [res, ca.jacobian(res, ca.vertcat(t2, t3))])
+    # the constant-speed geometry as the first guess: the last turn's centre R + r (outside)
+    # or R - r (inside) from the circle's, r off the line through it
+    rr = ca.if_else(inside, ca.fmax(radius - r, r), radius + r)
+    rho = ca.sqrt(ca.fmax(rr * rr - r * r, 0.0))
+    g3 = ca.if_else(inside, 0.5 * math.pi + ca.asin(r / rr), ca.acos(r / rr)) / w
+    g2 = ca.fmax(dist + ca.if_else(inside, rho, -rho), 0.0) / vmax
+    g2, g3, conv = _solve_2x2(step, a, g2, g3, 0.0, 1e9, 0.0, math.pi / w, 50.0, 5.0)
+    onto_ok = conv * (g2 > 1e-6) * (ahead * dist > 0) * (disc > 0)
+    onto_ok = onto_ok * (ca.fabs(lateral) < _ONTO_TOL_M)
+    # the heading rate's costate is mu (d x p) with mu < 0 (d the straight's direction, p the
+    # position from the centre): a turn at rate sign(omega) w needs (d x p) sign(omega) >= 0
+    # along it (checked at samples of both turns)
+    cd, sd = ca.cos(th1), ca.sin(th1)
+    xs, ys, ths, vs = propagate_piece(x1, y1, th1, v1, 0.0, vmax, g2, av, ops)
+    lat_ok = 1
+    for j in range(1, _ARC_SAMPLES):
+        frac = j / _ARC_SAMPLES
+        xa, ya, _t, _v = propagate_piece(x0, y0, th0, v0, side * w, vmax, frac * t1, av, ops)
+        xb, yb, _t, _v = propagate_piece(xs, ys, ths, vs, last, vmax, frac * g3, av, ops)
+        tol_a = 1e-6 * (ca.fabs(xa) + ca.fabs(ya) + 1.0)
+        tol_b = 1e-6 * (ca.fabs(xb) + ca.fabs(yb) + 1.0)
+        lat_ok = lat_ok * ((cd * ya - sd * xa) * side >= -tol_a)
+        lat_ok = lat_ok * ((cd * yb - sd * xb) * last >= -tol_b)
+    tau2 = ca.if_else(tangent, tt, g2)
+    tau3 = ca.if_else(tangent, 0.0, g3)
+    feasible = ca.if_else(tangent, tangent_ok, onto_ok)
+    # the speed command's costate: lambda_v = mu e^{-alpha s} J(s) in time-to-go s, with
+    # J(s) = int_0^s e^{alpha u} cos(phi(u)) du (phi the heading off the straight's); v_max
+    # throughout needs J >= 0 (on the last turn too: a turn of less than a quarter); over the
+    # first turn J = tail + e^{alpha T} I(u) with I(u) = int_0^u e^{alpha s} cos(w s) ds,
+    # whose least value over [0, tau1] is at min(tau1, 3 pi / (2 w)) (0 before pi / (2 w))
+    den = av * av + w * w
+    tail = (-av * ca.cos(w * tau3) + w * ca.sin(w * tau3) + av * ca.exp(av * tau3)) / den
+    tail = tail + (ca.exp(av * (tau2 + tau3)) - ca.exp(av * tau3)) / av
+    ratio = tail * ca.exp(-av * (tau2 + tau3))
+    u = ca.fmin(t1, 1.5 * math.pi / w)
+    i_min = ca.fmin((ca.exp(av * u) * (av * ca.cos(w * u) + w * ca.sin(w * u)) - av) / den, 0.0)
+    speed_ok = (i_min + ratio >= -(1e-9 + 1e-6 * ca.fabs(ratio))) * (w * tau3 < 0.5 * math.pi)
+    pmp = ca.if_else(tangent, 1, lat_ok) * speed_ok
+    return ca.vertcat(t1, tau2, tau3, feasible, pmp, t1 + tau2 + tau3)
+
+
+def _turn_turn_row(a):
+    """One row of the two-turn family (:data:`TURN_TURN_A`, ``_B``): (tau1, 0, tau3, feasible,
+    0, time), by the constant-speed geometry, then Newton on both durations (no Pontryagin
+    check: a start for Newton)."""
+    ops = CASADI_OPS
+    av, w, vmax = a[0], a[1], a[2]
+    x0, y0, th0, v0, radius, circ, side, kind = (a[3 + i] for i in range(_N_IN))
+    r = vmax / w
+    two_pi = 2.0 * math.pi
     branch = ca.if_else(kind > 4.5, -1.0, 1.0)
     outside = side * circ > 0  # the second turn against the circulation: from outside
     rho = ca.if_else(outside, radius + r, ca.fmax(radius - r, 1e-3))
@@ -420,155 +530,54 @@ def _turn_turn(a, ops):
     h = ca.sqrt(ca.fmax(h2, 0.0))
     ux, uy = c1x / dd, c1y / dd
     c3x, c3y = along * ux - branch * h * uy, along * uy + branch * h * ux
-    px, py = 0.5 * (c1x + c3x), 0.5 * (c1y + c3y)
-    two_pi = 2.0 * math.pi
+    px, py = 0.5 * (c1x + c3x), 0.5 * (c1y + c3y)  # where the turning circles touch
     head_p = ca.atan2(py - c1y, px - c1x) + side * 0.5 * math.pi
     ang1 = side * (head_p - th0)
     g1 = (ang1 - two_pi * ca.floor(ang1 / two_pi)) / w
-    scale = radius / rho
-    tx, ty = c3x * scale, c3y * scale
+    tx, ty = c3x * radius / rho, c3y * radius / rho  # where the second touches the circle
     head_t = ca.atan2(ty - c3y, tx - c3x) - side * 0.5 * math.pi
     ang3 = -side * (head_t - head_p)
     g3 = (ang3 - two_pi * ca.floor(ang3 / two_pi)) / w
     t1, t3 = ca.SX.sym("t1"), ca.SX.sym("t3")
     x1, y1, th1, v1 = propagate_piece(x0, y0, th0, v0, side * w, vmax, t1, av, ops)
     x3, y3, th3, _v = propagate_piece(x1, y1, th1, v1, -side * w, vmax, t3, av, ops)
-    res = ca.vertcat(x3 * ca.cos(th3) + y3 * ca.sin(th3),
-                     circ * (x3 * ca.sin(th3) - y3 * ca.cos(th3)) - radius)  # fmt: skip
+    res = _end_residuals(x3, y3, th3, radius, circ)
     step = ca.Function("tt_step", [a, t1, t3], [res, ca.jacobian(res, ca.vertcat(t1, t3))])
-    for _ in range(_ONTO_NEWTON_ITERS):
-        f, jm = step(a, g1, g3)
-        det = jm[0, 0] * jm[1, 1] - jm[0, 1] * jm[1, 0]
-        det = ca.if_else(ca.fabs(det) > 1e-300, det, 1e-300)
-        d1 = (jm[1, 1] * f[0] - jm[0, 1] * f[1]) / det
-        d3 = (jm[0, 0] * f[1] - jm[1, 0] * f[0]) / det
-        g1 = ca.fmin(ca.fmax(g1 - ca.fmin(ca.fmax(d1, -2.0), 2.0), 0.0), two_pi / w)
-        g3 = ca.fmin(ca.fmax(g3 - ca.fmin(ca.fmax(d3, -2.0), 2.0), 0.0), two_pi / w)
-    f, _jm = step(a, g1, g3)
-    ok = (ca.fabs(f[0]) < _ONTO_TOL_M) * (ca.fabs(f[1]) < _ONTO_TOL_M) * (h2 > 0) * (g3 > 1e-6)
-    return g1, g3, ok
+    g1, g3, conv = _solve_2x2(step, a, g1, g3, 0.0, two_pi / w, 0.0, two_pi / w, 2.0, 2.0)
+    ok = conv * (h2 > 0) * (g3 > 1e-6)
+    return ca.vertcat(g1, 0.0, g3, ok, 0.0, g1 + g3)
 
 
 @functools.cache
-def _onto_functions() -> tuple[CompiledFunction, ...]:
-    """The compiled closed-form functions, one for each of ``_ONTO_SIZES`` rows (all built at
-    once, so that warming up one Problem 3 builds every size a run can call)."""
-    return tuple(_build_onto(k) for k in _ONTO_SIZES)
+def _functions() -> dict[str, tuple[tuple[int, CompiledFunction], ...]]:
+    """The compiled closed-form functions of both families, one for each row count (all built
+    at once, so that warming up one Problem 3 builds every size a run can call)."""
+    return {
+        "line": tuple((k, _build(_line_row, "p3_line", k)) for k in _LINE_SIZES),
+        "turn_turn": tuple((k, _build(_turn_turn_row, "p3_tt", k)) for k in _TURN_TURN_SIZES),
+    }
 
 
-def _build_onto(k: int) -> CompiledFunction:
-    ops = CASADI_OPS
+def _build(row, name: str, k: int) -> CompiledFunction:
     a = ca.SX.sym("a", 3 + _N_IN)
-    av, w, vmax = a[0], a[1], a[2]
-    x0, y0, th0, v0, radius, circ, side, kind, tau1_in, tau2_in, conv_in = (
-        a[3 + i] for i in range(_N_IN)
-    )
-    r = vmax / w
-    inside = kind > 1.5
-    ahead = ca.if_else(kind > 2.5, -1.0, 1.0)  # the centre ahead on the straight, or behind
-    last = ca.if_else(inside, circ, -circ) * w  # the last turn's rate
-    # the first turn: until the heading's line passes through the centre (the constant-speed
-    # tangent from the centre to the turning circle as the first guess, then Newton)
-    cx, cy = x0 - side * r * ca.sin(th0), y0 + side * r * ca.cos(th0)
-    kk = -side * r
-    disc = cx * cx + cy * cy - kk * kk
-    phi = ca.atan2(-cy, -cx) - ca.atan2(kk, ahead * ca.sqrt(ca.fmax(disc, 1e-300)))
-    ang = side * (phi - th0)
-    t1 = (ang - 2.0 * math.pi * ca.floor(ang / (2.0 * math.pi))) / w
-    tt = ca.SX.sym("tt")
-    xt, yt, tht, _vt = propagate_piece(x0, y0, th0, v0, side * w, vmax, tt, av, ops)
-    lateral = xt * ca.sin(tht) - yt * ca.cos(tht)
-    turn_step = ca.Function("turn_step", [a, tt], [lateral, ca.jacobian(lateral, tt)])
-    for _ in range(_TURN_ITERS):
-        f, fp = turn_step(a, t1)
-        fp = ca.if_else(ca.fabs(fp) > 1e-9, fp, 1e-9)
-        t1 = ca.fmin(ca.fmax(t1 - ca.fmin(ca.fmax(f / fp, -0.5 / w), 0.5 / w), 0.0),
-                     2.0 * math.pi / w)  # fmt: skip
-    f1, _fp = turn_step(a, t1)
-    tau1 = ca.if_else(kind > 0.5, t1, tau1_in)
-    x1, y1, th1, v1 = propagate_piece(x0, y0, th0, v0, side * w, vmax, tau1, av, ops)
-    dist = -(x1 * ca.cos(th1) + y1 * ca.sin(th1))  # to the centre along the heading
-    t2, t3 = ca.SX.sym("t2"), ca.SX.sym("t3")
-    x2, y2, th2, v2 = propagate_piece(x1, y1, th1, v1, 0.0, vmax, t2, av, ops)
-    x3, y3, th3, _v3 = propagate_piece(x2, y2, th2, v2, last, vmax, t3, av, ops)
-    res = ca.vertcat(x3 * ca.cos(th3) + y3 * ca.sin(th3),
-                     circ * (x3 * ca.sin(th3) - y3 * ca.cos(th3)) - radius)  # fmt: skip
-    jac = ca.jacobian(res, ca.vertcat(t2, t3))
-    step = ca.Function("onto_step", [a, t2, t3], [res, jac])
-    # the constant-speed geometry as the first guess: the last turn's centre R + r (outside)
-    # or R - r (inside) from the circle's, r off the line through it
-    rr = ca.if_else(inside, ca.fmax(radius - r, r), radius + r)
-    rho = ca.sqrt(ca.fmax(rr * rr - r * r, 0.0))
-    g3 = ca.if_else(inside, 0.5 * math.pi + ca.asin(r / rr), ca.acos(r / rr)) / w
-    g2 = ca.fmax(dist + ca.if_else(inside, rho, -rho), 0.0) / vmax
-    for _ in range(_ONTO_NEWTON_ITERS):
-        f, jm = step(a, g2, g3)
-        det = jm[0, 0] * jm[1, 1] - jm[0, 1] * jm[1, 0]
-        det = ca.if_else(ca.fabs(det) > 1e-300, det, 1e-300)
-        d2 = (jm[1, 1] * f[0] - jm[0, 1] * f[1]) / det
-        d3 = (jm[0, 0] * f[1] - jm[1, 0] * f[0]) / det
-        g2 = ca.fmax(g2 - ca.fmin(ca.fmax(d2, -50.0), 50.0), 0.0)
-        g3 = ca.fmin(ca.fmax(g3 - ca.fmin(ca.fmax(d3, -5.0), 5.0), 0.0), math.pi / w)
-    f, _jm = step(a, g2, g3)
-    onto_ok = (ca.fabs(f[0]) < _ONTO_TOL_M) * (ca.fabs(f[1]) < _ONTO_TOL_M) * (g2 > 1e-6)
-    onto_ok = onto_ok * (ahead * dist > 0) * (disc > 0) * (ca.fabs(f1) < _ONTO_TOL_M)
-    # the heading rate's costate is mu (d x p) with mu < 0 (d the straight's direction, p the
-    # position from the centre): a turn at rate sign(omega) w needs (d x p) sign(omega) >= 0
-    # along it (checked at samples of both turns)
-    cd, sd = ca.cos(th1), ca.sin(th1)
-    xs, ys, ths, vs = propagate_piece(x1, y1, th1, v1, 0.0, vmax, g2, av, ops)
-    lat_ok = 1
-    for j in range(1, _ARC_SAMPLES):
-        frac = j / _ARC_SAMPLES
-        xa, ya, _t, _v = propagate_piece(x0, y0, th0, v0, side * w, vmax, frac * tau1, av, ops)
-        xb, yb, _t, _v = propagate_piece(xs, ys, ths, vs, last, vmax, frac * g3, av, ops)
-        tol_a = 1e-6 * (ca.fabs(xa) + ca.fabs(ya) + 1.0)
-        tol_b = 1e-6 * (ca.fabs(xb) + ca.fabs(yb) + 1.0)
-        lat_ok = lat_ok * ((cd * ya - sd * xa) * side >= -tol_a)
-        lat_ok = lat_ok * ((cd * yb - sd * xb) * last >= -tol_b)
-    tau2 = ca.if_else(kind > 0.5, g2, tau2_in)
-    tau3 = ca.if_else(kind > 0.5, g3, 0.0)
-    feasible = ca.if_else(kind > 0.5, onto_ok, conv_in)
-    two = kind > 3.5
-    c1, c3, c_ok = _turn_turn(a, ops)
-    tau1, tau2 = ca.if_else(two, c1, tau1), ca.if_else(two, 0.0, tau2)
-    tau3, feasible = ca.if_else(two, c3, tau3), ca.if_else(two, c_ok, feasible)
-    # the speed command's costate: lambda_v = mu e^{-alpha s} J(s) in time-to-go s, with
-    # J(s) = int_0^s e^{alpha u} cos(phi(u)) du (phi the heading off the straight's); v_max
-    # throughout needs J >= 0 (on the last turn too: a turn of less than a quarter); over the
-    # first turn J = tail + e^{alpha T} I(u) with I(u) = int_0^u e^{alpha s} cos(w s) ds,
-    # whose least value over [0, tau1] is at min(tau1, 3 pi / (2 w)) (0 before pi / (2 w))
-    den = av * av + w * w
-    tail = (-av * ca.cos(w * tau3) + w * ca.sin(w * tau3) + av * ca.exp(av * tau3)) / den
-    tail = tail + (ca.exp(av * (tau2 + tau3)) - ca.exp(av * tau3)) / av
-    ratio = tail * ca.exp(-av * (tau2 + tau3))
-    u = ca.fmin(tau1, 1.5 * math.pi / w)
-    i_min = ca.fmin((ca.exp(av * u) * (av * ca.cos(w * u) + w * ca.sin(w * u)) - av) / den, 0.0)
-    speed_ok = (i_min + ratio >= -(1e-9 + 1e-6 * ca.fabs(ratio))) * (w * tau3 < 0.5 * math.pi)
-    pmp = ca.if_else(kind > 0.5, lat_ok, 1) * speed_ok * (1 - two)  # (no check of two turns)
-    out = ca.vertcat(tau1, tau2, tau3, feasible, pmp, tau1 + tau2 + tau3)
-    one = ca.Function("onto_one", [a], [out])
+    one = ca.Function(f"{name}_one", [a], [row(a)])
     grid = ca.MX.sym("a", 3 + _N_IN * k)
     rows = ca.reshape(grid[3:], _N_IN, k)
-    res_k = one.map(k)(ca.vertcat(ca.repmat(grid[:3], 1, k), rows))
-    return CompiledFunction(ca.Function(f"p3_onto{k}", [grid], [ca.vec(res_k.T)]))
+    res = one.map(k)(ca.vertcat(ca.repmat(grid[:3], 1, k), rows))
+    return CompiledFunction(ca.Function(f"{name}{k}", [grid], [ca.vec(res.T)]))
 
 
-_N_OUT = 6  # per row: tau1 tau2 tau3 feasible pontryagin time
-
-
-def _onto_call(common: tuple[float, float, float], rows: np.ndarray) -> np.ndarray:
-    """The compiled closed form for ``rows`` (one row of ``_N_IN`` numbers each, padded to a
-    compiled size): (tau1, tau2, tau3, feasible, Pontryagin's conditions hold, time) per
-    row."""
+def _call(family: str, common: tuple[float, float, float], rows: np.ndarray) -> np.ndarray:
+    """The compiled closed form of ``family`` for ``rows`` (one row of ``_N_IN`` numbers
+    each, padded to a compiled size): (tau1, tau2, tau3, feasible, Pontryagin's conditions
+    hold, time) per row."""
     n = rows.shape[0]
     out = np.empty((n, _N_OUT))
-    fns = _onto_functions()
-    big = _ONTO_SIZES[-1]
+    sizes = _functions()[family]
+    big = sizes[-1][0]
     for lo in range(0, n, big):
         m = min(big, n - lo)
-        idx = next(j for j, size in enumerate(_ONTO_SIZES) if size >= m)
-        k, fn = _ONTO_SIZES[idx], fns[idx]
+        k, fn = next(s for s in sizes if s[0] >= m)
         fn.arg[:3] = common
         buf = fn.arg[3:].reshape(k, _N_IN)
         buf[:m] = rows[lo : lo + m]
@@ -578,61 +587,28 @@ def _onto_call(common: tuple[float, float, float], rows: np.ndarray) -> np.ndarr
 
 
 def closed_forms(rel: np.ndarray, radii: np.ndarray, circs: tuple[int, ...], vt: VehicleType,
-                 kinds: tuple[int, ...], tangent=None) -> np.ndarray:  # fmt: skip
+                 kinds: tuple[int, ...]) -> np.ndarray:  # fmt: skip
     """Problem 3's closed-form families (``kinds``: :data:`TANGENT`, :data:`OUTSIDE`,
-    :data:`INSIDE_TOWARD`, :data:`INSIDE_AWAY`), both sides of the first turn, for entries
-    ``rel`` (rows of x, y, theta, v with the circle's centre at the origin) and each
-    circulation of ``circs``, in one compiled call: an array (entry, circulation, candidate,
-    (tau1, tau2, tau3, feasible, Pontryagin, time)), the candidates each kind's left then
-    right turn. ``tangent`` is (tau1, tau2, converged) of the turn-then-straight path to the
-    tangent point, arrays (entry, circulation, side), for :data:`TANGENT`."""
+    :data:`INSIDE_TOWARD`, :data:`INSIDE_AWAY`, :data:`TURN_TURN_A`, :data:`TURN_TURN_B`),
+    both sides of the first turn, for entries ``rel`` (rows of x, y, theta, v with the
+    circle's centre at the origin) and each circulation of ``circs``, in one compiled call
+    per family: an array (entry, circulation, candidate, (tau1, tau2, tau3, feasible,
+    Pontryagin, time)), the candidates each kind's left then right turn."""
     m, nc, nk = rel.shape[0], len(circs), 2 * len(kinds)
-    rows = np.zeros((m, nc, nk, _N_IN))
+    rows = np.empty((m, nc, nk, _N_IN))
     rows[..., :4] = rel[:, None, None, :]
     rows[..., 4] = radii[:, None, None]
     rows[..., 5] = np.array(circs, dtype=float)[None, :, None]
     rows[..., 6] = np.tile([1.0, -1.0], len(kinds))[None, None, :]
-    for j, kind in enumerate(kinds):
-        rows[:, :, 2 * j : 2 * j + 2, 7] = kind
-        if kind == TANGENT:
-            rows[:, :, 2 * j : 2 * j + 2, 8:] = np.stack(tangent, axis=-1)
-    av, w, vmax = vt.alpha_v, vt.turn_rate_max_rps, vt.v_max_mps
-    return _onto_call((av, w, vmax), rows.reshape(-1, _N_IN)).reshape(m, nc, nk, _N_OUT)
-
-
-def clear_closed_forms(rel: np.ndarray, radii: np.ndarray, circs: tuple[int, ...],
-                       vt: VehicleType) -> dict:  # fmt: skip
-    """Problem 3's closed forms for entries clear of both turning circles (``rel``: rows of
-    x, y, theta, v with the circle's centre at the origin), for each circulation of ``circs``:
-    the turn-onto-the-circle extremal (exact, above) and the turn-then-straight path to the
-    tangent point, both sides of the first turn, Pontryagin's conditions checked; two compiled
-    calls for all of them. Returns arrays over (entry, circulation, candidate) with candidates
-    (onto left, onto right, tangent left, tangent right): ``time`` (inf where not valid),
-    ``tau1``, ``tau2``, ``tau3``; and ``toward``, the extremal toward the centre of each
-    entry and side (time, tau1, tau2; inf where none)."""
-    m, nc = rel.shape[0], len(circs)
-    av, w, vmax = vt.alpha_v, vt.turn_rate_max_rps, vt.v_max_mps
-    sides = np.array([1.0, -1.0])
-    # the first turn: to each circulation's tangent line, and toward the centre (last goal)
-    goal_r = np.concatenate([np.repeat(radii[:, None], nc, 1), np.zeros((m, 1))], 1)
-    goal_c = np.array([*circs, 1.0], dtype=float)[None, :]
-    x, y, th, v = (rel[:, j, None, None] for j in range(4))
-    t1, t2, conv, inside = turn_then_straight_compiled(
-        x, y, th, v, 0.0, 0.0, vmax, sides[None, None, :], goal_r[:, :, None],
-        goal_c[:, :, None], av, w, 0.0,
-    )  # fmt: skip
-    conv = conv & ~inside
-    toward_t = np.where(conv[:, nc], t1[:, nc] + t2[:, nc], np.inf)
-    tangent = (t1[:, :nc], t2[:, :nc], conv[:, :nc].astype(float))
-    out = closed_forms(rel, radii, circs, vt, (OUTSIDE, TANGENT), tangent)
-    ok = (out[..., 3] > 0.5) & (out[..., 4] > 0.5)
-    return {
-        "time": np.where(ok, out[..., 5], np.inf),
-        "tau1": out[..., 0],
-        "tau2": out[..., 1],
-        "tau3": out[..., 2],
-        "toward": (toward_t, t1[:, nc], t2[:, nc]),
-    }
+    rows[..., 7] = np.repeat(np.array(kinds, dtype=float), 2)[None, None, :]
+    out = np.empty((m, nc, nk, _N_OUT))
+    common = (vt.alpha_v, vt.turn_rate_max_rps, vt.v_max_mps)
+    two = np.repeat(np.array(kinds) >= TURN_TURN_A, 2)
+    for family, cols in (("line", ~two), ("turn_turn", two)):
+        if cols.any():
+            sub = rows[:, :, cols].reshape(-1, _N_IN)
+            out[:, :, cols] = _call(family, common, sub).reshape(m, nc, -1, _N_OUT)
+    return out
 
 
 def _closed_form_plan(kind: int, circ: int, tau1: float, tau2: float, tau3: float,
