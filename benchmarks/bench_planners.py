@@ -426,7 +426,7 @@ def bench_profile_problem3(n_cases: int, rng: np.random.Generator) -> None:
     patch(problem3, "newton_kkt", "newton")
     patch(problem1, "newton_kkt", "newton")
     patch(problem1, "restore_feasibility", "restores")
-    patch(problem3, "_onto_call", "closed forms")
+    patch(problem3, "_call", "closed forms")
     patch(problem3, "turn_then_straight_compiled", "closed forms")
     patch(problem3, "plain_extremal", "closed forms")
     patch(problem3, "closed_form_to_circle", "closed forms")

@@ -316,12 +316,14 @@ def solve_problem3_batch(
                              t0_s)  # fmt: skip
         else:
             first = near_starts.get((i, c), [])
-            dubins = _problem3_start(states[i], centers[i], radii_m[i], c, vtypes[i])
-            spare = [False] * len(first) + [bool(first) and NEAR_DUBINS_SPARE] * len(dubins)
-            sol = min_time_without_ipopt(
-                3, states[i], centers[i], vtypes[i], first + dubins, radii_m[i], c, t0_s,
-                spare=spare,
-            )  # fmt: skip
+            sol = _near_newton(states[i], centers[i], radii_m[i], c, vtypes[i], first, t0_s)
+            if sol is None:  # none verified: the Dubins starts too, then restoration
+                dubins = _problem3_start(states[i], centers[i], radii_m[i], c, vtypes[i])
+                spare = [False] * len(first) + [bool(first) and NEAR_DUBINS_SPARE] * len(dubins)
+                sol = min_time_without_ipopt(
+                    3, states[i], centers[i], vtypes[i], first + dubins, radii_m[i], c, t0_s,
+                    spare=spare,
+                )  # fmt: skip
         wall = shared + time.perf_counter() - t_nlp
         prev = results[i]
         if sol.ok and (prev is None or not prev.ok or sol.time_s < prev.time_s):
@@ -634,10 +636,12 @@ def _near_starts(near: list[int], rel: np.ndarray, radii: np.ndarray, circs: tup
     starts: dict[tuple[int, int], list[np.ndarray]] = {}
     for a, i in enumerate(near):
         for b, c in enumerate(circs):
+            rows = out[a, b]
+            order = [j for j in np.argsort(rows[:, 5], kind="stable").tolist()
+                     if rows[j, 3] > 0.5][:NEAR_CF_STARTS]  # fmt: skip
             found = []
-            for j, (t1, t2, t3, feasible, _pmp, total) in enumerate(out[a, b].tolist()):
-                if feasible < 0.5:
-                    continue
+            for j in order:
+                t1, t2, t3 = rows[j, :3].tolist()
                 kind = kinds[j // 2]
                 om = (w, -w)[j % 2]
                 if kind >= TURN_TURN_A:
@@ -647,7 +651,40 @@ def _near_starts(near: list[int], rel: np.ndarray, radii: np.ndarray, circs: tup
                     last = (-c if kind == OUTSIDE else c) * w
                     pieces = [(om, vmax, t1), (0.0, vmax, 0.5 * t2), (0.0, vmax, 0.5 * t2),
                               (last, vmax, t3)]  # fmt: skip
-                found.append((total, pieces_to_z(pieces, vt)))
-            found.sort(key=lambda f: f[0])
-            starts[(i, c)] = [z for _t, z in found[:NEAR_CF_STARTS]]
+                found.append(pieces_to_z(pieces, vt))
+            starts[(i, c)] = found
     return starts
+
+
+def _near_newton(
+    state: State,
+    center: tuple[float, float],
+    radius: float,
+    circ: int,
+    vt: VehicleType,
+    starts: list[np.ndarray],
+    t0_s: float,
+) -> Solution | None:
+    """Newton from the closed-form starts near the circle: the fastest answer that verifies
+    (or a start, feasible as it is, faster still), or None where none verifies (then the
+    Dubins starts too: :func:`planners.problem1.min_time_without_ipopt`, which polishes these
+    again; the rare case)."""
+    if not starts:
+        return None
+    Z0 = np.stack(starts)
+    params = np.repeat(nlp_params(state, center, vt, radius, circ)[None], len(Z0), 0)
+    acts = [active_from(z) for z in Z0]
+    rate, q = np.stack([x[0] for x in acts]), np.stack([x[1] for x in acts])
+    Z, _f, ok = newton_kkt(Z0, params, rate, q, 3)
+
+    def verified(z: np.ndarray) -> RatePlan | None:
+        plan = z_to_plan(z, vt, t0_s)
+        good = check_end(3, plan.final_state(state, vt), center, radius, circ)[0]
+        return plan if good else None
+
+    optimal = [pl for z, good in zip(Z, ok, strict=True) if good and (pl := verified(z))]
+    if not optimal:
+        return None
+    plan = min(optimal + [pl for z in Z0 if (pl := verified(z))], key=lambda pl: pl.duration_s)
+    return Solution(3, "optimal", "default", plan.duration_s, plan, method="newton",
+                    message="KKT conditions hold", circulation=circ)  # fmt: skip
