@@ -2,21 +2,28 @@
 reached tangentially in a given direction of circulation (or the faster of the two), minimum
 time; the circle is then followed at minimum speed by feedback (:mod:`planners.guidance`).
 
-Extremal structure, two families, both at v_max:
+Extremal structure. Model (1) and the terminal set (on the circle, heading tangent) are
+invariant under rotations about the centre, so the costates' angular momentum about it is
+conserved and, by transversality, 0: every straight of an optimal path lies on a line through
+the centre. Clear of both full-rate turning circles two families are the whole story, both at
+v_max, and both are closed forms here (one compiled call for every entry, both circulations and
+both sides of the first turn, Pontryagin's conditions checked in the same call):
 
-* turn then straight to the tangent point: as Problem 1's extremal (a full-rate turn, its first
-  part at v_min if that pays, then straight), but the straight is tangent to the circle with
-  the right circulation and the path ends at the tangent point (:mod:`planners.extremal`; the
-  costates are Problem 1's, so the same Pontryagin check of the speed command applies);
-* turn onto the circle: turn toward the centre, fly straight at it, and turn at the full rate
-  the other way round (against the circulation) onto the circle, arriving tangentially at the
-  end of that turn (an arc of acos(r/(R+r)), r the turning radius). From far away this is the
-  faster one (measured on 50 random pairs: 4-15 % faster). Its start is polished by Newton on
-  the default NLP's KKT system (:mod:`planners.newton`), kept only when the KKT conditions hold.
+* turn onto the circle: a full-rate turn until the heading points at the centre (Problem 1's
+  extremal toward it), straight at it, and a full-rate turn the other way round (against the
+  circulation) onto the circle, arriving tangentially (an arc of about acos(r/(R+r)), r the
+  turning radius); the straight and the last turn are two equations in two unknowns (Newton in
+  the compiled call). From far away this is the faster one (4-15 % on 50 random pairs), and
+  clear of the turning circles it was the answer in every case measured (issue 16: 175 of 175,
+  where Newton's polish of its start had found the same plans, to 1.3e-6 s);
+* turn then straight to the tangent point (Problem 1's extremal with the line condition moved
+  to the tangent; with its slow prefix where that pays: :func:`closed_form_to_circle`).
 
-The faster verified answer wins. The families are the whole story when the circle lies clear of
-both full-rate turning circles; nearer (or inside the circle), or when neither verifies, the
-default NLP is solved from Dubins-to-circle starts instead.
+The faster valid answer wins; where neither is valid (Pontryagin: a slow first turn would pay)
+Newton polishes the turn-onto-the-circle start (:mod:`planners.newton`). Near the circle (or
+inside it) other families can win: Newton starts from the fastest closed-form path onto the
+circle (lines through the centre from outside or inside, or two turns), and from the
+Dubins-to-circle starts only where that one does not verify (or, with IPOPT, the NLP).
 """
 
 from __future__ import annotations
