@@ -66,7 +66,6 @@ CLEARANCE_FACTOR = 1.05  # the circle must clear both turning circles (radius at
 # 1.63-1.69 ms a case against 2.87-3.20 ms, 0 failures against 2 and 7; with 2 starts 1-2
 # slower at 2.2-2.3 ms; with the Dubins starts always polished too 13 slower at 4.8 ms.
 NEAR_CF_STARTS = 1
-NEAR_DUBINS_SPARE = True
 
 
 def closed_form_to_circle(
@@ -323,14 +322,17 @@ def solve_problem3_batch(
                              t0_s)  # fmt: skip
         else:
             first = near_starts.get((i, c), [])
-            sol = _near_newton(states[i], centers[i], radii_m[i], c, vtypes[i], first, t0_s)
-            if sol is None:  # none verified: the Dubins starts too, then restoration
+            sol, plain = _near_newton(states[i], centers[i], radii_m[i], c, vtypes[i], first,
+                                      t0_s)  # fmt: skip
+            if sol is None:  # none verified: the Dubins starts, then restoration
                 dubins = _problem3_start(states[i], centers[i], radii_m[i], c, vtypes[i])
-                spare = [False] * len(first) + [bool(first) and NEAR_DUBINS_SPARE] * len(dubins)
                 sol = min_time_without_ipopt(
-                    3, states[i], centers[i], vtypes[i], first + dubins, radii_m[i], c, t0_s,
-                    spare=spare,
-                )  # fmt: skip
+                    3, states[i], centers[i], vtypes[i], dubins, radii_m[i], c, t0_s
+                )
+                if plain is not None and (not sol.ok or plain.duration_s < sol.time_s):
+                    sol = Solution(3, "feasible", "default", plain.duration_s, plain,
+                                   method="feasible", message="a closed-form path onto the "
+                                   "circle (not shown optimal)", circulation=c)  # fmt: skip
         wall = shared + time.perf_counter() - t_nlp
         prev = results[i]
         if sol.ok and (prev is None or not prev.ok or sol.time_s < prev.time_s):
@@ -671,13 +673,13 @@ def _near_newton(
     vt: VehicleType,
     starts: list[np.ndarray],
     t0_s: float,
-) -> Solution | None:
-    """Newton from the closed-form starts near the circle: the fastest answer that verifies
-    (or a start, feasible as it is, faster still), or None where none verifies (then the
-    Dubins starts too: :func:`planners.problem1.min_time_without_ipopt`, which polishes these
-    again; the rare case)."""
+) -> tuple[Solution | None, RatePlan | None]:
+    """Newton from the closed-form starts near the circle: (the fastest answer that verifies,
+    or a start, feasible as it is, faster still; None where none verifies), and the fastest
+    start feasible as it is (None if none): where none verifies, the caller tries the Dubins
+    starts (:func:`planners.problem1.min_time_without_ipopt`) and keeps the faster."""
     if not starts:
-        return None
+        return None, None
     Z0 = np.stack(starts)
     params = np.repeat(nlp_params(state, center, vt, radius, circ)[None], len(Z0), 0)
     acts = [active_from(z) for z in Z0]
@@ -690,8 +692,10 @@ def _near_newton(
         return plan if good else None
 
     optimal = [pl for z, good in zip(Z, ok, strict=True) if good and (pl := verified(z))]
+    feasible = [pl for z in Z0 if (pl := verified(z))]
+    plain = min(feasible, key=lambda pl: pl.duration_s, default=None)
     if not optimal:
-        return None
-    plan = min(optimal + [pl for z in Z0 if (pl := verified(z))], key=lambda pl: pl.duration_s)
+        return None, plain
+    plan = min(optimal + feasible, key=lambda pl: pl.duration_s)
     return Solution(3, "optimal", "default", plan.duration_s, plan, method="newton",
-                    message="KKT conditions hold", circulation=circ)  # fmt: skip
+                    message="KKT conditions hold", circulation=circ), plain  # fmt: skip
