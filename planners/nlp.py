@@ -134,7 +134,7 @@ def default_expressions(problem: int, n: int = N_PIECES):
     energy = 0
     for k in range(n):
         tau = s[k] * T_SCALE_S
-        omega = d[k] * w * T_SCALE_S / (ca.fmax(tau, 0.0) + _TAU_EPS_S)
+        omega = d[k] * w * T_SCALE_S / (ca.fmax(tau, 0.0) + TAU_EPS_S)
         vb = vmin + q[k] * (vmax - vmin)
         energy += piece_energy(v, omega, vb, tau, av, vmin, vmax, w, CASADI_OPS)
         x, y, th, v = propagate_piece(x, y, th, v, omega, vb, tau, av, CASADI_OPS)
@@ -164,7 +164,7 @@ def _build_nlp(problem: int, n: int) -> ca.Function:
 
 
 ipopt_solves = 0  # IPOPT solves of the default NLP in this process, a count to read (tests)
-_TAU_EPS_S = 1e-6  # with tau clipped at 0 (IPOPT relaxes bounds slightly), never divides by 0
+TAU_EPS_S = 1e-6  # with tau clipped at 0 (IPOPT relaxes bounds slightly), never divides by 0
 
 
 def _default_bounds(n: int = N_PIECES) -> tuple[np.ndarray, np.ndarray]:
@@ -204,7 +204,7 @@ def z_to_plan(z: np.ndarray, vt: VehicleType, t0_s: float) -> RatePlan:
     w, dv = vt.turn_rate_max_rps, vt.v_max_mps - vt.v_min_mps
     d, q, s = z[:n], z[n : 2 * n], np.maximum(z[2 * n :], 0.0)
     tau = s * T_SCALE_S
-    omega = d * w * T_SCALE_S / (tau + _TAU_EPS_S)
+    omega = d * w * T_SCALE_S / (tau + TAU_EPS_S)
     return RatePlan(
         t0_s,
         tuple(float(o) for o in np.clip(omega, -w, w)),

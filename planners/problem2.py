@@ -467,7 +467,7 @@ def _template_function():
     import casadi as ca
 
     from planners.newton import CompiledFunction  # the compiler is installed there
-    from planners.nlp import _TAU_EPS_S, CASADI_OPS
+    from planners.nlp import CASADI_OPS, TAU_EPS_S
 
     a = ca.SX.sym("a", 9 + 14)  # the case, then one entry's shape and guess
     x0, y0, th0, v0, av, vmin, vmax, w, T = (a[i] for i in range(9))
@@ -483,7 +483,7 @@ def _template_function():
         x, y, th, v, energy = x0, y0, th0, v0, 0.0
         for k, r in enumerate(rates(u)):
             tau = fr[k] * T
-            om = r * w * tau / (tau + _TAU_EPS_S)  # the NLP's own rate of heading change d
+            om = r * w * tau / (tau + TAU_EPS_S)  # the NLP's own rate of heading change d
             energy += piece_energy(v, om, vmin, tau, av, vmin, vmax, w, CASADI_OPS)
             x, y, th, v = propagate_piece(x, y, th, v, om, vmin, tau, av, CASADI_OPS)
         return ca.vertcat(x, y), energy

@@ -26,9 +26,14 @@ from collections import deque
 from dataclasses import dataclass, replace
 from typing import Any
 
-import numpy as np
-
-from sitl_bridge.runspec import BOUNDS  # each setting's range, RunSpec's own
+# each setting's range (low, high, what): RunSpec's bounds of ``impair.*`` too
+LIMITS: dict[str, tuple[float, float, str]] = {
+    "loss": (0.0, 1.0, "a probability"),
+    "dup": (0.0, 1.0, "a probability"),
+    "reorder": (0.0, 1.0, "a probability"),
+    "delay": (0.0, 10.0, "seconds"),
+    "jitter": (0.0, 10.0, "seconds"),
+}
 
 
 @dataclass(frozen=True)
@@ -53,9 +58,9 @@ class ImpairSpec:
                 x = float(val)
             except ValueError:
                 raise ValueError(f"--impair: {key}: not a number: {val!r}") from None
-            b = BOUNDS[f"impair.{key}"]
-            if not (math.isfinite(x) and b.low <= x <= b.high):
-                raise ValueError(f"--impair: {key}: {b.what} in {b.low:g}..{b.high:g}, got {val}")
+            low, high, what = LIMITS[key]
+            if not (math.isfinite(x) and low <= x <= high):
+                raise ValueError(f"--impair: {key}: {what} in {low:g}..{high:g}, got {val}")
             values[key] = x
         return cls(**values)
 
@@ -82,6 +87,8 @@ class Impairment:
 
     def __init__(self, spec: ImpairSpec, seed: int, direction: int) -> None:
         self.spec = spec
+        import numpy as np  # here: RunSpec imports this module, and stays light to import
+
         self._rng = np.random.default_rng([seed, 0x11A, direction])
         self._queue: list[tuple[float, int, Any]] = []
         self._order = itertools.count()

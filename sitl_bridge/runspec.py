@@ -20,8 +20,10 @@ from dataclasses import dataclass, field, fields
 from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
+from sitl_bridge.impair import LIMITS as IMPAIR_LIMITS
+from sitl_bridge.impair import ImpairSpec
+
 if TYPE_CHECKING:
-    from sitl_bridge.impair import ImpairSpec
     from sitl_bridge.scenario import Scenario
 
 LINKS = ("direct", "mavlink")
@@ -77,11 +79,7 @@ BOUNDS: dict[str, Bound] = {
     "discover_timeout_s": Bound(0.1, 3600.0, "wall seconds to wait for the vehicles"),
     "max_time_s": Bound(0.0, MAX_TIME_S, "simulated seconds", low_open=True),
     "heartbeat_timeout_s": Bound(0.1, 600.0, "simulated seconds"),
-    "impair.loss": Bound(0.0, 1.0, "a probability"),
-    "impair.dup": Bound(0.0, 1.0, "a probability"),
-    "impair.reorder": Bound(0.0, 1.0, "a probability"),
-    "impair.delay": Bound(0.0, 10.0, "seconds"),
-    "impair.jitter": Bound(0.0, 10.0, "seconds"),
+    **{f"impair.{k}": Bound(low, high, what) for k, (low, high, what) in IMPAIR_LIMITS.items()},
     "heading_deg": Bound(-360.0, 360.0, "compass degrees"),
     "time_s": Bound(0.0, MAX_TIME_S, "terminal time of problem 2, seconds", low_open=True),
     "radius_m": Bound(0.0, MAX_RADIUS_M, "loiter radius of problem 3, metres", low_open=True),
@@ -155,7 +153,6 @@ class RunSpec:
     scenario_sha256: str = ""
 
     def __post_init__(self) -> None:
-        from sitl_bridge.impair import ImpairSpec
         from sitl_bridge.world.world import BACKENDS  # here: this module stays light to import
 
         set_ = object.__setattr__
@@ -219,8 +216,6 @@ class RunSpec:
         """The keyword arguments of the link: on ``direct`` ``latency_s`` and ``impair`` when
         set (empty by default); on ``mavlink`` the latency folded into the impairment's delay,
         and the MAVLink settings."""
-        from sitl_bridge.impair import ImpairSpec
-
         if self.link != "mavlink":
             direct: dict[str, Any] = {}
             if self.latency_s:
