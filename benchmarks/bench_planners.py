@@ -438,6 +438,30 @@ def run_worker(problem: int, rows: list[list]) -> list[dict]:
     return out
 
 
+def _old_and_new(old_tree, new_tree, args: list[str]) -> dict:
+    """This script with ``args`` in two worker processes at once, one with each tree as its
+    PYTHONPATH (and working directory): {"old": ..., "new": ...}, each worker's JSON output."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    procs = {}
+    for label, tree in (("old", old_tree), ("new", new_tree)):
+        env = dict(os.environ, PYTHONPATH=str(tree))
+        procs[label] = subprocess.Popen(
+            [sys.executable, str(Path(__file__).resolve()), *args],
+            env=env, stdout=subprocess.PIPE, cwd=str(tree),
+        )  # fmt: skip
+    results = {}
+    for label, proc in procs.items():
+        out, _ = proc.communicate()
+        if proc.returncode != 0:
+            raise SystemExit(f"the {label} worker failed")
+        results[label] = json.loads(out)
+    return results
+
+
 def bench_old_vs_new(baseline: str, n2: int, n3: int, rng: np.random.Generator) -> None:
     """Problems 2 and 3 over the whole range as decisions solve them, by this code and by the
     code of git revision ``baseline``, in two worker processes running at the same time over
@@ -445,7 +469,6 @@ def bench_old_vs_new(baseline: str, n2: int, n3: int, rng: np.random.Generator) 
     the NLP alone (IPOPT, this process, afterwards)."""
     import json
     import subprocess
-    import sys
     import tempfile
     from pathlib import Path
 
@@ -460,20 +483,7 @@ def bench_old_vs_new(baseline: str, n2: int, n3: int, rng: np.random.Generator) 
         (Path(tmp) / "cases.json").write_text(
             json.dumps({"2": _case_rows(2, cases2), "3": _case_rows(3, cases3)})
         )
-        procs = {}
-        for label, tree in (("old", old_tree), ("new", repo)):
-            env = dict(os.environ, PYTHONPATH=str(tree))
-            procs[label] = subprocess.Popen(
-                [sys.executable, str(Path(__file__).resolve()), "--worker",
-                 str(Path(tmp) / "cases.json")],
-                env=env, stdout=subprocess.PIPE, cwd=str(tree),
-            )  # fmt: skip
-        results = {}
-        for label, proc in procs.items():
-            out, _ = proc.communicate()
-            if proc.returncode != 0:
-                raise SystemExit(f"the {label} worker failed")
-            results[label] = json.loads(out)
+        results = _old_and_new(old_tree, repo, ["--worker", str(Path(tmp) / "cases.json")])
     nlp = [cptd.solve_problem2(s, t, vt, T, min_time=p1, use_fast=False)
            for s, t, vt, T, p1 in cases2]  # fmt: skip
     # the cases no path reaches at T (proved: planners.problem2.unreachable_at), for both codes
@@ -649,8 +659,6 @@ def run_matrix_worker(cases: list[dict], repeats: int) -> list[dict]:
 def bench_matrix_old_vs_new(before: str, fleets: int, repeats: int, seed0: int) -> None:
     """The ``--matrix`` mode (see the module's docstring)."""
     import json
-    import subprocess
-    import sys
     import tempfile
     from pathlib import Path
 
@@ -659,20 +667,9 @@ def bench_matrix_old_vs_new(before: str, fleets: int, repeats: int, seed0: int) 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "cases.json"
         path.write_text(json.dumps(cases))
-        procs = {}
-        for label, tree in (("old", Path(before)), ("new", repo)):
-            env = dict(os.environ, PYTHONPATH=str(tree))
-            procs[label] = subprocess.Popen(
-                [sys.executable, str(Path(__file__).resolve()), "--matrix-worker", str(path),
-                 "--repeats", str(repeats)],
-                env=env, stdout=subprocess.PIPE, cwd=str(tree),
-            )  # fmt: skip
-        results = {}
-        for label, proc in procs.items():
-            out, _ = proc.communicate()
-            if proc.returncode != 0:
-                raise SystemExit(f"the {label} worker failed")
-            results[label] = json.loads(out)
+        results = _old_and_new(
+            Path(before), repo, ["--matrix-worker", str(path), "--repeats", str(repeats)]
+        )
     print(
         f"\n== Step (i) old ({before}) vs new: min_time_matrix as decisions call it, CPU "
         f"time (median of {repeats}) of each case, both codes at once on the same cases"
