@@ -529,11 +529,8 @@ def _newton_fast(ev: _Evaluator, p, rate_act, q_act, s_act, rho0: float, release
             wrong = _wrong_sign(stat, n, rate_act, q_act, s_act)
             if wrong is None:  # the second-order check by numpy (and a saddle's way out)
                 z, lam = zb.copy(), lb.copy()
-                parts = ev(z, p, lam)
-                if parts is not None:
-                    basis = _free_basis(n, rate_act, q_act, s_act)
-                    if descent_direction(parts[3], parts[2] @ basis, basis) is None:
-                        return z, fval, True
+                if _second_order_ok(ev, z, p, lam, rate_act, q_act, s_act):
+                    return z, fval, True
                 return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, releases,
                                   since - 1, iters - it)  # fmt: skip
             if releases >= MAX_RELEASES:
@@ -598,11 +595,8 @@ def _newton_chunked(ev: _Evaluator, p, rate_act, q_act, s_act, rho0: float, rele
         # a stationary, feasible point (this step counted)
         wrong = _wrong_sign(cout[o + 4 :], n, rate_act, q_act, s_act)
         if wrong is None:  # the second-order check by numpy (and a saddle's way out)
-            parts = ev(z, p, lam)
-            if parts is not None:
-                basis = _free_basis(n, rate_act, q_act, s_act)
-                if descent_direction(parts[3], parts[2] @ basis, basis) is None:
-                    return z, fval, True
+            if _second_order_ok(ev, z, p, lam, rate_act, q_act, s_act):
+                return z, fval, True
             return _newton_py(ev, z, p, lam, rate_act, q_act, s_act, rho0, releases,
                               int(since_f) - 1, int(left_f) + 1)  # fmt: skip
         if releases >= MAX_RELEASES:
@@ -621,6 +615,17 @@ def _newton_steps(ev: _Evaluator, p, rate_act, q_act, s_act, rho0: float, releas
     one call a step (:func:`_newton_fast`)."""
     loop = _newton_chunked if FAST_CHUNKS else _newton_fast
     return loop(ev, p, rate_act, q_act, s_act, rho0, releases, since, iters, fval, decay)
+
+
+def _second_order_ok(ev: _Evaluator, z, p, lam, rate_act, q_act, s_act) -> bool:
+    """At a stationary, feasible point with every multiplier of the right sign: whether the
+    Hessian of the Lagrangian is positive semi-definite on the null space of the active
+    constraints (no descent direction), by numpy."""
+    parts = ev(z, p, lam)
+    if parts is None:
+        return False
+    basis = _free_basis(ev.n, rate_act, q_act, s_act)
+    return descent_direction(parts[3], parts[2] @ basis, basis) is None
 
 
 def _set_active(act: np.ndarray, n: int, rate_act, q_act, s_act) -> None:
